@@ -1,0 +1,1 @@
+//! ga (see the module documentation once filled in).

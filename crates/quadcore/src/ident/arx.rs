@@ -1,0 +1,292 @@
+//! ARX estimation by linear least squares.
+//!
+//! `theta = argmin sum_t (y(t) - phi(t)^T theta)^2` with `phi(t)` the lagged outputs (negated)
+//! and inputs of [`Structure::columns`]. The normal equations are formed from the lag-structured
+//! Gram matrix (O(N p), never the N x p regressor), solved by Cholesky after column scaling, and
+//! polished by one step of iterative refinement with residuals computed directly from the data.
+//! When the scaled regressor's condition number exceeds [`GRAM_COND_LIMIT`] the fit is redone by
+//! Householder QR on the materialised regressor, and the result says so.
+
+use nalgebra::{DMatrix, DVector};
+
+use super::prbs::excitation_order_pooled;
+use super::{count_rows, equation_errors, lag_gram, regressor_matrix, regressor_t_mul, validate_records, LagRange, Record, Structure};
+use crate::error::{Error, Result};
+use crate::linalg::{qr_lstsq, GramFactor, Solver, GRAM_COND_LIMIT};
+
+/// Upper bound on the elements of a materialised regressor (QR fallback), 2e8 doubles = 1.6 GB.
+pub const MAX_REGRESSOR_ELEMENTS: usize = 200_000_000;
+
+/// Options of [`arx`].
+#[derive(Debug, Clone)]
+pub struct ArxOptions {
+    /// Refuse inputs whose excitation order is below `nb` (default true).
+    pub check_excitation: bool,
+    /// Skip the Gram path and solve by QR directly.
+    pub force_qr: bool,
+}
+
+impl Default for ArxOptions {
+    fn default() -> Self {
+        ArxOptions { check_excitation: true, force_qr: false }
+    }
+}
+
+/// An estimated ARX model with its statistics.
+#[derive(Debug, Clone)]
+pub struct ArxFit {
+    pub structure: Structure,
+    /// `[a1..a_na, b(input 0)..., b(input 1)...]`, delay zeros excluded.
+    pub params: Vec<f64>,
+    /// Parameter covariance `sigma2 (X^T X)^-1`.
+    pub cov: DMatrix<f64>,
+    /// Residual sum of squares over the regressor rows.
+    pub rss: f64,
+    /// Number of regressor rows N.
+    pub n_obs: usize,
+    /// First regressor row of each record.
+    pub t0: usize,
+    /// Which solver produced the estimate.
+    pub solver: Solver,
+    /// Condition number of the column-scaled regressor.
+    pub cond: f64,
+    /// Excitation order verified for each input, searched up to its `nb` (so `nb` when the check
+    /// passed, 0 when the check was skipped).
+    pub excitation: Vec<usize>,
+}
+
+impl ArxFit {
+    /// Maximum-likelihood noise variance `V = RSS / N`.
+    pub fn noise_variance(&self) -> f64 {
+        self.rss / self.n_obs as f64
+    }
+    /// Unbiased residual variance `RSS / (N - d)` used for the parameter covariance.
+    pub fn sigma2(&self) -> f64 {
+        self.rss / (self.n_obs - self.structure.n_params()) as f64
+    }
+    /// `AIC = N ln V + 2 d + N (ln 2 pi + 1)` (Gaussian log-likelihood form).
+    pub fn aic(&self) -> f64 {
+        aic(self.rss, self.n_obs, self.structure.n_params())
+    }
+    /// `FPE = V (1 + d/N) / (1 - d/N)`.
+    pub fn fpe(&self) -> f64 {
+        fpe(self.rss, self.n_obs, self.structure.n_params())
+    }
+    /// `[1, a1, ..., a_na]`.
+    pub fn a(&self) -> Vec<f64> {
+        let mut a = vec![1.0];
+        a.extend_from_slice(&self.params[..self.structure.na]);
+        a
+    }
+    /// One row per input: `nk` zeros then the `nb` coefficients.
+    pub fn b(&self) -> Vec<Vec<f64>> {
+        split_b(&self.structure, &self.params)
+    }
+}
+
+/// B polynomials with their delay zeros from a parameter vector.
+pub fn split_b(s: &Structure, params: &[f64]) -> Vec<Vec<f64>> {
+    let mut off = s.na;
+    s.nb.iter()
+        .zip(&s.nk)
+        .map(|(nb, nk)| {
+            let mut b = vec![0.0; nk + nb];
+            b[*nk..].copy_from_slice(&params[off..off + nb]);
+            off += nb;
+            b
+        })
+        .collect()
+}
+
+/// Akaike's criterion in the Gaussian form of DESIGN.md.
+pub fn aic(rss: f64, n: usize, d: usize) -> f64 {
+    let nf = n as f64;
+    let v = rss / nf;
+    nf * v.ln() + 2.0 * d as f64 + nf * ((2.0 * std::f64::consts::PI).ln() + 1.0)
+}
+
+/// Akaike's final prediction error.
+pub fn fpe(rss: f64, n: usize, d: usize) -> f64 {
+    let nf = n as f64;
+    let r = d as f64 / nf;
+    (rss / nf) * (1.0 + r) / (1.0 - r)
+}
+
+/// Checks that every input used by the structure excites at least `nb` coefficients.
+pub(crate) fn check_excitation(records: &[Record<'_>], s: &Structure) -> Result<Vec<usize>> {
+    let mut orders = Vec::with_capacity(s.nb.len());
+    for (i, nb) in s.nb.iter().enumerate() {
+        let chans: Vec<&[f64]> = records.iter().map(|r| r.u[i]).collect();
+        // Only `order >= nb` matters here, so the search stops at nb (nb dot products).
+        let order = if *nb > 0 { excitation_order_pooled(&chans, Some(*nb)) } else { 0 };
+        if *nb > 0 && order < *nb {
+            return Err(Error::NotExcited { channel: format!("input u[{i}]"), needed: *nb, achieved: order });
+        }
+        orders.push(order);
+    }
+    Ok(orders)
+}
+
+/// Lag ranges for a structure with the output's lag 0 first (the target column).
+pub(crate) fn ranges_with_target(s: &Structure) -> (Vec<LagRange>, Vec<usize>) {
+    let mut ranges = vec![LagRange { signal: 0, lo: 0, n: s.na + 1 }];
+    // Index into the full Gram of each regressor column, in parameter order.
+    let mut idx: Vec<usize> = (1..=s.na).collect();
+    let mut off = s.na + 1;
+    for (i, (nb, nk)) in s.nb.iter().zip(&s.nk).enumerate() {
+        if *nb > 0 {
+            ranges.push(LagRange { signal: i + 1, lo: *nk, n: *nb });
+            idx.extend(off..off + nb);
+            off += nb;
+        }
+    }
+    (ranges, idx)
+}
+
+/// Fits an ARX model of the given structure to one or more records.
+pub fn arx(records: &[Record<'_>], s: &Structure, opts: &ArxOptions) -> Result<ArxFit> {
+    let nu = validate_records(records)?;
+    s.validate(nu)?;
+    let t0 = s.t0();
+    let p = s.n_params();
+    let rows = count_rows(records, t0, p)?;
+    let excitation = if opts.check_excitation { check_excitation(records, s)? } else { vec![0; nu] };
+    let cols = s.columns();
+
+    let gram_try = if opts.force_qr {
+        None
+    } else {
+        let (ranges, idx) = ranges_with_target(s);
+        let full = lag_gram(records, &ranges, t0);
+        let sign: Vec<f64> = cols.iter().map(|c| c.sign).collect();
+        let g = DMatrix::from_fn(p, p, |i, j| sign[i] * sign[j] * full[(idx[i], idx[j])]);
+        let rhs = DVector::from_fn(p, |i, _| sign[i] * full[(idx[i], 0)]);
+        match GramFactor::new(&g, rows) {
+            Ok(f) if f.cond <= GRAM_COND_LIMIT => Some((f, rhs)),
+            // Ill-conditioned or apparently singular: QR decides (it resolves rank far better).
+            _ => None,
+        }
+    };
+
+    let (theta, ginv, cond, solver, rss) = match gram_try {
+        Some((f, rhs)) => {
+            let mut theta = f.solve(&rhs);
+            // One step of iterative refinement: theta += G^-1 X^T (y - X theta).
+            let mut corr = DVector::zeros(p);
+            for rec in records {
+                let e = equation_errors(rec, &cols, theta.as_slice(), t0);
+                let xe = regressor_t_mul(rec, &cols, &e, t0);
+                for k in 0..p {
+                    corr[k] += xe[k];
+                }
+            }
+            theta += f.solve(&corr);
+            let mut rss = 0.0;
+            for rec in records {
+                let e = equation_errors(rec, &cols, theta.as_slice(), t0);
+                rss += crate::linalg::dot(&e, &e);
+            }
+            (theta, f.inverse(), f.cond, Solver::Cholesky, rss)
+        }
+        None => {
+            if rows.saturating_mul(p) > MAX_REGRESSOR_ELEMENTS {
+                return Err(Error::ResourceLimit { what: "QR fallback regressor (elements)".into(), requested: rows.saturating_mul(p), limit: MAX_REGRESSOR_ELEMENTS });
+            }
+            let (x, y) = regressor_matrix(records, &cols, t0, rows);
+            let y = DVector::from_vec(y);
+            let (theta, ginv, cond) = qr_lstsq(&x, &y)?;
+            let e = &y - &x * &theta;
+            (theta, ginv, cond, Solver::Qr, e.norm_squared())
+        }
+    };
+    if theta.iter().any(|v| !v.is_finite()) || !rss.is_finite() {
+        return Err(Error::NoConvergence { what: "ARX least squares".into(), reason: "non-finite estimate (check the scaling of the data)".into() });
+    }
+    let sigma2 = rss / (rows - p) as f64;
+    let cov = ginv * sigma2;
+    Ok(ArxFit { structure: s.clone(), params: theta.as_slice().to_vec(), cov, rss, n_obs: rows, t0, solver, cond, excitation })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// y(t) = -a1 y(t-1) - a2 y(t-2) + b u(t-nk) ... generated exactly.
+    fn generate(a: &[f64], b: &[Vec<f64>], u: &[Vec<f64>], noise: &[f64]) -> Vec<f64> {
+        let n = u[0].len();
+        let mut y = vec![0.0; n];
+        for t in 0..n {
+            let mut v = noise[t];
+            for (i, ai) in a.iter().enumerate() {
+                if t > i {
+                    v -= ai * y[t - i - 1];
+                }
+            }
+            for (bi, ui) in b.iter().zip(u) {
+                for (l, bl) in bi.iter().enumerate() {
+                    if t >= l {
+                        v += bl * ui[t - l];
+                    }
+                }
+            }
+            y[t] = v;
+        }
+        y
+    }
+
+    #[test]
+    fn noise_free_miso_is_recovered_exactly() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let n = 2000;
+        let u0: Vec<f64> = (0..n).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let u1: Vec<f64> = (0..n).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let a = [-1.2, 0.5];
+        let b = vec![vec![0.0, 0.0, 0.8, -0.3], vec![0.0, 1.5]];
+        let y = generate(&a, &b, &[u0.clone(), u1.clone()], &vec![0.0; n]);
+        let rec = Record::new(&y, vec![&u0, &u1]);
+        let s = Structure { na: 2, nb: vec![2, 1], nk: vec![2, 1] };
+        let fit = arx(&[rec], &s, &ArxOptions::default()).unwrap();
+        let truth = [-1.2, 0.5, 0.8, -0.3, 1.5];
+        for (p, t) in fit.params.iter().zip(truth) {
+            assert!((p - t).abs() < 1e-9, "{p} vs {t}");
+        }
+        assert_eq!(fit.solver, Solver::Cholesky);
+        assert_eq!(fit.b()[0], vec![0.0, 0.0, 0.8, -0.3]);
+        let qr = arx(&[Record::new(&y, vec![&u0, &u1])], &s, &ArxOptions { force_qr: true, ..Default::default() }).unwrap();
+        for (p, t) in qr.params.iter().zip(truth) {
+            assert!((p - t).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn constant_input_is_not_exciting() {
+        let u = vec![1.0; 500];
+        let y: Vec<f64> = (0..500).map(|i| (i as f64 * 0.1).sin()).collect();
+        let e = arx(&[Record::new(&y, vec![&u])], &Structure::siso(2, 2, 1), &ArxOptions::default()).unwrap_err();
+        assert!(matches!(e, Error::NotExcited { needed: 2, achieved: 1, .. }), "{e:?}");
+    }
+
+    #[test]
+    fn duplicate_inputs_are_rank_deficient() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let u: Vec<f64> = (0..400).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let y: Vec<f64> = (0..400).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let e = arx(&[Record::new(&y, vec![&u, &u])], &Structure { na: 1, nb: vec![1, 1], nk: vec![1, 1] }, &ArxOptions::default()).unwrap_err();
+        assert!(matches!(e, Error::RankDeficient { rank: 2, cols: 3, .. }), "{e:?}");
+    }
+
+    #[test]
+    fn too_short_and_bad_lengths_are_typed() {
+        let y = vec![0.0; 5];
+        let u = vec![1.0; 5];
+        assert!(matches!(arx(&[Record::new(&y, vec![&u])], &Structure::siso(4, 4, 1), &ArxOptions::default()), Err(Error::TooShort { .. })));
+        let u2 = vec![1.0; 4];
+        assert!(matches!(arx(&[Record::new(&y, vec![&u2])], &Structure::siso(1, 1, 1), &ArxOptions::default()), Err(Error::Shape { .. })));
+        let mut yn = vec![0.0; 50];
+        yn[7] = f64::NAN;
+        let un = vec![1.0; 50];
+        assert!(matches!(arx(&[Record::new(&yn, vec![&un])], &Structure::siso(1, 1, 1), &ArxOptions::default()), Err(Error::NonFinite { index: 7, .. })));
+    }
+}

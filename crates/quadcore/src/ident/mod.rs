@@ -1,0 +1,342 @@
+//! System identification: ARX and IV estimation, structure sweeps, simulation and prediction,
+//! validation fit, residual analysis, PRBS design.
+//!
+//! Model (SISO shown, MISO adds one B per input):
+//!
+//! ```text
+//! A(q) y(t) = B(q) u(t) + e(t)
+//! A(q) = 1 + a1 q^-1 + ... + a_na q^-na
+//! B(q) = b_nk q^-nk + ... + b_(nk+nb-1) q^-(nk+nb-1)
+//! ```
+//!
+//! Regressor rows run over `t = t0..N-1` of every record, `t0 = max(na, nk + nb - 1)`; no row
+//! reaches across the boundary between two records.
+
+pub mod arx;
+pub mod iv;
+pub mod prbs;
+pub mod resid;
+pub mod simulate;
+pub mod sweep;
+
+use nalgebra::DMatrix;
+
+use crate::error::{check_finite, Error, Result};
+use crate::linalg::dot;
+
+pub use arx::{arx, ArxFit};
+pub use iv::iv;
+pub use prbs::{excitation_order, prbs, prbs_design, PrbsDesign};
+pub use resid::{analyse as resid, ResidAnalysis};
+pub use simulate::{fit_percent, predict, simulate};
+pub use sweep::{sweep, Criterion, RowStatus, SweepGrid, SweepOutput, SweepRow};
+
+/// One experiment: an output and its input channels, all of the same length. Borrowed, so
+/// callers keep their buffers and nothing is copied.
+#[derive(Debug, Clone)]
+pub struct Record<'a> {
+    pub y: &'a [f64],
+    pub u: Vec<&'a [f64]>,
+}
+
+impl<'a> Record<'a> {
+    pub fn new(y: &'a [f64], u: Vec<&'a [f64]>) -> Self {
+        Record { y, u }
+    }
+    pub fn len(&self) -> usize {
+        self.y.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.y.is_empty()
+    }
+}
+
+/// Orders and delays of an ARX-type structure. `nb[i]` and `nk[i]` belong to input `i`;
+/// `nb[i] = 0` leaves that input out.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Structure {
+    pub na: usize,
+    pub nb: Vec<usize>,
+    pub nk: Vec<usize>,
+}
+
+impl Structure {
+    pub fn siso(na: usize, nb: usize, nk: usize) -> Self {
+        Structure { na, nb: vec![nb], nk: vec![nk] }
+    }
+
+    /// Number of estimated parameters `na + sum(nb)`.
+    pub fn n_params(&self) -> usize {
+        self.na + self.nb.iter().sum::<usize>()
+    }
+
+    /// First regressor row, `max(na, nk_i + nb_i - 1)`.
+    pub fn t0(&self) -> usize {
+        let mut t0 = self.na;
+        for (nb, nk) in self.nb.iter().zip(&self.nk) {
+            if *nb > 0 {
+                t0 = t0.max(nk + nb - 1);
+            }
+        }
+        t0
+    }
+
+    /// Regressor columns in parameter order: `-y(t-1..t-na)`, then for each input
+    /// `u_i(t-nk_i .. t-nk_i-nb_i+1)`.
+    pub fn columns(&self) -> Vec<Column> {
+        let mut c = Vec::with_capacity(self.n_params());
+        for l in 1..=self.na {
+            c.push(Column { signal: 0, lag: l, sign: -1.0 });
+        }
+        for (i, (nb, nk)) in self.nb.iter().zip(&self.nk).enumerate() {
+            for l in *nk..nk + nb {
+                c.push(Column { signal: i + 1, lag: l, sign: 1.0 });
+            }
+        }
+        c
+    }
+
+    pub(crate) fn validate(&self, nu: usize) -> Result<()> {
+        if self.nb.len() != nu || self.nk.len() != nu {
+            return Err(Error::shape(
+                "nb/nk",
+                format!("one entry per input ({nu})"),
+                format!("nb has {}, nk has {}", self.nb.len(), self.nk.len()),
+            ));
+        }
+        if self.n_params() == 0 {
+            return Err(Error::invalid("na + nb", 0, "the structure must have at least one parameter"));
+        }
+        // Guard against absurd orders before any allocation.
+        if self.t0() > 100_000 || self.n_params() > 2_000 {
+            return Err(Error::ResourceLimit { what: "model structure (parameters)".into(), requested: self.n_params().max(self.t0()), limit: 2_000 });
+        }
+        Ok(())
+    }
+}
+
+/// A regressor column: signal 0 is the output, signal `i + 1` is input `i`; the column holds
+/// `sign * x_signal(t - lag)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Column {
+    pub signal: usize,
+    pub lag: usize,
+    pub sign: f64,
+}
+
+/// Validates a set of records against a number of inputs: equal lengths, finite values.
+pub fn validate_records(records: &[Record<'_>]) -> Result<usize> {
+    if records.is_empty() {
+        return Err(Error::TooShort { needed: 1, got: 0, reason: "no record given".into() });
+    }
+    let nu = records[0].u.len();
+    for (r, rec) in records.iter().enumerate() {
+        if rec.u.len() != nu {
+            return Err(Error::shape(&format!("inputs of record {r}"), nu, rec.u.len()));
+        }
+        let tag = |s: &str| if records.len() > 1 { format!("{s} (record {r})") } else { s.to_string() };
+        check_finite(&tag("y"), rec.y)?;
+        for (i, u) in rec.u.iter().enumerate() {
+            if u.len() != rec.y.len() {
+                return Err(Error::shape(&tag(&format!("length of u[{i}]")), rec.y.len(), u.len()));
+            }
+            check_finite(&tag(&format!("u[{i}]")), u)?;
+        }
+    }
+    Ok(nu)
+}
+
+/// Number of regressor rows over all records for a given `t0`; errors if some record is
+/// too short to contribute a row, or the total is too small for `p` parameters.
+pub fn count_rows(records: &[Record<'_>], t0: usize, p: usize) -> Result<usize> {
+    let mut n = 0;
+    for (r, rec) in records.iter().enumerate() {
+        if rec.len() <= t0 {
+            return Err(Error::TooShort {
+                needed: t0 + 1,
+                got: rec.len(),
+                reason: if records.len() > 1 { format!("record {r} is shorter than the first regressor row") } else { "the data is shorter than the first regressor row".into() },
+            });
+        }
+        n += rec.len() - t0;
+    }
+    if n <= p {
+        return Err(Error::TooShort { needed: p + t0 * records.len() + 1, got: records.iter().map(|r| r.len()).sum(), reason: format!("{p} parameters need more than {p} regressor rows") });
+    }
+    Ok(n)
+}
+
+fn signal<'a>(rec: &Record<'a>, s: usize) -> &'a [f64] {
+    if s == 0 {
+        rec.y
+    } else {
+        rec.u[s - 1]
+    }
+}
+
+/// Contiguous lag range of one signal: lags `lo .. lo + n`.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct LagRange {
+    pub signal: usize,
+    pub lo: usize,
+    pub n: usize,
+}
+
+/// `M[i][j] = sum_{t=t0}^{N-1} xa(t - la_i) xb(t - lb_j)` for contiguous lag ranges, using the
+/// shift structure: only the first row and column are dot products (O(N) each), every other
+/// entry follows from its upper-left neighbour with two boundary terms:
+///
+/// `M(l+1, l'+1) = M(l, l') + xa(t0-1-l) xb(t0-1-l') - xa(N-1-l) xb(N-1-l')`.
+///
+/// Requires `t0 >= la_max`, `t0 >= lb_max` and `N > t0`.
+#[allow(clippy::too_many_arguments)]
+fn lag_block(xa: &[f64], a: LagRange, xb: &[f64], b: LagRange, t0: usize, out: &mut DMatrix<f64>, ro: usize, co: usize) {
+    let n = xa.len();
+    if a.n == 0 || b.n == 0 {
+        return;
+    }
+    let len = n - t0;
+    for j in 0..b.n {
+        let lb = b.lo + j;
+        out[(ro, co + j)] = dot(&xa[t0 - a.lo..t0 - a.lo + len], &xb[t0 - lb..t0 - lb + len]);
+    }
+    for i in 1..a.n {
+        let la = a.lo + i;
+        out[(ro + i, co)] = dot(&xa[t0 - la..t0 - la + len], &xb[t0 - b.lo..t0 - b.lo + len]);
+    }
+    for i in 1..a.n {
+        let la = a.lo + i - 1;
+        for j in 1..b.n {
+            let lb = b.lo + j - 1;
+            // `out` holds this record only (the caller sums records), so the recursion is
+            // applied to this record's own values.
+            let delta = xa[t0 - 1 - la] * xb[t0 - 1 - lb] - xa[n - 1 - la] * xb[n - 1 - lb];
+            out[(ro + i, co + j)] = out[(ro + i - 1, co + j - 1)] + delta;
+        }
+    }
+}
+
+/// Gram matrix of several lag ranges over all records (rows `t0..N-1` of each record), i.e.
+/// `X^T X` for the matrix `X` whose columns are every `(signal, lag)` of the ranges, never
+/// materialised. Cost O(N * (sum of range lengths)) instead of O(N p^2).
+pub(crate) fn lag_gram(records: &[Record<'_>], ranges: &[LagRange], t0: usize) -> DMatrix<f64> {
+    let p: usize = ranges.iter().map(|r| r.n).sum();
+    let mut g = DMatrix::zeros(p, p);
+    let offsets: Vec<usize> = ranges.iter().scan(0, |acc, r| { let o = *acc; *acc += r.n; Some(o) }).collect();
+    for rec in records {
+        // Each record is accumulated in its own block so the recursion uses this record's
+        // values only.
+        let mut part = DMatrix::zeros(p, p);
+        for (ia, ra) in ranges.iter().enumerate() {
+            for (ib, rb) in ranges.iter().enumerate().skip(ia) {
+                lag_block(signal(rec, ra.signal), *ra, signal(rec, rb.signal), *rb, t0, &mut part, offsets[ia], offsets[ib]);
+            }
+        }
+        g += part;
+    }
+    // Mirror the upper block triangle.
+    for i in 0..p {
+        for j in 0..i {
+            let v = g[(j, i)];
+            g[(i, j)] = v;
+        }
+    }
+    // Diagonal blocks were filled in full by lag_block; mirror keeps them symmetric too.
+    g
+}
+
+/// Equation errors `e(t) = y(t) - phi(t)^T theta` for `t = t0..N-1` of one record.
+pub(crate) fn equation_errors(rec: &Record<'_>, cols: &[Column], theta: &[f64], t0: usize) -> Vec<f64> {
+    let n = rec.len();
+    let mut e: Vec<f64> = rec.y[t0..n].to_vec();
+    // Column by column keeps memory access sequential.
+    for (c, th) in cols.iter().zip(theta) {
+        let x = signal(rec, c.signal);
+        let coef = c.sign * th;
+        let src = &x[t0 - c.lag..n - c.lag];
+        for (ei, xi) in e.iter_mut().zip(src) {
+            *ei -= coef * xi;
+        }
+    }
+    e
+}
+
+/// `X^T v` for a record's regressor and a vector over rows `t0..N-1`.
+pub(crate) fn regressor_t_mul(rec: &Record<'_>, cols: &[Column], v: &[f64], t0: usize) -> Vec<f64> {
+    let n = rec.len();
+    cols.iter()
+        .map(|c| {
+            let x = signal(rec, c.signal);
+            c.sign * dot(&x[t0 - c.lag..n - c.lag], v)
+        })
+        .collect()
+}
+
+/// Materialises the regressor of all records (QR fallback only).
+pub(crate) fn regressor_matrix(records: &[Record<'_>], cols: &[Column], t0: usize, rows: usize) -> (DMatrix<f64>, Vec<f64>) {
+    let p = cols.len();
+    let mut x = DMatrix::zeros(rows, p);
+    let mut y = Vec::with_capacity(rows);
+    let mut r0 = 0;
+    for rec in records {
+        let n = rec.len();
+        for (j, c) in cols.iter().enumerate() {
+            let s = signal(rec, c.signal);
+            for (k, t) in (t0..n).enumerate() {
+                x[(r0 + k, j)] = c.sign * s[t - c.lag];
+            }
+        }
+        y.extend_from_slice(&rec.y[t0..n]);
+        r0 += n - t0;
+    }
+    (x, y)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn brute_gram(records: &[Record<'_>], ranges: &[LagRange], t0: usize) -> DMatrix<f64> {
+        let cols: Vec<(usize, usize)> = ranges.iter().flat_map(|r| (r.lo..r.lo + r.n).map(move |l| (r.signal, l))).collect();
+        let p = cols.len();
+        let mut g = DMatrix::zeros(p, p);
+        for rec in records {
+            for t in t0..rec.len() {
+                for i in 0..p {
+                    for j in 0..p {
+                        g[(i, j)] += signal(rec, cols[i].0)[t - cols[i].1] * signal(rec, cols[j].0)[t - cols[j].1];
+                    }
+                }
+            }
+        }
+        g
+    }
+
+    #[test]
+    fn lag_gram_equals_brute_force_over_two_records() {
+        let y1: Vec<f64> = (0..200).map(|i| ((i * i) as f64 * 0.013).sin()).collect();
+        let u1: Vec<f64> = (0..200).map(|i| ((i as f64) * 0.7).cos() + 0.1).collect();
+        let y2: Vec<f64> = (0..150).map(|i| ((i as f64) * 0.29).sin() * 2.0).collect();
+        let u2: Vec<f64> = (0..150).map(|i| if (i / 3) % 2 == 0 { 1.0 } else { -1.0 }).collect();
+        let recs = vec![Record::new(&y1, vec![&u1]), Record::new(&y2, vec![&u2])];
+        let ranges = [LagRange { signal: 0, lo: 0, n: 4 }, LagRange { signal: 1, lo: 2, n: 5 }];
+        let t0 = 6;
+        let g = lag_gram(&recs, &ranges, t0);
+        let b = brute_gram(&recs, &ranges, t0);
+        for i in 0..g.nrows() {
+            for j in 0..g.ncols() {
+                assert!((g[(i, j)] - b[(i, j)]).abs() < 1e-10 * (1.0 + b[(i, j)].abs()), "({i},{j}) {} vs {}", g[(i, j)], b[(i, j)]);
+            }
+        }
+    }
+
+    #[test]
+    fn structure_t0_and_columns() {
+        let s = Structure { na: 2, nb: vec![3, 0], nk: vec![1, 9] };
+        assert_eq!(s.t0(), 3);
+        assert_eq!(s.n_params(), 5);
+        let c = s.columns();
+        assert_eq!(c[0], Column { signal: 0, lag: 1, sign: -1.0 });
+        assert_eq!(c[4], Column { signal: 1, lag: 3, sign: 1.0 });
+    }
+}

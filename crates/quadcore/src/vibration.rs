@@ -1,0 +1,1 @@
+//! vibration (see the module documentation once filled in).

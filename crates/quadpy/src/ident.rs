@@ -1,0 +1,247 @@
+//! Bindings of `quadcore::ident`.
+
+use numpy::{PyReadonlyArray1, PyReadonlyArray2};
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList};
+use quadcore::ident::arx::ArxOptions;
+use quadcore::ident::resid::ResidSegment;
+use quadcore::ident::{self, Criterion, Record, Structure, SweepGrid};
+use quadcore::linalg::row_major;
+
+use crate::convert::{arr1, arr2, arr2_rows, rows2, vec1};
+use crate::errors::guarded;
+
+type Owned = (Vec<f64>, Vec<Vec<f64>>);
+
+fn owned(ys: &[PyReadonlyArray1<'_, f64>], us: &[PyReadonlyArray2<'_, f64>]) -> PyResult<Vec<Owned>> {
+    if ys.len() != us.len() {
+        return Err(pyo3::exceptions::PyValueError::new_err("one input array per output array"));
+    }
+    Ok(ys.iter().zip(us).map(|(y, u)| (vec1(y), rows2(u))).collect())
+}
+
+fn records(d: &[Owned]) -> Vec<Record<'_>> {
+    d.iter().map(|(y, u)| Record::new(y, u.iter().map(|c| c.as_slice()).collect())).collect()
+}
+
+fn fit_dict<'py>(py: Python<'py>, f: &ident::ArxFit) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("params", arr1(py, f.params.clone()))?;
+    d.set_item("cov", arr2(py, row_major(&f.cov)))?;
+    d.set_item("rss", f.rss)?;
+    d.set_item("n_obs", f.n_obs)?;
+    d.set_item("t0", f.t0)?;
+    d.set_item("noise_variance", f.noise_variance())?;
+    d.set_item("sigma2", f.sigma2())?;
+    d.set_item("aic", f.aic())?;
+    d.set_item("fpe", f.fpe())?;
+    d.set_item("solver", f.solver.as_str())?;
+    d.set_item("cond", f.cond)?;
+    d.set_item("excitation", f.excitation.clone())?;
+    Ok(d)
+}
+
+/// ARX least squares over records `ys[r]` (N_r,) and `us[r]` (nu, N_r).
+#[pyfunction]
+#[pyo3(signature = (ys, us, na, nb, nk, check_excitation=true, force_qr=false))]
+#[allow(clippy::too_many_arguments)]
+fn arx_fit<'py>(
+    py: Python<'py>,
+    ys: Vec<PyReadonlyArray1<'py, f64>>,
+    us: Vec<PyReadonlyArray2<'py, f64>>,
+    na: usize,
+    nb: Vec<usize>,
+    nk: Vec<usize>,
+    check_excitation: bool,
+    force_qr: bool,
+) -> PyResult<Bound<'py, PyDict>> {
+    let data = owned(&ys, &us)?;
+    let s = Structure { na, nb, nk };
+    let opts = ArxOptions { check_excitation, force_qr };
+    let fit = guarded(py, || ident::arx(&records(&data), &s, &opts))?;
+    fit_dict(py, &fit)
+}
+
+/// Instrumental variables with ARX-simulated instruments.
+#[pyfunction]
+#[pyo3(signature = (ys, us, na, nb, nk, iterations=1))]
+fn iv_fit<'py>(
+    py: Python<'py>,
+    ys: Vec<PyReadonlyArray1<'py, f64>>,
+    us: Vec<PyReadonlyArray2<'py, f64>>,
+    na: usize,
+    nb: Vec<usize>,
+    nk: Vec<usize>,
+    iterations: usize,
+) -> PyResult<Bound<'py, PyDict>> {
+    let data = owned(&ys, &us)?;
+    let s = Structure { na, nb, nk };
+    let fit = guarded(py, || ident::iv(&records(&data), &s, iterations))?;
+    fit_dict(py, &fit)
+}
+
+/// Structure sweep; returns the table as column lists plus the best index.
+#[pyfunction]
+#[pyo3(signature = (ys, us, na, nb, nk, val_ys=None, val_us=None, criterion="aic", require_stable=true))]
+#[allow(clippy::too_many_arguments)]
+fn arx_sweep<'py>(
+    py: Python<'py>,
+    ys: Vec<PyReadonlyArray1<'py, f64>>,
+    us: Vec<PyReadonlyArray2<'py, f64>>,
+    na: Vec<usize>,
+    nb: Vec<usize>,
+    nk: Vec<usize>,
+    val_ys: Option<Vec<PyReadonlyArray1<'py, f64>>>,
+    val_us: Option<Vec<PyReadonlyArray2<'py, f64>>>,
+    criterion: &str,
+    require_stable: bool,
+) -> PyResult<Bound<'py, PyDict>> {
+    let est = owned(&ys, &us)?;
+    let val = match (val_ys, val_us) {
+        (Some(y), Some(u)) => Some(owned(&y, &u)?),
+        (None, None) => None,
+        _ => return Err(pyo3::exceptions::PyValueError::new_err("val_ys and val_us go together")),
+    };
+    let crit = match criterion {
+        "aic" => Criterion::Aic,
+        "fpe" => Criterion::Fpe,
+        "val_fit" => Criterion::ValFit,
+        other => {
+            return Err(crate::errors::to_pyerr(py, &quadcore::Error::invalid("criterion", other, "one of 'aic', 'fpe', 'val_fit'")));
+        }
+    };
+    let grid = SweepGrid { na, nb, nk };
+    let out = guarded(py, || {
+        let e = records(&est);
+        let v = val.as_ref().map(|v| records(v));
+        ident::sweep(&e, &grid, v.as_deref(), crit, require_stable)
+    })?;
+    let d = PyDict::new(py);
+    let col = |f: &dyn Fn(&ident::SweepRow) -> f64| out.rows.iter().map(f).collect::<Vec<f64>>();
+    d.set_item("na", out.rows.iter().map(|r| r.na).collect::<Vec<_>>())?;
+    d.set_item("nb", out.rows.iter().map(|r| r.nb).collect::<Vec<_>>())?;
+    d.set_item("nk", out.rows.iter().map(|r| r.nk).collect::<Vec<_>>())?;
+    d.set_item("n_params", out.rows.iter().map(|r| r.n_params).collect::<Vec<_>>())?;
+    d.set_item("loss", col(&|r| r.loss))?;
+    d.set_item("aic", col(&|r| r.aic))?;
+    d.set_item("fpe", col(&|r| r.fpe))?;
+    d.set_item("val_fit", out.rows.iter().map(|r| r.val_fit).collect::<Vec<_>>())?;
+    d.set_item("max_pole_radius", col(&|r| r.max_pole_radius))?;
+    d.set_item("status", out.rows.iter().map(|r| r.status.as_str()).collect::<Vec<_>>())?;
+    let params = PyList::empty(py);
+    for r in &out.rows {
+        params.append(arr1(py, r.params.clone()))?;
+    }
+    d.set_item("params", params)?;
+    d.set_item("best", out.best)?;
+    d.set_item("n_obs", out.n_obs)?;
+    d.set_item("t0", out.t0)?;
+    Ok(d)
+}
+
+/// Simulation of A y = B u with initial outputs `init`; `u` is (nu, N).
+#[pyfunction]
+fn simulate<'py>(py: Python<'py>, a: PyReadonlyArray1<'py, f64>, b: Vec<PyReadonlyArray1<'py, f64>>, u: PyReadonlyArray2<'py, f64>, init: PyReadonlyArray1<'py, f64>) -> PyResult<Bound<'py, numpy::PyArray1<f64>>> {
+    let a = vec1(&a);
+    let b: Vec<Vec<f64>> = b.iter().map(vec1).collect();
+    let u = rows2(&u);
+    let init = vec1(&init);
+    let y = guarded(py, || {
+        let us: Vec<&[f64]> = u.iter().map(|c| c.as_slice()).collect();
+        ident::simulate(&a, &b, &us, &init)
+    })?;
+    Ok(arr1(py, y))
+}
+
+/// k-step prediction of one record (horizon None = simulation).
+#[pyfunction]
+#[pyo3(signature = (a, b, y, u, horizon=None))]
+fn predict<'py>(py: Python<'py>, a: PyReadonlyArray1<'py, f64>, b: Vec<PyReadonlyArray1<'py, f64>>, y: PyReadonlyArray1<'py, f64>, u: PyReadonlyArray2<'py, f64>, horizon: Option<usize>) -> PyResult<Bound<'py, numpy::PyArray1<f64>>> {
+    let a = vec1(&a);
+    let b: Vec<Vec<f64>> = b.iter().map(vec1).collect();
+    let y = vec1(&y);
+    let u = rows2(&u);
+    let out = guarded(py, || {
+        let rec = Record::new(&y, u.iter().map(|c| c.as_slice()).collect());
+        ident::predict(&a, &b, &rec, horizon)
+    })?;
+    Ok(arr1(py, out))
+}
+
+/// Residual analysis over segments `es[r]` (N_r,) and `us[r]` (nu, N_r).
+#[pyfunction]
+fn resid<'py>(py: Python<'py>, es: Vec<PyReadonlyArray1<'py, f64>>, us: Vec<PyReadonlyArray2<'py, f64>>, max_lag: usize, confidence: f64) -> PyResult<Bound<'py, PyDict>> {
+    let data = owned(&es, &us)?;
+    let r = guarded(py, || {
+        let segs: Vec<ResidSegment<'_>> = data.iter().map(|(e, u)| ResidSegment { e, u: u.iter().map(|c| c.as_slice()).collect() }).collect();
+        ident::resid(&segs, max_lag, confidence)
+    })?;
+    let d = PyDict::new(py);
+    d.set_item("max_lag", r.max_lag)?;
+    d.set_item("n", r.n)?;
+    d.set_item("autocorr", arr1(py, r.autocorr))?;
+    d.set_item("crosscorr", arr2_rows(py, &r.crosscorr))?;
+    d.set_item("bound", r.bound)?;
+    d.set_item("confidence", r.confidence)?;
+    d.set_item("q_white", r.q_white)?;
+    d.set_item("p_white", r.p_white)?;
+    d.set_item("q_indep", r.q_indep)?;
+    d.set_item("p_indep", r.p_indep)?;
+    d.set_item("n_outside_auto", r.n_outside_auto)?;
+    d.set_item("n_outside_cross", r.n_outside_cross)?;
+    d.set_item("white", r.white)?;
+    d.set_item("independent", r.independent)?;
+    Ok(d)
+}
+
+#[pyfunction]
+fn prbs<'py>(py: Python<'py>, nbits: u32, clock: usize, amplitude: f64, n_samples: usize, state: u32) -> PyResult<Bound<'py, numpy::PyArray1<f64>>> {
+    let v = guarded(py, || ident::prbs(nbits, clock, amplitude, n_samples, state))?;
+    Ok(arr1(py, v))
+}
+
+#[pyfunction]
+fn prbs_design<'py>(py: Python<'py>, tau_min: f64, tau_max: f64, ts: f64, ratio: f64) -> PyResult<Bound<'py, PyDict>> {
+    let p = guarded(py, || ident::prbs_design(tau_min, tau_max, ts, ratio))?;
+    let d = PyDict::new(py);
+    d.set_item("nbits", p.nbits)?;
+    d.set_item("length", p.length)?;
+    d.set_item("clock", p.clock)?;
+    d.set_item("dt", p.dt)?;
+    d.set_item("dt_exact", p.dt_exact)?;
+    d.set_item("period", p.period)?;
+    d.set_item("period_ratio", p.period_ratio)?;
+    Ok(d)
+}
+
+#[pyfunction]
+#[pyo3(signature = (u, max_order=None))]
+fn excitation_order(py: Python<'_>, u: PyReadonlyArray1<'_, f64>, max_order: Option<usize>) -> PyResult<usize> {
+    let u = vec1(&u);
+    guarded(py, || ident::excitation_order(&u, max_order))
+}
+
+#[pyfunction]
+fn chi2_sf(x: f64, dof: f64) -> f64 {
+    quadcore::stats::chi2_sf(x, dof)
+}
+
+#[pyfunction]
+fn norm_ppf(p: f64) -> f64 {
+    quadcore::stats::norm_ppf(p)
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(arx_fit, m)?)?;
+    m.add_function(wrap_pyfunction!(iv_fit, m)?)?;
+    m.add_function(wrap_pyfunction!(arx_sweep, m)?)?;
+    m.add_function(wrap_pyfunction!(simulate, m)?)?;
+    m.add_function(wrap_pyfunction!(predict, m)?)?;
+    m.add_function(wrap_pyfunction!(resid, m)?)?;
+    m.add_function(wrap_pyfunction!(prbs, m)?)?;
+    m.add_function(wrap_pyfunction!(prbs_design, m)?)?;
+    m.add_function(wrap_pyfunction!(excitation_order, m)?)?;
+    m.add_function(wrap_pyfunction!(chi2_sf, m)?)?;
+    m.add_function(wrap_pyfunction!(norm_ppf, m)?)?;
+    Ok(())
+}

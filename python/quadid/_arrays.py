@@ -1,0 +1,72 @@
+"""Input validation shared by every public entry point.
+
+Arrays are never trusted: they are converted to new float64 arrays (so the caller's data is
+never modified and any stride or byte order is accepted), kinds that have no numeric meaning
+raise :class:`~quadid.errors.DTypeError` (a ``TypeError``), wrong dimensions raise
+:class:`~quadid.errors.ShapeError`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Optional
+
+import numpy as np
+
+from .errors import DTypeError, InvalidParameterError, NonFiniteError, ShapeError, TooShortError
+
+
+def as_float_array(x: Any, name: str, ndim: Optional[int] = None, min_len: int = 0, finite: bool = True) -> np.ndarray:
+    """Returns a C-contiguous float64 copy of ``x``.
+
+    Integers and float32 are upcast; bool, complex, object and string arrays are refused.
+    """
+    try:
+        arr = np.asarray(x)
+    except Exception as exc:  # ragged lists and the like
+        raise ShapeError(f"{name}: cannot be read as an array ({exc})") from None
+    kind = arr.dtype.kind
+    if kind == "b":
+        raise DTypeError(f"{name}: boolean arrays are not numeric data; convert explicitly")
+    if kind == "c":
+        raise DTypeError(f"{name}: complex arrays are not supported")
+    if kind not in "iuf":
+        raise DTypeError(f"{name}: dtype {arr.dtype} is not numeric")
+    if ndim is not None and arr.ndim != ndim:
+        raise ShapeError(f"{name}: expected a {ndim}-D array, got shape {arr.shape}")
+    out = np.array(arr, dtype=np.float64, order="C", copy=True)
+    if out.ndim >= 1 and out.shape[0] < min_len:
+        raise TooShortError(f"{name}: needs at least {min_len} samples, got {out.shape[0]}")
+    if finite:
+        bad = ~np.isfinite(out)
+        if bad.any():
+            flat = np.flatnonzero(bad.reshape(-1))
+            err = NonFiniteError(
+                f"{name} contains {flat.size} non-finite value(s) (NaN or Inf); the first is at flat index {flat[0]}"
+            )
+            err.channel, err.index, err.count = name, int(flat[0]), int(flat.size)
+            raise err
+    return out
+
+
+def positive(value: Any, name: str) -> float:
+    """A finite, strictly positive float (NaN fails)."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InvalidParameterError(f"{name} = {value!r}: must be a positive number") from None
+    if not (math.isfinite(v) and v > 0.0):
+        raise InvalidParameterError(f"{name} = {value!r}: must be finite and > 0")
+    return v
+
+
+def nonneg_int(value: Any, name: str) -> int:
+    """A non-negative int (bools and non-integral floats are refused)."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        if isinstance(value, (float, np.floating)) and float(value).is_integer():
+            value = int(value)
+        else:
+            raise InvalidParameterError(f"{name} = {value!r}: must be a non-negative integer")
+    if value < 0:
+        raise InvalidParameterError(f"{name} = {value!r}: must be >= 0")
+    return int(value)

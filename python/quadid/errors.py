@@ -1,0 +1,100 @@
+"""The exception and warning hierarchy of quadid.
+
+Every error quadid raises on purpose derives from :class:`QuadidError` (an ``Exception``), and
+the classes for bad input also derive from the builtin they specialise (``ValueError``,
+``TypeError``, ``MemoryError``), so ``except ValueError`` keeps working. Errors raised by the
+Rust core carry their structured fields as attributes (``err.index``, ``err.rank``, ...).
+"""
+
+from __future__ import annotations
+
+
+class QuadidError(Exception):
+    """Base class of every quadid error."""
+
+
+class InternalError(QuadidError):
+    """A bug inside quadid (a caught Rust panic). Please report it with the message."""
+
+
+class DataError(QuadidError, ValueError):
+    """The data cannot be used as given."""
+
+
+class NonFiniteError(DataError):
+    """NaN or Inf in a channel; ``channel``, ``index`` (first) and ``count`` say where."""
+
+
+class ShapeError(DataError):
+    """Lengths, shapes or channel counts that do not agree."""
+
+
+class DTypeError(DataError, TypeError):
+    """An array of a kind quadid does not convert (bool, complex, object, strings)."""
+
+
+class TooShortError(DataError):
+    """Too few samples for the requested structure (``needed``, ``got``)."""
+
+
+class ExcitationError(DataError):
+    """An input that does not excite the structure (``needed``, ``achieved`` orders)."""
+
+
+class TimestampError(DataError):
+    """Time stamps that are not strictly increasing."""
+
+
+class IdentificationError(QuadidError, ValueError):
+    """An estimation that cannot deliver a model."""
+
+
+class RankDeficientError(IdentificationError):
+    """Regressor of lower numerical rank than columns (``rank``, ``cols``, ``rcond``)."""
+
+
+class ConvergenceError(IdentificationError):
+    """An iterative method that did not converge."""
+
+
+class UnstableSimulationError(IdentificationError):
+    """Simulation of an unstable model or loop (``max_pole_radius``)."""
+
+
+class CalibrationError(QuadidError, ValueError):
+    """A calibration that the data cannot support."""
+
+
+class DegenerateGeometryError(CalibrationError):
+    """A point cloud that does not determine the fit (``coverage``)."""
+
+
+class InvalidParameterError(QuadidError, ValueError):
+    """An option outside its domain (``name``, ``value``, ``constraint``)."""
+
+
+class ResourceLimitError(QuadidError, MemoryError):
+    """A request beyond a size guard (``what``, ``requested``, ``limit``)."""
+
+
+class LogFormatError(QuadidError, ValueError):
+    """A log file that cannot be decoded."""
+
+
+class QuadidWarning(UserWarning):
+    """Base class of quadid warnings."""
+
+
+class IllConditionedWarning(QuadidWarning):
+    """The problem is ill-conditioned; the estimate may be inaccurate."""
+
+
+class UnstableModelWarning(QuadidWarning):
+    """The identified model is unstable."""
+
+
+class ResidualWarning(QuadidWarning):
+    """The residual tests reject whiteness or independence."""
+
+
+__all__ = [name for name in dir() if name.endswith(("Error", "Warning"))]
