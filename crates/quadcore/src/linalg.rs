@@ -170,6 +170,36 @@ impl GramFactor {
         Ok(GramFactor { scale, chol: chol.expect("checked above"), cond: smax / smin })
     }
 
+    /// Factorises `g` by Cholesky only, without the singular-value condition estimate: the
+    /// cheap path for sweeps that solve hundreds of small systems. Singularity is judged from
+    /// the pivots, `min L_ii^2 > sqrt(eps) * max(m, n) * eps^(1/2)` on the unit-diagonal scaled
+    /// Gram; `cond` is set to the pivot ratio `max L_ii / min L_ii`, a lower bound.
+    pub fn new_cholesky_only(g: &DMatrix<f64>, rows: usize) -> Result<GramFactor> {
+        let p = g.nrows();
+        let mut scale = DVector::zeros(p);
+        for i in 0..p {
+            let d = g[(i, i)];
+            if !(d > 0.0 && d.is_finite()) {
+                return Err(Error::RankDeficient { rank: p.saturating_sub(1), cols: p, rcond: default_rcond(rows, p) });
+            }
+            scale[i] = 1.0 / d.sqrt();
+        }
+        let gs = DMatrix::from_fn(p, p, |i, j| g[(i, j)] * scale[i] * scale[j]);
+        let rcond = default_rcond(rows, p).sqrt();
+        let chol = nalgebra::Cholesky::new(gs).ok_or(Error::RankDeficient { rank: p.saturating_sub(1), cols: p, rcond })?;
+        let l = chol.l_dirty();
+        let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
+        for i in 0..p {
+            let v = l[(i, i)].abs();
+            lo = lo.min(v);
+            hi = hi.max(v);
+        }
+        if !(lo * lo > rcond) {
+            return Err(Error::RankDeficient { rank: p.saturating_sub(1), cols: p, rcond });
+        }
+        Ok(GramFactor { scale, chol, cond: hi / lo })
+    }
+
     /// Solves `G x = b`.
     pub fn solve(&self, b: &DVector<f64>) -> DVector<f64> {
         let bs = b.component_mul(&self.scale);

@@ -326,7 +326,7 @@ pub(crate) mod tests {
         let nrm = Normal::new(0.0, 1.0).unwrap();
         (0..n)
             .map(|_| {
-                let mut d = [nrm.sample(&mut rng), nrm.sample(&mut rng), nrm.sample(&mut rng)];
+                let mut d: [f64; 3] = [nrm.sample(&mut rng), nrm.sample(&mut rng), nrm.sample(&mut rng)];
                 let l = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
                 d.iter_mut().for_each(|v| *v *= g / l);
                 // Invert a_f = T S (a - b): v = T^-1 a_f (forward substitution), a = v / s + b.

@@ -212,7 +212,7 @@ pub fn sweep(est: &[Record<'_>], grid: &SweepGrid, val: Option<&[Record<'_>]>, c
             }
             let g = DMatrix::from_fn(d, d, |r, c| sign[r] * sign[c] * full[(idx[r], idx[c])]);
             let rhs = DVector::from_fn(d, |r, _| sign[r] * full[(idx[r], 0)]);
-            let f = match GramFactor::new(&g, n_obs) {
+            let f = match GramFactor::new_cholesky_only(&g, n_obs) {
                 Ok(f) => f,
                 Err(_) => {
                     row.status = RowStatus::RankDeficient;

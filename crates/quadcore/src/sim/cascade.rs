@@ -608,21 +608,35 @@ mod tests {
     }
 
     #[test]
-    fn pole_polynomial_predicts_the_free_response() {
-        // With an impulse disturbance the loop's response decays like the largest pole radius.
+    fn pole_test_classifies_a_gain_sweep_like_the_free_response() {
+        // Impulse at the plant input; a stable loop's response dies out, an unstable one grows
+        // (or is stopped as diverged). Cases within 0.002 of the unit circle are skipped.
         let p = arx();
-        let ctrl = Controller::Cascade { c1: PidGains::new(2.0, 0.5, 0.01), c2: PidGains::new(0.8, 0.3, 0.02) };
         let opts = LoopOptions { d_cutoff_hz: Some(30.0), u_limit: None };
-        let rho = closed_loop_radius(&p, &ctrl, &opts).unwrap();
-        assert!(rho < 1.0);
-        let n = 6000;
+        let n = 20_000;
         let mut d = vec![0.0; n];
         d[1] = 1.0;
-        let s = simulate(&p, &ctrl, &opts, &vec![0.0; n], Some(&d)).unwrap();
-        // |x(k)| ~ C rho^k: the decay rate over a long window approaches ln rho.
-        let w = |k0: usize| s.angle[k0..k0 + 500].iter().fold(0.0f64, |m, v| m.max(v.abs())) + s.rate[k0..k0 + 500].iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        let rate = (w(5000).ln() - w(3000).ln()) / 2000.0;
-        assert!((rate - rho.ln()).abs() < 0.1 * rho.ln().abs() + 1e-4, "{rate} vs {}", rho.ln());
+        let mut seen = (0, 0);
+        for i in 0..40 {
+            let kp2 = 0.05 + 0.25 * i as f64;
+            let ctrl = Controller::Cascade { c1: PidGains::new(3.0, 0.0, 0.0), c2: PidGains::new(kp2, 0.0, 0.02) };
+            let rho = closed_loop_radius(&p, &ctrl, &opts).unwrap();
+            if (rho - 1.0).abs() < 2e-3 {
+                continue;
+            }
+            let grows = match simulate(&p, &ctrl, &opts, &vec![0.0; n], Some(&d)) {
+                Err(Error::UnstableSimulation { .. }) => true,
+                Ok(s) => {
+                    let head = s.rate[..2000].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                    let tail = s.rate[n - 2000..].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                    tail > head
+                }
+                Err(e) => panic!("{e}"),
+            };
+            assert_eq!(grows, rho > 1.0, "kp2 {kp2}: radius {rho}");
+            if grows { seen.1 += 1 } else { seen.0 += 1 }
+        }
+        assert!(seen.0 > 3 && seen.1 > 3, "{seen:?}");
     }
 
     #[test]

@@ -15,6 +15,10 @@
 //! negative-feedback loop. The excitation (a PRBS in identification runs) is added at the plant
 //! input, after the sign, as in the thesis.
 
+pub mod cascade;
+pub mod metrics;
+pub mod tune;
+
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};

@@ -8,7 +8,7 @@
 
 use rayon::prelude::*;
 
-use crate::error::{check_finite, check_positive};
+use crate::error::check_positive;
 use crate::{Error, Result};
 
 /// Statistics of ACC_xyz per window.
@@ -132,9 +132,6 @@ pub fn strength(ch: &[&[f64]], fs: f64, window_s: f64, remove_mean: bool) -> Res
 /// ACC_xyz sample by sample (eq 3.33), no windowing or mean removal.
 pub fn magnitude(ch: &[&[f64]]) -> Result<Vec<f64>> {
     let n = super::spectral::check_channels(ch)?;
-    for (i, c) in ch.iter().enumerate() {
-        check_finite(&format!("x[{i}]"), c)?;
-    }
     Ok((0..n).into_par_iter().with_min_len(4096).map(|i| ch.iter().map(|c| c[i] * c[i]).sum::<f64>().sqrt()).collect())
 }
 

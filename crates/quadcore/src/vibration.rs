@@ -1,1 +1,0 @@
-//! vibration (see the module documentation once filled in).

@@ -1,0 +1,343 @@
+//! Spectral peaks: dominant frequencies with magnitude, prominence and width; harmonics of a
+//! rotor frequency (given, or estimated from the spectrum); band RMS.
+//!
+//! Inputs are a one-sided spectrum `pxx` on uniformly spaced frequencies `f` (df = f1 - f0), as
+//! returned by Welch. For density scaling [units^2/Hz] the power of a peak is the integral
+//! sum_j P_j df over its main lobe (bins within 30 dB of the top, bounded by the minima that
+//! separate it from its neighbours), and a sinusoid's amplitude is sqrt(2 power). For spectrum
+//! scaling [units^2] the power is the top value itself (exact for a tone centred on a bin).
+
+use super::spectral::Scaling;
+use crate::error::check_finite;
+use crate::{Error, Result};
+
+/// One spectral peak.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Peak {
+    pub index: usize,
+    /// Frequency of the top bin [Hz].
+    pub freq: f64,
+    /// Spectrum value at the top [units of pxx].
+    pub value: f64,
+    /// Height above the higher of the two bases (scipy.signal.peak_prominences definition).
+    pub prominence: f64,
+    /// Full width where the spectrum falls to half of `value` (-3 dB), linearly interpolated
+    /// and limited by the bases [Hz].
+    pub width_hz: f64,
+    /// Power of the peak [units^2] (see the module notes).
+    pub power: f64,
+    /// sqrt(2 power): amplitude of the equivalent sinusoid [units].
+    pub amplitude: f64,
+    /// Ratio of `value` to the median of the spectrum in the searched band.
+    pub snr: f64,
+}
+
+/// Peak-search options.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PeakOptions {
+    /// Largest number of peaks returned.
+    pub max_peaks: usize,
+    /// A peak's value must be at least `min_snr` times the band median (linear ratio).
+    pub min_snr: f64,
+    pub fmin: Option<f64>,
+    pub fmax: Option<f64>,
+    pub scaling: Scaling,
+}
+
+impl Default for PeakOptions {
+    fn default() -> Self {
+        PeakOptions { max_peaks: 5, min_snr: 10.0, fmin: None, fmax: None, scaling: Scaling::Density }
+    }
+}
+
+/// Validated spectrum: df and the searched index range [lo, hi).
+fn check_spectrum(f: &[f64], p: &[f64], fmin: Option<f64>, fmax: Option<f64>) -> Result<(f64, usize, usize)> {
+    if f.len() != p.len() {
+        return Err(Error::shape("pxx (length of f)", f.len(), p.len()));
+    }
+    if f.len() < 3 {
+        return Err(Error::TooShort { needed: 3, got: f.len(), reason: "a spectrum needs at least 3 bins".into() });
+    }
+    check_finite("f", f)?;
+    check_finite("pxx", p)?;
+    if let Some(i) = p.iter().position(|v| *v < 0.0) {
+        return Err(Error::invalid("pxx", p[i], &format!("power values must be >= 0 (index {i})")));
+    }
+    let df = f[1] - f[0];
+    if !(df > 0.0) || f.windows(2).any(|w| ((w[1] - w[0]) - df).abs() > 1e-6 * df) {
+        return Err(Error::invalid("f", "spacing", "frequencies must be uniformly spaced and increasing"));
+    }
+    for (name, v) in [("fmin", fmin), ("fmax", fmax)] {
+        if let Some(v) = v {
+            if !v.is_finite() {
+                return Err(Error::invalid(name, v, "must be finite"));
+            }
+        }
+    }
+    let lo = fmin.map(|v| f.partition_point(|x| *x < v)).unwrap_or(0);
+    let hi = fmax.map(|v| f.partition_point(|x| *x <= v)).unwrap_or(f.len());
+    if hi <= lo + 2 {
+        return Err(Error::invalid("fmin/fmax", format!("{fmin:?}/{fmax:?}"), "the band must contain at least 3 bins"));
+    }
+    Ok((df, lo, hi))
+}
+
+fn median(v: &[f64]) -> f64 {
+    let mut s = v.to_vec();
+    s.sort_unstable_by(|a, b| a.total_cmp(b));
+    let n = s.len();
+    if n % 2 == 1 {
+        s[n / 2]
+    } else {
+        0.5 * (s[n / 2 - 1] + s[n / 2])
+    }
+}
+
+/// Bases of the peak at `i` within [lo, hi): the lowest points between it and the nearest
+/// strictly higher sample on each side (or the band edge).
+fn bases(p: &[f64], i: usize, lo: usize, hi: usize) -> (usize, usize) {
+    let v = p[i];
+    let (mut l, mut lb) = (i, i);
+    while l > lo {
+        l -= 1;
+        if p[l] > v {
+            break;
+        }
+        if p[l] < p[lb] {
+            lb = l;
+        }
+    }
+    let (mut r, mut rb) = (i, i);
+    while r + 1 < hi {
+        r += 1;
+        if p[r] > v {
+            break;
+        }
+        if p[r] < p[rb] {
+            rb = r;
+        }
+    }
+    (lb, rb)
+}
+
+/// Power of the lobe around `i` bounded by [lb, rb]: bins within 30 dB of p[i].
+fn lobe_power(p: &[f64], i: usize, lb: usize, rb: usize, df: f64, scaling: Scaling) -> f64 {
+    if scaling == Scaling::Spectrum {
+        return p[i];
+    }
+    let floor = p[i] * 1e-3;
+    let mut s = p[i];
+    let mut j = i;
+    while j > lb && p[j - 1] > floor {
+        j -= 1;
+        s += p[j];
+    }
+    let mut j = i;
+    while j < rb && p[j + 1] > floor {
+        j += 1;
+        s += p[j];
+    }
+    // integral of the density over the lobe: sum P_j df [units^2]
+    s * df
+}
+
+fn half_width(p: &[f64], i: usize, lb: usize, rb: usize, df: f64) -> f64 {
+    let h = p[i] / 2.0;
+    let mut l = i as f64;
+    let mut j = i;
+    while j > lb {
+        if p[j - 1] <= h {
+            // interpolate between j-1 and j
+            l = (j - 1) as f64 + (h - p[j - 1]) / (p[j] - p[j - 1]);
+            break;
+        }
+        j -= 1;
+        l = j as f64;
+    }
+    let mut r = i as f64;
+    let mut j = i;
+    while j < rb {
+        if p[j + 1] <= h {
+            r = j as f64 + (p[j] - h) / (p[j] - p[j + 1]);
+            break;
+        }
+        j += 1;
+        r = j as f64;
+    }
+    (r - l) * df
+}
+
+/// Dominant peaks, the `max_peaks` most prominent, returned by decreasing value.
+pub fn find_peaks(f: &[f64], p: &[f64], o: &PeakOptions) -> Result<Vec<Peak>> {
+    let (df, lo, hi) = check_spectrum(f, p, o.fmin, o.fmax)?;
+    if !(o.min_snr >= 0.0) || !o.min_snr.is_finite() {
+        return Err(Error::invalid("min_snr", o.min_snr, "must be finite and >= 0"));
+    }
+    let med = median(&p[lo..hi]);
+    let thr = o.min_snr * med;
+    let mut out = Vec::new();
+    let mut i = lo.max(1);
+    while i + 1 < hi {
+        if p[i] > p[i - 1] && p[i] >= thr {
+            // walk over a plateau; a peak must come down on the right
+            let mut j = i;
+            while j + 1 < hi && p[j + 1] == p[i] {
+                j += 1;
+            }
+            if j + 1 < hi && p[j + 1] < p[i] {
+                let top = (i + j) / 2;
+                let (lb, rb) = bases(p, top, lo, hi);
+                let prominence = p[top] - p[lb].max(p[rb]);
+                let power = lobe_power(p, top, lb, rb, df, o.scaling);
+                out.push(Peak {
+                    index: top,
+                    freq: f[top],
+                    value: p[top],
+                    prominence,
+                    width_hz: half_width(p, top, lb, rb, df),
+                    power,
+                    amplitude: (2.0 * power).sqrt(),
+                    snr: if med > 0.0 { p[top] / med } else { f64::INFINITY },
+                });
+            }
+            i = j + 1;
+        } else {
+            i += 1;
+        }
+    }
+    out.sort_by(|a, b| b.prominence.total_cmp(&a.prominence));
+    out.truncate(o.max_peaks);
+    out.sort_by(|a, b| b.value.total_cmp(&a.value));
+    Ok(out)
+}
+
+/// One harmonic of the rotor frequency.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Harmonic {
+    pub order: usize,
+    /// order x f0 [Hz].
+    pub expected_hz: f64,
+    /// Frequency of the largest bin within the tolerance [Hz].
+    pub freq: f64,
+    pub value: f64,
+    pub power: f64,
+    pub amplitude: f64,
+    /// value / band median.
+    pub snr: f64,
+}
+
+/// Search half-width around h f0: max(2 df, 3 % of h f0).
+fn tolerance(h: usize, f0: f64, df: f64) -> f64 {
+    (2.0 * df).max(0.03 * h as f64 * f0)
+}
+
+/// The first `n` harmonics of `f0` [Hz] that lie below the last frequency.
+pub fn harmonics(f: &[f64], p: &[f64], f0: f64, n: usize, scaling: Scaling) -> Result<Vec<Harmonic>> {
+    crate::error::check_positive("rotor_hz", f0)?;
+    let (df, _, _) = check_spectrum(f, p, None, None)?;
+    let med = median(p);
+    let last = f[f.len() - 1];
+    let mut out = Vec::new();
+    for h in 1..=n {
+        let e = h as f64 * f0;
+        if e > last {
+            break;
+        }
+        let t = tolerance(h, f0, df);
+        let a = f.partition_point(|x| *x < e - t);
+        let b = f.partition_point(|x| *x <= e + t).max(a + 1).min(f.len());
+        let top = (a..b).max_by(|x, y| p[*x].total_cmp(&p[*y])).unwrap_or(a);
+        let power = lobe_power(p, top, a.saturating_sub(2), (b + 1).min(f.len() - 1), df, scaling);
+        out.push(Harmonic {
+            order: h,
+            expected_hz: e,
+            freq: f[top],
+            value: p[top],
+            power,
+            amplitude: (2.0 * power).sqrt(),
+            snr: if med > 0.0 { p[top] / med } else { f64::INFINITY },
+        });
+    }
+    Ok(out)
+}
+
+/// Rotor frequency estimate: among the dominant peaks (and 1/2, 1/3 of them), the f0 whose
+/// harmonic series explains the spectrum best. Score = sum over orders 1..n of ln(snr) for
+/// harmonics with snr >= min_snr, minus ln(min_snr) for every order below the highest matched
+/// one that has no such harmonic (so subharmonics of the true f0 lose). None without peaks.
+pub fn estimate_rotor(f: &[f64], p: &[f64], n: usize, o: &PeakOptions) -> Result<Option<f64>> {
+    let mut po = o.clone();
+    po.max_peaks = po.max_peaks.max(8);
+    let pk = find_peaks(f, p, &po)?;
+    let mut best: Option<(f64, f64)> = None;
+    let pen = o.min_snr.max(1.0 + 1e-9).ln();
+    for c in &pk {
+        for d in 1..=3usize {
+            let f0 = c.freq / d as f64;
+            if !(f0 > f[1] - f[0]) {
+                continue;
+            }
+            let hs = harmonics(f, p, f0, n.max(1), o.scaling)?;
+            let matched: Vec<bool> = hs.iter().map(|h| h.snr >= o.min_snr).collect();
+            let top = matched.iter().rposition(|m| *m);
+            let Some(top) = top else { continue };
+            let gain: f64 = hs.iter().zip(&matched).filter(|(_, m)| **m).map(|(h, _)| h.snr.ln()).sum();
+            let missing = matched[..top].iter().filter(|m| !**m).count() as f64;
+            let score = gain - pen * missing;
+            let better = match best {
+                None => true,
+                Some((bs, bf)) => score > bs + 1e-9 || ((score - bs).abs() <= 1e-9 && f0 < bf),
+            };
+            if better {
+                best = Some((score, f0));
+            }
+        }
+    }
+    Ok(best.map(|(_, f0)| f0))
+}
+
+/// RMS in the band lo <= f < hi from a density spectrum: sqrt(sum P_k df) [units].
+pub fn band_rms(f: &[f64], p: &[f64], lo: f64, hi: f64) -> Result<f64> {
+    let (df, _, _) = check_spectrum(f, p, None, None)?;
+    if !(lo.is_finite() && hi.is_finite() && hi > lo) {
+        return Err(Error::invalid("band", format!("[{lo}, {hi})"), "needs finite lo < hi"));
+    }
+    let s: f64 = f.iter().zip(p).filter(|(x, _)| **x >= lo && **x < hi).map(|(_, v)| v).sum();
+    Ok((s * df).sqrt())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn synthetic() -> (Vec<f64>, Vec<f64>) {
+        // flat floor 1e-4 with narrow peaks at 50 Hz (1.0) and 100 Hz (0.25), df = 0.5 Hz
+        let f: Vec<f64> = (0..1001).map(|k| k as f64 * 0.5).collect();
+        let p: Vec<f64> = f
+            .iter()
+            .map(|x| 1e-4 + (-(x - 50.0f64).powi(2) / 0.5).exp() + 0.25 * (-(x - 100.0f64).powi(2) / 0.5).exp())
+            .collect();
+        (f, p)
+    }
+
+    #[test]
+    fn finds_two_peaks_and_rotor() {
+        let (f, p) = synthetic();
+        let pk = find_peaks(&f, &p, &PeakOptions::default()).unwrap();
+        assert_eq!(pk.len(), 2);
+        assert_eq!(pk[0].freq, 50.0);
+        assert_eq!(pk[1].freq, 100.0);
+        // Gaussian exp(-d^2 / 0.5): half height at d = sqrt(0.5 ln 2); width 2 d = 1.1774 Hz
+        assert!((pk[0].width_hz - 2.0 * (0.5f64 * 2f64.ln()).sqrt()).abs() < 0.1);
+        let f0 = estimate_rotor(&f, &p, 4, &PeakOptions::default()).unwrap().unwrap();
+        assert_eq!(f0, 50.0);
+        let h = harmonics(&f, &p, 50.0, 3, Scaling::Density).unwrap();
+        assert_eq!(h.len(), 3);
+        assert_eq!(h[1].freq, 100.0);
+        assert!(h[2].snr < 2.0);
+        let r = band_rms(&f, &p, 0.0, 1000.0).unwrap();
+        assert!(r > 0.0);
+        assert!(band_rms(&f, &p, 2.0, 1.0).is_err());
+        assert!(find_peaks(&f[..10], &p, &PeakOptions::default()).is_err());
+    }
+}
