@@ -118,14 +118,30 @@ def test_sweep_validation_fit_equals_compare(arx_system):
     y, u = arx_system["y"], arx_system["u"]
     est, val = qi.IdData(y, u, 0.01).split(0.6)
     sw = qi.arx_sweep(est, val, na=[1, 2, 3], nb=[2, 3], nk=[1, 2], criterion="val_fit")
-    for row in sw.table:
-        m = qi.arx(est, row["na"], row["nb"], row["nk"])
-        # The sweep scores on the common rows, the refit uses its own t0: compare only the
-        # chosen structure's ranking, and every row's fit against a direct simulation of the
-        # sweep's own parameters is checked in the Rust tests; here the refit must agree to
-        # within the small difference the extra rows make.
-        assert row["val_fit"] == pytest.approx(qi.compare(m, val), abs=0.5)
+    for i, row in enumerate(sw.table):
+        m = sw.model(i)
+        # Parameters equal a numpy fit on the common rows.
+        X, Y = regressor(est.y, est.u, row["na"], [row["nb"]], [row["nk"]], t0=4)
+        theta, *_ = np.linalg.lstsq(X, Y, rcond=None)
+        np.testing.assert_allclose(m.params, theta, rtol=1e-8, atol=1e-11)
+        assert row["val_fit"] == pytest.approx(qi.compare(m, val), rel=1e-9)
     assert sw.best_row["val_fit"] == max(r["val_fit"] for r in sw.table)
+
+
+def test_miso_sweep_matches_numpy():
+    rng = np.random.default_rng(8)
+    n = 1500
+    u = np.sign(rng.standard_normal((n, 2)))
+    y = simulate_arx([1.0, -0.5], [[0.0, 1.0, 0.3], [0.0, -0.7, 0.2]], u, 0.05 * rng.standard_normal(n))
+    d = qi.IdData(y, u, 0.01)
+    sw = qi.arx_sweep(d, na=[1, 2], nb=[1, 2, 3], nk=[0, 1])
+    t0 = max(2, 1 + 3 - 1)
+    for i, row in enumerate(sw.table):
+        X, Y = regressor(y, u, row["na"], [row["nb"]] * 2, [row["nk"]] * 2, t0=t0)
+        theta, rss, *_ = np.linalg.lstsq(X, Y, rcond=None)
+        np.testing.assert_allclose(sw.model(i).params, theta, rtol=1e-8, atol=1e-11)
+        assert row["loss"] == pytest.approx(rss[0] / len(Y), rel=1e-8)
+    assert (sw.best.na, sw.best.nb, sw.best.nk) == (1, (2, 2), (1, 1))
 
 
 def numpy_simulate(a, b, u, y):

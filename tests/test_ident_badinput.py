@@ -222,3 +222,68 @@ def test_time_shift_changes_nothing(shift, seed):
     # Dropping the first samples changes only which rows enter; estimates stay close.
     m3 = qi.arx(qi.IdData(y[shift:], u[shift:], 0.01), 1, 1, 1)
     assert np.max(np.abs(m3.params - m.params)) < 0.1
+
+
+def test_model_simulate_and_constructor_bad_input():
+    m = qi.PolyModel([1.0, -0.5], [[0.0, 1.0]], 0.01, na=1, nb=[1], nk=[1])
+    with pytest.raises(qi.ShapeError):
+        m.simulate(np.ones((10, 2)))
+    with pytest.raises(qi.NonFiniteError):
+        m.simulate([1.0, np.nan])
+    with pytest.raises(qi.DTypeError):
+        m.simulate(np.array([True, False]))
+    with pytest.raises(qi.InvalidParameterError):
+        qi.PolyModel([2.0, -0.5], [[0.0, 1.0]], 0.01, na=1, nb=[1], nk=[1])
+    with pytest.raises(qi.ShapeError):
+        qi.PolyModel([1.0, -0.5], [[0.0, 1.0]], 0.01, na=2, nb=[1], nk=[1])
+    with pytest.raises(qi.InvalidParameterError):
+        qi.PolyModel([1.0, -0.5], [[0.0, 1.0]], 0.0, na=1, nb=[1], nk=[1])
+
+
+def test_merge_and_slicing_bad_input(good):
+    y, u = good
+    d1 = qi.IdData(y, u, 0.01)
+    with pytest.raises(qi.ShapeError):
+        qi.IdData.merge(d1, qi.IdData(y, u, 0.02))
+    with pytest.raises(qi.ShapeError):
+        qi.IdData.merge(d1, qi.IdData(y, np.column_stack([u, u]), 0.01))
+    with pytest.raises(qi.InvalidParameterError):
+        qi.IdData.merge(d1, "data")
+    with pytest.raises(qi.InvalidParameterError):
+        d1[::2]
+    with pytest.raises(qi.TooShortError):
+        d1[5:6]
+    with pytest.raises(qi.InvalidParameterError):
+        d1.split(1.0)
+    with pytest.raises(qi.ShapeError):
+        qi.IdData.merge(d1, d1).y
+
+
+def test_rig_bad_input():
+    a, b = qi.sim.thesis_arx10105()
+    n = 100
+    with pytest.raises(qi.ShapeError):
+        qi.sim.rig(a, b, 0.004, np.zeros(n), np.zeros(n - 1))
+    with pytest.raises(qi.InvalidParameterError):
+        qi.sim.rig(a, np.r_[1.0, b[1:]], 0.004, np.zeros(n), np.zeros(n))  # direct feedthrough in a loop
+    with pytest.raises(qi.InvalidParameterError):
+        qi.sim.rig(a, b, -0.004, np.zeros(n), np.zeros(n))
+    with pytest.raises(qi.InvalidParameterError):
+        qi.sim.rig(a, b, 0.004, np.zeros(n), np.zeros(n), sensor_noise=-1.0)
+    with pytest.raises(qi.NonFiniteError):
+        qi.sim.rig(a, b, 0.004, np.full(n, np.nan), np.zeros(n))
+    with pytest.raises(qi.UnstableSimulationError):
+        qi.sim.rig(a, b, 0.004, np.ones(20000), np.zeros(20000), sign=1.0)
+
+
+def test_rig_is_reproducible_and_echoes_its_seed():
+    a, b = qi.sim.thesis_arx10105()
+    exc = qi.prbs(7, clock=4, amplitude=20.0)
+    r1 = qi.sim.rig(a, b, 0.004, np.zeros(exc.size), exc, sensor_noise=0.3, seed=11)
+    r2 = qi.sim.rig(a, b, 0.004, np.zeros(exc.size), exc, sensor_noise=0.3, seed=11)
+    r3 = qi.sim.rig(a, b, 0.004, np.zeros(exc.size), exc, sensor_noise=0.3, seed=12)
+    np.testing.assert_array_equal(r1.rate_measured, r2.rate_measured)
+    assert not np.array_equal(r1.rate_measured, r3.rate_measured)
+    assert r1.seed == 11 and r1.sign == -1.0
+    # The recorded plant input is the signed controller output plus the PRBS (Figure 5.47).
+    np.testing.assert_allclose(r1.u, r1.sign * r1.controller + exc, atol=1e-12)

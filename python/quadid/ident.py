@@ -27,7 +27,7 @@ from .errors import (
 IntOrSeq = Union[int, Sequence[int]]
 
 #: Condition number of the column-scaled regressor above which summaries warn.
-COND_WARN = 1e4
+COND_WARN = 1e5
 
 
 def _per_input(value: IntOrSeq, nu: int, name: str) -> List[int]:
@@ -405,6 +405,7 @@ class SweepResult:
 
     def __init__(self, table: List[Dict[str, Any]], best: PolyModel, best_index: int, criterion: str, n_obs: int, t0: int, require_stable: bool = True) -> None:
         self.require_stable = require_stable
+        self._params: Optional[List[np.ndarray]] = None
         self.table = table
         self.best = best
         self.best_index = best_index
@@ -412,6 +413,25 @@ class SweepResult:
         self.criterion = criterion
         self.n_obs = n_obs
         self.t0 = t0
+
+    def model(self, index: int) -> PolyModel:
+        """The model of table row ``index`` as estimated in the sweep (on the common rows,
+        parameters only: no covariance)."""
+        if not 0 <= index < len(self.table):
+            raise InvalidParameterError(f"row index {index} out of range ({len(self.table)} rows)")
+        p = self._params[index] if self._params is not None else None
+        if p is None or len(p) == 0:
+            raise InvalidParameterError(f"row {index} was not estimated (status {self.table[index]['status']!r})")
+        r = self.table[index]
+        nu = self.best.n_inputs
+        na, nb, nk = r["na"], [r["nb"]] * nu, [r["nk"]] * nu
+        a = np.concatenate([[1.0], p[:na]])
+        b = np.zeros((nu, r["nk"] + r["nb"]))
+        for i in range(nu):
+            b[i, r["nk"]:] = p[na + i * r["nb"] : na + (i + 1) * r["nb"]]
+        return PolyModel(a, b, self.best.ts, na=na, nb=nb, nk=nk, params=p, n_obs=self.n_obs, aic=r["aic"] or float("nan"),
+                         fpe=r["fpe"] or float("nan"), noise_variance=r["loss"] or float("nan"), method="arx", solver="cholesky",
+                         input_names=self.best.input_names, output_name=self.best.output_name)
 
     def top(self, k: int = 10) -> List[Dict[str, Any]]:
         """The ``k`` best rows by the sweep's criterion."""
@@ -494,7 +514,9 @@ def arx_sweep(
         warnings.simplefilter("ignore", IllConditionedWarning)
         best = arx(est, row["na"], row["nb"], row["nk"])
     best.info["sweep"] = {"criterion": criterion, "aic_common_rows": row["aic"], "val_fit": row["val_fit"]}
-    return SweepResult(table, best, b, criterion, out["n_obs"], out["t0"], bool(require_stable))
+    result = SweepResult(table, best, b, criterion, out["n_obs"], out["t0"], bool(require_stable))
+    result._params = [np.asarray(p, dtype=float) for p in out["params"]]
+    return result
 
 
 def compare(model: PolyModel, data: IdData, horizon: Optional[int] = None) -> Union[float, List[float]]:
