@@ -13,6 +13,7 @@ pub mod calib;
 pub mod error;
 pub mod filters;
 pub mod ga;
+pub mod greybox;
 pub mod ident;
 pub mod linalg;
 pub mod sim;

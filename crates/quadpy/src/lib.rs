@@ -11,7 +11,9 @@ mod calib;
 mod convert;
 mod errors;
 mod filters;
+mod greybox;
 mod ident;
+mod quadsim;
 mod sim;
 mod tune;
 mod vibration;
@@ -25,6 +27,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     filters::register(m)?;
     vibration::register(m)?;
     tune::register(m)?;
+    greybox::register(m)?;
+    quadsim::register(m)?;
     errors::register(m)?;
     Ok(())
 }

@@ -225,12 +225,12 @@ fn vib_amplitude_spectrum<'py>(
     Ok(d)
 }
 
-/// Windowed vibration strength of the rows of `x` (channels, N).
+/// Windowed vibration strength of `acc` (N, k): one row per sample, one column per axis.
 #[pyfunction]
-#[pyo3(signature = (x, fs, window=5.0, remove_mean=true))]
-fn vib_strength<'py>(py: Python<'py>, x: PyReadonlyArray2<'py, f64>, fs: f64, window: f64, remove_mean: bool) -> PyResult<Bound<'py, PyDict>> {
-    let (data, r, c) = flat(&x);
-    let s = guarded(py, || vib::strength(&channels(&data, r, c), fs, window, remove_mean))?;
+#[pyo3(signature = (acc, fs, window=5.0, remove_mean=true))]
+fn vib_strength<'py>(py: Python<'py>, acc: PyReadonlyArray2<'py, f64>, fs: f64, window: f64, remove_mean: bool) -> PyResult<Bound<'py, PyDict>> {
+    let (data, _, k) = flat(&acc);
+    let s = guarded(py, || vib::strength_interleaved(&data, k, fs, window, remove_mean))?;
     let d = PyDict::new(py);
     d.set_item("window_len", s.window_len)?;
     d.set_item("n_unused", s.n_unused)?;
@@ -264,6 +264,7 @@ fn peak_dict<'py>(py: Python<'py>, p: &Peak) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     d.set_item("index", p.index)?;
     d.set_item("freq", p.freq)?;
+    d.set_item("bin_freq", p.bin_freq)?;
     d.set_item("value", p.value)?;
     d.set_item("prominence", p.prominence)?;
     d.set_item("width_hz", p.width_hz)?;
@@ -371,7 +372,7 @@ fn vib_filter_advice<'py>(
         quadcore::error::check_finite("peak values", &values)?;
         quadcore::error::check_finite("peak widths", &widths)?;
         let pk: Vec<Peak> = (0..freqs.len())
-            .map(|i| Peak { index: 0, freq: freqs[i], value: values[i], prominence: values[i], width_hz: widths[i], power: 0.0, amplitude: 0.0, snr: 0.0 })
+            .map(|i| Peak { index: 0, freq: freqs[i], bin_freq: freqs[i], value: values[i], prominence: values[i], width_hz: widths[i], power: 0.0, amplitude: 0.0, snr: 0.0 })
             .collect();
         vib::filter_advice(&pk, fs, bandwidth, lowpass_ratio, min_notch_width, max_notches)
     })?;

@@ -267,3 +267,24 @@ mod tests {
         assert!(barometric_altitude(&[0.0], 1.0, None, 0.0).is_err());
     }
 }
+
+/// Affine correction `M (raw_i - offset)` of every row (`matrix` row-major 3x3): the `apply`
+/// of every calibration result (accelerometer `T S`, gyro `K`, magnetometer `M`).
+pub fn apply_affine(raw: &[[f64; 3]], offset: &[f64; 3], matrix: &[[f64; 3]; 3]) -> Result<Vec<[f64; 3]>> {
+    let flat: Vec<f64> = raw.iter().flat_map(|a| a.iter().copied()).collect();
+    check_finite("raw", &flat)?;
+    check_finite("offset", offset)?;
+    check_finite("matrix", &matrix.concat())?;
+    let m = matrix;
+    Ok(raw
+        .iter()
+        .map(|v| {
+            let u = [v[0] - offset[0], v[1] - offset[1], v[2] - offset[2]];
+            [
+                m[0][0] * u[0] + m[0][1] * u[1] + m[0][2] * u[2],
+                m[1][0] * u[0] + m[1][1] * u[1] + m[1][2] * u[2],
+                m[2][0] * u[0] + m[2][1] * u[1] + m[2][2] * u[2],
+            ]
+        })
+        .collect())
+}

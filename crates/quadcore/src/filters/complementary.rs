@@ -133,6 +133,16 @@ impl Complementary {
             Some(f) => f.step(acc),
             None => *acc,
         };
+        let aa = acc_angles(&a);
+        if !(aa[0].is_finite() && aa[1].is_finite()) {
+            return Err(Error::Calibration { reason: "accelerometer sample with zero norm: roll/pitch undefined".into() });
+        }
+        Ok(self.fuse(gyro, &aa))
+    }
+
+    /// Gyro pre-filters and the recursion of eq 5.2, given the accelerometer angles.
+    #[inline]
+    fn fuse(&mut self, gyro: &[f64; 3], aa: &[f64; 2]) -> [f64; 2] {
         let mut g = *gyro;
         if let Some(f) = &mut self.gyro_lp {
             g = f.step(&g);
@@ -140,19 +150,15 @@ impl Complementary {
         if let Some(f) = &mut self.gyro_hp {
             g = f.step(&g);
         }
-        let aa = acc_angles(&a);
-        if !(aa[0].is_finite() && aa[1].is_finite()) {
-            return Err(Error::Calibration { reason: "accelerometer sample with zero norm: roll/pitch undefined".into() });
-        }
         if !self.started {
-            self.angle = aa;
+            self.angle = *aa;
             self.started = true;
         } else {
             let b = self.beta;
             self.angle[0] = b * (self.angle[0] + g[0] * self.ts) + (1.0 - b) * aa[0];
             self.angle[1] = b * (self.angle[1] + g[1] * self.ts) + (1.0 - b) * aa[1];
         }
-        Ok(self.angle)
+        self.angle
     }
 }
 
@@ -162,15 +168,32 @@ pub fn complementary(gyro: &[[f64; 3]], acc: &[[f64; 3]], ts: f64, beta: f64, op
         return Err(Error::shape("gyro vs acc samples", acc.len(), gyro.len()));
     }
     let mut f = Complementary::new(ts, beta, opts)?;
-    let mut out = Vec::with_capacity(gyro.len());
-    for (k, (g, a)) in gyro.iter().zip(acc).enumerate() {
-        out.push(f.step(g, a).map_err(|e| match e {
-            Error::NonFinite { channel, count, .. } => Error::NonFinite { channel, index: k, count },
-            Error::Calibration { reason } => Error::Calibration { reason: format!("sample {k}: {reason}") },
-            o => o,
-        })?);
+    if f.acc_lp.is_some() {
+        let mut out = Vec::with_capacity(gyro.len());
+        for (k, (g, a)) in gyro.iter().zip(acc).enumerate() {
+            out.push(f.step(g, a).map_err(|e| match e {
+                Error::NonFinite { channel, count, .. } => Error::NonFinite { channel, index: k, count },
+                Error::Calibration { reason } => Error::Calibration { reason: format!("sample {k}: {reason}") },
+                o => o,
+            })?);
+        }
+        return Ok(out);
     }
-    Ok(out)
+    // Without an accelerometer pre-filter the accelerometer angles of the samples are
+    // independent: computed in parallel with the same function as `step`, then the serial
+    // recursion (bit-identical to stepping).
+    for (name, x) in [("gyro", gyro), ("acc", acc)] {
+        if let Some(k) = x.iter().position(|v| !(v[0].is_finite() && v[1].is_finite() && v[2].is_finite())) {
+            let count = x.iter().flat_map(|v| v.iter()).filter(|v| !v.is_finite()).count();
+            return Err(Error::NonFinite { channel: name.into(), index: k, count });
+        }
+    }
+    use rayon::prelude::*;
+    let aa: Vec<[f64; 2]> = acc.par_iter().with_min_len(4096).map(acc_angles).collect();
+    if let Some(k) = aa.iter().position(|v| !(v[0].is_finite() && v[1].is_finite())) {
+        return Err(Error::Calibration { reason: format!("sample {k}: accelerometer sample with zero norm: roll/pitch undefined") });
+    }
+    Ok(gyro.iter().zip(&aa).map(|(g, a)| f.fuse(g, a)).collect())
 }
 
 #[cfg(test)]

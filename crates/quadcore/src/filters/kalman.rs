@@ -89,6 +89,18 @@ impl KalmanFilter {
         Ok(KalmanFilter { a, b, c, q, r, x: x0, p: p0 })
     }
 
+    /// [`KalmanFilter::new`] from row lists (for callers without nalgebra types).
+    pub fn from_rows(a: &[Vec<f64>], b: &[Vec<f64>], c: &[Vec<f64>], q: &[Vec<f64>], r: &[Vec<f64>], x0: &[f64], p0: &[Vec<f64>]) -> Result<KalmanFilter> {
+        fn m(name: &str, rows: &[Vec<f64>]) -> Result<DMatrix<f64>> {
+            let nc = rows.first().map(|r| r.len()).unwrap_or(0);
+            if let Some(i) = rows.iter().position(|r| r.len() != nc) {
+                return Err(Error::shape(&format!("{name} row {i}"), nc, rows[i].len()));
+            }
+            Ok(DMatrix::from_fn(rows.len(), nc, |i, j| rows[i][j]))
+        }
+        KalmanFilter::new(m("A", a)?, m("B", b)?, m("C", c)?, m("Q", q)?, m("R", r)?, DVector::from_column_slice(x0), m("P0", p0)?)
+    }
+
     pub fn n_states(&self) -> usize {
         self.a.nrows()
     }

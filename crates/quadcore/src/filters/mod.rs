@@ -1,1 +1,16 @@
-//! Attitude filters.
+//! Attitude estimation and filtering (THESIS ch. 3.3, 5.6): the complementary filter as flown
+//! with first-order pre-filters, a linear Kalman filter with user matrices, and quaternion
+//! attitude estimators (EKF, Mahony, Madgwick).
+//!
+//! Every filter is a streaming object with `step`; the array functions step the same object
+//! over all samples, so both give identical numbers. Quaternions are `[w, x, y, z]`
+//! (see [`quat`] for frames).
+
+pub mod attitude;
+pub mod complementary;
+pub mod kalman;
+pub mod quat;
+
+pub use attitude::{check_unit_quaternion, run, AttitudeFilter, Ekf, EkfOptions, Madgwick, Mahony};
+pub use complementary::{acc_angles, complementary, Complementary, ComplementaryOptions, HighPass, LowPass};
+pub use kalman::KalmanFilter;

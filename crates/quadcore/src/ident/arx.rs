@@ -290,3 +290,39 @@ mod tests {
         assert!(matches!(arx(&[Record::new(&yn, vec![&un])], &Structure::siso(1, 1, 1), &ArxOptions::default()), Err(Error::NonFinite { index: 7, .. })));
     }
 }
+
+#[cfg(test)]
+mod no_panic {
+    //! Random structures and data, including degenerate ones: every entry point returns
+    //! `Ok` or a typed `Err`, never panics.
+    use super::*;
+    use crate::ident::{predict, resid, resid::ResidSegment, simulate, sweep, Criterion, SweepGrid};
+    use proptest::prelude::*;
+
+    fn value() -> impl Strategy<Value = f64> {
+        prop_oneof![8 => -1e3f64..1e3, 1 => Just(0.0), 1 => Just(f64::NAN), 1 => Just(1e200)]
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(200))]
+        #[test]
+        fn never_panics(y in proptest::collection::vec(value(), 0..40), u in proptest::collection::vec(value(), 0..40),
+                        na in 0usize..6, nb in 0usize..6, nk in 0usize..4, h in 0usize..5) {
+            let n = y.len().min(u.len());
+            let (y, u) = (&y[..n], &u[..n]);
+            let rec = [Record::new(y, vec![u])];
+            let s = Structure::siso(na, nb, nk);
+            let _ = arx(&rec, &s, &ArxOptions::default());
+            let _ = arx(&rec, &s, &ArxOptions { check_excitation: false, force_qr: true });
+            let _ = crate::ident::iv(&rec, &s, 2);
+            let grid = SweepGrid { na: vec![0, na], nb: vec![nb], nk: vec![nk, 0] };
+            let _ = sweep(&rec, &grid, Some(&rec), Criterion::ValFit, true);
+            let a: Vec<f64> = y.iter().take(na).copied().collect();
+            let b = vec![u.iter().take(nb).copied().collect::<Vec<f64>>()];
+            let _ = simulate(&a, &b, &[u], &y[..y.len().min(na)]);
+            let _ = predict(&a, &b, &rec[0], if h == 0 { None } else { Some(h) });
+            let _ = resid(&[ResidSegment { e: y, u: vec![u] }], na.max(1), 0.99);
+            let _ = crate::ident::excitation_order(u, Some(nb));
+        }
+    }
+}

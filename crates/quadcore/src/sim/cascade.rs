@@ -316,6 +316,39 @@ pub fn closed_loop_radius(plant: &Plant, ctrl: &Controller, opts: &LoopOptions) 
     Ok(roots.iter().map(|(re, im)| re.hypot(*im)).fold(0.0, f64::max))
 }
 
+/// Schur-Cohn stability test of `[1, c1..cn]` (roots of `z^n + c1 z^(n-1) + ... + cn`) by the
+/// step-down recursion: with `k = c_m` (the last coefficient of the degree-m polynomial),
+/// `c_j <- (c_j - k c_(m-j)) / (1 - k^2)`, j = 0..m-1; all roots lie inside the unit circle iff
+/// every `|k| < 1`. O(n^2), no eigenvalues. Returns None when some `1 - |k|` falls below 1e-6
+/// (a root very near the circle, where the recursion loses accuracy): decide with the roots then.
+pub fn schur_cohn_stable(p: &[f64]) -> Option<bool> {
+    if p.is_empty() || p[0] != 1.0 || p.iter().any(|v| !v.is_finite()) {
+        return None;
+    }
+    let mut c = p.to_vec();
+    let mut ambiguous = false;
+    for m in (1..c.len()).rev() {
+        let k = c[m] / c[0];
+        if k.abs() >= 1.0 {
+            return if 1.0 - k.abs() > -1e-6 { None } else { Some(false) };
+        }
+        if 1.0 - k.abs() < 1e-6 {
+            ambiguous = true;
+        }
+        let d = 1.0 - k * k;
+        let old: Vec<f64> = c[..=m].to_vec();
+        for j in 0..m {
+            c[j] = (old[j] - k * old[m - j]) / d;
+        }
+        c.truncate(m);
+    }
+    if ambiguous {
+        None
+    } else {
+        Some(true)
+    }
+}
+
 /// Margin of the stability test: radius must be below `1 - STABILITY_EPS`.
 pub const STABILITY_EPS: f64 = 1e-9;
 
@@ -358,17 +391,26 @@ pub fn run_loop(
     };
     let na = plant.a.len();
     let nb = plant.b.len();
+    let a_rev: Vec<f64> = plant.a.iter().rev().copied().collect();
+    // b_rev[j] multiplies u(k - nb + 1 + j), i.e. b_(nb-1-j), for j = 0..nb-2.
+    let b_rev: Vec<f64> = plant.b[1..].iter().rev().copied().collect();
     let mut rate = vec![0.0; n];
     let mut u = vec![0.0; n];
     let mut angle = 0.0;
     for k in 0..n {
         // Plant: A(q) rate = B(q) u, rate(k) = -sum a_i rate(k-i) + sum_(l>=1) b_l u(k-l).
         let mut y = 0.0;
-        for i in 0..na.min(k) {
-            y -= plant.a[i] * rate[k - i - 1];
-        }
-        for l in 1..nb.min(k + 1) {
-            y += plant.b[l] * u[k - l];
+        if k >= na && k + 1 >= nb {
+            // Steady state: contiguous histories against the reversed coefficients.
+            y -= a_rev.iter().zip(&rate[k - na..k]).map(|(c, v)| c * v).sum::<f64>();
+            y += b_rev.iter().zip(&u[k + 1 - nb..k]).map(|(c, v)| c * v).sum::<f64>();
+        } else {
+            for i in 0..na.min(k) {
+                y -= plant.a[i] * rate[k - i - 1];
+            }
+            for l in 1..nb.min(k + 1) {
+                y += plant.b[l] * u[k - l];
+            }
         }
         // G1: angle(k) = angle(k-1) + ts rate(k)  [angle units = rate units x s]
         angle += ts * y;
@@ -546,9 +588,19 @@ impl ClosedLoopObjective {
     /// or outside the unit circle, or a diverging run): such candidates are rejected, not ranked.
     pub fn evaluate(&self, genes: &[f64]) -> Option<f64> {
         let ctrl = self.chromosome.controller(genes).ok()?;
-        let radius = closed_loop_radius(&self.plant, &ctrl, &self.opts).ok()?;
-        if !(radius < 1.0 - STABILITY_EPS) {
+        if genes.iter().any(|g| !g.is_finite()) {
             return None;
+        }
+        // Fast exact test first; the eigenvalue radius only when a pole is very near the circle.
+        match schur_cohn_stable(&closed_loop_poly(&self.plant, &ctrl, &self.opts)) {
+            Some(true) => {}
+            Some(false) => return None,
+            None => {
+                let radius = closed_loop_radius(&self.plant, &ctrl, &self.opts).ok()?;
+                if !(radius < 1.0 - STABILITY_EPS) {
+                    return None;
+                }
+            }
         }
         let mut a1 = IntegralAcc::new(self.plant.ts);
         let mut a2 = IntegralAcc::new(self.plant.ts);
@@ -637,6 +689,27 @@ mod tests {
             if grows { seen.1 += 1 } else { seen.0 += 1 }
         }
         assert!(seen.0 > 3 && seen.1 > 3, "{seen:?}");
+    }
+
+    #[test]
+    fn schur_cohn_agrees_with_the_roots() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        let mut decided = 0;
+        for _ in 0..2000 {
+            let n = rng.random_range(1..18);
+            let scale: f64 = rng.random_range(0.2..1.5);
+            let p: Vec<f64> = std::iter::once(1.0).chain((0..n).map(|_| scale * rng.random_range(-1.0..1.0))).collect();
+            let rho = crate::linalg::max_root_radius(&p[1..]);
+            if let Some(s) = schur_cohn_stable(&p) {
+                decided += 1;
+                assert_eq!(s, rho < 1.0, "{p:?}: radius {rho}");
+            }
+        }
+        assert!(decided > 1900);
+        // ARX10105 with the identification gains: a pole at radius 0.99997 is still decided or deferred, never wrong.
+        let p = closed_loop_poly(&arx(), &Controller::cascade(ID), &LoopOptions::default());
+        assert_ne!(schur_cohn_stable(&p), Some(false));
     }
 
     #[test]

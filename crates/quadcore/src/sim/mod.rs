@@ -19,6 +19,8 @@ pub mod cascade;
 pub mod metrics;
 pub mod tune;
 
+pub mod quad;
+
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};

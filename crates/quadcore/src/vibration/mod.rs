@@ -25,4 +25,4 @@ pub use spectral::{
     amplitude_spectrum, binned_spectrogram, periodogram, spectrogram, welch, Average, BinnedSpectrogram, Detrend, Mode, Psd,
     Scaling, SegmentOptions, Spectrogram,
 };
-pub use strength::{magnitude, strength, Strength};
+pub use strength::{magnitude, strength, strength_interleaved, Strength};

@@ -15,8 +15,12 @@ use crate::{Error, Result};
 #[derive(Debug, Clone, PartialEq)]
 pub struct Peak {
     pub index: usize,
-    /// Frequency of the top bin [Hz].
+    /// Frequency of the peak [Hz]: the top bin refined by a parabola through the logarithms of
+    /// the three bins around it (exact for a Gaussian-shaped lobe; within a few % of a bin for
+    /// Hann-windowed tones).
     pub freq: f64,
+    /// Frequency of the top bin itself [Hz].
+    pub bin_freq: f64,
     /// Spectrum value at the top [units of pxx].
     pub value: f64,
     /// Height above the higher of the two bases (scipy.signal.peak_prominences definition).
@@ -167,6 +171,20 @@ fn half_width(p: &[f64], i: usize, lb: usize, rb: usize, df: f64) -> f64 {
     (r - l) * df
 }
 
+/// Offset in bins of the vertex of the parabola through ln p at top-1, top, top+1
+/// (delta = (l - r) / (2 (l - 2 c + r)), clamped to +-0.5; 0 when a neighbour is 0).
+fn refine(p: &[f64], top: usize) -> f64 {
+    if top == 0 || top + 1 >= p.len() || p[top - 1] <= 0.0 || p[top + 1] <= 0.0 || p[top] <= 0.0 {
+        return 0.0;
+    }
+    let (l, c, r) = (p[top - 1].ln(), p[top].ln(), p[top + 1].ln());
+    let den = l - 2.0 * c + r;
+    if den >= 0.0 {
+        return 0.0;
+    }
+    (0.5 * (l - r) / den).clamp(-0.5, 0.5)
+}
+
 /// Dominant peaks, the `max_peaks` most prominent, returned by decreasing value.
 pub fn find_peaks(f: &[f64], p: &[f64], o: &PeakOptions) -> Result<Vec<Peak>> {
     let (df, lo, hi) = check_spectrum(f, p, o.fmin, o.fmax)?;
@@ -176,7 +194,9 @@ pub fn find_peaks(f: &[f64], p: &[f64], o: &PeakOptions) -> Result<Vec<Peak>> {
     let med = median(&p[lo..hi]);
     let thr = o.min_snr * med;
     let mut out = Vec::new();
-    let mut i = lo.max(1);
+    // Both neighbours of a peak lie inside the band, so a maximum on a band edge (whose
+    // outside neighbour happens to be lower) is not reported: it has no prominence in the band.
+    let mut i = lo + 1;
     while i + 1 < hi {
         if p[i] > p[i - 1] && p[i] >= thr {
             // walk over a plateau; a peak must come down on the right
@@ -191,7 +211,8 @@ pub fn find_peaks(f: &[f64], p: &[f64], o: &PeakOptions) -> Result<Vec<Peak>> {
                 let power = lobe_power(p, top, lb, rb, df, o.scaling);
                 out.push(Peak {
                     index: top,
-                    freq: f[top],
+                    freq: f[top] + refine(p, top) * df,
+                    bin_freq: f[top],
                     value: p[top],
                     prominence,
                     width_hz: half_width(p, top, lb, rb, df),
@@ -325,8 +346,8 @@ mod tests {
         let (f, p) = synthetic();
         let pk = find_peaks(&f, &p, &PeakOptions::default()).unwrap();
         assert_eq!(pk.len(), 2);
-        assert_eq!(pk[0].freq, 50.0);
-        assert_eq!(pk[1].freq, 100.0);
+        assert!((pk[0].freq - 50.0).abs() < 1e-9 && pk[0].bin_freq == 50.0);
+        assert!((pk[1].freq - 100.0).abs() < 1e-9);
         // Gaussian exp(-d^2 / 0.5): half height at d = sqrt(0.5 ln 2); width 2 d = 1.1774 Hz
         assert!((pk[0].width_hz - 2.0 * (0.5f64 * 2f64.ln()).sqrt()).abs() < 0.1);
         let f0 = estimate_rotor(&f, &p, 4, &PeakOptions::default()).unwrap().unwrap();

@@ -8,7 +8,7 @@
 
 use rayon::prelude::*;
 
-use crate::error::check_positive;
+use crate::error::{check_finite, check_positive};
 use crate::{Error, Result};
 
 /// Statistics of ACC_xyz per window.
@@ -61,13 +61,16 @@ struct WinStats {
     kurt: f64,
 }
 
-fn window_stats(ch: &[&[f64]], s: usize, l: usize, remove_mean: bool, buf: &mut Vec<f64>) -> WinStats {
+/// Statistics of one window; `get(c, i)` reads channel c at sample i.
+fn window_stats(k: usize, get: impl Fn(usize, usize) -> f64, s: usize, l: usize, remove_mean: bool, buf: &mut Vec<f64>) -> WinStats {
     buf.clear();
     buf.resize(l, 0.0);
-    for c in ch {
-        let seg = &c[s..s + l];
-        let m = if remove_mean { seg.iter().sum::<f64>() / l as f64 } else { 0.0 };
-        buf.iter_mut().zip(seg).for_each(|(b, v)| *b += (v - m) * (v - m));
+    for c in 0..k {
+        let m = if remove_mean { (s..s + l).map(|i| get(c, i)).sum::<f64>() / l as f64 } else { 0.0 };
+        buf.iter_mut().enumerate().for_each(|(j, b)| {
+            let d = get(c, s + j) - m;
+            *b += d * d;
+        });
     }
     // eq 3.33: ACC_xyz = sqrt(sum over axes of a^2)
     let (mut sum, mut sum2, mut peak, mut min) = (0.0, 0.0, f64::NEG_INFINITY, f64::INFINITY);
@@ -95,11 +98,9 @@ fn window_stats(ch: &[&[f64]], s: usize, l: usize, remove_mean: bool, buf: &mut 
     WinStats { mean, rms, std: m2.sqrt(), peak, min, kurt }
 }
 
-/// Windowed vibration strength of channels `ch` (normally ax, ay, az; any number >= 1).
-pub fn strength(ch: &[&[f64]], fs: f64, window_s: f64, remove_mean: bool) -> Result<Strength> {
+fn window_len(n: usize, fs: f64, window_s: f64) -> Result<usize> {
     check_positive("fs", fs)?;
     check_positive("window", window_s)?;
-    let n = super::spectral::check_channels(ch)?;
     let lf = (window_s * fs).round();
     if !(lf >= 2.0) {
         return Err(Error::invalid("window", window_s, &format!("window x fs must be at least 2 samples (fs = {fs})")));
@@ -107,13 +108,11 @@ pub fn strength(ch: &[&[f64]], fs: f64, window_s: f64, remove_mean: bool) -> Res
     if lf > n as f64 {
         return Err(Error::TooShort { needed: lf as usize, got: n, reason: format!("one {window_s} s window at {fs} Hz") });
     }
-    let l = lf as usize;
-    let nw = n / l;
-    let stats: Vec<WinStats> = (0..nw)
-        .into_par_iter()
-        .with_min_len(4)
-        .map_init(Vec::new, |buf, w| window_stats(ch, w * l, l, remove_mean, buf))
-        .collect();
+    Ok(lf as usize)
+}
+
+fn collect(stats: Vec<WinStats>, n: usize, l: usize, fs: f64) -> Strength {
+    let nw = stats.len();
     let mut out = Strength { window_len: l, n_unused: n - nw * l, ..Default::default() };
     for (w, s) in stats.iter().enumerate() {
         out.t_start.push((w * l) as f64 / fs);
@@ -126,7 +125,127 @@ pub fn strength(ch: &[&[f64]], fs: f64, window_s: f64, remove_mean: bool) -> Res
         out.crest.push(if s.rms > 0.0 { s.peak / s.rms } else { 0.0 });
         out.kurtosis.push(s.kurt);
     }
-    Ok(out)
+    out
+}
+
+/// Statistics of one window of sample-major data (`w` holds l samples of k axes); fails with
+/// the offset of the first non-finite value inside the window.
+fn window_stats_interleaved(w: &[f64], k: usize, remove_mean: bool, buf: &mut Vec<f64>) -> std::result::Result<WinStats, usize> {
+    let l = w.len() / k;
+    let mut means = [0.0f64; 16];
+    let mut big = Vec::new();
+    let means: &mut [f64] = if k <= 16 {
+        &mut means[..k]
+    } else {
+        big.resize(k, 0.0);
+        &mut big
+    };
+    // pass 1: axis sums (a non-finite value makes its sum non-finite)
+    for row in w.chunks_exact(k) {
+        for (m, v) in means.iter_mut().zip(row) {
+            *m += v;
+        }
+    }
+    if means.iter().any(|m| !m.is_finite()) {
+        if let Some(i) = w.iter().position(|v| !v.is_finite()) {
+            return Err(i);
+        }
+    }
+    for m in means.iter_mut() {
+        *m = if remove_mean { *m / l as f64 } else { 0.0 };
+    }
+    // pass 2: eq 3.33 ACC_xyz = sqrt(sum_c (a_c - mean_c)^2), with its sums and extremes
+    buf.clear();
+    buf.reserve(l);
+    let (mut sum, mut sum2, mut peak, mut min) = (0.0, 0.0, f64::NEG_INFINITY, f64::INFINITY);
+    if k == 3 {
+        let (m0, m1, m2) = (means[0], means[1], means[2]);
+        for r in w.chunks_exact(3) {
+            let (a, b, c) = (r[0] - m0, r[1] - m1, r[2] - m2);
+            let d = a * a + b * b + c * c;
+            let s = d.sqrt();
+            sum2 += d;
+            sum += s;
+            peak = peak.max(s);
+            min = min.min(s);
+            buf.push(s);
+        }
+    } else {
+        for r in w.chunks_exact(k) {
+            let d: f64 = r.iter().zip(means.iter()).map(|(v, m)| (v - m) * (v - m)).sum();
+            let s = d.sqrt();
+            sum2 += d;
+            sum += s;
+            peak = peak.max(s);
+            min = min.min(s);
+            buf.push(s);
+        }
+    }
+    let lf = l as f64;
+    let mean = sum / lf;
+    let rms = (sum2 / lf).sqrt();
+    // pass 3: central moments m2, m4 of ACC_xyz (cache-resident)
+    let (mut c2, mut c4) = (0.0, 0.0);
+    for b in buf.iter() {
+        let d = b - mean;
+        let d2 = d * d;
+        c2 += d2;
+        c4 += d2 * d2;
+    }
+    c2 /= lf;
+    c4 /= lf;
+    let kurt = if c2 > 0.0 { c4 / (c2 * c2) } else { 0.0 };
+    Ok(WinStats { mean, rms, std: c2.sqrt(), peak, min, kurt })
+}
+
+/// As [`strength`] for sample-major data: `data` is (N, k) row-major (sample n, axis c at
+/// data[n k + c]), the layout of a CSV or of a numpy (N, 3) array. Finiteness is checked in
+/// the same pass as the statistics.
+pub fn strength_interleaved(data: &[f64], k: usize, fs: f64, window_s: f64, remove_mean: bool) -> Result<Strength> {
+    if k == 0 {
+        return Err(Error::shape("axes per sample", "at least 1", 0));
+    }
+    if data.len() % k != 0 {
+        return Err(Error::shape("data length (a multiple of the axes per sample)", k, data.len()));
+    }
+    let n = data.len() / k;
+    if n == 0 {
+        return Err(Error::TooShort { needed: 1, got: 0, reason: "the signal is empty".into() });
+    }
+    check_positive("fs", fs)?;
+    let l = window_len(n, fs, window_s)?;
+    let nw = n / l;
+    // the unused tail must be finite too
+    check_finite("acc (after the last window)", &data[nw * l * k..]).map_err(|e| match e {
+        Error::NonFinite { index, count, .. } => Error::NonFinite { channel: "acc".into(), index: nw * l * k + index, count },
+        other => other,
+    })?;
+    let stats: std::result::Result<Vec<WinStats>, usize> = data[..nw * l * k]
+        .par_chunks(l * k)
+        .enumerate()
+        .map_init(Vec::new, |buf, (wi, w)| window_stats_interleaved(w, k, remove_mean, buf).map_err(|i| wi * l * k + i))
+        .collect();
+    match stats {
+        Ok(s) => Ok(collect(s, n, l, fs)),
+        Err(_) => {
+            // report the first index and the total count, as every other finiteness check does
+            check_finite("acc", data)?;
+            Err(Error::invalid("acc", "non-finite", "contains NaN or Inf"))
+        }
+    }
+}
+
+/// Windowed vibration strength of channels `ch` (normally ax, ay, az; any number >= 1).
+pub fn strength(ch: &[&[f64]], fs: f64, window_s: f64, remove_mean: bool) -> Result<Strength> {
+    check_positive("fs", fs)?;
+    let n = super::spectral::check_channels(ch)?;
+    let l = window_len(n, fs, window_s)?;
+    let stats: Vec<WinStats> = (0..n / l)
+        .into_par_iter()
+        .with_min_len(4)
+        .map_init(Vec::new, |buf, w| window_stats(ch.len(), |c, i| ch[c][i], w * l, l, remove_mean, buf))
+        .collect();
+    Ok(collect(stats, n, l, fs))
 }
 
 /// ACC_xyz sample by sample (eq 3.33), no windowing or mean removal.
@@ -157,6 +276,10 @@ mod tests {
             assert!((s.mean[w] - a).abs() < 1e-9 && (s.rms[w] - a).abs() < 1e-9 && s.p2p[w] < 1e-9);
             assert!((s.crest[w] - 1.0).abs() < 1e-9);
         }
+        let inter: Vec<f64> = (0..n).flat_map(|i| [ax[i], ay[i], az[i]]).collect();
+        let si = strength_interleaved(&inter, 3, fs, 5.0, true).unwrap();
+        assert_eq!(si.mean, s.mean);
+        assert_eq!(si.kurtosis, s.kurtosis);
         let s2 = strength(&[&ax, &ay, &az], fs, 5.0, false).unwrap();
         assert!((s2.rms[0] - (1.0f64 + a * a).sqrt()).abs() < 1e-9);
     }

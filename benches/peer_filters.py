@@ -1,0 +1,121 @@
+"""Peer comparison of quadid's filters and ellipsoid fit, same data, same process.
+
+Run after `.ci/dev-build`:  PYTHONPATH=python python benches/peer_filters.py [--quick]
+
+Peers: `ahrs` (optional, `pip install ahrs`; not a dependency of quadid), scipy.signal.lfilter
+(the complementary recursion as one linear filter per axis) and a plain numpy algebraic
+ellipsoid fit. Prints the median of several repeats and the ratio peer / quadid. The pure-Python
+ahrs filters are timed on a prefix of the data and scaled per sample (stated in the output).
+"""
+
+from __future__ import annotations
+
+import statistics
+import sys
+import time
+
+import numpy as np
+from scipy import signal
+
+import quadid.calib as qc
+import quadid.filters as qf
+
+try:
+    import ahrs.filters as af
+except ImportError:  # optional peer
+    af = None
+
+QUICK = "--quick" in sys.argv
+REPEATS = 3 if QUICK else 5
+
+
+def median_time(fn, repeats=REPEATS):
+    ts = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t)
+    return statistics.median(ts)
+
+
+def imu(n, seed=0):
+    rng = np.random.default_rng(seed)
+    gyro = 0.1 * rng.normal(size=(n, 3))
+    acc = np.array([0.0, 0.0, 9.81]) + 0.3 * rng.normal(size=(n, 3))
+    mag = np.array([20.0, 0.0, -40.0]) + 0.5 * rng.normal(size=(n, 3))
+    return gyro, acc, mag
+
+
+def lfilter_complementary(gyro, acc, ts, beta):
+    """x_k = beta x_(k-1) + beta ts g_k + (1 - beta) acc_angle_k, x_0 = acc_angle_0: one lfilter per axis."""
+    roll = np.arctan(acc[:, 1] / np.sqrt(acc[:, 0] ** 2 + acc[:, 2] ** 2))
+    pitch = np.arctan(-acc[:, 0] / np.sqrt(acc[:, 1] ** 2 + acc[:, 2] ** 2))
+    out = np.empty((len(acc), 2))
+    for j, ang in enumerate((roll, pitch)):
+        u = beta * ts * gyro[1:, j] + (1 - beta) * ang[1:]
+        y, _ = signal.lfilter([1.0], [1.0, -beta], u, zi=[beta * ang[0]])
+        out[0, j] = ang[0]
+        out[1:, j] = y
+    return out
+
+
+def numpy_ellipsoid(x):
+    """Plain algebraic fit: least squares on the 9-term quadric = 1, centre and shape."""
+    D = np.column_stack([x[:, 0] ** 2, x[:, 1] ** 2, x[:, 2] ** 2, 2 * x[:, 1] * x[:, 2], 2 * x[:, 0] * x[:, 2], 2 * x[:, 0] * x[:, 1], 2 * x[:, 0], 2 * x[:, 1], 2 * x[:, 2]])
+    v, *_ = np.linalg.lstsq(D, np.ones(len(x)), rcond=None)
+    Q = np.array([[v[0], v[5], v[4]], [v[5], v[1], v[3]], [v[4], v[3], v[2]]])
+    c = -np.linalg.solve(Q, v[6:9])
+    rho = 1 + c @ Q @ c
+    w, V = np.linalg.eigh(Q / rho)
+    return c, V @ np.diag(np.sqrt(w)) @ V.T
+
+
+def report(name, t_quadid, peers):
+    print(f"{name}: quadid {t_quadid * 1e3:9.2f} ms")
+    for pname, t, note in peers:
+        print(f"    {pname:38s} {t * 1e3:10.2f} ms  ratio {t / t_quadid:8.1f}x {note}")
+
+
+def main():
+    ts = 0.004
+    n = 200_000 if QUICK else 1_000_000
+    gyro, acc, mag = imu(n)
+    ours = qf.complementary(gyro, acc, ts, beta=0.973)
+    np.testing.assert_allclose(lfilter_complementary(gyro, acc, ts, 0.973), ours, rtol=1e-9, atol=1e-12)
+    t_q = median_time(lambda: qf.complementary(gyro, acc, ts, beta=0.973))
+    peers = [("scipy.signal.lfilter per axis", median_time(lambda: lfilter_complementary(gyro, acc, ts, 0.973)), "")]
+    if af is not None:
+        m = 20_000
+        t = median_time(lambda: af.Complementary(gyr=gyro[:m], acc=acc[:m], frequency=1 / ts, gain=0.973), repeats=3)
+        peers.append(("ahrs.filters.Complementary", t * n / m, f"(timed on {m} samples, scaled)"))
+    report(f"complementary, {n} samples", t_q, peers)
+
+    n = 20_000 if QUICK else 100_000
+    g, a, mg = gyro[:n], acc[:n], mag[:n]
+    for name, fn, peer, kw in (
+        ("ekf", qf.ekf, "EKF", {}),
+        ("mahony", qf.mahony, "Mahony", {}),
+        ("madgwick", qf.madgwick, "Madgwick", {}),
+    ):
+        t_q = median_time(lambda: fn(g, a, ts))
+        peers = []
+        if af is not None:
+            m = 5_000
+            cls = getattr(af, peer)
+            t = median_time(lambda: cls(gyr=g[:m], acc=a[:m], frequency=1 / ts), repeats=3)
+            peers.append((f"ahrs.filters.{peer}", t * n / m, f"(timed on {m} samples, scaled)"))
+        report(f"{name} (IMU), {n} samples", t_q, peers)
+
+    rng = np.random.default_rng(3)
+    u = rng.normal(size=(10_000, 3))
+    u /= np.linalg.norm(u, axis=1)[:, None]
+    pts = u @ np.diag([1090.0, 720.0, 1600.0]) + [6200.0, 240.0, 3500.0] + 3 * rng.normal(size=u.shape)
+    t_full = median_time(lambda: qc.magnetometer(pts))
+    t_alg = median_time(lambda: qc.magnetometer(pts, refine=False))
+    t_np = median_time(lambda: numpy_ellipsoid(pts))
+    report("ellipsoid fit, 10000 points (full: algebraic + LM)", t_full, [("numpy algebraic lstsq fit", t_np, "")])
+    report("ellipsoid fit, 10000 points (algebraic only)", t_alg, [("numpy algebraic lstsq fit", t_np, "")])
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,1015 @@
+"""Control design on identified models (THESIS §9).
+
+Closed-loop simulation of a polynomial plant inside the thesis' attitude cascade, GA tuning of
+the cascade PID and of angle/rate state feedback (fitness in Rust, in parallel), LQR with
+Bryson's rule, the state-space forms the thesis used, and stability margins.
+
+The cascade (one axis, sample time ``ts``)::
+
+    r --(+)-- C1 --(+)-- C2 --[sign]--(+ d)-- G2 (plant) --+-- rate
+         |-        |-                                      |
+         +- angle <+---------- G1 = ts / (1 - q^-1) <------+
+
+Gains are the continuous parallel-form ``Kp, Ki, Kd`` of THESIS eq 4.24, run as the discrete
+PID of eq 4.25 with ``Kid = Ki ts`` and ``Kdd = Kd / ts`` (the form of the thesis' tables):
+``gains = {"c1_kp", "c2_kp", "c2_ki", "c2_kd"}`` (optionally ``c1_ki``, ``c1_kd`` for a PI/PID
+outer loop), or ``{"k1", "k2"}`` for state feedback ``c = k1 (r - angle) - k2 rate``. The loop
+closes negative feedback on the plant's sign (the sign of its steady-state gain unless given),
+so the thesis' positive gains stabilise the published ARX10105 whose gain is negative.
+
+>>> import quadid as qi
+>>> res = qi.tune.pid_cascade(model, seed=1)            # doctest: +SKIP
+>>> res.gains, res.cost, res.margins["inner"]           # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple
+
+import numpy as np
+
+from . import _core
+from ._arrays import as_float_array, nonneg_int, positive
+from .errors import (
+    ConvergenceError,
+    InvalidParameterError,
+    NonFiniteError,
+    QuadidError,
+    ShapeError,
+    UnstableSimulationError,
+)
+
+SCHEMA = "quadid/1"
+
+#: The thesis' identification-phase gains (THESIS §7): C1 Kp 5; C2 1.3, 0.01, 0.025.
+THESIS_ID_GAINS = {"c1_kp": 5.0, "c2_kp": 1.3, "c2_ki": 0.01, "c2_kd": 0.025}
+#: The thesis' GA result (Table 5.18) and the gains flown after trimming.
+THESIS_GA_GAINS = {"c1_kp": 2.82, "c2_kp": 0.523, "c2_ki": 0.0289, "c2_kd": 0.0254}
+THESIS_FLOWN_GAINS = {"c1_kp": 3.0, "c2_kp": 0.55, "c2_ki": 0.045, "c2_kd": 0.01}
+#: The thesis' GA state-feedback gains (Table 5.19).
+THESIS_STATE_FEEDBACK = {"k1": 6.72, "k2": 1.44}
+
+CASCADE_GENES = ("c1_kp", "c2_kp", "c2_ki", "c2_kd")
+STATE_FEEDBACK_GENES = ("k1", "k2")
+#: Default GA search boxes (they contain every gain set the thesis reports).
+DEFAULT_CASCADE_BOUNDS = {"c1_kp": (0.1, 10.0), "c2_kp": (0.01, 3.0), "c2_ki": (0.0, 1.0), "c2_kd": (0.0, 0.1)}
+DEFAULT_STATE_FEEDBACK_BOUNDS = {"k1": (0.0, 20.0), "k2": (0.0, 5.0)}
+
+_COSTS = ("itae", "iae", "ise", "itse")
+
+
+# -- plants ---------------------------------------------------------------------------------
+
+
+def _is_lti(obj: Any) -> bool:
+    try:
+        import control
+    except ImportError:  # pragma: no cover
+        return False
+    return isinstance(obj, (control.TransferFunction, control.StateSpace))
+
+
+def plant_polynomials(model: Any, ts: Optional[float] = None, input: int = 0) -> Tuple[np.ndarray, np.ndarray, float]:
+    """``(a, b, ts)`` in ``q^-1`` of a plant: ``a = [1, a1..a_na]``, ``b`` with its delay zeros.
+
+    ``model`` is a ``PolyModel`` (or anything with ``.a``, ``.b``, ``.ts``; for several inputs
+    ``input`` picks the row of ``b``), a tuple ``(a, b, ts)``, or a python-control
+    ``TransferFunction``/``StateSpace`` (SISO). A continuous LTI model is discretised by
+    zero-order hold at ``ts``; a discrete one uses its own sample time.
+    """
+    if _is_lti(model):
+        import control
+
+        sys_ = model
+        if isinstance(sys_, control.StateSpace):
+            sys_ = control.ss2tf(sys_)
+        if sys_.ninputs != 1 or sys_.noutputs != 1:
+            raise ShapeError(f"only SISO systems can be the loop's plant, got {sys_.noutputs}x{sys_.ninputs}")
+        dt = sys_.dt
+        if dt is None or dt == 0:
+            if ts is None:
+                raise InvalidParameterError("a continuous model needs ts to be discretised (zero-order hold)")
+            ts = positive(ts, "ts")
+            sys_ = control.sample_system(sys_, ts, method="zoh")
+        elif dt is True:
+            if ts is None:
+                raise InvalidParameterError("a discrete model without a sample time needs ts")
+            ts = positive(ts, "ts")
+        else:
+            if ts is not None and not math.isclose(float(ts), float(dt), rel_tol=1e-9):
+                raise InvalidParameterError(f"ts = {ts} differs from the model's sample time {dt}")
+            ts = float(dt)
+        num = np.trim_zeros(np.atleast_1d(np.asarray(sys_.num[0][0], dtype=float)), "f")
+        den = np.trim_zeros(np.atleast_1d(np.asarray(sys_.den[0][0], dtype=float)), "f")
+        if den.size == 0 or num.size == 0:
+            raise InvalidParameterError("the transfer function has a zero numerator or denominator")
+        if num.size > den.size:
+            raise InvalidParameterError("the transfer function is improper")
+        # z-polynomials of degrees m <= n -> q^-1: a = den / den0, b = [0]*(n-m) + num / den0.
+        a = den / den[0]
+        b = np.concatenate([np.zeros(den.size - num.size), num / den[0]])
+        ts_f = float(ts)
+    elif isinstance(model, (tuple, list)):
+        if len(model) != 3:
+            raise ShapeError("a plant tuple must be (a, b, ts)")
+        a, b, ts_f = model[0], model[1], positive(model[2], "ts")
+    elif hasattr(model, "a") and hasattr(model, "b") and hasattr(model, "ts"):
+        a, b = model.a, model.b
+        ts_f = positive(model.ts if ts is None else ts, "ts")
+    else:
+        raise InvalidParameterError(f"cannot use {type(model).__name__} as a plant: give a PolyModel, (a, b, ts) or a control.TransferFunction")
+    a = as_float_array(a, "a", ndim=1, min_len=1)
+    b = as_float_array(b, "b")
+    if b.ndim == 2:
+        k = nonneg_int(input, "input")
+        if k >= b.shape[0]:
+            raise ShapeError(f"input {k}: the model has {b.shape[0]} input(s)")
+        b = b[k]
+    elif b.ndim != 1:
+        raise ShapeError(f"b: expected a 1-D or 2-D array, got shape {b.shape}")
+    if b.size == 0:
+        raise ShapeError("b is empty")
+    if a[0] == 0.0:
+        raise InvalidParameterError("a[0] must be non-zero (a = [1, a1, ..., a_na])")
+    if a[0] != 1.0:
+        b = b / a[0]
+        a = a / a[0]
+    if b[0] != 0.0:
+        raise InvalidParameterError("b[0] must be 0: a plant inside a loop needs at least one sample of delay (nk >= 1)")
+    return a, b, ts_f
+
+
+def _model_dict(model: Any, a: np.ndarray, b: np.ndarray, ts: float) -> Dict[str, Any]:
+    d: Dict[str, Any] = {"a": a.tolist(), "b": b.tolist(), "ts": ts}
+    if hasattr(model, "to_dict"):
+        try:
+            d["model"] = model.to_dict()
+        except Exception:  # a model that cannot serialise itself still has its polynomials saved
+            pass
+    return d
+
+
+# -- gains and references -------------------------------------------------------------------
+
+
+def _finite(name: str, v: Any) -> float:
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        raise InvalidParameterError(f"gain {name} = {v!r} is not a number") from None
+    if not math.isfinite(f):
+        err = NonFiniteError(f"gain {name} = {f} is not finite")
+        err.channel, err.index, err.count = name, 0, 1
+        raise err
+    return f
+
+
+def _controller(gains: Any) -> Tuple[str, List[float], Dict[str, float]]:
+    """('cascade' | 'state_feedback', core gain vector, normalised dict)."""
+    if hasattr(gains, "gains") and isinstance(getattr(gains, "gains"), Mapping):
+        gains = gains.gains
+    if not isinstance(gains, Mapping):
+        raise InvalidParameterError("gains must be a dict: c1_kp, c2_kp, c2_ki, c2_kd (cascade) or k1, k2 (state feedback)")
+    keys = set(gains)
+    if {"k1", "k2"} <= keys:
+        extra = keys - {"k1", "k2"}
+        if extra:
+            raise InvalidParameterError(f"unknown gain keys {sorted(extra)} for state feedback")
+        g = {k: _finite(k, gains[k]) for k in ("k1", "k2")}
+        return "state_feedback", [g["k1"], g["k2"]], g
+    allowed = {"c1_kp", "c1_ki", "c1_kd", "c2_kp", "c2_ki", "c2_kd"}
+    unknown = keys - allowed
+    if unknown:
+        raise InvalidParameterError(f"unknown gain keys {sorted(unknown)}; expected {sorted(allowed)} or k1, k2")
+    missing = {"c1_kp", "c2_kp"} - keys
+    if missing:
+        raise InvalidParameterError(f"missing gain(s) {sorted(missing)}")
+    g = {k: _finite(k, gains.get(k, 0.0)) for k in ("c1_kp", "c1_ki", "c1_kd", "c2_kp", "c2_ki", "c2_kd")}
+    vec = [g["c1_kp"], g["c1_ki"], g["c1_kd"], g["c2_kp"], g["c2_ki"], g["c2_kd"]]
+    out = {k: v for k, v in g.items() if k in keys or k in CASCADE_GENES}
+    return "cascade", vec, out
+
+
+def discrete_gains(gains: Mapping[str, float], ts: float) -> Dict[str, float]:
+    """THESIS eq 4.25 gains ``Kpd = Kp``, ``Kid = Ki ts``, ``Kdd = Kd / ts`` of each PID."""
+    ts = positive(ts, "ts")
+    out: Dict[str, float] = {}
+    for loop in ("c1", "c2"):
+        if f"{loop}_kp" in gains:
+            out[f"{loop}_kpd"] = float(gains[f"{loop}_kp"])
+            out[f"{loop}_kid"] = float(gains.get(f"{loop}_ki", 0.0)) * ts
+            out[f"{loop}_kdd"] = float(gains.get(f"{loop}_kd", 0.0)) / ts
+    return out
+
+
+def make_reference(kind: Any, t_end: Optional[float], ts: float, amplitude: float = 1.0, period: float = 5.0, t_step: float = 0.0, prbs_bits: int = 7, prbs_clock: int = 25, prbs_state: int = 1) -> np.ndarray:
+    """A reference signal: ``"step"`` (``amplitude`` from ``t_step``), ``"square"`` (+-amplitude,
+    ``+`` for the first half of each ``period``), ``"prbs"`` (+-amplitude maximal-length PRBS, each
+    state held ``prbs_clock`` samples) or an array (used as given)."""
+    ts = positive(ts, "ts")
+    if isinstance(kind, str):
+        if kind not in ("step", "square", "prbs"):
+            raise InvalidParameterError(f"reference = {kind!r}: must be 'step', 'square', 'prbs' or an array")
+        if t_end is None:
+            raise InvalidParameterError("t_end is needed for a built-in reference")
+        t_end = positive(t_end, "t_end")
+        n = int(round(t_end / ts)) + 1
+        if n > 50_000_000:
+            from .errors import ResourceLimitError
+
+            raise ResourceLimitError(f"t_end / ts = {n} samples exceeds the limit of 50000000")
+        return _core.cascade_reference(kind, n, ts, amplitude=float(amplitude), period=float(period), t_step=float(t_step), nbits=int(prbs_bits), clock=int(prbs_clock), state=int(prbs_state))
+    r = as_float_array(kind, "reference", ndim=1, min_len=2)
+    return r
+
+
+def _disturbance(d: Any, n: int) -> Optional[np.ndarray]:
+    if d is None:
+        return None
+    arr = as_float_array(d, "disturbance", ndim=1)
+    if arr.size != n:
+        raise ShapeError(f"disturbance: expected {n} samples (one per reference sample), got {arr.size}")
+    return arr
+
+
+# -- simulation -----------------------------------------------------------------------------
+
+
+def _flat_metrics(raw: Dict[str, Any]) -> Dict[str, Any]:
+    step = raw["step"] or {}
+    m: Dict[str, Any] = {k: raw["total"][k] for k in _COSTS}
+    m["loops"] = {"c1": dict(raw["loop1"]), "c2": dict(raw["loop2"])}
+    for k in ("overshoot", "rise_time", "settling_time", "steady_state_error", "peak", "peak_time"):
+        m[k] = step.get(k)
+    m["control_effort"] = raw["effort"]["energy"]
+    m["effort"] = dict(raw["effort"])
+    return m
+
+
+class CascadeResponse:
+    """A simulated closed-loop run.
+
+    Attributes: ``t``, ``reference``, ``angle``, ``rate``, ``rate_ref`` (C1 output), ``e1``
+    (angle error), ``e2`` (rate error), ``controller`` (C2 output before the sign), ``u`` (plant
+    input), ``sign``, ``stable``, ``max_pole_radius`` (largest closed-loop pole modulus), ``ts``,
+    ``gains``, ``controller_kind`` and ``metrics``: ``itae``, ``iae``, ``ise``, ``itse`` (total:
+    C1 + C2 for the cascade, the angle loop for state feedback; trapezoid rule over t = k ts),
+    ``loops`` (per loop), ``overshoot`` (%), ``rise_time`` (10-90 %, s), ``settling_time`` (2 %
+    band, s), ``steady_state_error``, ``peak``, ``peak_time`` (on the reference's first step,
+    None if it never steps or the value is not reached), ``control_effort`` (int c^2 dt) and
+    ``effort`` (energy, peak, total variation).
+    """
+
+    def __init__(self, raw: Dict[str, Any], ts: float, gains: Dict[str, float], kind: str) -> None:
+        self.ts = ts
+        self.gains = dict(gains)
+        self.controller_kind = kind
+        for k in ("reference", "angle", "rate", "rate_ref", "e1", "e2", "controller", "u"):
+            setattr(self, k, np.asarray(raw[k]))
+        self.t = np.arange(self.reference.size) * ts
+        self.sign = float(raw["sign"])
+        self.stable = bool(raw["stable"])
+        self.max_pole_radius = float(raw["max_pole_radius"])
+        self.metrics = _flat_metrics(raw)
+
+    def to_dict(self) -> Dict[str, Any]:
+        d = {"schema": SCHEMA, "kind": "cascade_response", "ts": self.ts, "gains": self.gains, "controller": self.controller_kind,
+             "sign": self.sign, "stable": self.stable, "max_pole_radius": self.max_pole_radius, "metrics": self.metrics}
+        for k in ("reference", "angle", "rate", "rate_ref", "e1", "e2", "controller", "u"):
+            d["signal_" + k] = getattr(self, k).tolist()
+        return d
+
+    @classmethod
+    def from_dict(cls, d: Dict[str, Any]) -> "CascadeResponse":
+        raw = {k: np.asarray(d["signal_" + k], dtype=float) for k in ("reference", "angle", "rate", "rate_ref", "e1", "e2", "controller", "u")}
+        obj = cls.__new__(cls)
+        obj.ts = float(d["ts"])
+        obj.gains = dict(d["gains"])
+        obj.controller_kind = d["controller"]
+        for k, v in raw.items():
+            setattr(obj, k, v)
+        obj.t = np.arange(obj.reference.size) * obj.ts
+        obj.sign = float(d["sign"])
+        obj.stable = bool(d["stable"])
+        obj.max_pole_radius = float(d["max_pole_radius"])
+        obj.metrics = d["metrics"]
+        return obj
+
+    def summary(self) -> str:
+        m = self.metrics
+        fmt = lambda v, u="": "-" if v is None else f"{v:.4g}{u}"  # noqa: E731
+        return (f"{self.controller_kind} loop, {self.reference.size} samples at ts = {self.ts} s, "
+                f"{'stable' if self.stable else 'UNSTABLE'} (max pole radius {self.max_pole_radius:.6f})\n"
+                f"ITAE {m['itae']:.5g}  IAE {m['iae']:.5g}  ISE {m['ise']:.5g}  ITSE {m['itse']:.5g}\n"
+                f"overshoot {fmt(m['overshoot'], ' %')}  rise {fmt(m['rise_time'], ' s')}  settling {fmt(m['settling_time'], ' s')}  "
+                f"steady-state error {fmt(m['steady_state_error'])}  effort {m['control_effort']:.4g}")
+
+    def __repr__(self) -> str:
+        return f"CascadeResponse(n={self.reference.size}, stable={self.stable}, itae={self.metrics['itae']:.5g})"
+
+
+def simulate_cascade(
+    model: Any,
+    gains: Any,
+    t_end: Optional[float] = 10.0,
+    reference: Any = "square",
+    *,
+    amplitude: float = 1.0,
+    period: float = 5.0,
+    t_step: float = 0.0,
+    disturbance: Any = None,
+    sign: Optional[float] = None,
+    d_cutoff_hz: Optional[float] = None,
+    u_limit: Optional[float] = None,
+    ts: Optional[float] = None,
+    allow_unstable: bool = False,
+) -> CascadeResponse:
+    """Simulates the cascade (or state feedback) on ``model`` for ``t_end`` seconds (ignored when
+    ``reference`` is an array). ``disturbance`` (one value per sample) is added at the plant
+    input. A loop whose closed-loop poles are not all inside the unit circle raises
+    :class:`UnstableSimulationError` (with ``max_pole_radius``) unless ``allow_unstable``; a run
+    that diverges always raises it (no inf/NaN is ever returned)."""
+    a, b, ts_f = plant_polynomials(model, ts)
+    kind, vec, g = _controller(gains)
+    r = make_reference(reference, t_end, ts_f, amplitude=amplitude, period=period, t_step=t_step)
+    d = _disturbance(disturbance, r.size)
+    raw = _core.cascade_simulate(a[1:], b, ts_f, kind, vec, r, disturbance=d, sign=sign, d_cutoff_hz=d_cutoff_hz, u_limit=u_limit)
+    if not raw["stable"] and not allow_unstable:
+        err = UnstableSimulationError(f"the closed loop is unstable: largest pole radius {raw['max_pole_radius']:.6f} >= 1 (pass allow_unstable=True to see the run)")
+        err.max_pole_radius = float(raw["max_pole_radius"])
+        err.reason = "closed-loop poles outside the unit circle"
+        raise err
+    return CascadeResponse(raw, ts_f, g, kind)
+
+
+def closed_loop_poles(model: Any, gains: Any, *, sign: Optional[float] = None, d_cutoff_hz: Optional[float] = None, ts: Optional[float] = None) -> Tuple[np.ndarray, float]:
+    """Closed-loop characteristic polynomial ``[1, c1..cn]`` in ``q^-1`` and its largest root modulus."""
+    a, b, ts_f = plant_polynomials(model, ts)
+    kind, vec, _ = _controller(gains)
+    return _core.cascade_poles(a[1:], b, ts_f, kind, vec, sign=sign, d_cutoff_hz=d_cutoff_hz)
+
+
+def loop_metrics(e: Any, ts: float) -> Dict[str, float]:
+    """ITAE, IAE, ISE, ITSE of a sampled error (trapezoid rule, t = k ts)."""
+    return _core.loop_metrics(as_float_array(e, "e", ndim=1), positive(ts, "ts"))
+
+
+def step_metrics(r: Any, y: Any, ts: float, band: float = 0.02) -> Optional[Dict[str, Any]]:
+    """Overshoot, rise time, settling time and steady-state error of ``y`` on the first step of ``r``."""
+    return _core.step_metrics(as_float_array(r, "r", ndim=1), as_float_array(y, "y", ndim=1), positive(ts, "ts"), float(band))
+
+
+# -- stability margins ----------------------------------------------------------------------
+
+
+def _margin_dict(L: Any) -> Dict[str, Any]:
+    import control
+
+    import warnings
+
+    with warnings.catch_warnings():
+        # python-control notes when it switches from its polynomial to its frequency-response
+        # method on high-order discrete loops; the margins are computed either way.
+        warnings.filterwarnings("ignore", message=".*stability_margins.*", category=UserWarning)
+        gm, pm, sm, wpc, wgc, wms = control.stability_margins(L)
+    clean = lambda v: float(v) if v is not None and np.isfinite(v) else None  # noqa: E731
+    gm_c = clean(gm)
+    return {
+        "gain_margin": gm_c,
+        "gain_margin_db": 20.0 * math.log10(gm_c) if gm_c and gm_c > 0 else None,
+        "phase_margin_deg": clean(pm),
+        "stability_margin": clean(sm),
+        "phase_crossover_rad_s": clean(wpc),
+        "gain_crossover_rad_s": clean(wgc),
+    }
+
+
+def loop_transfer_functions(model: Any, gains: Any, *, sign: Optional[float] = None, d_cutoff_hz: Optional[float] = None, ts: Optional[float] = None) -> Dict[str, Any]:
+    """Discrete python-control loop transfer functions: ``inner`` = sign C2 G2 (broken at the plant
+    input), ``outer`` = C1 G1 T2 with T2 the closed inner loop (cascade); for state feedback
+    ``loop`` = sign G2 (k1 G1 + k2)."""
+    import control
+
+    a, b, ts_f = plant_polynomials(model, ts)
+    kind, vec, _ = _controller(gains)
+    if sign is None:
+        k = b.sum() / a.sum()
+        if not (np.isfinite(k) and k != 0):
+            raise InvalidParameterError("the plant's steady-state gain is zero or infinite; give sign")
+        sign = float(np.sign(k))
+    n = max(a.size, b.size)
+    ap = np.concatenate([a, np.zeros(n - a.size)])
+    bp = np.concatenate([b, np.zeros(n - b.size)])
+    P = control.tf(bp, ap, ts_f)
+    z = control.tf([1.0, 0.0], [1.0], ts_f)
+    one = control.tf([1.0], [1.0], ts_f)
+    G1 = ts_f * z / (z - one)
+
+    def pid(kp: float, ki: float, kd: float, fc: Optional[float]) -> Any:
+        c = kp * one
+        if ki != 0.0:
+            c = c + ki * ts_f * z / (z - one)
+        if kd != 0.0:
+            d = (kd / ts_f) * (z - one) / z
+            if fc is not None:
+                alpha = ts_f / (ts_f + 1.0 / (2.0 * math.pi * fc))
+                d = d * alpha * z / (z - (1.0 - alpha) * one)
+            c = c + d
+        return c
+
+    if kind == "state_feedback":
+        return {"loop": control.minreal(sign * P * (vec[0] * G1 + vec[1] * one), verbose=False)}
+    C1 = pid(vec[0], vec[1], vec[2], None)
+    C2 = pid(vec[3], vec[4], vec[5], d_cutoff_hz)
+    L2 = control.minreal(sign * C2 * P, verbose=False)
+    T2 = control.feedback(L2, 1)
+    L1 = control.minreal(C1 * G1 * T2, verbose=False)
+    return {"inner": L2, "outer": L1}
+
+
+def margins(model: Any, gains: Any, *, sign: Optional[float] = None, d_cutoff_hz: Optional[float] = None, ts: Optional[float] = None) -> Dict[str, Dict[str, Any]]:
+    """Gain margin (ratio and dB), phase margin (deg), stability margin and crossover frequencies
+    (rad/s) of each loop, from python-control's ``stability_margins`` on the discrete loop transfer
+    functions of :func:`loop_transfer_functions`. Infinite margins are None."""
+    return {k: _margin_dict(L) for k, L in loop_transfer_functions(model, gains, sign=sign, d_cutoff_hz=d_cutoff_hz, ts=ts).items()}
+
+
+# -- GA tuning ------------------------------------------------------------------------------
+
+
+def _bounds(bounds: Any, names: Sequence[str], default: Mapping[str, Tuple[float, float]]) -> Tuple[List[float], List[float]]:
+    if bounds is None:
+        bounds = default
+    if isinstance(bounds, Mapping):
+        unknown = set(bounds) - set(names)
+        if unknown:
+            raise InvalidParameterError(f"unknown bound keys {sorted(unknown)}; genes are {list(names)}")
+        pairs = [bounds.get(n, default[n]) for n in names]
+    else:
+        try:
+            pairs = list(bounds)
+        except TypeError:
+            raise InvalidParameterError("bounds must be a dict {gene: (low, high)} or a sequence of (low, high) pairs") from None
+        if len(pairs) == 0:
+            raise InvalidParameterError("bounds are empty")
+        if len(pairs) != len(names):
+            raise ShapeError(f"bounds: expected {len(names)} (low, high) pairs for {list(names)}, got {len(pairs)}")
+    arr = as_float_array(pairs, "bounds", ndim=2)
+    if arr.shape[1] != 2:
+        raise ShapeError(f"bounds: each entry must be a (low, high) pair, got shape {arr.shape}")
+    for n, (lo, hi) in zip(names, arr):
+        if lo > hi:
+            raise InvalidParameterError(f"bounds[{n}] = ({lo}, {hi}): low must be <= high")
+    return arr[:, 0].tolist(), arr[:, 1].tolist()
+
+
+def _population(population: Any, generations: Any) -> Tuple[int, int]:
+    p = nonneg_int(population, "population")
+    g = nonneg_int(generations, "generations")
+    if p < 2:
+        raise InvalidParameterError(f"population = {p}: must be >= 2")
+    return p, g
+
+
+class TuneResult:
+    """Gains tuned by the GA on a model, with everything needed to judge and reproduce them.
+
+    Attributes: ``gains`` (dict; continuous eq 4.24 gains run as eq 4.25), ``discrete_gains``
+    (``Kpd, Kid, Kdd`` of eq 4.25), ``controller`` (``"cascade"`` or ``"state_feedback"``),
+    ``cost`` (the minimised criterion), ``cost_name``, ``history`` (one dict per generation:
+    ``generation``, ``best``, ``mean``, ``diversity``, ``feasible``), ``termination``,
+    ``evaluations``, ``seed``, ``response`` (:class:`CascadeResponse` of the tuned loop; None after
+    loading), ``metrics``, ``margins`` (per loop), ``max_pole_radius``, ``plant`` (``a``, ``b``,
+    ``ts`` and the model's own dict), ``bounds``, ``options``.
+    """
+
+    def __init__(self, **kw: Any) -> None:
+        self.__dict__.update(kw)
+
+    def to_dict(self) -> Dict[str, Any]:
+        keys = ("controller", "gains", "discrete_gains", "cost", "cost_name", "history", "termination", "evaluations", "seed",
+                "metrics", "margins", "max_pole_radius", "plant", "bounds", "options")
+        d = {"schema": SCHEMA, "kind": "tune_result"}
+        d.update({k: getattr(self, k) for k in keys})
+        return json.loads(json.dumps(d, default=_json_default))
+
+    @classmethod
+    def from_dict(cls, d: Dict[str, Any]) -> "TuneResult":
+        if d.get("kind") != "tune_result":
+            raise InvalidParameterError(f"not a tune_result: kind {d.get('kind')!r}")
+        kw = {k: v for k, v in d.items() if k not in ("schema", "kind")}
+        kw["response"] = None
+        return cls(**kw)
+
+    def summary(self) -> str:
+        g = ", ".join(f"{k} = {v:.5g}" for k, v in self.gains.items())
+        lines = [f"{self.controller} gains by GA ({self.cost_name.upper()} = {self.cost:.6g}; seed {self.seed}; "
+                 f"{self.evaluations} evaluations; {self.termination})", f"  {g}",
+                 f"  max closed-loop pole radius {self.max_pole_radius:.6f}"]
+        m = self.metrics
+        if m:
+            lines.append(f"  ITAE {m['itae']:.5g}  IAE {m['iae']:.5g}  ISE {m['ise']:.5g}  overshoot {m['overshoot']}  "
+                         f"rise {m['rise_time']}  settling {m['settling_time']}")
+        for loop, mm in (self.margins or {}).items():
+            lines.append(f"  {loop}: gain margin {mm['gain_margin_db']} dB, phase margin {mm['phase_margin_deg']} deg, "
+                         f"crossover {mm['gain_crossover_rad_s']} rad/s")
+        return "\n".join(lines)
+
+    def __repr__(self) -> str:
+        return f"TuneResult({self.controller}, gains={self.gains}, cost={self.cost:.6g})"
+
+
+def _json_default(o: Any) -> Any:
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, np.generic):
+        return o.item()
+    raise TypeError(f"{type(o).__name__} is not JSON serialisable")
+
+
+def _tune(
+    kind: str,
+    model: Any,
+    bounds: Any,
+    cost: str,
+    population: int,
+    generations: int,
+    seed: int,
+    *,
+    t_end: Optional[float],
+    reference: Any,
+    amplitude: float,
+    period: float,
+    disturbance: Any,
+    sign: Optional[float],
+    d_cutoff_hz: Optional[float],
+    u_limit: Optional[float],
+    ts: Optional[float],
+    objective: Optional[Callable[[Dict[str, float]], Any]],
+    initial: Any,
+    with_margins: bool,
+    ga: Dict[str, Any],
+) -> TuneResult:
+    names = CASCADE_GENES if kind == "cascade" else STATE_FEEDBACK_GENES
+    default = DEFAULT_CASCADE_BOUNDS if kind == "cascade" else DEFAULT_STATE_FEEDBACK_BOUNDS
+    if not isinstance(cost, str) or cost.lower() not in _COSTS:
+        raise InvalidParameterError(f"cost = {cost!r}: must be one of {list(_COSTS)}")
+    cost = cost.lower()
+    population, generations = _population(population, generations)
+    seed = nonneg_int(seed, "seed")
+    a, b, ts_f = plant_polynomials(model, ts)
+    lower, upper = _bounds(bounds, names, default)
+    r = make_reference(reference, t_end, ts_f, amplitude=amplitude, period=period)
+    d = _disturbance(disturbance, r.size)
+    init: List[List[float]] = []
+    if initial is not None:
+        items = [initial] if isinstance(initial, Mapping) else list(initial)
+        for it in items:
+            if isinstance(it, Mapping):
+                init.append([_finite(n, it[n]) for n in names])
+            else:
+                v = as_float_array(it, "initial", ndim=1)
+                if v.size != len(names):
+                    raise ShapeError(f"initial individual: expected {len(names)} genes {list(names)}, got {v.size}")
+                init.append(v.tolist())
+    ga_kw = dict(population=population, generations=generations, seed=seed, initial=init, **ga)
+    if objective is None:
+        out = _core.cascade_tune(a[1:], b, ts_f, kind, lower, upper, r, disturbance=d, sign=sign, d_cutoff_hz=d_cutoff_hz, u_limit=u_limit, cost=cost, **ga_kw)
+    else:
+        if not callable(objective):
+            raise InvalidParameterError("objective must be callable: objective(gains: dict) -> float")
+
+        def f(x: np.ndarray) -> Optional[float]:
+            g = dict(zip(names, (float(v) for v in x)))
+            _, vec, _ = _controller(g)
+            _, rad = _core.cascade_poles(a[1:], b, ts_f, kind, vec, sign=sign, d_cutoff_hz=d_cutoff_hz)
+            if not rad < 1.0 - 1e-9:
+                return None  # destabilising candidates are rejected, not ranked
+            v = objective(g)
+            return None if v is None else float(v)
+
+        try:
+            out = _core.ga_minimize(f, lower, upper, **ga_kw)
+        except ConvergenceError as exc:
+            raise UnstableSimulationError(f"no candidate stabilised the closed loop ({exc})") from None
+    gains = dict(zip(names, (float(v) for v in out["best"])))
+    response = simulate_cascade((a, b, ts_f), gains, t_end, r, disturbance=d, sign=sign, d_cutoff_hz=d_cutoff_hz, u_limit=u_limit)
+    marg = margins((a, b, ts_f), gains, sign=sign, d_cutoff_hz=d_cutoff_hz) if with_margins else {}
+    return TuneResult(
+        controller=kind,
+        gains=gains,
+        discrete_gains=discrete_gains(gains, ts_f) if kind == "cascade" else {},
+        cost=float(out["cost"]),
+        cost_name=cost,
+        history=list(out["history"]),
+        termination=out["termination"],
+        evaluations=int(out["evaluations"]),
+        seed=seed,
+        response=response,
+        metrics=response.metrics,
+        margins=marg,
+        max_pole_radius=response.max_pole_radius,
+        plant=_model_dict(model, a, b, ts_f),
+        bounds={n: [lo, hi] for n, lo, hi in zip(names, lower, upper)},
+        options={"reference": reference if isinstance(reference, str) else "array", "t_end": t_end, "amplitude": amplitude,
+                 "period": period, "sign": sign, "d_cutoff_hz": d_cutoff_hz, "u_limit": u_limit, "population": population,
+                 "generations": generations, "objective": "python" if objective is not None else "builtin", **ga},
+    )
+
+
+def pid_cascade(
+    model: Any,
+    bounds: Any = None,
+    cost: str = "itae",
+    population: int = 25,
+    generations: int = 20,
+    seed: int = 0,
+    *,
+    t_end: Optional[float] = 10.0,
+    reference: Any = "square",
+    amplitude: float = 1.0,
+    period: float = 5.0,
+    disturbance: Any = None,
+    sign: Optional[float] = None,
+    d_cutoff_hz: Optional[float] = None,
+    u_limit: Optional[float] = None,
+    ts: Optional[float] = None,
+    objective: Optional[Callable[[Dict[str, float]], Any]] = None,
+    initial: Any = None,
+    margins: bool = True,
+    elitism: int = 2,
+    tournament: int = 3,
+    crossover: str = "sbx",
+    crossover_rate: float = 0.9,
+    mutation: str = "polynomial",
+    mutation_rate: Optional[float] = None,
+    target: Optional[float] = None,
+    stall_generations: Optional[int] = None,
+) -> TuneResult:
+    """Tunes C1 (P) and C2 (PID) together by GA, THESIS §9 option 2: chromosome (C1 Kp, C2 Kp,
+    Ki, Kd), fitness ``cost(C1) + cost(C2)`` of the loop on ``reference`` for ``t_end`` s
+    (thesis: ITAE, population 25, 20 generations). ``bounds`` is a dict ``{gene: (low, high)}``
+    or four pairs (default :data:`DEFAULT_CASCADE_BOUNDS`). Candidates that destabilise the loop
+    are rejected; if none stabilises it, :class:`UnstableSimulationError`. ``objective`` (a Python
+    callable ``objective(gains) -> float``) replaces the built-in criterion (slower path, one call
+    per candidate; Ctrl-C stops the run). ``initial`` seeds the population with gain dicts.
+    Identical ``seed``, identical result."""
+    return _tune("cascade", model, bounds, cost, population, generations, seed, t_end=t_end, reference=reference, amplitude=amplitude,
+                 period=period, disturbance=disturbance, sign=sign, d_cutoff_hz=d_cutoff_hz, u_limit=u_limit, ts=ts, objective=objective,
+                 initial=initial, with_margins=margins,
+                 ga=dict(elitism=elitism, tournament=tournament, crossover=crossover, crossover_rate=crossover_rate, mutation=mutation,
+                         mutation_rate=mutation_rate, target=target, stall_generations=stall_generations))
+
+
+def state_feedback(
+    model: Any,
+    bounds: Any = None,
+    cost: str = "itae",
+    population: int = 30,
+    generations: int = 25,
+    seed: int = 0,
+    *,
+    t_end: Optional[float] = 10.0,
+    reference: Any = "square",
+    amplitude: float = 1.0,
+    period: float = 5.0,
+    disturbance: Any = None,
+    sign: Optional[float] = None,
+    u_limit: Optional[float] = None,
+    ts: Optional[float] = None,
+    objective: Optional[Callable[[Dict[str, float]], Any]] = None,
+    initial: Any = None,
+    margins: bool = True,
+    elitism: int = 2,
+    tournament: int = 3,
+    crossover: str = "sbx",
+    crossover_rate: float = 0.9,
+    mutation: str = "polynomial",
+    mutation_rate: Optional[float] = None,
+    target: Optional[float] = None,
+    stall_generations: Optional[int] = None,
+) -> TuneResult:
+    """Angle/rate state-feedback gains ``c = k1 (r - angle) - k2 rate`` by GA (THESIS §9, Table
+    5.19: population 30, 25 generations), fitness the criterion of the angle error. Same options
+    as :func:`pid_cascade`; default bounds :data:`DEFAULT_STATE_FEEDBACK_BOUNDS`."""
+    return _tune("state_feedback", model, bounds, cost, population, generations, seed, t_end=t_end, reference=reference, amplitude=amplitude,
+                 period=period, disturbance=disturbance, sign=sign, d_cutoff_hz=None, u_limit=u_limit, ts=ts, objective=objective,
+                 initial=initial, with_margins=margins,
+                 ga=dict(elitism=elitism, tournament=tournament, crossover=crossover, crossover_rate=crossover_rate, mutation=mutation,
+                         mutation_rate=mutation_rate, target=target, stall_generations=stall_generations))
+
+
+def ga_minimize(f: Callable[[np.ndarray], Any], bounds: Any, population: int = 25, generations: int = 20, seed: int = 0, **options: Any) -> Dict[str, Any]:
+    """The real-coded GA on any Python function ``f(x) -> float`` (None or non-finite: rejected).
+    ``bounds`` is a sequence of (low, high) pairs. Returns a dict with ``best``, ``cost``,
+    ``history``, ``termination``, ``evaluations``, ``seed``. Options: ``elitism``, ``tournament``,
+    ``crossover`` ("sbx" | "blend"), ``crossover_param``, ``crossover_rate``, ``mutation``
+    ("polynomial" | "gaussian"), ``mutation_param``, ``mutation_rate``, ``target``,
+    ``stall_generations``, ``initial``."""
+    if not callable(f):
+        raise InvalidParameterError("f must be callable")
+    try:
+        pairs = list(bounds)
+    except TypeError:
+        raise InvalidParameterError("bounds must be a sequence of (low, high) pairs") from None
+    if not pairs:
+        raise InvalidParameterError("bounds are empty")
+    lower, upper = _bounds(pairs, [f"x{i}" for i in range(len(pairs))], {})
+    population, generations = _population(population, generations)
+    allowed = {"elitism", "tournament", "crossover", "crossover_param", "crossover_rate", "mutation", "mutation_param", "mutation_rate", "target", "stall_generations", "initial"}
+    bad = set(options) - allowed
+    if bad:
+        raise InvalidParameterError(f"unknown option(s) {sorted(bad)}")
+    if "initial" in options:
+        options["initial"] = [as_float_array(x, "initial", ndim=1).tolist() for x in options["initial"]]
+    return _core.ga_minimize(f, lower, upper, population=population, generations=generations, seed=nonneg_int(seed, "seed"), **options)
+
+
+# -- LQR, Bryson's rule and state-space forms ------------------------------------------------
+
+
+class LqrResult:
+    """``K`` (u = -K x), ``S`` (the Riccati solution), closed-loop ``poles`` (eigenvalues of
+    A - B K, or of Ad - Bd K for a discrete design), ``ts`` (None: continuous), ``method``,
+    and the ``A, B, Q, R`` used (for a discrete design ``Ad``, ``Bd`` too)."""
+
+    def __init__(self, **kw: Any) -> None:
+        self.__dict__.update(kw)
+
+    def to_dict(self) -> Dict[str, Any]:
+        d: Dict[str, Any] = {"schema": SCHEMA, "kind": "lqr_result", "ts": self.ts, "method": self.method}
+        for k in ("K", "S", "A", "B", "Q", "R", "Ad", "Bd", "N"):
+            v = getattr(self, k, None)
+            d[k] = None if v is None else np.asarray(v).tolist()
+        d["poles_re"] = np.real(self.poles).tolist()
+        d["poles_im"] = np.imag(self.poles).tolist()
+        return d
+
+    @classmethod
+    def from_dict(cls, d: Dict[str, Any]) -> "LqrResult":
+        kw = {k: (None if d.get(k) is None else np.asarray(d[k], dtype=float)) for k in ("K", "S", "A", "B", "Q", "R", "Ad", "Bd", "N")}
+        kw["poles"] = np.asarray(d["poles_re"]) + 1j * np.asarray(d["poles_im"])
+        kw["ts"] = d["ts"]
+        kw["method"] = d["method"]
+        return cls(**kw)
+
+    def summary(self) -> str:
+        kind = "continuous" if self.ts is None else f"discrete (ts = {self.ts} s, {self.method})"
+        return f"LQR, {kind}: K = {np.array2string(np.asarray(self.K), precision=5)}; max |pole| {np.max(np.abs(self.poles)):.6f}"
+
+    def __repr__(self) -> str:
+        return f"LqrResult(K={np.asarray(self.K).tolist()}, ts={self.ts})"
+
+
+def _mat(x: Any, name: str) -> np.ndarray:
+    m = as_float_array(x, name)
+    if m.ndim == 0:
+        m = m.reshape(1, 1)
+    if m.ndim == 1:
+        m = m.reshape(-1, 1) if name == "B" else np.diag(m) if name in ("Q", "R") else m.reshape(1, -1)
+    if m.ndim != 2:
+        raise ShapeError(f"{name}: expected a matrix, got shape {m.shape}")
+    return m
+
+
+def lqr(A: Any, B: Any, Q: Any, R: Any, ts: Optional[float] = None, method: str = "zoh") -> LqrResult:
+    """Linear-quadratic regulator ``u = -K x`` minimising ``J = int (x'Qx + u'Ru) dt`` (THESIS
+    eq 4.26-4.28). ``ts = None``: continuous, ``K = R^-1 B' S`` with S from the continuous
+    algebraic Riccati equation. With ``ts``: the continuous model is discretised by zero-order
+    hold (``scipy.signal.cont2discrete``) and the discrete Riccati equation is solved,
+    ``K = (R + Bd' S Bd)^-1 Bd' S Ad``; ``method="zoh"`` uses Q and R as the per-sample weights of
+    ``sum (x'Qx + u'Ru)``, ``method="lqrd"`` discretises the continuous cost over each hold
+    interval as well (Van Loan's exponential; the design MATLAB's ``lqrd`` performs), which gives
+    the weights ``Qd, Rd`` and the cross term ``N`` and tends to the continuous design as ts -> 0.
+    A 1-D Q or R is read as a diagonal."""
+    import scipy.linalg as sla
+    from scipy.signal import cont2discrete
+
+    A = _mat(A, "A")
+    B = _mat(B, "B")
+    Q = _mat(Q, "Q")
+    R = _mat(R, "R")
+    n = A.shape[0]
+    if A.shape != (n, n) or n == 0:
+        raise ShapeError(f"A must be square and non-empty, got {A.shape}")
+    if B.shape[0] != n:
+        raise ShapeError(f"B must have {n} rows, got {B.shape}")
+    m = B.shape[1]
+    if Q.shape != (n, n):
+        raise ShapeError(f"Q must be {n}x{n}, got {Q.shape}")
+    if R.shape != (m, m):
+        raise ShapeError(f"R must be {m}x{m}, got {R.shape}")
+    if not np.allclose(Q, Q.T, atol=1e-12 * max(1.0, np.abs(Q).max())) or not np.allclose(R, R.T, atol=1e-12 * max(1.0, np.abs(R).max())):
+        raise InvalidParameterError("Q and R must be symmetric")
+    if np.linalg.eigvalsh(Q).min() < -1e-10 * max(1.0, np.abs(Q).max()):
+        raise InvalidParameterError("Q must be positive semi-definite")
+    if np.linalg.eigvalsh(R).min() <= 0:
+        raise InvalidParameterError("R must be positive definite")
+    if method not in ("zoh", "lqrd"):
+        raise InvalidParameterError(f"method = {method!r}: must be 'zoh' or 'lqrd'")
+    Ad = Bd = N = None
+    if ts is not None:
+        ts = positive(ts, "ts")
+    try:
+        if ts is None:
+            S = sla.solve_continuous_are(A, B, Q, R)
+            K = np.linalg.solve(R, B.T @ S)
+            poles = np.linalg.eigvals(A - B @ K)
+        else:
+            Ad, Bd, *_ = cont2discrete((A, B, np.eye(n), np.zeros((n, m))), ts, method="zoh")
+            if method == "zoh":
+                Qd, Rd, N = Q, R, np.zeros((n, m))
+            else:
+                # Van Loan: exp([[-F', W], [0, F]] ts) with F = [[A, B], [0, 0]], W = diag(Q, R)
+                # gives Phi = exp(F ts) and the sampled weights G = Phi' (upper-right block):
+                # [[Qd, N], [N', Rd]] = int_0^ts exp(F't) W exp(F t) dt.
+                F = np.zeros((n + m, n + m))
+                F[:n, :n], F[:n, n:] = A, B
+                W = sla.block_diag(Q, R)
+                M = np.block([[-F.T, W], [np.zeros_like(F), F]])
+                E = sla.expm(M * ts)
+                Phi = E[n + m:, n + m:]
+                G = Phi.T @ E[: n + m, n + m:]
+                G = 0.5 * (G + G.T)
+                Qd, Rd, N = G[:n, :n], G[n:, n:], G[:n, n:]
+            S = sla.solve_discrete_are(Ad, Bd, Qd, Rd, s=N)
+            K = np.linalg.solve(Rd + Bd.T @ S @ Bd, Bd.T @ S @ Ad + N.T)
+            poles = np.linalg.eigvals(Ad - Bd @ K)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise ConvergenceError(f"the Riccati equation has no stabilising solution ({exc}); check that (A, B) is stabilisable and (A, Q) detectable") from None
+    if not (np.all(np.isfinite(K)) and np.all(np.isfinite(S))):
+        raise ConvergenceError("the Riccati solution is not finite")
+    return LqrResult(K=K, S=S, poles=poles, ts=ts, method=method if ts is not None else "continuous", A=A, B=B, Q=Q, R=R, Ad=Ad, Bd=Bd, N=N)
+
+
+def bryson(x_max: Any, u_max: Any, alpha: Any = None, beta: Any = None, rho: float = 1.0) -> Tuple[np.ndarray, np.ndarray]:
+    """Bryson's rule, THESIS eq 4.29-4.32: ``Q = diag(alpha_i^2 / x_max_i^2)``,
+    ``R = rho diag(beta_j^2 / u_max_j^2)`` (alpha, beta default to ones; eq 4.32's normalisation
+    sum alpha^2 = sum beta^2 = 1 is the caller's choice). Thesis: x_max = (0.35 rad, 1.55 rad/s),
+    u_max = 20 gives Q2 = diag(8.16, 0.416), R2 = 0.0025 (the thesis writes 1/400 = 1/20^2)."""
+    x = as_float_array(x_max, "x_max", ndim=1, min_len=1)
+    u = as_float_array(u_max, "u_max", ndim=1, min_len=1)
+    if np.any(x <= 0) or np.any(u <= 0):
+        raise InvalidParameterError("x_max and u_max must be > 0")
+    a = np.ones_like(x) if alpha is None else as_float_array(alpha, "alpha", ndim=1)
+    bt = np.ones_like(u) if beta is None else as_float_array(beta, "beta", ndim=1)
+    if a.shape != x.shape or bt.shape != u.shape:
+        raise ShapeError("alpha must match x_max and beta must match u_max")
+    rho = positive(rho, "rho")
+    return np.diag(a**2 / x**2), rho * np.diag(bt**2 / u**2)
+
+
+def controllable_canonical(num: Any, den: Any = None) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Controllable canonical form ``(A, B, C, D)`` of a continuous transfer function
+    ``num(s) / den(s)`` (coefficients in descending powers, or a python-control
+    ``TransferFunction``): ``A`` has ``-a1..-an`` in its first row and ones on the subdiagonal,
+    ``B = e1``, ``C = b - b0 a`` (tail), ``D = b0`` for the monic ``den``. For the thesis model
+    (7.685 s - 189.6)/(s^2 + 19.91 s + 75): A = [[-19.91, -75], [1, 0]], C = [7.685, -189.6]."""
+    if den is None:
+        if not _is_lti(num):
+            raise InvalidParameterError("give num and den, or a control.TransferFunction")
+        import control
+
+        tf = num if isinstance(num, control.TransferFunction) else control.ss2tf(num)
+        if tf.ninputs != 1 or tf.noutputs != 1:
+            raise ShapeError("only SISO transfer functions")
+        num, den = tf.num[0][0], tf.den[0][0]
+    nu = np.trim_zeros(as_float_array(num, "num", ndim=1, min_len=1), "f")
+    de = np.trim_zeros(as_float_array(den, "den", ndim=1, min_len=1), "f")
+    if de.size < 2:
+        raise InvalidParameterError("den must have degree >= 1")
+    if nu.size > de.size:
+        raise InvalidParameterError("the transfer function is improper (deg num > deg den)")
+    if nu.size == 0:
+        nu = np.zeros(1)
+    n = de.size - 1
+    a = de / de[0]
+    bfull = np.concatenate([np.zeros(de.size - nu.size), nu / de[0]])
+    A = np.zeros((n, n))
+    A[0, :] = -a[1:]
+    A[1:, :-1] = np.eye(n - 1)
+    B = np.zeros((n, 1))
+    B[0, 0] = 1.0
+    D = np.array([[bfull[0]]])
+    C = (bfull[1:] - bfull[0] * a[1:]).reshape(1, n)
+    return A, B, C, D
+
+
+def hover_axis(inertia: float) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """One axis of the hover linearisation, THESIS eq 4.12 (phi'' = U2 / Ix): states (angle [rad],
+    rate [rad/s]), input torque [N m]: A = [[0, 1], [0, 0]], B = [0, 1/I]', C = I2, D = 0."""
+    i = positive(inertia, "inertia")
+    return np.array([[0.0, 1.0], [0.0, 0.0]]), np.array([[0.0], [1.0 / i]]), np.eye(2), np.zeros((2, 1))
+
+
+def hover_state_space(ix: float, iy: float, iz: float) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The decoupled hover attitude model of THESIS eq 4.12: states (phi, phi', theta, theta',
+    psi, psi'), inputs (U2, U3, U4) [N m], full-state output."""
+    A = np.zeros((6, 6))
+    B = np.zeros((6, 3))
+    for k, inertia in enumerate((ix, iy, iz)):
+        a, b, _, _ = hover_axis(inertia)
+        A[2 * k: 2 * k + 2, 2 * k: 2 * k + 2] = a
+        B[2 * k: 2 * k + 2, k: k + 1] = b
+    return A, B, np.eye(6), np.zeros((6, 3))
+
+
+# -- files and the command line --------------------------------------------------------------
+
+try:  # make qi.load rebuild the result kinds of this module
+    from .io import register_kind as _register_kind
+
+    _register_kind("tune_result", TuneResult.from_dict)
+    _register_kind("lqr_result", LqrResult.from_dict)
+    _register_kind("cascade_response", CascadeResponse.from_dict)
+except ImportError:  # pragma: no cover
+    pass
+
+
+def _load_model(path: str) -> Any:
+    from .errors import LogFormatError
+
+    try:
+        from .io import load
+
+        return load(path)
+    except (LogFormatError, ImportError):
+        pass
+    with open(path, encoding="utf-8") as f:
+        try:
+            d = json.load(f)
+        except json.JSONDecodeError as exc:
+            raise LogFormatError(f"{path}: not a JSON file ({exc})") from None
+    if isinstance(d, dict) and {"a", "b", "ts"} <= set(d):
+        return (d["a"], d["b"], d["ts"])
+    raise LogFormatError(f"{path}: neither a quadid model nor a JSON object with a, b, ts")
+
+
+def _parse_bounds(text: str) -> List[Tuple[float, float]]:
+    try:
+        out = []
+        for part in text.split(","):
+            lo, hi = part.split(":")
+            out.append((float(lo), float(hi)))
+        return out
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: bounds are low:high pairs separated by commas, e.g. 0.1:10,0.01:3,0:1,0:0.1") from None
+
+
+def cli_main(argv: List[str]) -> int:
+    """``quadid tune MODEL.json [--cascade | --state-feedback] ... [--json] [--out GAINS.json]``."""
+    p = argparse.ArgumentParser(prog="quadid tune", description="Tune the attitude cascade (or state feedback) on an identified model by GA.")
+    p.add_argument("model", help="model JSON saved by quadid (or a JSON object with a, b, ts)")
+    mode = p.add_mutually_exclusive_group()
+    mode.add_argument("--cascade", action="store_true", help="C1 P + C2 PID (default)")
+    mode.add_argument("--state-feedback", action="store_true", help="angle/rate state feedback k1, k2")
+    p.add_argument("--cost", default="itae", choices=list(_COSTS))
+    p.add_argument("--population", type=int, default=None, help="default 25 (cascade) / 30 (state feedback)")
+    p.add_argument("--generations", type=int, default=None, help="default 20 (cascade) / 25 (state feedback)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--t-end", type=float, default=10.0, help="simulated seconds per evaluation")
+    p.add_argument("--reference", default="square", choices=["square", "step", "prbs"])
+    p.add_argument("--amplitude", type=float, default=1.0)
+    p.add_argument("--period", type=float, default=5.0, help="square-wave period [s]")
+    p.add_argument("--bounds", type=_parse_bounds, default=None, help="low:high per gene, comma separated")
+    p.add_argument("--u-limit", type=float, default=None, help="controller output limit")
+    p.add_argument("--d-cutoff", type=float, default=None, help="C2 derivative low-pass [Hz]")
+    p.add_argument("--sign", type=float, default=None, choices=[1.0, -1.0], help="loop sign (default: sign of the DC gain)")
+    p.add_argument("--out", help="save the gains, the model and the metrics as JSON")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    args = p.parse_args(argv)
+    try:
+        model = _load_model(args.model)
+        fn = state_feedback if args.state_feedback else pid_cascade
+        kw: Dict[str, Any] = {}
+        if args.population is not None:
+            kw["population"] = args.population
+        if args.generations is not None:
+            kw["generations"] = args.generations
+        if args.d_cutoff is not None and not args.state_feedback:
+            kw["d_cutoff_hz"] = args.d_cutoff
+        res = fn(model, bounds=args.bounds, cost=args.cost, seed=args.seed, t_end=args.t_end, reference=args.reference,
+                 amplitude=args.amplitude, period=args.period, u_limit=args.u_limit, sign=args.sign, **kw)
+    except QuadidError as exc:
+        print(f"quadid tune: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 2
+    except (FileNotFoundError, PermissionError, IsADirectoryError) as exc:
+        print(f"quadid tune: {exc}", file=sys.stderr)
+        return 2
+    if args.out:
+        from .io import save
+
+        save(res, args.out)
+    if args.json:
+        d = res.to_dict()
+        print(json.dumps({k: d[k] for k in ("schema", "kind", "controller", "gains", "discrete_gains", "cost", "cost_name", "margins", "metrics",
+                                            "max_pole_radius", "termination", "evaluations", "seed")}, indent=1, allow_nan=False))
+    else:
+        print(res.summary())
+        if args.out:
+            print(f"gains saved to {args.out}")
+    return 0
