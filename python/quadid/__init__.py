@@ -55,12 +55,18 @@ register_kind("id_data", IdData.from_dict)
 # Capability modules (same names as in the Rust core).
 import importlib as _importlib
 
-for _name in ("calib", "filters", "vibration", "tune", "sim"):
+for _name in ("calib", "filters", "vibration", "tune", "sim", "greybox", "quadsim", "px4"):
     try:
         globals()[_name] = _importlib.import_module(f".{_name}", __name__)
     except ImportError as _exc:  # a capability whose module is absent in this build
         if getattr(_exc, "name", "") != f"{__name__}.{_name}":
             raise
+
+
+# Calibration results load through qi.load as well.
+if "calib" in globals():
+    for _kind in calib._KINDS:  # noqa: F821
+        register_kind(_kind, calib.from_dict)  # noqa: F821
 
 
 def demo(out_dir: str = "quadid-demo", seed: int = 2024, quiet: bool = False):
