@@ -48,11 +48,33 @@ def test_demo_end_to_end(tmp_path):
     r = subprocess.run([sys.executable, "-m", "quadid", "demo", "--out", str(tmp_path / "d"), "--json"], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     s = json.loads(r.stdout)
-    # The sweep recovers the thesis structure ARX(10,10,5) from the simulated rig.
-    assert (s["best"]["na"], s["best"]["nb"], s["best"]["nk"]) == (10, 10, 5)
-    assert s["best"]["stable"]
-    assert s["best"]["fit_validation"] > 80.0
-    for f in ("model.json", "sweep.json", "estimation.csv", "validation.csv", "summary.json", "summary.txt"):
-        assert (tmp_path / "d" / f).exists()
+    # Calibration recovers the simulator's error models.
+    acc = s["calibration"]["accelerometer"]
+    assert acc["rmse_after_g"] < acc["rmse_before_g"] / 10 and acc["max_abs_error"] < 2e-3
+    assert s["calibration"]["magnetometer"]["offset_error_uT"] < 0.5
+    assert s["calibration"]["magnetometer"]["ellipsoid_rel_error"] < 0.01
+    # Balancing lowers the total vibration strength.
+    assert s["balancing"]["total_after"] < s["balancing"]["total_before"]
+    # Grey box within three reported standard deviations of the simulator's values.
+    g = s["greybox"]
+    assert abs(g["kt"] - g["kt_truth"]) < 3 * g["kt_std"]
+    for v, sd, tr in zip(g["inertia"], g["inertia_std"], g["inertia_truth"]):
+        assert abs(v - tr) < 3 * sd
+    # Identification: the simulator has one sample of delay; gain and dominant poles recovered.
+    i = s["identification"]
+    assert i["best"]["nk"] == 1 and i["fit_validation"] > 95.0
+    assert abs(i["dc_gain"] - i["dc_gain_truth"]) < 0.03 * abs(i["dc_gain_truth"])
+    for est, tr in zip(i["dominant_pole_radii"], i["dominant_pole_radii_truth"]):
+        assert abs(est - tr) < 0.005
+    # Tuning improves the thesis cost on the model and in the 6-DOF flight.
+    assert s["control"]["ga"]["cost_itae"] < s["control"]["ga"]["baseline_cost_itae"]
+    assert s["flight"]["itae_improvement_percent"] > 0.0
+    # The spine recovers the thesis' published structure from its own rig.
+    assert s["thesis_model_check"]["best"] == [10, 10, 5]
+    for f in ("model.json", "sweep.json", "accel_calibration.json", "mag_calibration.json", "tuned_gains.json", "lqr_roll.json",
+              "quadid_params.h", "flights.csv", "summary.json", "summary.txt"):
+        assert (tmp_path / "d" / f).exists(), f
     m = qi.load(tmp_path / "d" / "model.json")
-    assert m.na == 10 and m.nk == 5
+    assert isinstance(m, qi.PolyModel) and m.nk == 1
+    assert qi.load(tmp_path / "d" / "tuned_gains.json").gains == s["control"]["ga"]["gains"]
+    assert not [p for p in (tmp_path / "d").iterdir() if p.name.startswith(".")]  # no temporary files left

@@ -68,3 +68,27 @@ def rig(
     )
     out["ts"] = float(ts)
     return RigRun(out)
+
+
+# The 6-DOF aircraft, its flight software and its test benches (see quadid.quadsim).
+from .quadsim import (  # noqa: E402
+    THESIS_FLOWN_GAINS,
+    VIBRATION_AFTER,
+    VIBRATION_BEFORE,
+    Experiment,
+    QuadParams,
+    SimRun,
+    accel_session,
+    balancing_runs,
+    bifilar_run,
+    hover_hold,
+    mag_session,
+    motor_step,
+    pendulum_run,
+    prbs_experiment,
+    rate_model,
+    simulate,
+    thesis_params,
+    thrust_stand,
+)
+from .quadsim import THESIS_ID_GAINS as THESIS_AXIS_GAINS  # noqa: E402  per-axis lists [c1_kp, c2_kp, c2_ki, c2_kd]
