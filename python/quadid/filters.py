@@ -45,8 +45,8 @@ __all__ = [
 THESIS_BETA = 0.973
 
 
-def _rows3(x: Any, name: str) -> np.ndarray:
-    a = as_float_array(x, name, ndim=2, min_len=1)
+def _rows3(x: Any, name: str, finite: bool = True) -> np.ndarray:
+    a = as_float_array(x, name, ndim=2, min_len=1, finite=finite)
     if a.shape[1] != 3:
         raise ShapeError(f"{name}: expected shape (N, 3), got {a.shape}")
     return a
@@ -129,8 +129,10 @@ def complementary(
     """
     ts = positive(ts, "ts")
     b = _beta(ts, beta, tau)
-    g = _rows3(gyro, "gyro")
-    a = _rows3(acc, "acc")
+    # The finiteness scan is left to the Rust kernel, which folds it into its single pass and
+    # raises NonFiniteError with the same channel, flat index and count as as_float_array.
+    g = _rows3(gyro, "gyro", finite=False)
+    a = _rows3(acc, "acc", finite=False)
     _same_len(a.shape[0], gyro=g)
     return _core.filters_complementary(g, a, ts, b, _cutoff(acc_cutoff, "acc_cutoff"), _cutoff(gyro_cutoff, "gyro_cutoff"), _cutoff(gyro_highpass, "gyro_highpass"))
 

@@ -1,6 +1,8 @@
 //! Bindings of `quadcore::filters`: array calls and streaming classes that hold the core state.
 
-use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
+use std::borrow::Cow;
+
+use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use quadcore::filters::{self, ComplementaryOptions, EkfOptions};
 use quadcore::Error;
@@ -31,6 +33,23 @@ fn q0_of(py: Python<'_>, q0: Option<PyReadonlyArray1<'_, f64>>) -> PyResult<Opti
 }
 
 
+/// (N, 3) rows of a C-contiguous array read in place, else copied.
+///
+/// Reading in place is sound here: `quadid.filters` passes the private float64 C-contiguous copy
+/// made by `quadid._arrays.as_float_array`, which no other Python code holds, so nothing can
+/// change it while the kernel runs with the GIL released. Any other layout is copied.
+fn rows3_view<'a>(py: Python<'_>, a: &'a PyReadonlyArray2<'_, f64>, what: &str) -> PyResult<Cow<'a, [[f64; 3]]>> {
+    let (r, c) = a.as_array().dim();
+    if c != 3 {
+        return Err(to_pyerr(py, &Error::shape(what, "(N, 3)", format!("({r}, {c})"))));
+    }
+    match a.as_slice() {
+        // as_slice also accepts Fortran order, whose rows are not consecutive: require C order
+        Ok(s) if a.is_c_contiguous() => Ok(Cow::Borrowed(s.as_chunks::<3>().0)),
+        _ => Ok(Cow::Owned(rows3(py, a, what)?)),
+    }
+}
+
 #[pyfunction]
 #[pyo3(name = "filters_complementary", signature = (gyro, acc, ts, beta, acc_lowpass=None, gyro_lowpass=None, gyro_highpass=None))]
 #[allow(clippy::too_many_arguments)]
@@ -44,12 +63,13 @@ fn complementary<'py>(
     gyro_lowpass: Option<f64>,
     gyro_highpass: Option<f64>,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-    let g = rows3(py, &gyro, "gyro")?;
-    let a = rows3(py, &acc, "acc")?;
+    let g = rows3_view(py, &gyro, "gyro")?;
+    let a = rows3_view(py, &acc, "acc")?;
     let opts = ComplementaryOptions { acc_lowpass, gyro_lowpass, gyro_highpass };
-    let out = guarded(py, || filters::complementary(&g, &a, ts, beta, &opts))?;
-    let n = out.len();
-    let flat: Vec<f64> = out.into_iter().flatten().collect();
+    let n = a.len();
+    // The result buffer is handed to numpy without a copy.
+    let mut flat = vec![0.0f64; 2 * n];
+    guarded(py, || filters::complementary_into(&g, &a, ts, beta, &opts, flat.as_chunks_mut::<2>().0))?;
     let arr = numpy::ndarray::Array2::from_shape_vec((n, 2), flat).map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
     Ok(numpy::IntoPyArray::into_pyarray(arr, py))
 }

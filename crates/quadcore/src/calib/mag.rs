@@ -235,15 +235,18 @@ pub fn magnetometer(points: &[[f64; 3]], opts: &MagOptions) -> Result<MagCalibra
         cov += d * d.transpose();
     }
     cov /= n as f64;
-    let pre_coverage = sphere_coverage(xs.iter().map(|x| {
-        let d = x - mu;
-        [d[0], d[1], d[2]]
-    }));
+    // Only needed to explain a refusal: computed on those paths alone.
+    let pre_coverage = || {
+        sphere_coverage(xs.iter().map(|x| {
+            let d = x - mu;
+            [d[0], d[1], d[2]]
+        }))
+    };
     let (ev, evec) = sym_eigen3(&cov).ok_or_else(|| Error::Calibration { reason: "covariance eigen-decomposition failed".into() })?;
     let lmax = ev.iter().copied().fold(0.0, f64::max);
     let lmin = ev.iter().copied().fold(f64::INFINITY, f64::min);
     if !(lmax > 0.0) {
-        return Err(Error::Degenerate { reason: "all points are identical (one cluster)".into(), coverage: pre_coverage });
+        return Err(Error::Degenerate { reason: "all points are identical (one cluster)".into(), coverage: pre_coverage() });
     }
     if !(lmin > 4e-4 * lmax) {
         return Err(Error::Degenerate {
@@ -251,7 +254,7 @@ pub fn magnetometer(points: &[[f64; 3]], opts: &MagOptions) -> Result<MagCalibra
                 "the points are planar (spread ratio {:.2e} across the thinnest direction): rotations about one axis only; rotate the sensor through all orientations",
                 (lmin.max(0.0) / lmax).sqrt()
             ),
-            coverage: pre_coverage,
+            coverage: pre_coverage(),
         });
     }
     // Whitening y = W (x - mu), W = V diag(l^-1/2) V^T.

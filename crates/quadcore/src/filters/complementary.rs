@@ -77,12 +77,64 @@ pub struct ComplementaryOptions {
     pub gyro_highpass: Option<f64>,
 }
 
-/// Accelerometer roll and pitch as flown (rad).
+/// `atan(n_j / d_j)` (rad) of two lanes with `n_j, d_j >= 0` and `r = sqrt(n_j^2 + d_j^2)`
+/// (the same for both lanes: the accelerometer norm), to a few units in the last place, with
+/// no branch so that both lanes run in one vector register.
+///
+/// With `lo = min(n, d)`, `hi = max(n, d)` and `z = lo / hi` in [0, 1]
+/// (`atan(n/d) = pi/2 - atan(d/n)` when `n > d`), the half-angle identity
+/// `atan(z) = 2 atan(z / (1 + sqrt(1 + z^2))) = 2 atan(w)`, `w = lo / (hi + r)`, needs one
+/// division and brings `w` into [0, tan(pi/8)]; there `atan(w) = w + w^3 P(w^2)` with `P` the
+/// degree-10 Chebyshev interpolant of `(atan(sqrt s) - sqrt s) / s^(3/2)` on
+/// `[0, tan(pi/8)^2]`, evaluated by Estrin's scheme (relative error of the angle below 5e-18 before rounding). `0/0` (an
+/// accelerometer sample of zero norm) gives NaN.
+#[inline(always)]
+fn atan_pair(n: [f64; 2], d: [f64; 2], r: f64) -> [f64; 2] {
+    const P: [f64; 11] = [
+        -0.3333333333333333,
+        0.1999999999999552,
+        -0.14285714284666542,
+        0.11111111015256361,
+        -0.09090904578123903,
+        0.07692183190826087,
+        -0.06664511447381948,
+        0.0585814891280221,
+        -0.0508544973794026,
+        0.03923165829558719,
+        -0.01917688711906226,
+    ];
+    let mut out = [0.0; 2];
+    for j in 0..2 {
+        let lo = n[j].min(d[j]);
+        let hi = n[j].max(d[j]);
+        let w = lo / (hi + r);
+        let s = w * w;
+        // Estrin's scheme (short dependency chain): pairs, then powers s^2, s^4, s^8.
+        let s2 = s * s;
+        let s4 = s2 * s2;
+        let q01 = P[0] + P[1] * s;
+        let q23 = P[2] + P[3] * s;
+        let q45 = P[4] + P[5] * s;
+        let q67 = P[6] + P[7] * s;
+        let q89 = P[8] + P[9] * s;
+        let p = (q01 + s2 * q23) + s4 * ((q45 + s2 * q67) + s4 * (q89 + s2 * P[10]));
+        let a = 2.0 * (w + w * s * p);
+        out[j] = if n[j] > d[j] { std::f64::consts::FRAC_PI_2 - a } else { a };
+    }
+    out
+}
+
+/// Accelerometer roll and pitch as flown (rad): `roll = atan(ay / sqrt(ax^2 + az^2))`,
+/// `pitch = atan(-ax / sqrt(ay^2 + az^2))`, evaluated as `sign(num) atan(|num| / den)`.
 #[inline]
 pub fn acc_angles(a: &[f64; 3]) -> [f64; 2] {
-    let roll = (a[1] / (a[0] * a[0] + a[2] * a[2]).sqrt()).atan();
-    let pitch = (-a[0] / (a[1] * a[1] + a[2] * a[2]).sqrt()).atan();
-    [roll, pitch]
+    let (x2, y2, z2) = (a[0] * a[0], a[1] * a[1], a[2] * a[2]);
+    let num = [a[1], -a[0]];
+    let den = [(x2 + z2).sqrt(), (y2 + z2).sqrt()];
+    // |a| (same unit as a) closes both right triangles: num^2 + den^2 = |a|^2
+    let r = (x2 + y2 + z2).sqrt();
+    let t = atan_pair([num[0].abs(), num[1].abs()], den, r);
+    [t[0].copysign(num[0]), t[1].copysign(num[1])]
 }
 
 /// Streaming complementary filter.
@@ -90,6 +142,10 @@ pub fn acc_angles(a: &[f64; 3]) -> [f64; 2] {
 pub struct Complementary {
     pub ts: f64,
     pub beta: f64,
+    /// `beta ts` (s) and `1 - beta`: eq 5.2 is evaluated as
+    /// `angle_k = beta angle_(k-1) + (beta ts gyro_k + (1 - beta) acc_angle_k)`.
+    bts: f64,
+    cb: f64,
     angle: [f64; 2],
     started: bool,
     acc_lp: Option<LowPass>,
@@ -114,7 +170,7 @@ impl Complementary {
                 }
             }
         }
-        Ok(Complementary { ts, beta, angle: [0.0; 2], started: false, acc_lp, gyro_lp, gyro_hp })
+        Ok(Complementary { ts, beta, bts: beta * ts, cb: 1.0 - beta, angle: [0.0; 2], started: false, acc_lp, gyro_lp, gyro_hp })
     }
 
     /// `beta = tau / (ts + tau)` (eq 5.2), `tau` in s.
@@ -140,6 +196,12 @@ impl Complementary {
         Ok(self.fuse(gyro, &aa))
     }
 
+    /// The input term of eq 5.2, `u = beta ts gyro + (1 - beta) acc_angle` (rad).
+    #[inline(always)]
+    fn input(&self, g: &[f64; 3], aa: &[f64; 2]) -> [f64; 2] {
+        [self.bts * g[0] + self.cb * aa[0], self.bts * g[1] + self.cb * aa[1]]
+    }
+
     /// Gyro pre-filters and the recursion of eq 5.2, given the accelerometer angles.
     #[inline]
     fn fuse(&mut self, gyro: &[f64; 3], aa: &[f64; 2]) -> [f64; 2] {
@@ -154,46 +216,122 @@ impl Complementary {
             self.angle = *aa;
             self.started = true;
         } else {
-            let b = self.beta;
-            self.angle[0] = b * (self.angle[0] + g[0] * self.ts) + (1.0 - b) * aa[0];
-            self.angle[1] = b * (self.angle[1] + g[1] * self.ts) + (1.0 - b) * aa[1];
+            let u = self.input(&g, aa);
+            self.angle[0] = self.beta * self.angle[0] + u[0];
+            self.angle[1] = self.beta * self.angle[1] + u[1];
         }
         self.angle
     }
 }
 
-/// The array form: one [`Complementary`] stepped over all samples (so both agree exactly).
+/// First non-finite value of rows `x`: (flat index `3 k + j`, count).
+fn first_non_finite(x: &[[f64; 3]]) -> Option<(usize, usize)> {
+    let flat = x.as_flattened();
+    let first = flat.iter().position(|v| !v.is_finite())?;
+    Some((first, flat[first..].iter().filter(|v| !v.is_finite()).count()))
+}
+
+fn annotate(e: Error, k: usize) -> Error {
+    match e {
+        Error::NonFinite { channel, count, .. } => Error::NonFinite { channel, index: k, count },
+        Error::Calibration { reason } => Error::Calibration { reason: format!("sample {k}: {reason}") },
+        o => o,
+    }
+}
+
+/// Samples per parallel block of the array form.
+const BLOCK: usize = 16_384;
+
+/// The array form; returns `[roll, pitch]` per sample. See [`complementary_into`].
 pub fn complementary(gyro: &[[f64; 3]], acc: &[[f64; 3]], ts: f64, beta: f64, opts: &ComplementaryOptions) -> Result<Vec<[f64; 2]>> {
+    let mut out = vec![[0.0; 2]; acc.len()];
+    complementary_into(gyro, acc, ts, beta, opts, &mut out)?;
+    Ok(out)
+}
+
+/// The array form writing into `out` (one row per sample); the numbers are those of stepping
+/// one [`Complementary`] over the samples, bit for bit.
+///
+/// Non-finite inputs fail with [`Error::NonFinite`] whose `index` is the flat index `3 k + j`
+/// of the first offending value of the (N, 3) channel (gyro checked before acc).
+///
+/// Without an accelerometer pre-filter the per-sample work is independent: a parallel pass over
+/// blocks checks finiteness and writes the input term `u_k` of eq 5.2 (the accelerometer
+/// angles, the same [`acc_angles`] as `step`) into `out`; a serial pass then runs
+/// `angle_k = beta angle_(k-1) + u_k` in place. No per-sample allocation.
+pub fn complementary_into(gyro: &[[f64; 3]], acc: &[[f64; 3]], ts: f64, beta: f64, opts: &ComplementaryOptions, out: &mut [[f64; 2]]) -> Result<()> {
     if gyro.len() != acc.len() {
         return Err(Error::shape("gyro vs acc samples", acc.len(), gyro.len()));
     }
-    let mut f = Complementary::new(ts, beta, opts)?;
-    if f.acc_lp.is_some() {
-        let mut out = Vec::with_capacity(gyro.len());
-        for (k, (g, a)) in gyro.iter().zip(acc).enumerate() {
-            out.push(f.step(g, a).map_err(|e| match e {
-                Error::NonFinite { channel, count, .. } => Error::NonFinite { channel, index: k, count },
-                Error::Calibration { reason } => Error::Calibration { reason: format!("sample {k}: {reason}") },
-                o => o,
-            })?);
-        }
-        return Ok(out);
+    if out.len() != acc.len() {
+        return Err(Error::shape("output rows", acc.len(), out.len()));
     }
-    // Without an accelerometer pre-filter the accelerometer angles of the samples are
-    // independent: computed in parallel with the same function as `step`, then the serial
-    // recursion (bit-identical to stepping).
+    let mut f = Complementary::new(ts, beta, opts)?;
+    let plain = opts.acc_lowpass.is_none() && opts.gyro_lowpass.is_none() && opts.gyro_highpass.is_none();
     for (name, x) in [("gyro", gyro), ("acc", acc)] {
-        if let Some(k) = x.iter().position(|v| !(v[0].is_finite() && v[1].is_finite() && v[2].is_finite())) {
-            let count = x.iter().flat_map(|v| v.iter()).filter(|v| !v.is_finite()).count();
-            return Err(Error::NonFinite { channel: name.into(), index: k, count });
+        // A cheap vectorised screen first (v - v is NaN exactly for NaN and +-Inf).
+        let screen = || x.as_flattened().iter().fold(0.0, |s, v| s + (v - v));
+        if opts.acc_lowpass.is_some() && screen().is_nan() {
+            if let Some((index, count)) = first_non_finite(x) {
+                return Err(Error::NonFinite { channel: name.into(), index, count });
+            }
         }
+    }
+    if opts.acc_lowpass.is_some() {
+        for (k, (g, a)) in gyro.iter().zip(acc).enumerate() {
+            out[k] = f.step(g, a).map_err(|e| annotate(e, k))?;
+        }
+        return Ok(());
     }
     use rayon::prelude::*;
-    let aa: Vec<[f64; 2]> = acc.par_iter().with_min_len(4096).map(acc_angles).collect();
-    if let Some(k) = aa.iter().position(|v| !(v[0].is_finite() && v[1].is_finite())) {
-        return Err(Error::Calibration { reason: format!("sample {k}: accelerometer sample with zero norm: roll/pitch undefined") });
+    let (bts, cb) = (f.bts, f.cb);
+    // Pass 1 (parallel): u_k (or the plain angles when the gyro is pre-filtered) and screens.
+    let flags = out
+        .par_chunks_mut(BLOCK)
+        .zip(acc.par_chunks(BLOCK))
+        .zip(gyro.par_chunks(BLOCK))
+        .map(|((o, a), g)| {
+            let (mut sg, mut sa, mut su) = (0.0f64, 0.0f64, 0.0f64);
+            for ((o, a), g) in o.iter_mut().zip(a).zip(g) {
+                sg += (g[0] - g[0]) + (g[1] - g[1]) + (g[2] - g[2]);
+                sa += (a[0] - a[0]) + (a[1] - a[1]) + (a[2] - a[2]);
+                let aa = acc_angles(a);
+                su += (aa[0] - aa[0]) + (aa[1] - aa[1]);
+                *o = if plain { [bts * g[0] + cb * aa[0], bts * g[1] + cb * aa[1]] } else { aa };
+            }
+            (sg.is_nan(), sa.is_nan(), su.is_nan())
+        })
+        .reduce(|| (false, false, false), |x, y| (x.0 | y.0, x.1 | y.1, x.2 | y.2));
+    for (bad, name, x) in [(flags.0, "gyro", gyro), (flags.1, "acc", acc)] {
+        if bad {
+            if let Some((index, count)) = first_non_finite(x) {
+                return Err(Error::NonFinite { channel: name.into(), index, count });
+            }
+        }
     }
-    Ok(gyro.iter().zip(&aa).map(|(g, a)| f.fuse(g, a)).collect())
+    if flags.2 {
+        if let Some(k) = acc.iter().position(|a| acc_angles(a).iter().any(|v| !v.is_finite())) {
+            return Err(Error::Calibration { reason: format!("sample {k}: accelerometer sample with zero norm: roll/pitch undefined") });
+        }
+    }
+    if out.is_empty() {
+        return Ok(());
+    }
+    if plain {
+        // Pass 2 (serial): out[0] = acc angles of sample 0, then angle_k = beta angle_(k-1) + u_k.
+        out[0] = acc_angles(&acc[0]);
+        let mut x = out[0];
+        for o in out[1..].iter_mut() {
+            x = [beta * x[0] + o[0], beta * x[1] + o[1]];
+            *o = x;
+        }
+    } else {
+        for (o, g) in out.iter_mut().zip(gyro) {
+            let aa = *o;
+            *o = f.fuse(g, &aa);
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -222,5 +360,58 @@ mod tests {
         let out = complementary(&vec![[0.1, -0.2, 0.0]; n], &vec![[0.0, 0.0, 1.0]; n], 0.01, 1.0, &Default::default()).unwrap();
         assert!((out[n - 1][0] - 0.1 * 0.01 * 99.0).abs() < 1e-12);
         assert!((out[n - 1][1] + 0.2 * 0.01 * 99.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn acc_angles_match_libm_atan() {
+        // Against the formula written with the standard library: a few units in the last place.
+        let mut worst = 0.0f64;
+        for i in 0..200_000u32 {
+            let t = i as f64 * 1e-3;
+            let a = [3.0 * (0.7 * t).sin() * (t * 1e-3).exp(), -2.0 * (1.3 * t).cos(), 0.5 + (0.11 * t).sin()];
+            let ours = acc_angles(&a);
+            let roll = (a[1] / (a[0] * a[0] + a[2] * a[2]).sqrt()).atan();
+            let pitch = (-a[0] / (a[1] * a[1] + a[2] * a[2]).sqrt()).atan();
+            for (o, r) in ours.iter().zip([roll, pitch]) {
+                worst = worst.max((o - r).abs() / r.abs().max(1e-300));
+            }
+        }
+        assert!(worst < 2e-15, "worst relative difference {worst:e}");
+        // Limits: vertical axis, exact zero, zero norm.
+        let v = acc_angles(&[0.0, 1.0, 0.0]);
+        assert_eq!(v, [std::f64::consts::FRAC_PI_2, 0.0]);
+        assert_eq!(acc_angles(&[0.0, 0.0, 1.0]), [0.0, 0.0]);
+        assert!(acc_angles(&[0.0, 0.0, 0.0])[0].is_nan());
+    }
+
+    #[test]
+    fn non_finite_reports_flat_index_and_zero_norm_the_sample() {
+        let mut g = vec![[0.0; 3]; 40_000];
+        let mut a = vec![[0.0, 0.0, 1.0]; 40_000];
+        g[20_001][2] = f64::NAN;
+        g[30_000][0] = f64::INFINITY;
+        let e = complementary(&g, &a, 0.01, 0.9, &Default::default()).unwrap_err();
+        assert_eq!(e, Error::NonFinite { channel: "gyro".into(), index: 3 * 20_001 + 2, count: 2 });
+        g[20_001][2] = 0.0;
+        g[30_000][0] = 0.0;
+        a[33_333] = [0.0; 3];
+        match complementary(&g, &a, 0.01, 0.9, &Default::default()).unwrap_err() {
+            Error::Calibration { reason } => assert!(reason.starts_with("sample 33333:"), "{reason}"),
+            e => panic!("{e:?}"),
+        }
+    }
+
+    #[test]
+    fn array_equals_stepping_bit_for_bit() {
+        let n = 50_000;
+        let g: Vec<[f64; 3]> = (0..n).map(|k| [(k as f64 * 0.01).sin(), (k as f64 * 0.02).cos(), 0.1]).collect();
+        let a: Vec<[f64; 3]> = (0..n).map(|k| [0.2 * (k as f64 * 0.003).sin(), -0.1, 1.0 + 0.1 * (k as f64 * 0.05).cos()]).collect();
+        for opts in [ComplementaryOptions::default(), ComplementaryOptions { gyro_lowpass: Some(20.0), ..Default::default() }] {
+            let out = complementary(&g, &a, 0.004, 0.97, &opts).unwrap();
+            let mut f = Complementary::new(0.004, 0.97, &opts).unwrap();
+            for k in 0..n {
+                assert_eq!(out[k], f.step(&g[k], &a[k]).unwrap(), "sample {k}");
+            }
+        }
     }
 }

@@ -12,5 +12,5 @@ pub mod kalman;
 pub mod quat;
 
 pub use attitude::{check_unit_quaternion, run, AttitudeFilter, Ekf, EkfOptions, Madgwick, Mahony};
-pub use complementary::{acc_angles, complementary, Complementary, ComplementaryOptions, HighPass, LowPass};
+pub use complementary::{acc_angles, complementary, complementary_into, Complementary, ComplementaryOptions, HighPass, LowPass};
 pub use kalman::KalmanFilter;

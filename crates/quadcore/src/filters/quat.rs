@@ -110,8 +110,8 @@ pub fn from_acc_mag(acc: &[f64; 3], mag: Option<&[f64; 3]>) -> Quat {
         Some(m) => {
             let h = rotate(&q0, m);
             let yaw = h[1].atan2(h[0]);
-            // Rotating the body by yaw about world z puts the horizontal field on +x:
-            // the field in world becomes R_z(-yaw) h.
+            // With heading psi the world field is R_z(psi) h; psi = -atan2(hy, hx) puts its
+            // horizontal part on world +x.
             normalize(&mul(&from_euler(0.0, 0.0, -yaw), &q0))
         }
     }

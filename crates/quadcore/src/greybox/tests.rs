@@ -55,7 +55,7 @@ fn period_of_a_noisy_damped_sine() {
 #[test]
 fn bifilar_and_g_formulas() {
     let (m, b, l, g) = (1.05, 0.15, 0.6, 9.81);
-    let i = 0.0124;
+    let i: f64 = 0.0124;
     let t = std::f64::consts::TAU * (i * l / (m * g * b * b)).sqrt();
     let r = bifilar_inertia(m, b, l, &[t, t], g, &RigSigmas { b: 0.001, ..Default::default() }).unwrap();
     assert!((r.inertia - i).abs() < 1e-15);

@@ -102,7 +102,7 @@ impl Default for PrbsOptions {
 }
 
 /// Inverse of the sensor error models as firmware corrections (exact calibration).
-fn exact_corrections(s: &SensorSuite, fsw: &mut FswConfig) -> Result<()> {
+pub fn exact_corrections(s: &SensorSuite, fsw: &mut FswConfig) -> Result<()> {
     let kg = inv3(&s.gyro.matrix)?;
     fsw.gyro_correction = Some((kg, s.gyro.offset));
     // The accelerometer correction as a general matrix: a_f = K^-1 (raw - o); eq 3.1's T S is
