@@ -167,9 +167,16 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+_DELEGATED = ("vibration", "tune")
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] in _DELEGATED:
+        # These verbs own their whole argument list (including --help).
+        args = argparse.Namespace(verb=argv[0], rest=argv[1:], func=_delegate(argv[0]))
+    else:
+        args = build_parser().parse_args(argv)
     try:
         return int(args.func(args))
     except QuadidError as exc:

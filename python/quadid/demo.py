@@ -37,10 +37,10 @@ from . import sim as qsim
 from .data import IdData
 from .errors import QuadidWarning
 from .ident import PolyModel, arx, arx_sweep, compare, prbs, prbs_design, resid
-from .io import save, write_json_atomic
+from .io import save, write_json_atomic, write_text_atomic
 
 TS = 0.004  # 250 Hz, the flight software's loop rate
-STEPS = 9
+STEPS = 8
 U_LIMIT = 400.0  # the flight software's rate-PID output limit [us] (the thesis' saturation 400)
 
 
@@ -256,9 +256,7 @@ def run(out_dir: str = "quadid-demo", seed: int = 2024, progress: bool = True) -
     text = format_summary(summary, sweep, report)
     summary["seconds"] = time.perf_counter() - prog.t0
     write_json_atomic(out / "summary.json", summary)
-    tmp = out / ".summary.txt.tmp"
-    tmp.write_text(text + "\n")
-    tmp.replace(out / "summary.txt")
+    write_text_atomic(out / "summary.txt", text + "\n")
     prog.step(f"wrote {len(summary['artefacts'])} artefacts to {out}")
     summary["text"] = text
     return summary

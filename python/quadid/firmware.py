@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 from pathlib import Path
 from typing import Any, Dict, Mapping, Optional, Union
 
@@ -17,6 +16,7 @@ import numpy as np
 
 from ._arrays import as_float_array, positive
 from .errors import InvalidParameterError
+from .io import write_text_atomic
 
 _GAIN_KEYS = ("c1_kp", "c2_kp", "c2_ki", "c2_kd")
 
@@ -133,18 +133,4 @@ def export_header(path: Union[str, os.PathLike], **kwargs: Any) -> Path:
     ``(matrix, offset)`` pairs), ``aircraft`` (``kt``, ``ktau``, ``arm``), ``d_cutoff_hz``,
     ``u_limit``. Every value is validated before anything is written.
     """
-    text = header_text(**kwargs)
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", dir=str(p.parent))
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, p)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-    return p
+    return write_text_atomic(path, header_text(**kwargs))

@@ -45,11 +45,11 @@ def _clean(x: Any) -> Any:
     return x
 
 
-def write_json_atomic(path: Union[str, os.PathLike], payload: Dict[str, Any]) -> Path:
-    """Writes ``payload`` as JSON to ``path`` through a temporary file and a rename."""
+def write_text_atomic(path: Union[str, os.PathLike], text: str) -> Path:
+    """Writes ``text`` to ``path`` through a temporary file in the same folder and a rename, so
+    readers see the old file or the new one, never half of one."""
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
-    text = json.dumps(_clean(payload), indent=1, allow_nan=False)
     fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=str(p.parent))
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as f:
@@ -64,6 +64,11 @@ def write_json_atomic(path: Union[str, os.PathLike], payload: Dict[str, Any]) ->
             pass
         raise
     return p
+
+
+def write_json_atomic(path: Union[str, os.PathLike], payload: Dict[str, Any]) -> Path:
+    """Writes ``payload`` as JSON to ``path`` atomically (NaN/Inf stored as null)."""
+    return write_text_atomic(path, json.dumps(_clean(payload), indent=1, allow_nan=False))
 
 
 def save(obj: Any, path: Union[str, os.PathLike]) -> Path:
