@@ -15,7 +15,7 @@ pub fn vec1(a: &PyReadonlyArray1<'_, f64>) -> Vec<f64> {
 /// Rows of a 2-D array, each copied (for channel-major inputs: one row per channel).
 pub fn rows2(a: &PyReadonlyArray2<'_, f64>) -> Vec<Vec<f64>> {
     let v = a.as_array();
-    v.rows().into_iter().map(|r| r.iter().copied().collect()).collect()
+    v.rows().into_iter().map(|r| r.as_slice().map(|s| s.to_vec()).unwrap_or_else(|| r.iter().copied().collect())).collect()
 }
 
 pub fn arr1<'py>(py: Python<'py>, v: Vec<f64>) -> Bound<'py, PyArray1<f64>> {

@@ -9,8 +9,8 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use super::prbs::excitation_order_pooled;
-use super::{count_rows, equation_errors, lag_gram, regressor_matrix, regressor_t_mul, validate_records, LagRange, Record, Structure};
+use super::prbs::pivot_order;
+use super::{count_rows, lag_gram, regressor_matrix, residual_pass, validate_records, LagRange, Record, Structure};
 use crate::error::{Error, Result};
 use crate::linalg::{qr_lstsq, GramFactor, Solver, GRAM_COND_LIMIT};
 
@@ -112,16 +112,32 @@ pub fn fpe(rss: f64, n: usize, d: usize) -> f64 {
     (rss / nf) * (1.0 + r) / (1.0 - r)
 }
 
-/// Checks that every input used by the structure excites at least `nb` coefficients.
-pub(crate) fn check_excitation(records: &[Record<'_>], s: &Structure) -> Result<Vec<usize>> {
+/// Condition number of the scaled regressor above which the Cholesky solution is refined.
+/// Below it the normal equations are accurate to about eps * cond^2 < 2e-9 relative.
+pub const REFINE_COND: f64 = 3e3;
+
+/// `RSS = y'y - theta' X'y` from the Gram matrix is used when it is at least this fraction of
+/// `y'y`: its rounding error is then below about eps / RSS_FROM_GRAM = 2e-10 relative. Smaller
+/// residuals are summed from the data.
+pub const RSS_FROM_GRAM: f64 = 1e-6;
+
+/// Checks that every input used by the structure excites at least `nb` coefficients, from the
+/// input's block of the Gram matrix `full` (lags nk..nk+nb-1 over the regressor rows; the
+/// definition of [`super::excitation_order`], searched up to nb).
+pub(crate) fn excitation_from_gram(full: &DMatrix<f64>, s: &Structure) -> Result<Vec<usize>> {
     let mut orders = Vec::with_capacity(s.nb.len());
+    let mut off = s.na + 1;
     for (i, nb) in s.nb.iter().enumerate() {
-        let chans: Vec<&[f64]> = records.iter().map(|r| r.u[i]).collect();
-        // Only `order >= nb` matters here, so the search stops at nb (nb dot products).
-        let order = if *nb > 0 { excitation_order_pooled(&chans, Some(*nb)) } else { 0 };
+        let order = if *nb > 0 {
+            let idx: Vec<usize> = (off..off + nb).collect();
+            pivot_order(full, &idx)
+        } else {
+            0
+        };
         if *nb > 0 && order < *nb {
             return Err(Error::NotExcited { channel: format!("input u[{i}]"), needed: *nb, achieved: order });
         }
+        off += nb;
         orders.push(order);
     }
     Ok(orders)
@@ -150,14 +166,15 @@ pub fn arx(records: &[Record<'_>], s: &Structure, opts: &ArxOptions) -> Result<A
     let t0 = s.t0();
     let p = s.n_params();
     let rows = count_rows(records, t0, p)?;
-    let excitation = if opts.check_excitation { check_excitation(records, s)? } else { vec![0; nu] };
     let cols = s.columns();
+    let (ranges, idx) = ranges_with_target(s);
+    // One Gram matrix serves the excitation check and the normal equations.
+    let full = lag_gram(records, &ranges, t0);
+    let excitation = if opts.check_excitation { excitation_from_gram(&full, s)? } else { vec![0; nu] };
 
     let gram_try = if opts.force_qr {
         None
     } else {
-        let (ranges, idx) = ranges_with_target(s);
-        let full = lag_gram(records, &ranges, t0);
         let sign: Vec<f64> = cols.iter().map(|c| c.sign).collect();
         let g = DMatrix::from_fn(p, p, |i, j| sign[i] * sign[j] * full[(idx[i], idx[j])]);
         let rhs = DVector::from_fn(p, |i, _| sign[i] * full[(idx[i], 0)]);
@@ -171,21 +188,27 @@ pub fn arx(records: &[Record<'_>], s: &Structure, opts: &ArxOptions) -> Result<A
     let (theta, ginv, cond, solver, rss) = match gram_try {
         Some((f, rhs)) => {
             let mut theta = f.solve(&rhs);
-            // One step of iterative refinement: theta += G^-1 X^T (y - X theta).
-            let mut corr = DVector::zeros(p);
-            for rec in records {
-                let e = equation_errors(rec, &cols, theta.as_slice(), t0);
-                let xe = regressor_t_mul(rec, &cols, &e, t0);
-                for k in 0..p {
-                    corr[k] += xe[k];
+            // The normal equations lose about eps cond^2; above REFINE_COND one step of iterative
+            // refinement, theta += G^-1 X^T (y - X theta), with directly computed residuals
+            // restores the accuracy of a QR solution.
+            if f.cond > REFINE_COND {
+                let mut corr = DVector::zeros(p);
+                for rec in records {
+                    let (_, xe) = residual_pass(rec, &cols, theta.as_slice(), t0, true);
+                    for k in 0..p {
+                        corr[k] += xe[k];
+                    }
                 }
+                theta += f.solve(&corr);
             }
-            theta += f.solve(&corr);
-            let mut rss = 0.0;
-            for rec in records {
-                let e = equation_errors(rec, &cols, theta.as_slice(), t0);
-                rss += crate::linalg::dot(&e, &e);
-            }
+            // y'y - theta'X'y cancels for very good fits; then the residuals are summed from the data.
+            let yy = full[(0, 0)];
+            let rss_gram = yy - theta.dot(&rhs);
+            let rss = if f.cond <= REFINE_COND && rss_gram >= RSS_FROM_GRAM * yy {
+                rss_gram
+            } else {
+                records.iter().map(|rec| residual_pass(rec, &cols, theta.as_slice(), t0, false).0).sum()
+            };
             (theta, f.inverse(), f.cond, Solver::Cholesky, rss)
         }
         None => {
@@ -253,7 +276,10 @@ mod tests {
             assert!((p - t).abs() < 1e-9, "{p} vs {t}");
         }
         assert_eq!(fit.solver, Solver::Cholesky);
-        assert_eq!(fit.b()[0], vec![0.0, 0.0, 0.8, -0.3]);
+        let b0 = &fit.b()[0];
+        assert_eq!(b0.len(), 4);
+        assert_eq!(&b0[..2], &[0.0, 0.0]);
+        assert!((b0[2] - 0.8).abs() < 1e-9 && (b0[3] + 0.3).abs() < 1e-9);
         let qr = arx(&[Record::new(&y, vec![&u0, &u1])], &s, &ArxOptions { force_qr: true, ..Default::default() }).unwrap();
         for (p, t) in qr.params.iter().zip(truth) {
             assert!((p - t).abs() < 1e-9);

@@ -182,54 +182,92 @@ pub(crate) struct LagRange {
     pub n: usize,
 }
 
-/// `M[i][j] = sum_{t=t0}^{N-1} xa(t - la_i) xb(t - lb_j)` for contiguous lag ranges, using the
-/// shift structure: only the first row and column are dot products (O(N) each), every other
-/// entry follows from its upper-left neighbour with two boundary terms:
-///
-/// `M(l+1, l'+1) = M(l, l') + xa(t0-1-l) xb(t0-1-l') - xa(N-1-l) xb(N-1-l')`.
-///
-/// Requires `t0 >= la_max`, `t0 >= lb_max` and `N > t0`.
-#[allow(clippy::too_many_arguments)]
-fn lag_block(xa: &[f64], a: LagRange, xb: &[f64], b: LagRange, t0: usize, out: &mut DMatrix<f64>, ro: usize, co: usize) {
-    let n = xa.len();
-    if a.n == 0 || b.n == 0 {
-        return;
-    }
-    let len = n - t0;
-    for j in 0..b.n {
-        let lb = b.lo + j;
-        out[(ro, co + j)] = dot(&xa[t0 - a.lo..t0 - a.lo + len], &xb[t0 - lb..t0 - lb + len]);
-    }
-    for i in 1..a.n {
-        let la = a.lo + i;
-        out[(ro + i, co)] = dot(&xa[t0 - la..t0 - la + len], &xb[t0 - b.lo..t0 - b.lo + len]);
-    }
-    for i in 1..a.n {
-        let la = a.lo + i - 1;
-        for j in 1..b.n {
-            let lb = b.lo + j - 1;
-            // `out` holds this record only (the caller sums records), so the recursion is
-            // applied to this record's own values.
-            let delta = xa[t0 - 1 - la] * xb[t0 - 1 - lb] - xa[n - 1 - la] * xb[n - 1 - lb];
-            out[(ro + i, co + j)] = out[(ro + i - 1, co + j - 1)] + delta;
-        }
-    }
-}
-
 /// Gram matrix of several lag ranges over all records (rows `t0..N-1` of each record), i.e.
 /// `X^T X` for the matrix `X` whose columns are every `(signal, lag)` of the ranges, never
-/// materialised. Cost O(N * (sum of range lengths)) instead of O(N p^2).
+/// materialised. Only the first row and column of each block are dot products (the first
+/// column of a diagonal block is its first row, by symmetry); the rest follows from the shift
+/// recursion `M(l+1, l'+1) = M(l, l') + xa(t0-1-l) xb(t0-1-l') - xa(N-1-l) xb(N-1-l')`
+/// (requires `t0 >= ` every lag and `N > t0`). Cost O(N * (sum of range lengths)) instead of O(N p^2); the dot
+/// products of long records run in parallel.
 pub(crate) fn lag_gram(records: &[Record<'_>], ranges: &[LagRange], t0: usize) -> DMatrix<f64> {
+    use rayon::prelude::*;
     let p: usize = ranges.iter().map(|r| r.n).sum();
     let mut g = DMatrix::zeros(p, p);
     let offsets: Vec<usize> = ranges.iter().scan(0, |acc, r| { let o = *acc; *acc += r.n; Some(o) }).collect();
     for rec in records {
-        // Each record is accumulated in its own block so the recursion uses this record's
-        // values only.
+        let n = rec.len();
+        let len = n - t0;
+        // (block a, block b, i, j) of every entry computed directly.
+        let mut tasks = Vec::new();
+        for ia in 0..ranges.len() {
+            for ib in ia..ranges.len() {
+                let (ra, rb) = (ranges[ia], ranges[ib]);
+                if ra.n == 0 || rb.n == 0 {
+                    continue;
+                }
+                for j in 0..rb.n {
+                    tasks.push((ia, ib, 0usize, j));
+                }
+                if ia != ib {
+                    for i in 1..ra.n {
+                        tasks.push((ia, ib, i, 0usize));
+                    }
+                }
+            }
+        }
+        // All dot products advance together over blocks of rows that stay in the cache, so the
+        // data streams from memory once instead of once per product.
+        const B: usize = 4096;
+        let chunk = |c0: usize| -> Vec<f64> {
+            let c1 = (c0 + B).min(n);
+            tasks
+                .iter()
+                .map(|&(ia, ib, i, j)| {
+                    let (ra, rb) = (ranges[ia], ranges[ib]);
+                    let (la, lb) = (ra.lo + i, rb.lo + j);
+                    dot(&signal(rec, ra.signal)[c0 - la..c1 - la], &signal(rec, rb.signal)[c0 - lb..c1 - lb])
+                })
+                .collect()
+        };
+        let add = |mut a: Vec<f64>, b: Vec<f64>| {
+            if a.is_empty() {
+                return b;
+            }
+            for (x, y) in a.iter_mut().zip(&b) {
+                *x += y;
+            }
+            a
+        };
+        let starts: Vec<usize> = (t0..n).step_by(B).collect();
+        // Parallel only when the work outweighs the scheduling (about 1e6 multiply-adds).
+        let vals: Vec<f64> = if len * tasks.len() > 1_000_000 {
+            starts.par_iter().map(|c| chunk(*c)).reduce(Vec::new, add)
+        } else {
+            starts.iter().map(|c| chunk(*c)).fold(Vec::new(), add)
+        };
+        let vals = if vals.is_empty() { vec![0.0; tasks.len()] } else { vals };
         let mut part = DMatrix::zeros(p, p);
-        for (ia, ra) in ranges.iter().enumerate() {
-            for (ib, rb) in ranges.iter().enumerate().skip(ia) {
-                lag_block(signal(rec, ra.signal), *ra, signal(rec, rb.signal), *rb, t0, &mut part, offsets[ia], offsets[ib]);
+        for (&(ia, ib, i, j), v) in tasks.iter().zip(&vals) {
+            part[(offsets[ia] + i, offsets[ib] + j)] = *v;
+            if ia == ib && i == 0 {
+                part[(offsets[ia] + j, offsets[ib])] = *v;
+            }
+        }
+        // Each record's block uses this record's values only in the recursion.
+        for ia in 0..ranges.len() {
+            for ib in ia..ranges.len() {
+                let (ra, rb) = (ranges[ia], ranges[ib]);
+                let (xa, xb) = (signal(rec, ra.signal), signal(rec, rb.signal));
+                let (ro, co) = (offsets[ia], offsets[ib]);
+                for i in 1..ra.n {
+                    let la = ra.lo + i - 1;
+                    for j in 1..rb.n {
+                        let lb = rb.lo + j - 1;
+                        // M(l+1, l'+1) = M(l, l') + xa(t0-1-l) xb(t0-1-l') - xa(N-1-l) xb(N-1-l')
+                        let delta = xa[t0 - 1 - la] * xb[t0 - 1 - lb] - xa[n - 1 - la] * xb[n - 1 - lb];
+                        part[(ro + i, co + j)] = part[(ro + i - 1, co + j - 1)] + delta;
+                    }
+                }
             }
         }
         g += part;
@@ -241,8 +279,57 @@ pub(crate) fn lag_gram(records: &[Record<'_>], ranges: &[LagRange], t0: usize) -
             g[(i, j)] = v;
         }
     }
-    // Diagonal blocks were filled in full by lag_block; mirror keeps them symmetric too.
     g
+}
+
+/// One pass over a record's regressor rows `t0..N-1` at `theta`: the residual sum of squares
+/// `sum_t e(t)^2` and, when `with_xte`, `X^T e`, with `e(t) = y(t) - phi(t)^T theta`. The rows
+/// are processed in blocks that stay in the L1 cache, blocks of long records in parallel.
+pub(crate) fn residual_pass(rec: &Record<'_>, cols: &[Column], theta: &[f64], t0: usize, with_xte: bool) -> (f64, Vec<f64>) {
+    use rayon::prelude::*;
+    const B: usize = 2048;
+    let n = rec.len();
+    let p = cols.len();
+    let block = |start: usize| -> (f64, Vec<f64>) {
+        let end = (start + B).min(n);
+        let m = end - start;
+        let mut buf = [0.0f64; B];
+        buf[..m].copy_from_slice(&rec.y[start..end]);
+        for (c, th) in cols.iter().zip(theta) {
+            let x = signal(rec, c.signal);
+            let coef = c.sign * th;
+            for (b, xv) in buf[..m].iter_mut().zip(&x[start - c.lag..end - c.lag]) {
+                *b -= coef * xv;
+            }
+        }
+        let e = &buf[..m];
+        let xte = if with_xte {
+            cols.iter().map(|c| c.sign * dot(&signal(rec, c.signal)[start - c.lag..end - c.lag], e)).collect()
+        } else {
+            Vec::new()
+        };
+        (dot(e, e), xte)
+    };
+    let starts: Vec<usize> = (t0..n).step_by(B).collect();
+    let add = |mut a: (f64, Vec<f64>), b: (f64, Vec<f64>)| {
+        a.0 += b.0;
+        if a.1.is_empty() {
+            a.1 = b.1;
+        } else {
+            for (x, y) in a.1.iter_mut().zip(&b.1) {
+                *x += y;
+            }
+        }
+        a
+    };
+    let empty = || (0.0, Vec::new());
+    let (ss, xte) = if (n - t0) * p > 400_000 {
+        starts.par_iter().map(|s| block(*s)).reduce(empty, add)
+    } else {
+        starts.iter().map(|s| block(*s)).fold(empty(), add)
+    };
+    let xte = if with_xte && xte.is_empty() { vec![0.0; p] } else { xte };
+    (ss, xte)
 }
 
 /// Equation errors `e(t) = y(t) - phi(t)^T theta` for `t = t0..N-1` of one record.
@@ -259,17 +346,6 @@ pub(crate) fn equation_errors(rec: &Record<'_>, cols: &[Column], theta: &[f64], 
         }
     }
     e
-}
-
-/// `X^T v` for a record's regressor and a vector over rows `t0..N-1`.
-pub(crate) fn regressor_t_mul(rec: &Record<'_>, cols: &[Column], v: &[f64], t0: usize) -> Vec<f64> {
-    let n = rec.len();
-    cols.iter()
-        .map(|c| {
-            let x = signal(rec, c.signal);
-            c.sign * dot(&x[t0 - c.lag..n - c.lag], v)
-        })
-        .collect()
 }
 
 /// Materialises the regressor of all records (QR fallback only).

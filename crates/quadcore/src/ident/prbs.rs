@@ -153,20 +153,29 @@ pub(crate) fn excitation_order_pooled(chans: &[&[f64]], max_order: Option<usize>
         return 0;
     }
     let g = lag_gram(&recs, &[LagRange { signal: 0, lo: 0, n: cap }], t0);
-    // Column-by-column Cholesky; stop at the first negligible pivot.
+    let idx: Vec<usize> = (0..cap).collect();
+    pivot_order(&g, &idx)
+}
+
+/// Number of leading columns of the sub-block `g[idx][idx]` (consecutive lags of one signal)
+/// that a column-by-column Cholesky accepts before the first negligible pivot (a pivot below
+/// `EXCITATION_TOL` times its column's variance): the excitation order over those rows.
+pub(crate) fn pivot_order(g: &nalgebra::DMatrix<f64>, idx: &[usize]) -> usize {
+    let cap = idx.len();
     let mut l = vec![vec![0.0f64; cap]; cap];
     for j in 0..cap {
-        let mut d = g[(j, j)];
+        let gjj = g[(idx[j], idx[j])];
+        let mut d = gjj;
         for k in 0..j {
             d -= l[j][k] * l[j][k];
         }
-        if !(g[(j, j)] > 0.0) || !(d > EXCITATION_TOL * g[(j, j)]) {
+        if !(gjj > 0.0) || !(d > EXCITATION_TOL * gjj) {
             return j;
         }
         let dj = d.sqrt();
         l[j][j] = dj;
         for i in (j + 1)..cap {
-            let mut s = g[(i, j)];
+            let mut s = g[(idx[i], idx[j])];
             for k in 0..j {
                 s -= l[i][k] * l[j][k];
             }
