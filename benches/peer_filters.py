@@ -110,9 +110,13 @@ def main():
     u = rng.normal(size=(10_000, 3))
     u /= np.linalg.norm(u, axis=1)[:, None]
     pts = u @ np.diag([1090.0, 720.0, 1600.0]) + [6200.0, 240.0, 3500.0] + 3 * rng.normal(size=u.shape)
-    t_full = median_time(lambda: qc.magnetometer(pts))
-    t_alg = median_time(lambda: qc.magnetometer(pts, refine=False))
-    t_np = median_time(lambda: numpy_ellipsoid(pts))
+    # Sub-millisecond calls: more repeats for a stable median. numpy's lstsq goes through BLAS,
+    # whose thread pool is slowed down badly on a loaded machine; OPENBLAS_NUM_THREADS=1 gives
+    # its uncontended single-thread time.
+    r = 7 if QUICK else 31
+    t_full = median_time(lambda: qc.magnetometer(pts), repeats=r)
+    t_alg = median_time(lambda: qc.magnetometer(pts, refine=False), repeats=r)
+    t_np = median_time(lambda: numpy_ellipsoid(pts), repeats=r)
     report("ellipsoid fit, 10000 points (full: algebraic + LM)", t_full, [("numpy algebraic lstsq fit", t_np, "")])
     report("ellipsoid fit, 10000 points (algebraic only)", t_alg, [("numpy algebraic lstsq fit", t_np, "")])
 

@@ -14,8 +14,11 @@
 //! Corrected samples: `h = M (H - b)` (the symmetric `M = H_m Q^(1/2)` is `A^-1` up to a rotation,
 //! which the norm cannot see).
 
+use std::cell::{Cell, RefCell};
+
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 
+use super::mag_sums::{self, norm_normal, norm_rss, Whitened};
 use super::lm::{levenberg_marquardt, sqrtm_spd3, sym_eigen3, LmOptions, Problem, Termination};
 use crate::error::{check_finite, check_positive, Error, Result};
 
@@ -66,28 +69,58 @@ pub struct MagCalibration {
 /// Fraction of 100 equal-area cells (10 bands uniform in z times 10 longitude sectors; equal
 /// area by Archimedes' hat-box theorem) that hold at least one of the unit directions.
 pub fn sphere_coverage(dirs: impl Iterator<Item = [f64; 3]>) -> f64 {
-    let mut cells = [false; 100];
+    let mut cells = 0u128;
     for d in dirs {
         let n = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
         if !(n > 0.0) || !n.is_finite() {
             continue;
         }
-        let z = (d[2] / n).clamp(-1.0, 1.0);
-        let band = (((z + 1.0) * 5.0) as usize).min(9);
-        let lon = d[1].atan2(d[0]);
-        let sector = (((lon + std::f64::consts::PI) / (2.0 * std::f64::consts::PI) * 10.0) as usize).min(9);
-        cells[band * 10 + sector] = true;
+        cells |= 1u128 << mag_sums::cell(&d, n);
     }
-    cells.iter().filter(|c| **c).count() as f64 / 100.0
+    cells.count_ones() as f64 / 100.0
 }
 
+/// The norm residual problem of step 3 over the whitened points. After an accepted step (or at
+/// the start) `rss` evaluates the normal equations in the same pass and keeps them for the
+/// `normal` call that follows an accepted trial at the same parameters, so a typical iteration
+/// reads the points once; after a rejected trial (growing damping) it falls back to the cheaper
+/// sum of squares alone.
+/// `(RSS, packed lower J^T J, J^T r)` of [`mag_sums::norm_normal`].
+type NormalSums = (f64, [f64; 45], [f64; 9]);
+
 struct NormProblem<'a> {
-    pts: &'a [Vector3<f64>],
+    ys: &'a Whitened,
     h: f64,
+    cache: RefCell<Option<(Vec<f64>, NormalSums)>>,
+    /// True between an `rss` call and the next `normal` call (the last trial is undecided).
+    pending: Cell<bool>,
 }
 
 fn sym_from(m: &DVector<f64>) -> Matrix3<f64> {
     Matrix3::new(m[3], m[6], m[7], m[6], m[4], m[8], m[7], m[8], m[5])
+}
+
+/// Parameters `(c0, c1, c2, M00, M11, M22, M01, M02, M12)` as the centre and the row-major `M`.
+fn split_params(x: &DVector<f64>) -> ([f64; 3], [[f64; 3]; 3]) {
+    ([x[0], x[1], x[2]], [[x[3], x[6], x[7]], [x[6], x[4], x[8]], [x[7], x[8], x[5]]])
+}
+
+impl NormProblem<'_> {
+    fn new(ys: &Whitened, h: f64) -> NormProblem<'_> {
+        NormProblem { ys, h, cache: RefCell::new(None), pending: Cell::new(false) }
+    }
+
+    fn sums(&self, x: &DVector<f64>) -> NormalSums {
+        if let Some((cx, v)) = self.cache.borrow().as_ref() {
+            if cx.as_slice() == x.as_slice() {
+                return *v;
+            }
+        }
+        let (c, m) = split_params(x);
+        let v = norm_normal(self.ys, &c, &m, self.h);
+        *self.cache.borrow_mut() = Some((x.as_slice().to_vec(), v));
+        v
+    }
 }
 
 impl Problem for NormProblem<'_> {
@@ -96,45 +129,21 @@ impl Problem for NormProblem<'_> {
     }
 
     fn rss(&self, x: &DVector<f64>) -> f64 {
-        let c = Vector3::new(x[0], x[1], x[2]);
-        let m = sym_from(x);
-        self.pts.iter().map(|y| ((m * (y - c)).norm() - self.h).powi(2)).sum()
+        // r_i = |M (y_i - c)| - H_m; RSS = sum r_i^2 (field units squared).
+        if self.pending.replace(true) {
+            let (c, m) = split_params(x);
+            norm_rss(self.ys, &c, &m, self.h)
+        } else {
+            self.sums(x).0
+        }
     }
 
     fn normal(&self, x: &DVector<f64>) -> (f64, DMatrix<f64>, DVector<f64>) {
         // Parameters: c (3), then M00, M11, M22, M01, M02, M12. r = |M (y - c)| - H_m.
-        let c = Vector3::new(x[0], x[1], x[2]);
-        let m = sym_from(x);
-        let mut jtj = [[0.0f64; 9]; 9];
-        let mut jtr = [0.0f64; 9];
-        let mut rss = 0.0;
-        for y in self.pts {
-            let u = y - c;
-            let w = m * u;
-            let n = w.norm().max(f64::MIN_POSITIVE);
-            let r = n - self.h;
-            let e = w / n;
-            let me = m * e;
-            let row = [
-                -me[0],
-                -me[1],
-                -me[2],
-                e[0] * u[0],
-                e[1] * u[1],
-                e[2] * u[2],
-                e[0] * u[1] + e[1] * u[0],
-                e[0] * u[2] + e[2] * u[0],
-                e[1] * u[2] + e[2] * u[1],
-            ];
-            rss += r * r;
-            for i in 0..9 {
-                jtr[i] += row[i] * r;
-                for j in 0..=i {
-                    jtj[i][j] += row[i] * row[j];
-                }
-            }
-        }
-        let a = DMatrix::from_fn(9, 9, |i, j| if j <= i { jtj[i][j] } else { jtj[j][i] });
+        self.pending.set(false);
+        let (rss, jtj, jtr) = self.sums(x);
+        let tri = |i: usize, j: usize| i * (i + 1) / 2 + j;
+        let a = DMatrix::from_fn(9, 9, |i, j| if j <= i { jtj[tri(i, j)] } else { jtj[tri(j, i)] });
         (rss, a, DVector::from_row_slice(&jtr))
     }
 }
@@ -143,27 +152,12 @@ fn rows3(m: &Matrix3<f64>) -> [[f64; 3]; 3] {
     [[m[(0, 0)], m[(0, 1)], m[(0, 2)]], [m[(1, 0)], m[(1, 1)], m[(1, 2)]], [m[(2, 0)], m[(2, 1)], m[(2, 2)]]]
 }
 
-fn mean_std(v: &[f64]) -> (f64, f64) {
-    let n = v.len() as f64;
-    let m = v.iter().sum::<f64>() / n;
-    let s = (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / n).sqrt();
-    (m, s)
-}
-
-/// Algebraic ellipsoid fit in whitened coordinates `y`: returns the centre `c` and the shape
-/// `Qn` with `(y - c)^T Qn (y - c) = 1`.
-fn algebraic_whitened(ys: &[Vector3<f64>]) -> Result<(Vector3<f64>, Matrix3<f64>)> {
+/// Algebraic ellipsoid fit in whitened coordinates `y` from the scatter `s = sum d(y) d(y)^T`
+/// of the design vector `d` (see [`mag_sums::whitened_moments`]): returns the centre `c` and the
+/// shape `Qn` with `(y - c)^T Qn (y - c) = 1`.
+fn algebraic_whitened(s: &[[f64; 10]; 10]) -> Result<(Vector3<f64>, Matrix3<f64>)> {
     // Quadric a y0^2 + b y1^2 + c y2^2 + 2f y1y2 + 2g y0y2 + 2h y0y1 + 2p y0 + 2q y1 + 2r y2 + d = 0.
-    let mut s = [[0.0f64; 10]; 10];
-    for y in ys {
-        let d = [y[0] * y[0], y[1] * y[1], y[2] * y[2], 2.0 * y[1] * y[2], 2.0 * y[0] * y[2], 2.0 * y[0] * y[1], 2.0 * y[0], 2.0 * y[1], 2.0 * y[2], 1.0];
-        for i in 0..10 {
-            for j in 0..=i {
-                s[i][j] += d[i] * d[j];
-            }
-        }
-    }
-    let full = DMatrix::from_fn(10, 10, |i, j| if j <= i { s[i][j] } else { s[j][i] });
+    let full = DMatrix::from_fn(10, 10, |i, j| s[i][j]);
     let s11 = full.view((0, 0), (6, 6)).into_owned();
     let s12 = full.view((0, 6), (6, 4)).into_owned();
     let s22 = full.view((6, 6), (4, 4)).into_owned();
@@ -225,22 +219,17 @@ pub fn magnetometer(points: &[[f64; 3]], opts: &MagOptions) -> Result<MagCalibra
     if n < 10 {
         return Err(Error::TooShort { needed: 10, got: n, reason: "an ellipsoid fit needs at least 10 points (9 unknowns)".into() });
     }
-    let flat: Vec<f64> = points.iter().flat_map(|a| a.iter().copied()).collect();
-    check_finite("magnetometer points", &flat)?;
-    let xs: Vec<Vector3<f64>> = points.iter().map(|p| Vector3::new(p[0], p[1], p[2])).collect();
-    let mu = xs.iter().fold(Vector3::zeros(), |a, x| a + x) / n as f64;
-    let mut cov = Matrix3::zeros();
-    for x in &xs {
-        let d = x - mu;
-        cov += d * d.transpose();
+    let flat = points.as_flattened();
+    // Pass 1: mean, covariance, raw norm statistics and the finiteness check.
+    let raw = mag_sums::raw_sums(flat);
+    if !raw.finite {
+        check_finite("magnetometer points", flat)?;
     }
-    cov /= n as f64;
+    let mu = Vector3::from(raw.mean());
+    let cov = Matrix3::from_fn(|i, j| raw.covariance()[i][j]);
     // Only needed to explain a refusal: computed on those paths alone.
     let pre_coverage = || {
-        sphere_coverage(xs.iter().map(|x| {
-            let d = x - mu;
-            [d[0], d[1], d[2]]
-        }))
+        sphere_coverage(points.iter().map(|x| [x[0] - mu[0], x[1] - mu[1], x[2] - mu[2]]))
     };
     let (ev, evec) = sym_eigen3(&cov).ok_or_else(|| Error::Calibration { reason: "covariance eigen-decomposition failed".into() })?;
     let lmax = ev.iter().copied().fold(0.0, f64::max);
@@ -260,8 +249,10 @@ pub fn magnetometer(points: &[[f64; 3]], opts: &MagOptions) -> Result<MagCalibra
     // Whitening y = W (x - mu), W = V diag(l^-1/2) V^T.
     let w = evec * Matrix3::from_diagonal(&ev.map(|l| 1.0 / l.sqrt())) * evec.transpose();
     let winv = evec * Matrix3::from_diagonal(&ev.map(f64::sqrt)) * evec.transpose();
-    let ys: Vec<Vector3<f64>> = xs.iter().map(|x| w * (x - mu)).collect();
-    let (cy, qy) = algebraic_whitened(&ys)?;
+    // Pass 2: the scatter of the whitened points from their moment sums (the whitened points are
+    // kept only for the refinement).
+    let (scatter, ys) = mag_sums::whitened_moments(flat, &[mu[0], mu[1], mu[2]], &rows3(&w), opts.refine);
+    let (cy, qy) = algebraic_whitened(&scatter)?;
     let hm = opts.field_norm;
     let my0 = sqrtm_spd3(&qy).ok_or_else(|| Error::Calibration { reason: "algebraic fit: shape matrix not positive definite".into() })? * hm;
     let to_x = |c: &Vector3<f64>, my: &Matrix3<f64>| -> Option<(Vector3<f64>, Matrix3<f64>)> {
@@ -271,20 +262,23 @@ pub fn magnetometer(points: &[[f64; 3]], opts: &MagOptions) -> Result<MagCalibra
         Some((mu + winv * c, p))
     };
     let (b_alg, m_alg) = to_x(&cy, &my0).ok_or_else(|| Error::Calibration { reason: "algebraic fit: singular correction".into() })?;
-    let (b, m, iterations, termination) = if opts.refine {
-        let x0 = DVector::from_vec(vec![cy[0], cy[1], cy[2], my0[(0, 0)], my0[(1, 1)], my0[(2, 2)], my0[(0, 1)], my0[(0, 2)], my0[(1, 2)]]);
-        let rep = levenberg_marquardt(&NormProblem { pts: &ys, h: hm }, x0, &opts.lm)?;
-        let c = Vector3::new(rep.x[0], rep.x[1], rep.x[2]);
-        let my = sym_from(&rep.x);
-        let (b, m) = to_x(&c, &my).ok_or_else(|| Error::Calibration { reason: "refined correction matrix is singular".into() })?;
-        (b, m, rep.iterations, Some(rep.termination))
-    } else {
-        (b_alg, m_alg, 0, None)
+    let (b, m, iterations, termination) = match ys {
+        Some(ys) => {
+            let x0 = DVector::from_vec(vec![cy[0], cy[1], cy[2], my0[(0, 0)], my0[(1, 1)], my0[(2, 2)], my0[(0, 1)], my0[(0, 2)], my0[(1, 2)]]);
+            let rep = levenberg_marquardt(&NormProblem::new(&ys, hm), x0, &opts.lm)?;
+            let c = Vector3::new(rep.x[0], rep.x[1], rep.x[2]);
+            let my = sym_from(&rep.x);
+            let (b, m) = to_x(&c, &my).ok_or_else(|| Error::Calibration { reason: "refined correction matrix is singular".into() })?;
+            (b, m, rep.iterations, Some(rep.termination))
+        }
+        None => (b_alg, m_alg, 0, None),
     };
-    let corrected: Vec<Vector3<f64>> = xs.iter().map(|x| m * (x - b)).collect();
-    let coverage = sphere_coverage(corrected.iter().map(|v| [v[0], v[1], v[2]]));
-    let norms: Vec<f64> = corrected.iter().map(|v| v.norm()).collect();
-    let residual_rms = (norms.iter().map(|v| (v - hm).powi(2)).sum::<f64>() / n as f64).sqrt();
+    // Pass 3: coverage and norm residual of the corrected points h_i = M (x_i - b).
+    let post = mag_sums::corrected_sums(flat, &[b[0], b[1], b[2]], &rows3(&m), hm);
+    let coverage = post.coverage();
+    let nf = n as f64;
+    // RMS of |h_i| - H_m; the mean and spread of |h_i| from the same shifted sums.
+    let residual_rms = (post.d2 / nf).sqrt();
     if !residual_rms.is_finite() {
         return Err(Error::Calibration { reason: "non-finite residuals after the fit".into() });
     }
@@ -313,9 +307,11 @@ pub fn magnetometer(points: &[[f64; 3]], opts: &MagOptions) -> Result<MagCalibra
     if !(ratio <= opts.max_axis_ratio) {
         return Err(Error::Degenerate { reason: format!("fitted ellipsoid axis ratio {ratio:.1} exceeds {}", opts.max_axis_ratio), coverage });
     }
-    let raw_norms: Vec<f64> = xs.iter().map(|x| x.norm()).collect();
-    let (rm, rs) = mean_std(&raw_norms);
-    let (cm, cs) = mean_std(&norms);
+    let (rm, rs) = raw.norm_mean_std();
+    // mean |h| = H_m + d1 / n, var |h| = d2 / n - (d1 / n)^2 (shifted by H_m).
+    let dm = post.d1 / nf;
+    let cm = hm + dm;
+    let cs = (post.d2 / nf - dm * dm).max(0.0).sqrt();
     Ok(MagCalibration {
         offset: [b[0], b[1], b[2]],
         matrix: rows3(&(0.5 * (m + m.transpose()))),

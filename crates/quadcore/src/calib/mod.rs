@@ -10,6 +10,7 @@ pub mod accel;
 pub mod gyro;
 pub mod lm;
 pub mod mag;
+mod mag_sums;
 
 pub use accel::{accelerometer, AccelCalibration, AccelModel, AccelOptions, ACCEL_PARAM_NAMES};
 pub use gyro::{gyro, GyroCalibration};
