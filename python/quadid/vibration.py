@@ -397,8 +397,14 @@ def strength(acc, fs, window=5.0, remove_mean=True):
     fs = positive(fs, "fs")
     window = positive(window, "window")
     # NaN/Inf are found by the kernel in its single pass (NonFiniteError with the flat index)
-    a = _acc(acc, finite=False)
-    res = _core.vib_strength(a, fs, window=window, remove_mean=bool(remove_mean))
+    if isinstance(acc, np.ndarray) and acc.dtype == np.float64 and acc.ndim == 2 and acc.flags.c_contiguous \
+            and acc.flags.aligned and acc.dtype.isnative and acc.shape[0] > 0 and acc.shape[1] > 0:
+        # Already in the kernel's layout: read in place (no copy of a possibly huge array); the
+        # kernel checks finiteness in its pass and keeps the GIL so the array cannot change.
+        a, owned = acc, True
+    else:
+        a, owned = _acc(acc, finite=False), False
+    res = _core.vib_strength(a, fs, window=window, remove_mean=bool(remove_mean), caller_owned=owned)
     return StrengthResult(res, fs, window, bool(remove_mean), a.shape[1])
 
 

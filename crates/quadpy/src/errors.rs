@@ -135,6 +135,21 @@ pub fn guarded<T: Send>(py: Python<'_>, f: impl FnOnce() -> quadcore::Result<T> 
     }
 }
 
+/// Like [`guarded`] but keeps the GIL: for kernels that read a caller-owned numpy buffer in
+/// place, so that no Python thread can write to it while Rust reads it.
+pub fn guarded_attached<T>(py: Python<'_>, f: impl FnOnce() -> quadcore::Result<T>) -> PyResult<T> {
+    match catch_unwind(AssertUnwindSafe(f)) {
+        Ok(Ok(v)) => Ok(v),
+        Ok(Err(e)) => Err(to_pyerr(py, &e)),
+        Err(payload) => Err(build(
+            py,
+            "InternalError",
+            format!("internal error in quadcore (this is a bug, please report it): {}", panic_message(payload.as_ref())),
+            None,
+        )),
+    }
+}
+
 /// Test hook: panics inside the guard so the test suite can check the mapping.
 #[pyfunction]
 fn _trigger_panic(py: Python<'_>) -> PyResult<()> {

@@ -1,6 +1,8 @@
 //! Bindings of `quadcore::ident`.
 
-use numpy::{PyReadonlyArray1, PyReadonlyArray2};
+use std::borrow::Cow;
+
+use numpy::{PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 use quadcore::ident::arx::ArxOptions;
@@ -11,17 +13,36 @@ use quadcore::linalg::row_major;
 use crate::convert::{arr1, arr2, arr2_rows, rows2, vec1};
 use crate::errors::guarded;
 
-type Owned = (Vec<f64>, Vec<Vec<f64>>);
+/// One record's output and input channels: borrowed from C-contiguous numpy buffers, copied
+/// otherwise. Borrowing while detached is sound here because the arrays are the private copies
+/// `quadid.IdData` made at construction (its public `y`/`u` return copies), so no other code
+/// holds a reference through which it could write during the call; rust-numpy's borrow flag
+/// is held for the whole call as well.
+type Owned<'a> = (Cow<'a, [f64]>, Vec<Cow<'a, [f64]>>);
 
-fn owned(ys: &[PyReadonlyArray1<'_, f64>], us: &[PyReadonlyArray2<'_, f64>]) -> PyResult<Vec<Owned>> {
+fn owned<'a>(ys: &'a [PyReadonlyArray1<'_, f64>], us: &'a [PyReadonlyArray2<'_, f64>]) -> PyResult<Vec<Owned<'a>>> {
     if ys.len() != us.len() {
         return Err(pyo3::exceptions::PyValueError::new_err("one input array per output array"));
     }
-    Ok(ys.iter().zip(us).map(|(y, u)| (vec1(y), rows2(u))).collect())
+    let mut out = Vec::with_capacity(ys.len());
+    for (y, u) in ys.iter().zip(us) {
+        let yv: Cow<'a, [f64]> = match y.as_slice() {
+            Ok(s) => Cow::Borrowed(s),
+            Err(_) => Cow::Owned(vec1(y)),
+        };
+        let (nu, n) = (u.shape()[0], u.shape()[1]);
+        let uv: Vec<Cow<'a, [f64]>> = match u.as_slice() {
+            Ok(s) if n > 0 => s.chunks(n).map(Cow::Borrowed).collect(),
+            _ => rows2(u).into_iter().map(Cow::Owned).collect(),
+        };
+        debug_assert!(uv.len() == nu || n == 0);
+        out.push((yv, uv));
+    }
+    Ok(out)
 }
 
-fn records(d: &[Owned]) -> Vec<Record<'_>> {
-    d.iter().map(|(y, u)| Record::new(y, u.iter().map(|c| c.as_slice()).collect())).collect()
+fn records<'a>(d: &'a [Owned<'_>]) -> Vec<Record<'a>> {
+    d.iter().map(|(y, u)| Record::new(y, u.iter().map(|c| c.as_ref()).collect())).collect()
 }
 
 fn fit_dict<'py>(py: Python<'py>, f: &ident::ArxFit) -> PyResult<Bound<'py, PyDict>> {
@@ -97,8 +118,8 @@ fn arx_sweep<'py>(
     require_stable: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
     let est = owned(&ys, &us)?;
-    let val = match (val_ys, val_us) {
-        (Some(y), Some(u)) => Some(owned(&y, &u)?),
+    let val = match (&val_ys, &val_us) {
+        (Some(y), Some(u)) => Some(owned(y, u)?),
         (None, None) => None,
         _ => return Err(pyo3::exceptions::PyValueError::new_err("val_ys and val_us go together")),
     };
@@ -173,7 +194,7 @@ fn predict<'py>(py: Python<'py>, a: PyReadonlyArray1<'py, f64>, b: Vec<PyReadonl
 fn resid<'py>(py: Python<'py>, es: Vec<PyReadonlyArray1<'py, f64>>, us: Vec<PyReadonlyArray2<'py, f64>>, max_lag: usize, confidence: f64) -> PyResult<Bound<'py, PyDict>> {
     let data = owned(&es, &us)?;
     let r = guarded(py, || {
-        let segs: Vec<ResidSegment<'_>> = data.iter().map(|(e, u)| ResidSegment { e, u: u.iter().map(|c| c.as_slice()).collect() }).collect();
+        let segs: Vec<ResidSegment<'_>> = data.iter().map(|(e, u)| ResidSegment { e, u: u.iter().map(|c| c.as_ref()).collect() }).collect();
         ident::resid(&segs, max_lag, confidence)
     })?;
     let d = PyDict::new(py);

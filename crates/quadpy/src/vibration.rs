@@ -227,10 +227,16 @@ fn vib_amplitude_spectrum<'py>(
 
 /// Windowed vibration strength of `acc` (N, k): one row per sample, one column per axis.
 #[pyfunction]
-#[pyo3(signature = (acc, fs, window=5.0, remove_mean=true))]
-fn vib_strength<'py>(py: Python<'py>, acc: PyReadonlyArray2<'py, f64>, fs: f64, window: f64, remove_mean: bool) -> PyResult<Bound<'py, PyDict>> {
+/// `caller_owned`: the array is the caller's own buffer, read in place; the GIL is then kept for
+/// the call so no Python code can modify it meanwhile (quadid's private copies run detached).
+#[pyo3(signature = (acc, fs, window=5.0, remove_mean=true, caller_owned=false))]
+fn vib_strength<'py>(py: Python<'py>, acc: PyReadonlyArray2<'py, f64>, fs: f64, window: f64, remove_mean: bool, caller_owned: bool) -> PyResult<Bound<'py, PyDict>> {
     let (data, _, k) = flat(&acc);
-    let s = guarded(py, || vib::strength_interleaved(&data, k, fs, window, remove_mean))?;
+    let s = if caller_owned {
+        crate::errors::guarded_attached(py, || vib::strength_interleaved(&data, k, fs, window, remove_mean))?
+    } else {
+        guarded(py, || vib::strength_interleaved(&data, k, fs, window, remove_mean))?
+    };
     let d = PyDict::new(py);
     d.set_item("window_len", s.window_len)?;
     d.set_item("n_unused", s.n_unused)?;
