@@ -18,9 +18,11 @@ from . import _core
 from ._arrays import as_float_array, nonneg_int, positive
 from .data import IdData
 from .errors import (
+    ExcitationError,
     IllConditionedWarning,
     InvalidParameterError,
     ShapeError,
+    TooShortError,
     UnstableModelWarning,
 )
 
@@ -532,14 +534,10 @@ def compare(model: PolyModel, data: IdData, horizon: Optional[int] = None) -> Un
     fits = []
     for y, p in zip(data._y, preds):
         if len(y) <= t0 + 1:
-            from .errors import TooShortError
-
             raise TooShortError(f"an experiment of {len(y)} samples is too short for a fit after t0 = {t0}")
         ys, ps = y[t0:], p[t0:]
         den = np.linalg.norm(ys - ys.mean())
         if not den > 0:
-            from .errors import ExcitationError
-
             raise ExcitationError("the measured output is constant over the fit range; fit % is undefined")
         fits.append(float(100.0 * (1.0 - np.linalg.norm(ys - ps) / den)))
     return fits[0] if len(fits) == 1 else fits
