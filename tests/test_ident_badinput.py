@@ -287,3 +287,15 @@ def test_rig_is_reproducible_and_echoes_its_seed():
     assert r1.seed == 11 and r1.sign == -1.0
     # The recorded plant input is the signed controller output plus the PRBS (Figure 5.47).
     np.testing.assert_allclose(r1.u, r1.sign * r1.controller + exc, atol=1e-12)
+
+
+def test_core_accepts_any_memory_order_of_the_input_channels(good):
+    # The binding borrows C-ordered buffers and copies others; both give the same fit.
+    y, u = good
+    u2 = np.vstack([u, np.roll(u, 7)])                 # (nu, N), C order
+    f_c = qi._core.arx_fit([y], [u2], 1, [1, 1], [1, 2])
+    f_f = qi._core.arx_fit([y], [np.asfortranarray(u2)], 1, [1, 1], [1, 2])
+    strided = np.repeat(u2, 2, axis=0)[::2]           # rows 0 and 2 of a (4, N) array: a view
+    f_s = qi._core.arx_fit([y[::-1][::-1]], [strided], 1, [1, 1], [1, 2])
+    np.testing.assert_array_equal(f_c["params"], f_f["params"])
+    np.testing.assert_array_equal(f_c["params"], f_s["params"])

@@ -18,11 +18,9 @@ from . import _core
 from ._arrays import as_float_array, nonneg_int, positive
 from .data import IdData
 from .errors import (
-    ExcitationError,
     IllConditionedWarning,
     InvalidParameterError,
     ShapeError,
-    TooShortError,
     UnstableModelWarning,
 )
 
@@ -531,15 +529,7 @@ def compare(model: PolyModel, data: IdData, horizon: Optional[int] = None) -> Un
     preds = model.predict(data, horizon=horizon)
     preds = preds if isinstance(preds, list) else [preds]
     t0 = model.t0
-    fits = []
-    for y, p in zip(data._y, preds):
-        if len(y) <= t0 + 1:
-            raise TooShortError(f"an experiment of {len(y)} samples is too short for a fit after t0 = {t0}")
-        ys, ps = y[t0:], p[t0:]
-        den = np.linalg.norm(ys - ys.mean())
-        if not den > 0:
-            raise ExcitationError("the measured output is constant over the fit range; fit % is undefined")
-        fits.append(float(100.0 * (1.0 - np.linalg.norm(ys - ps) / den)))
+    fits = [float(_core.fit_percent(y, np.ascontiguousarray(p), t0)) for y, p in zip(data._y, preds)]
     return fits[0] if len(fits) == 1 else fits
 
 

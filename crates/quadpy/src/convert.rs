@@ -1,14 +1,38 @@
-//! numpy <-> Rust conversions. Arrays are copied into owned buffers (any stride is accepted),
-//! so no borrow outlives the call and nothing is shared with the detached kernel.
+//! numpy <-> Rust conversions. Any stride is accepted: C-ordered buffers are borrowed in
+//! place (`slice1`, `flat2`), anything else is copied. Borrowing while detached is sound for the
+//! arrays quadid's Python layer hands over: they are its own private copies (`as_float_array`,
+//! `IdData`), so no other code holds a reference through which it could write during the call,
+//! and rust-numpy's borrow flag is held for the whole call.
+
+use std::borrow::Cow;
 
 use numpy::ndarray::Array2;
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 
 pub fn vec1(a: &PyReadonlyArray1<'_, f64>) -> Vec<f64> {
     match a.as_slice() {
         Ok(s) => s.to_vec(),
         Err(_) => a.as_array().iter().copied().collect(),
+    }
+}
+
+/// A 1-D array: borrowed when contiguous, copied otherwise.
+pub fn slice1<'a>(a: &'a PyReadonlyArray1<'_, f64>) -> Cow<'a, [f64]> {
+    match a.as_slice() {
+        Ok(s) => Cow::Borrowed(s),
+        Err(_) => Cow::Owned(a.as_array().iter().copied().collect()),
+    }
+}
+
+/// A 2-D array as one row-major buffer with its `(rows, cols)`: borrowed when C-ordered (as_slice
+/// also accepts Fortran order, whose rows are not contiguous, hence the explicit check), copied
+/// in row-major order otherwise.
+pub fn flat2<'a>(a: &'a PyReadonlyArray2<'_, f64>) -> (Cow<'a, [f64]>, usize, usize) {
+    let (r, c) = a.as_array().dim();
+    match a.as_slice() {
+        Ok(s) if a.is_c_contiguous() => (Cow::Borrowed(s), r, c),
+        _ => (Cow::Owned(a.as_array().iter().copied().collect()), r, c),
     }
 }
 

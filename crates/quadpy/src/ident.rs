@@ -2,7 +2,7 @@
 
 use std::borrow::Cow;
 
-use numpy::{PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+use numpy::{PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 use quadcore::ident::arx::ArxOptions;
@@ -10,14 +10,11 @@ use quadcore::ident::resid::ResidSegment;
 use quadcore::ident::{self, Criterion, Record, Structure, SweepGrid};
 use quadcore::linalg::row_major;
 
-use crate::convert::{arr1, arr2, arr2_rows, rows2, vec1};
+use crate::convert::{arr1, arr2, arr2_rows, flat2, rows2, slice1, vec1};
 use crate::errors::guarded;
 
-/// One record's output and input channels: borrowed from C-contiguous numpy buffers, copied
-/// otherwise. Borrowing while detached is sound here because the arrays are the private copies
-/// `quadid.IdData` made at construction (its public `y`/`u` return copies), so no other code
-/// holds a reference through which it could write during the call; rust-numpy's borrow flag
-/// is held for the whole call as well.
+/// One record's output and input channels, borrowed from C-ordered buffers or copied
+/// (see `crate::convert`).
 type Owned<'a> = (Cow<'a, [f64]>, Vec<Cow<'a, [f64]>>);
 
 fn owned<'a>(ys: &'a [PyReadonlyArray1<'_, f64>], us: &'a [PyReadonlyArray2<'_, f64>]) -> PyResult<Vec<Owned<'a>>> {
@@ -26,17 +23,12 @@ fn owned<'a>(ys: &'a [PyReadonlyArray1<'_, f64>], us: &'a [PyReadonlyArray2<'_, 
     }
     let mut out = Vec::with_capacity(ys.len());
     for (y, u) in ys.iter().zip(us) {
-        let yv: Cow<'a, [f64]> = match y.as_slice() {
-            Ok(s) => Cow::Borrowed(s),
-            Err(_) => Cow::Owned(vec1(y)),
+        let (flat, nu, n) = flat2(u);
+        let uv: Vec<Cow<'a, [f64]>> = match flat {
+            Cow::Borrowed(s) => (0..nu).map(|i| Cow::Borrowed(&s[i * n..(i + 1) * n])).collect(),
+            Cow::Owned(v) => (0..nu).map(|i| Cow::Owned(v[i * n..(i + 1) * n].to_vec())).collect(),
         };
-        let (nu, n) = (u.shape()[0], u.shape()[1]);
-        let uv: Vec<Cow<'a, [f64]>> = match u.as_slice() {
-            Ok(s) if n > 0 => s.chunks(n).map(Cow::Borrowed).collect(),
-            _ => rows2(u).into_iter().map(Cow::Owned).collect(),
-        };
-        debug_assert!(uv.len() == nu || n == 0);
-        out.push((yv, uv));
+        out.push((slice1(y), uv));
     }
     Ok(out)
 }
@@ -242,6 +234,13 @@ fn excitation_order(py: Python<'_>, u: PyReadonlyArray1<'_, f64>, max_order: Opt
     guarded(py, || ident::excitation_order(&u, max_order))
 }
 
+/// Fit % of `yhat` against `y` over samples `t0..N-1`.
+#[pyfunction]
+fn fit_percent(py: Python<'_>, y: PyReadonlyArray1<'_, f64>, yhat: PyReadonlyArray1<'_, f64>, t0: usize) -> PyResult<f64> {
+    let (y, yhat) = (slice1(&y), slice1(&yhat));
+    guarded(py, || ident::fit_percent(&y, &yhat, t0))
+}
+
 #[pyfunction]
 fn chi2_sf(x: f64, dof: f64) -> f64 {
     quadcore::stats::chi2_sf(x, dof)
@@ -262,6 +261,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(prbs, m)?)?;
     m.add_function(wrap_pyfunction!(prbs_design, m)?)?;
     m.add_function(wrap_pyfunction!(excitation_order, m)?)?;
+    m.add_function(wrap_pyfunction!(fit_percent, m)?)?;
     m.add_function(wrap_pyfunction!(chi2_sf, m)?)?;
     m.add_function(wrap_pyfunction!(norm_ppf, m)?)?;
     Ok(())

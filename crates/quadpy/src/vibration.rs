@@ -4,27 +4,15 @@
 //! Python layer always passes a private copy made by `quadid._arrays.as_float_array`, so no other
 //! code can hold or change it while the kernel runs detached; other layouts are copied.
 
-use std::borrow::Cow;
-
-use numpy::{PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+use numpy::{PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 use quadcore::vibration::{
     self as vib, spectral::Plan, Average, Biquad, Detrend, Mode, Peak, PeakOptions, Scaling, SegmentOptions, Window,
 };
 
-use crate::convert::{arr1, arr2_rows, vec1};
+use crate::convert::{arr1, arr2_rows, flat2, vec1};
 use crate::errors::{guarded, to_pyerr};
-
-/// Row-major data of a (channels, N) array: borrowed when contiguous, else copied.
-fn flat<'a>(a: &'a PyReadonlyArray2<'_, f64>) -> (Cow<'a, [f64]>, usize, usize) {
-    let (r, c) = a.as_array().dim();
-    // as_slice also accepts Fortran order, whose rows are not the chunks: require C order
-    match a.as_slice() {
-        Ok(s) if a.is_c_contiguous() => (Cow::Borrowed(s), r, c),
-        _ => (Cow::Owned(a.as_array().iter().copied().collect()), r, c),
-    }
-}
 
 fn channels(data: &[f64], rows: usize, cols: usize) -> Vec<&[f64]> {
     if cols == 0 {
@@ -95,7 +83,7 @@ fn vib_welch<'py>(
     let w = self::window(py, window, window_param, window_values)?;
     let o = seg_opts(py, w, nperseg, noverlap, nfft, detrend, scaling)?;
     let avg = core(py, Average::from_name(average))?;
-    let (data, r, c) = flat(&x);
+    let (data, r, c) = flat2(&x);
     let res = guarded(py, || vib::welch(&channels(&data, r, c), fs, &o, avg))?;
     let d = PyDict::new(py);
     d.set_item("freqs", arr1(py, res.freqs))?;
@@ -125,7 +113,7 @@ fn vib_periodogram<'py>(
     };
     let dt = core(py, Detrend::from_name(detrend))?;
     let sc = core(py, Scaling::from_name(scaling))?;
-    let (data, r, c) = flat(&x);
+    let (data, r, c) = flat2(&x);
     let res = guarded(py, || vib::periodogram(&channels(&data, r, c), fs, w, nfft, dt, sc))?;
     let d = PyDict::new(py);
     d.set_item("freqs", arr1(py, res.freqs))?;
@@ -159,7 +147,7 @@ fn vib_spectrogram<'py>(
         "magnitude" => Mode::Magnitude,
         other => return Err(to_pyerr(py, &quadcore::Error::invalid("mode", other, "one of 'psd', 'magnitude'"))),
     };
-    let (data, r, c) = flat(&x);
+    let (data, r, c) = flat2(&x);
     let res = guarded(py, || vib::spectrogram(&channels(&data, r, c), fs, &o, m))?;
     let d = PyDict::new(py);
     d.set_item("freqs", arr1(py, res.freqs))?;
@@ -191,7 +179,7 @@ fn vib_binned_spectrogram<'py>(
     let w = self::window(py, window, window_param, window_values)?;
     let o = seg_opts(py, w, nperseg, noverlap, nfft, detrend, scaling)?;
     let (by, edges) = (vec1(&by), vec1(&edges));
-    let (data, r, c) = flat(&x);
+    let (data, r, c) = flat2(&x);
     let res = guarded(py, || vib::binned_spectrogram(&channels(&data, r, c), &by, &edges, fs, &o))?;
     let d = PyDict::new(py);
     d.set_item("freqs", arr1(py, res.freqs))?;
@@ -217,7 +205,7 @@ fn vib_amplitude_spectrum<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let w = self::window(py, window, window_param, window_values)?;
     let dt = core(py, Detrend::from_name(detrend))?;
-    let (data, r, c) = flat(&x);
+    let (data, r, c) = flat2(&x);
     let (f, a) = guarded(py, || vib::amplitude_spectrum(&channels(&data, r, c), fs, w, dt))?;
     let d = PyDict::new(py);
     d.set_item("freqs", arr1(py, f))?;
@@ -231,7 +219,7 @@ fn vib_amplitude_spectrum<'py>(
 /// the call so no Python code can modify it meanwhile (quadid's private copies run detached).
 #[pyo3(signature = (acc, fs, window=5.0, remove_mean=true, caller_owned=false))]
 fn vib_strength<'py>(py: Python<'py>, acc: PyReadonlyArray2<'py, f64>, fs: f64, window: f64, remove_mean: bool, caller_owned: bool) -> PyResult<Bound<'py, PyDict>> {
-    let (data, _, k) = flat(&acc);
+    let (data, _, k) = flat2(&acc);
     let s = if caller_owned {
         crate::errors::guarded_attached(py, || vib::strength_interleaved(&data, k, fs, window, remove_mean))?
     } else {
@@ -261,7 +249,7 @@ fn vib_strength<'py>(py: Python<'py>, acc: PyReadonlyArray2<'py, f64>, fs: f64, 
 /// ACC_xyz sample by sample.
 #[pyfunction]
 fn vib_magnitude<'py>(py: Python<'py>, x: PyReadonlyArray2<'py, f64>) -> PyResult<Bound<'py, numpy::PyArray1<f64>>> {
-    let (data, r, c) = flat(&x);
+    let (data, r, c) = flat2(&x);
     let m = guarded(py, || vib::magnitude(&channels(&data, r, c)))?;
     Ok(arr1(py, m))
 }
@@ -442,7 +430,7 @@ fn vib_lowpass_coeffs(py: Python<'_>, fc: f64, fs: f64, q: f64) -> PyResult<(Vec
 /// Runs the biquad cascade `sos` (rows b0 b1 b2 1 a1 a2) over each row of `x`.
 #[pyfunction]
 fn vib_apply_sos<'py>(py: Python<'py>, x: PyReadonlyArray2<'py, f64>, sos: Vec<[f64; 6]>) -> PyResult<Bound<'py, numpy::PyArray2<f64>>> {
-    let (data, r, c) = flat(&x);
+    let (data, r, c) = flat2(&x);
     let stages: Vec<Biquad> = sos.iter().map(|s| Biquad { b: [s[0], s[1], s[2]], a: [1.0, s[4], s[5]] }).collect();
     let y = guarded(py, || vib::filter::apply(&channels(&data, r, c), &stages))?;
     Ok(arr2_rows(py, &y))
@@ -452,7 +440,7 @@ fn vib_apply_sos<'py>(py: Python<'py>, x: PyReadonlyArray2<'py, f64>, sos: Vec<[
 #[pyfunction]
 #[pyo3(signature = (x, limit=None, rel_tol=1e-9, min_run=3))]
 fn vib_detect_clipping<'py>(py: Python<'py>, x: PyReadonlyArray2<'py, f64>, limit: Option<f64>, rel_tol: f64, min_run: usize) -> PyResult<Bound<'py, PyList>> {
-    let (data, r, c) = flat(&x);
+    let (data, r, c) = flat2(&x);
     let rep = guarded(py, || vib::detect_clipping(&channels(&data, r, c), limit, rel_tol, min_run))?;
     let l = PyList::empty(py);
     for c in &rep {

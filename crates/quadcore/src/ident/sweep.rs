@@ -12,7 +12,7 @@ use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
 
 use super::arx::{aic, fpe, split_b};
-use super::prbs::excitation_order_pooled;
+use super::prbs::pivot_order;
 use super::simulate::{model_t0, simulate};
 use super::{count_rows, lag_gram, validate_records, LagRange, Record, Structure};
 use crate::error::{Error, Result};
@@ -166,10 +166,13 @@ pub fn sweep(est: &[Record<'_>], grid: &SweepGrid, val: Option<&[Record<'_>]>, c
     let full = lag_gram(est, &ranges, t0);
     let yy = full[(0, 0)];
 
+    // Excitation of each input from its block of the same Gram (lags nk_min.., searched up to
+    // nb_max), as `arx` does.
     let excitation: Vec<usize> = (0..nu)
         .map(|i| {
-            let chans: Vec<&[f64]> = est.iter().map(|r| r.u[i]).collect();
-            excitation_order_pooled(&chans, Some(nb_max.max(1)))
+            let base = na_max + 1 + i * span;
+            let idx: Vec<usize> = (base..base + nb_max.min(span)).collect();
+            pivot_order(&full, &idx)
         })
         .collect();
     let min_exc = excitation.iter().copied().min().unwrap_or(0);
