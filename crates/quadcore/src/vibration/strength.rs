@@ -81,10 +81,16 @@ fn window_stats(k: usize, get: impl Fn(usize, usize) -> f64, s: usize, l: usize,
         peak = peak.max(*b);
         min = min.min(*b);
     }
-    let lf = l as f64;
+    finish(buf, sum, sum2, peak, min)
+}
+
+/// Window statistics from the ACC_xyz values of a window (`buf`, cache-resident), their sum,
+/// sum of squares and extremes: mean, RMS = sqrt(sum2 / l), std and Pearson kurtosis
+/// m4 / m2^2 from the central moments (a second pass over `buf`).
+fn finish(buf: &[f64], sum: f64, sum2: f64, peak: f64, min: f64) -> WinStats {
+    let lf = buf.len() as f64;
     let mean = sum / lf;
     let rms = (sum2 / lf).sqrt();
-    // central moments m2, m4 (second pass over the window, cache-resident)
     let (mut m2, mut m4) = (0.0, 0.0);
     for b in buf.iter() {
         let d = b - mean;
@@ -181,21 +187,7 @@ fn window_stats_interleaved(w: &[f64], k: usize, remove_mean: bool, buf: &mut Ve
             buf.push(s);
         }
     }
-    let lf = l as f64;
-    let mean = sum / lf;
-    let rms = (sum2 / lf).sqrt();
-    // pass 3: central moments m2, m4 of ACC_xyz (cache-resident)
-    let (mut c2, mut c4) = (0.0, 0.0);
-    for b in buf.iter() {
-        let d = b - mean;
-        let d2 = d * d;
-        c2 += d2;
-        c4 += d2 * d2;
-    }
-    c2 /= lf;
-    c4 /= lf;
-    let kurt = if c2 > 0.0 { c4 / (c2 * c2) } else { 0.0 };
-    Ok(WinStats { mean, rms, std: c2.sqrt(), peak, min, kurt })
+    Ok(finish(buf, sum, sum2, peak, min))
 }
 
 /// As [`strength`] for sample-major data: `data` is (N, k) row-major (sample n, axis c at
