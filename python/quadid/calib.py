@@ -438,7 +438,14 @@ def magnetometer(
     :class:`~quadid.errors.DegenerateGeometryError` (``err.coverage``), clouds that are not
     ellipsoids with :class:`~quadid.errors.CalibrationError`.
     """
-    p = _rows3(points, "points")
+    if isinstance(points, np.ndarray) and points.dtype == np.float64 and points.ndim == 2 and points.shape[1:] == (3,) \
+            and points.flags.c_contiguous and points.flags.aligned and points.dtype.isnative:
+        # Already in the kernel's layout: read in place (no copy); the kernel checks finiteness
+        # in its first pass (NonFiniteError with the flat index) and keeps the GIL meanwhile so
+        # the array cannot change under it.
+        p, owned = points, True
+    else:
+        p, owned = _rows3(points, "points"), False
     field_norm = positive(field_norm, "field_norm")
     try:
         min_coverage = float(min_coverage)
@@ -448,7 +455,7 @@ def magnetometer(
         raise InvalidParameterError(f"min_coverage = {min_coverage!r}: must be in [0, 1]")
     if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 1:
         raise InvalidParameterError(f"max_iter = {max_iter!r}: must be an integer >= 1")
-    d = _core.calib_magnetometer(p, field_norm, min_coverage, positive(max_rel_residual, "max_rel_residual"), positive(max_axis_ratio, "max_axis_ratio"), bool(refine), int(max_iter))
+    d = _core.calib_magnetometer(p, field_norm, min_coverage, positive(max_rel_residual, "max_rel_residual"), positive(max_axis_ratio, "max_axis_ratio"), bool(refine), int(max_iter), caller_owned=owned)
     return MagCalibration(d)
 
 

@@ -6,8 +6,8 @@ use pyo3::types::PyDict;
 use quadcore::calib::{self, AccelModel, AccelOptions, LmOptions, MagOptions, StaticOptions};
 use quadcore::Error;
 
-use crate::convert::{arr1, arr2, vec1};
-use crate::errors::{guarded, to_pyerr};
+use crate::convert::{arr1, arr2, rows3_view, vec1};
+use crate::errors::{guarded, guarded_attached, to_pyerr};
 
 /// Rows of an (N, 3) array.
 pub(crate) fn rows3(py: Python<'_>, a: &PyReadonlyArray2<'_, f64>, what: &str) -> PyResult<Vec<[f64; 3]>> {
@@ -122,7 +122,9 @@ fn gyro<'py>(py: Python<'py>, rotations: Vec<PyReadonlyArray2<'py, f64>>, angles
 
 #[pyfunction]
 #[pyo3(name = "calib_magnetometer")]
-#[pyo3(signature = (points, field_norm=1.0, min_coverage=0.3, max_rel_residual=0.25, max_axis_ratio=20.0, refine=true, max_iter=200))]
+/// `caller_owned`: `points` is the caller's own buffer, read in place; the GIL is then kept for
+/// the call so no Python code can modify it meanwhile (quadid's private copies run detached).
+#[pyo3(signature = (points, field_norm=1.0, min_coverage=0.3, max_rel_residual=0.25, max_axis_ratio=20.0, refine=true, max_iter=200, caller_owned=false))]
 #[allow(clippy::too_many_arguments)]
 fn magnetometer<'py>(
     py: Python<'py>,
@@ -133,10 +135,15 @@ fn magnetometer<'py>(
     max_axis_ratio: f64,
     refine: bool,
     max_iter: usize,
+    caller_owned: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let p = rows3(py, &points, "points")?;
+    let p = rows3_view(py, &points, "points")?;
     let opts = MagOptions { field_norm, min_coverage, max_rel_residual, max_axis_ratio, refine, lm: lm_opts(max_iter) };
-    let c = guarded(py, || calib::magnetometer(&p, &opts))?;
+    let c = if caller_owned {
+        guarded_attached(py, || calib::magnetometer(&p, &opts))?
+    } else {
+        guarded(py, || calib::magnetometer(&p, &opts))?
+    };
     let d = PyDict::new(py);
     d.set_item("offset", arr1(py, c.offset.to_vec()))?;
     d.set_item("matrix", mat3(py, &c.matrix))?;

@@ -36,6 +36,19 @@ pub fn flat2<'a>(a: &'a PyReadonlyArray2<'_, f64>) -> (Cow<'a, [f64]>, usize, us
     }
 }
 
+/// An (N, 3) array as rows: borrowed when C-ordered, copied otherwise (see [`flat2`]); any other
+/// column count is a `ShapeError` naming `what`.
+pub fn rows3_view<'a>(py: Python<'_>, a: &'a PyReadonlyArray2<'_, f64>, what: &str) -> PyResult<Cow<'a, [[f64; 3]]>> {
+    let (r, c) = a.as_array().dim();
+    if c != 3 {
+        return Err(crate::errors::to_pyerr(py, &quadcore::Error::shape(what, "(N, 3)", format!("({r}, {c})"))));
+    }
+    Ok(match flat2(a).0 {
+        Cow::Borrowed(s) => Cow::Borrowed(s.as_chunks::<3>().0),
+        Cow::Owned(v) => Cow::Owned(v.as_chunks::<3>().0.to_vec()),
+    })
+}
+
 /// Rows of a 2-D array, each copied (for channel-major inputs: one row per channel).
 pub fn rows2(a: &PyReadonlyArray2<'_, f64>) -> Vec<Vec<f64>> {
     let v = a.as_array();

@@ -1,14 +1,13 @@
 //! Bindings of `quadcore::filters`: array calls and streaming classes that hold the core state.
 
-use std::borrow::Cow;
 
-use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 use quadcore::filters::{self, ComplementaryOptions, EkfOptions};
 use quadcore::Error;
 
 use crate::calib::rows3;
-use crate::convert::{arr1, arr2, rows2, vec1};
+use crate::convert::{arr1, arr2, rows2, rows3_view, vec1};
 use crate::errors::{guarded, to_pyerr};
 
 fn quats<'py>(py: Python<'py>, q: &[[f64; 4]]) -> Bound<'py, PyArray2<f64>> {
@@ -32,23 +31,6 @@ fn q0_of(py: Python<'_>, q0: Option<PyReadonlyArray1<'_, f64>>) -> PyResult<Opti
     }
 }
 
-
-/// (N, 3) rows of a C-contiguous array read in place, else copied.
-///
-/// Reading in place is sound here: `quadid.filters` passes the private float64 C-contiguous copy
-/// made by `quadid._arrays.as_float_array`, which no other Python code holds, so nothing can
-/// change it while the kernel runs with the GIL released. Any other layout is copied.
-fn rows3_view<'a>(py: Python<'_>, a: &'a PyReadonlyArray2<'_, f64>, what: &str) -> PyResult<Cow<'a, [[f64; 3]]>> {
-    let (r, c) = a.as_array().dim();
-    if c != 3 {
-        return Err(to_pyerr(py, &Error::shape(what, "(N, 3)", format!("({r}, {c})"))));
-    }
-    match a.as_slice() {
-        // as_slice also accepts Fortran order, whose rows are not consecutive: require C order
-        Ok(s) if a.is_c_contiguous() => Ok(Cow::Borrowed(s.as_chunks::<3>().0)),
-        _ => Ok(Cow::Owned(rows3(py, a, what)?)),
-    }
-}
 
 #[pyfunction]
 #[pyo3(name = "filters_complementary", signature = (gyro, acc, ts, beta, acc_lowpass=None, gyro_lowpass=None, gyro_highpass=None))]

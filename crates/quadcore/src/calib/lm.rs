@@ -26,7 +26,8 @@ pub enum Termination {
     Gradient,
     /// Relative step below `xtol`.
     Step,
-    /// Relative RSS reduction below `ftol`.
+    /// Relative RSS reduction below `ftol`, achieved by the last step or predicted by the
+    /// Gauss-Newton model for the next one.
     Cost,
     /// RSS is zero to rounding.
     ZeroResidual,
@@ -66,7 +67,7 @@ pub struct LmOptions {
 
 impl Default for LmOptions {
     fn default() -> Self {
-        LmOptions { max_iter: 200, gtol: 1e-12, xtol: 1e-13, ftol: 1e-15, lambda0: 1e-3 }
+        LmOptions { max_iter: 200, gtol: 1e-12, xtol: 1e-13, ftol: 1e-14, lambda0: 1e-3 }
     }
 }
 
@@ -126,6 +127,16 @@ pub fn levenberg_marquardt<P: Problem>(problem: &P, x0: DVector<f64>, opts: &LmO
         if gmax <= opts.gtol * f.max(1e-300) {
             termination = Termination::Gradient;
             break;
+        }
+        // Gauss-Newton predicted reduction g^T A^-1 g (RSS units): the most the local quadratic
+        // model RSS(x + d) ~ RSS + 2 g^T d + d^T A d can still gain. Below ftol * RSS it is lost
+        // in the rounding of evaluating RSS itself, so further trials could only stall.
+        if let Some(d_gn) = solve_damped(&a, &g, 0.0) {
+            let pred = -g.dot(&d_gn);
+            if pred.is_finite() && pred >= 0.0 && pred <= opts.ftol * f {
+                termination = Termination::Cost;
+                break;
+            }
         }
         let mut accepted = false;
         while lambda <= 1e16 {

@@ -18,7 +18,7 @@ use std::cell::{Cell, RefCell};
 
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 
-use super::mag_sums::{self, norm_normal, norm_rss, Whitened};
+use super::mag_sums::{self, norm_normal, norm_rss, Whitening};
 use super::lm::{levenberg_marquardt, sqrtm_spd3, sym_eigen3, LmOptions, Problem, Termination};
 use crate::error::{check_finite, check_positive, Error, Result};
 
@@ -89,7 +89,7 @@ pub fn sphere_coverage(dirs: impl Iterator<Item = [f64; 3]>) -> f64 {
 type NormalSums = (f64, [f64; 45], [f64; 9]);
 
 struct NormProblem<'a> {
-    ys: &'a Whitened,
+    ys: &'a Whitening<'a>,
     h: f64,
     cache: RefCell<Option<(Vec<f64>, NormalSums)>>,
     /// True between an `rss` call and the next `normal` call (the last trial is undecided).
@@ -106,7 +106,7 @@ fn split_params(x: &DVector<f64>) -> ([f64; 3], [[f64; 3]; 3]) {
 }
 
 impl NormProblem<'_> {
-    fn new(ys: &Whitened, h: f64) -> NormProblem<'_> {
+    fn new<'b>(ys: &'b Whitening<'b>, h: f64) -> NormProblem<'b> {
         NormProblem { ys, h, cache: RefCell::new(None), pending: Cell::new(false) }
     }
 
@@ -220,10 +220,12 @@ pub fn magnetometer(points: &[[f64; 3]], opts: &MagOptions) -> Result<MagCalibra
         return Err(Error::TooShort { needed: 10, got: n, reason: "an ellipsoid fit needs at least 10 points (9 unknowns)".into() });
     }
     let flat = points.as_flattened();
-    // Pass 1: mean, covariance, raw norm statistics and the finiteness check.
-    let raw = mag_sums::raw_sums(flat);
+    // The one pass over the data for the algebraic fit: monomial sums up to degree 4 (mean,
+    // covariance and the scatter of the whitened cloud follow from them), raw norm statistics
+    // and the finiteness check.
+    let raw = mag_sums::raw_moments(flat);
     if !raw.finite {
-        check_finite("magnetometer points", flat)?;
+        check_finite("points", flat)?;
     }
     let mu = Vector3::from(raw.mean());
     let cov = Matrix3::from_fn(|i, j| raw.covariance()[i][j]);
@@ -249,9 +251,8 @@ pub fn magnetometer(points: &[[f64; 3]], opts: &MagOptions) -> Result<MagCalibra
     // Whitening y = W (x - mu), W = V diag(l^-1/2) V^T.
     let w = evec * Matrix3::from_diagonal(&ev.map(|l| 1.0 / l.sqrt())) * evec.transpose();
     let winv = evec * Matrix3::from_diagonal(&ev.map(f64::sqrt)) * evec.transpose();
-    // Pass 2: the scatter of the whitened points from their moment sums (the whitened points are
-    // kept only for the refinement).
-    let (scatter, ys) = mag_sums::whitened_moments(flat, &[mu[0], mu[1], mu[2]], &rows3(&w), opts.refine);
+    let w_rows = rows3(&w);
+    let scatter = raw.whitened_scatter(&[mu[0], mu[1], mu[2]], &w_rows);
     let (cy, qy) = algebraic_whitened(&scatter)?;
     let hm = opts.field_norm;
     let my0 = sqrtm_spd3(&qy).ok_or_else(|| Error::Calibration { reason: "algebraic fit: shape matrix not positive definite".into() })? * hm;
@@ -262,18 +263,25 @@ pub fn magnetometer(points: &[[f64; 3]], opts: &MagOptions) -> Result<MagCalibra
         Some((mu + winv * c, p))
     };
     let (b_alg, m_alg) = to_x(&cy, &my0).ok_or_else(|| Error::Calibration { reason: "algebraic fit: singular correction".into() })?;
-    let (b, m, iterations, termination) = match ys {
-        Some(ys) => {
+    let (b, m, iterations, termination) = match opts.refine {
+        true => {
+            // The refinement reads the raw points again and whitens them block by block.
+            let ys = Whitening { flat, mu: [mu[0], mu[1], mu[2]], w: w_rows };
             let x0 = DVector::from_vec(vec![cy[0], cy[1], cy[2], my0[(0, 0)], my0[(1, 1)], my0[(2, 2)], my0[(0, 1)], my0[(0, 2)], my0[(1, 2)]]);
-            let rep = levenberg_marquardt(&NormProblem::new(&ys, hm), x0, &opts.lm)?;
+            // Stop once the Gauss-Newton model predicts a relative RSS gain below 1e-6 / (n - 9):
+            // the remaining distance to the optimum is then under 1e-3 standard errors in every
+            // parameter direction (RSS excess = (distance in standard errors)^2 RSS / (n - 9)),
+            // far below any statistical meaning, and further passes only polish rounding.
+            let lm = LmOptions { ftol: opts.lm.ftol.max(1e-6 / (n - 9) as f64), ..opts.lm };
+            let rep = levenberg_marquardt(&NormProblem::new(&ys, hm), x0, &lm)?;
             let c = Vector3::new(rep.x[0], rep.x[1], rep.x[2]);
             let my = sym_from(&rep.x);
             let (b, m) = to_x(&c, &my).ok_or_else(|| Error::Calibration { reason: "refined correction matrix is singular".into() })?;
             (b, m, rep.iterations, Some(rep.termination))
         }
-        None => (b_alg, m_alg, 0, None),
+        false => (b_alg, m_alg, 0, None),
     };
-    // Pass 3: coverage and norm residual of the corrected points h_i = M (x_i - b).
+    // Last pass: coverage and norm residual of the corrected points h_i = M (x_i - b).
     let post = mag_sums::corrected_sums(flat, &[b[0], b[1], b[2]], &rows3(&m), hm);
     let coverage = post.coverage();
     let nf = n as f64;

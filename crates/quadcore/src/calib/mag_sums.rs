@@ -1,190 +1,99 @@
 //! One-pass sums behind the magnetometer fit of [`super::mag`].
 //!
-//! Every pass reads the points once and keeps only fixed-size accumulators: no per-point
-//! temporary vectors. The loops work on [`V`], `LANES` independent points side by side with one
-//! partial sum per lane (the compiler maps the lane arithmetic to SIMD instructions); lanes are
-//! added together at the end. A last, partial block is evaluated on a padded copy into fresh
-//! accumulators of which only the live lanes are kept, so the main loops carry no masks. The
-//! sums are the same quantities as the straightforward loops of the fit, accumulated in a
-//! different order (differences are rounding).
+//! Every pass reads the row-major points once and keeps only fixed-size accumulators: no
+//! per-point temporary vectors. The points are taken in blocks of [`MB`]: a block is first
+//! spread into per-quantity arrays (deinterleaved coordinates, their products, Jacobian rows),
+//! zero past the last live point, and every sum then runs over those fixed-length arrays into
+//! [`ACC`] independent partial sums per quantity that live across blocks ([`Lanes`]), so the
+//! compiler maps them to SIMD instructions and no chain of dependent additions forms. The lanes
+//! are added together once at the end. The sums are the quantities of the straightforward loops
+//! of the fit accumulated in a different order (differences are rounding).
 
-use std::ops::{Add, AddAssign, Div, Mul, Neg, Sub};
+/// Points per block.
+const MB: usize = 64;
+/// Independent partial sums per quantity.
+const ACC: usize = 8;
 
-/// Points per step of the accumulation loops (independent partial sums per lane).
-const LANES: usize = 2;
+/// Lanes of the register tiles ([`tile`]): one vector register's worth of f64 (two with SSE2,
+/// four with AVX), so a 3x3 tile with its six operands fits the 16 vector registers.
+const TL: usize = if cfg!(target_feature = "avx") { 4 } else { 2 };
 
-/// `LANES` values, one per point, with lane-wise arithmetic.
-#[derive(Clone, Copy)]
-struct V([f64; LANES]);
-
-impl V {
-    const ZERO: V = V([0.0; LANES]);
-
-    #[inline(always)]
-    fn splat(x: f64) -> V {
-        V([x; LANES])
-    }
-    #[inline(always)]
-    fn sqrt(self) -> V {
-        V(self.0.map(f64::sqrt))
-    }
-    #[inline(always)]
-    fn sum(self) -> f64 {
-        self.0.iter().sum()
-    }
-}
-
-macro_rules! lane_op {
-    ($tr:ident, $f:ident, $op:tt) => {
-        impl $tr for V {
-            type Output = V;
-            #[inline(always)]
-            fn $f(self, o: V) -> V {
-                V(std::array::from_fn(|l| self.0[l] $op o.0[l]))
+/// `acc[p][q] += x_p * y_q` lane-wise over a block for a `P x Q` tile of products: the `P Q`
+/// partial sums stay in registers while each step loads `P + Q` vectors (a small
+/// matrix-product kernel), instead of two loads per product.
+#[inline(always)]
+fn tile<const P: usize, const Q: usize>(acc: &mut [[[f64; TL]; Q]; P], x: [&Blk; P], y: [&Blk; Q]) {
+    let mut s = *acc;
+    for i in (0..MB).step_by(TL) {
+        for p in 0..P {
+            for q in 0..Q {
+                for l in 0..TL {
+                    s[p][q][l] += x[p][i + l] * y[q][i + l];
+                }
             }
         }
-    };
-}
-lane_op!(Add, add, +);
-lane_op!(Sub, sub, -);
-lane_op!(Mul, mul, *);
-lane_op!(Div, div, /);
-
-impl AddAssign for V {
-    #[inline(always)]
-    fn add_assign(&mut self, o: V) {
-        *self = *self + o;
     }
+    *acc = s;
 }
 
-impl Neg for V {
-    type Output = V;
-    #[inline(always)]
-    fn neg(self) -> V {
-        V(self.0.map(|x| -x))
-    }
-}
+/// One block of a per-point quantity.
+type Blk = [f64; MB];
+const ZB: Blk = [0.0; MB];
 
-/// `M v` for a row-major 3x3 `m` and a lane vector `v`.
+/// Partial sums of one quantity.
+type Lanes = [f64; ACC];
+
+/// `acc += x` lane-wise over a block.
 #[inline(always)]
-fn mat_vec(m: &[[f64; 3]; 3], v: &[V; 3]) -> [V; 3] {
-    std::array::from_fn(|a| V::splat(m[a][0]) * v[0] + V::splat(m[a][1]) * v[1] + V::splat(m[a][2]) * v[2])
-}
-
-/// Lanes of the points `block[3 l .. 3 l + 3]` by axis (block of `3 LANES` row-major values).
-#[inline(always)]
-fn load_rows(block: &[f64]) -> [V; 3] {
-    std::array::from_fn(|a| V(std::array::from_fn(|l| block[3 * l + a])))
-}
-
-/// Row-major tail (fewer than `LANES` points) padded with copies of its first point.
-#[inline(always)]
-fn pad_rows(rem: &[f64]) -> [V; 3] {
-    let k = rem.len() / 3;
-    load_rows(&std::array::from_fn::<f64, { 3 * LANES }, _>(|j| if j / 3 < k { rem[j] } else { rem[j % 3] }))
-}
-
-/// `acc += t` on the first `live` lanes.
-#[inline(always)]
-fn add_live<const K: usize>(acc: &mut [V; K], t: &[V; K], live: usize) {
-    for (a, b) in acc.iter_mut().zip(t) {
-        for l in 0..live {
-            a.0[l] += b.0[l];
+fn add_sum(acc: &mut Lanes, x: &Blk) {
+    for c in x.chunks_exact(ACC) {
+        for l in 0..ACC {
+            acc[l] += c[l];
         }
     }
 }
 
-/// Sums of pass 1 over the raw points, shifted by the first point `x0` and the first norm `k0`
-/// (shifted data keep the variance formulas free of cancellation).
-pub(super) struct RawSums {
-    pub n: usize,
-    /// `x0`.
-    pub shift: [f64; 3],
-    /// `sum (x - x0)` per axis.
-    pub s1: [f64; 3],
-    /// `sum (x - x0)_a (x - x0)_b` for (a, b) = 00, 11, 22, 01, 02, 12.
-    pub s2: [f64; 6],
-    /// `k0 = |x0|`.
-    pub norm_shift: f64,
-    /// `sum (|x| - k0)` and `sum (|x| - k0)^2`.
-    pub ns1: f64,
-    pub ns2: f64,
-    /// False when some coordinate is NaN or infinite.
-    pub finite: bool,
-}
-
-impl RawSums {
-    /// Mean `mu = x0 + s1 / n` (units of the points).
-    pub fn mean(&self) -> [f64; 3] {
-        let n = self.n as f64;
-        [self.shift[0] + self.s1[0] / n, self.shift[1] + self.s1[1] / n, self.shift[2] + self.s1[2] / n]
-    }
-
-    /// Population covariance `C_ab = s2_ab / n - (s1_a / n)(s1_b / n)` (units squared), row-major.
-    pub fn covariance(&self) -> [[f64; 3]; 3] {
-        let n = self.n as f64;
-        let d = [self.s1[0] / n, self.s1[1] / n, self.s1[2] / n];
-        let c = |k: usize, a: usize, b: usize| self.s2[k] / n - d[a] * d[b];
-        let (c00, c11, c22, c01, c02, c12) = (c(0, 0, 0), c(1, 1, 1), c(2, 2, 2), c(3, 0, 1), c(4, 0, 2), c(5, 1, 2));
-        [[c00, c01, c02], [c01, c11, c12], [c02, c12, c22]]
-    }
-
-    /// Mean and population standard deviation of the raw norms `|x|`.
-    pub fn norm_mean_std(&self) -> (f64, f64) {
-        let n = self.n as f64;
-        let d = self.ns1 / n;
-        (self.norm_shift + d, (self.ns2 / n - d * d).max(0.0).sqrt())
-    }
-}
-
-/// One step of [`raw_sums`]: `acc = [s1 (3), s2 (6), ns1, ns2, flag]`.
+/// `acc += x * y` lane-wise over a block.
 #[inline(always)]
-fn raw_step(acc: &mut [V; 12], p: [V; 3], x0: &[f64; 3], k0: f64) {
-    let d: [V; 3] = std::array::from_fn(|a| p[a] - V::splat(x0[a]));
-    acc[0] += d[0];
-    acc[1] += d[1];
-    acc[2] += d[2];
-    acc[3] += d[0] * d[0];
-    acc[4] += d[1] * d[1];
-    acc[5] += d[2] * d[2];
-    acc[6] += d[0] * d[1];
-    acc[7] += d[0] * d[2];
-    acc[8] += d[1] * d[2];
-    // |x| - k0 (units of the points)
-    let r = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt() - V::splat(k0);
-    acc[9] += r;
-    acc[10] += r * r;
-    // 0 * (non-finite) is NaN, 0 * finite is 0: the flag cannot overflow.
-    acc[11] += V::ZERO * (p[0] + p[1] + p[2]);
+fn add_dot(acc: &mut Lanes, x: &Blk, y: &Blk) {
+    for (a, b) in x.chunks_exact(ACC).zip(y.chunks_exact(ACC)) {
+        for l in 0..ACC {
+            acc[l] += a[l] * b[l];
+        }
+    }
 }
 
-/// Pass 1: shifted first and second moments, raw norm statistics and the finiteness check of
-/// row-major points `flat` (length `3 n`, `n >= 1`).
-pub(super) fn raw_sums(flat: &[f64]) -> RawSums {
-    let n = flat.len() / 3;
-    let x0 = [flat[0], flat[1], flat[2]];
-    let k0 = (x0[0] * x0[0] + x0[1] * x0[1] + x0[2] * x0[2]).sqrt();
-    let mut acc = [V::ZERO; 12];
-    let mut blocks = flat.chunks_exact(3 * LANES);
-    for b in blocks.by_ref() {
-        raw_step(&mut acc, load_rows(b), &x0, k0);
+/// The totals of `K` lane accumulators.
+#[inline(always)]
+fn totals<const K: usize>(acc: &[Lanes; K]) -> [f64; K] {
+    std::array::from_fn(|k| acc[k].iter().sum())
+}
+
+/// Spreads the row-major points of `blk` (at most `MB` rows) minus `shift` into `out` by axis,
+/// zero past the last row; returns the number of rows.
+#[inline(always)]
+fn load_block(blk: &[f64], shift: &[f64; 3], out: &mut [Blk; 3]) -> usize {
+    let len = blk.len() / 3;
+    for (i, p) in blk.chunks_exact(3).enumerate() {
+        for a in 0..3 {
+            out[a][i] = p[a] - shift[a];
+        }
     }
-    let rem = blocks.remainder();
-    if !rem.is_empty() {
-        let mut t = [V::ZERO; 12];
-        raw_step(&mut t, pad_rows(rem), &x0, k0);
-        add_live(&mut acc, &t, rem.len() / 3);
+    if len < MB {
+        for o in out.iter_mut() {
+            o[len..].fill(0.0);
+        }
     }
-    let s = acc.map(V::sum);
-    RawSums {
-        n,
-        shift: x0,
-        s1: [s[0], s[1], s[2]],
-        s2: [s[3], s[4], s[5], s[6], s[7], s[8]],
-        norm_shift: k0,
-        ns1: s[9],
-        ns2: s[10],
-        finite: s[11] == 0.0,
+    len
+}
+
+/// `out = M u - t` point by point for a row-major 3x3 `m`.
+#[inline(always)]
+fn affine_blk(m: &[[f64; 3]; 3], t: &[f64; 3], u: &[Blk; 3], out: &mut [Blk; 3]) {
+    for a in 0..3 {
+        for i in 0..MB {
+            out[a][i] = m[a][0] * u[0][i] + m[a][1] * u[1][i] + m[a][2] * u[2][i] - t[a];
+        }
     }
 }
 
@@ -218,193 +127,330 @@ const DESIGN: [([u8; 3], f64); 10] = [
     ([0, 0, 0], 1.0),
 ];
 
-/// Whitened points `y = W (x - mu)` stored by axis (for the refinement passes).
-pub(super) struct Whitened {
-    pub y: [Vec<f64>; 3],
+/// Sums of the single pass over the raw points, taken about a centre estimate `s` (the mean of
+/// an even subsample), so the moments are those of a cloud centred near zero and translating
+/// them to the exact mean cancels nothing significant.
+pub(super) struct RawMoments {
+    pub n: usize,
+    /// `s` (units of the points).
+    pub shift: [f64; 3],
+    /// `m(e) = sum_i (x_i - s)^e` for the exponents of [`MONOMIALS`] (`m(0, 0, 0) = n`).
+    pub mom: [f64; 35],
+    /// `k0 = |s|`.
+    pub norm_shift: f64,
+    /// `sum (|x| - k0)` and `sum (|x| - k0)^2`.
+    pub ns1: f64,
+    pub ns2: f64,
+    /// False when some coordinate is NaN or infinite.
+    pub finite: bool,
 }
 
-/// One step of [`whitened_moments`]: whitens the points and adds their 34 non-constant
-/// monomials (order of `MONOMIALS`); returns the whitened points.
-#[inline(always)]
-fn moment_step(acc: &mut [V; 34], p: [V; 3], mu: &[f64; 3], w: &[[f64; 3]; 3]) -> [V; 3] {
-    let d: [V; 3] = std::array::from_fn(|a| p[a] - V::splat(mu[a]));
-    let y = mat_vec(w, &d);
-    let [y0, y1, y2] = y;
-    let (a, b, c, p, q, r) = (y0 * y0, y1 * y1, y2 * y2, y0 * y1, y0 * y2, y1 * y2);
-    let m = [
-        y0, y1, y2, a, b, c, p, q, r,
-        a * y0, a * y1, a * y2, b * y0, b * y1, b * y2, c * y0, c * y1, c * y2, p * y2,
-        a * a, b * b, c * c, a * p, a * q, b * p, b * r, c * q, c * r, a * b, a * c, b * c, a * r, b * q, c * p,
-    ];
-    for (s, v) in acc.iter_mut().zip(m) {
-        *s += v;
-    }
-    y
-}
+/// Points of the subsample behind the centre estimate of [`raw_moments`].
+const CENTRE_SAMPLE: usize = 256;
 
-/// Pass 2: the 10x10 scatter `S = sum_i d(y_i) d(y_i)^T` of the whitened points
-/// `y = W (x - mu)` (dimensionless), from the 35 monomial sums
-/// `m(a, b, c) = sum_i y0^a y1^b y2^c`: `S_jk = f_j f_k m(e_j + e_k)` with the exponents `e` and
-/// factors `f` of the design terms. With `keep`, the whitened points are returned too.
-pub(super) fn whitened_moments(flat: &[f64], mu: &[f64; 3], w: &[[f64; 3]; 3], keep: bool) -> ([[f64; 10]; 10], Option<Whitened>) {
+/// The one pass over the raw row-major points `flat` (length `3 n`, `n >= 1`): the 34
+/// non-constant monomial sums of `d = x - s` up to degree 4 (per block: 3 sums of `d`, 6 sums
+/// of its pairwise products `q`, 10 dot products `q . d`, 15 dot products `q . q`; zero padding
+/// adds nothing), the raw norm statistics and the finiteness check.
+// Kept out of line: inlined into the fit, its register allocation was measurably worse.
+#[inline(never)]
+pub(super) fn raw_moments(flat: &[f64]) -> RawMoments {
     let n = flat.len() / 3;
-    let mut acc = [V::ZERO; 34];
-    let mut blocks = flat.chunks_exact(3 * LANES);
-    let store = if keep {
-        let mut y = [vec![0.0; n], vec![0.0; n], vec![0.0; n]];
-        let [y0, y1, y2] = &mut y;
-        for ((b, o0), (o1, o2)) in blocks.by_ref().zip(y0.chunks_exact_mut(LANES)).zip(y1.chunks_exact_mut(LANES).zip(y2.chunks_exact_mut(LANES))) {
-            let v = moment_step(&mut acc, load_rows(b), mu, w);
-            o0.copy_from_slice(&v[0].0);
-            o1.copy_from_slice(&v[1].0);
-            o2.copy_from_slice(&v[2].0);
+    let step = (n / CENTRE_SAMPLE).max(1);
+    let mut s = [0.0f64; 3];
+    let mut ns = 0.0;
+    for p in flat.chunks_exact(3).step_by(step) {
+        for a in 0..3 {
+            s[a] += p[a];
         }
-        Some(Whitened { y })
-    } else {
-        for b in blocks.by_ref() {
-            moment_step(&mut acc, load_rows(b), mu, w);
+        ns += 1.0;
+    }
+    let s = s.map(|v| v / ns);
+    let k0 = (s[0] * s[0] + s[1] * s[1] + s[2] * s[2]).sqrt();
+    // Sums of d (3), q (6), |x| - k0 and the finiteness flag; |x| - k0 squared; products by
+    // register tiles (see below).
+    let mut sums = [[0.0f64; ACC]; 11];
+    let mut rr = [[[0.0f64; TL]; 1]; 1];
+    let mut t_qd = [[[0.0f64; TL]; 3]; 3];
+    let mut t_mix = [[[0.0f64; TL]; 3]; 3];
+    let mut t_sq = [[[0.0f64; TL]; 3]; 3];
+    let mut t_xyz = [[[0.0f64; TL]; 1]; 1];
+    let mut d = [ZB; 3];
+    // d0^2, d1^2, d2^2, d0 d1, d0 d2, d1 d2
+    let mut q = [ZB; 6];
+    let mut r = ZB;
+    let mut z = ZB;
+    for blk in flat.chunks(3 * MB) {
+        let len = load_block(blk, &s, &mut d);
+        for i in 0..MB {
+            let (d0, d1, d2) = (d[0][i], d[1][i], d[2][i]);
+            q[0][i] = d0 * d0;
+            q[1][i] = d1 * d1;
+            q[2][i] = d2 * d2;
+            q[3][i] = d0 * d1;
+            q[4][i] = d0 * d2;
+            q[5][i] = d1 * d2;
+            let (p0, p1, p2) = (d0 + s[0], d1 + s[1], d2 + s[2]);
+            // |x| - k0 (units of the points)
+            r[i] = (p0 * p0 + p1 * p1 + p2 * p2).sqrt() - k0;
+            // 0 * (non-finite) is NaN, 0 * finite is 0: the flag cannot overflow.
+            z[i] = 0.0 * (d0 + d1 + d2);
         }
-        None
-    };
-    let mut store = store;
-    let rem = blocks.remainder();
-    if !rem.is_empty() {
-        let mut t = [V::ZERO; 34];
-        let v = moment_step(&mut t, pad_rows(rem), mu, w);
-        let k = rem.len() / 3;
-        add_live(&mut acc, &t, k);
-        if let Some(st) = store.as_mut() {
-            for a in 0..3 {
-                st.y[a][n - k..].copy_from_slice(&v[a].0[..k]);
+        if len < MB {
+            r[len..].fill(0.0);
+        }
+        for (k, x) in d.iter().chain(&q).chain([&r, &z]).enumerate() {
+            add_sum(&mut sums[k], x);
+        }
+        tile(&mut rr, [&r], [&r]);
+        // Degree 3: the squares times d (9 monomials) and d0 d1 d2. Degree 4: the mixed
+        // products times the squares (9) and the squares among themselves (6 of the 9).
+        tile(&mut t_qd, rows3(&q, 0), rows3(&d, 0));
+        tile(&mut t_xyz, [&q[3]], [&d[2]]);
+        tile(&mut t_mix, rows3(&q, 3), rows3(&q, 0));
+        tile(&mut t_sq, rows3(&q, 0), rows3(&q, 0));
+    }
+    let lanes = |l: &[f64; TL]| l.iter().sum::<f64>();
+    let sums = totals(&sums);
+    let mut mom = [f64::NAN; 35];
+    let mut put = |e: [u8; 3], v: f64| mom[monomial_index(e)] = v;
+    put([0, 0, 0], n as f64);
+    for k in 0..9 {
+        put(Q_EXP[k], sums[k]);
+    }
+    for a in 0..3 {
+        for b in 0..3 {
+            let add = |x: [u8; 3], y: [u8; 3]| [x[0] + y[0], x[1] + y[1], x[2] + y[2]];
+            put(add(Q_EXP[3 + a], Q_EXP[b]), lanes(&t_qd[a][b]));
+            put(add(Q_EXP[6 + a], Q_EXP[3 + b]), lanes(&t_mix[a][b]));
+            if b >= a {
+                put(add(Q_EXP[3 + a], Q_EXP[3 + b]), lanes(&t_sq[a][b]));
             }
         }
     }
-    let mut mom = [0.0f64; 35];
-    mom[0] = n as f64;
-    for (m, s) in mom[1..].iter_mut().zip(&acc) {
-        *m = s.sum();
+    put([1, 1, 1], lanes(&t_xyz[0][0]));
+    debug_assert!(mom.iter().all(|v| !v.is_nan()) || sums.iter().any(|v| v.is_nan()));
+    RawMoments { n, shift: s, mom, norm_shift: k0, ns1: sums[9], ns2: lanes(&rr[0][0]), finite: sums[10] == 0.0 }
+}
+
+/// Exponents of the per-point quantities of [`raw_moments`]: `d0, d1, d2`, then the products
+/// `q = d0^2, d1^2, d2^2, d0 d1, d0 d2, d1 d2`.
+const Q_EXP: [[u8; 3]; 9] = [[1, 0, 0], [0, 1, 0], [0, 0, 1], [2, 0, 0], [0, 2, 0], [0, 0, 2], [1, 1, 0], [1, 0, 1], [0, 1, 1]];
+
+impl RawMoments {
+    /// Mean `mu = s + m(e_a) / n` (units of the points).
+    pub fn mean(&self) -> [f64; 3] {
+        let n = self.n as f64;
+        std::array::from_fn(|a| self.shift[a] + self.mom[1 + a] / n)
     }
-    let index = |e: [u8; 3]| MONOMIALS.iter().position(|m| *m == e).unwrap_or(0);
+
+    /// Population covariance `C_ab = m(e_a + e_b) / n - (m(e_a) / n)(m(e_b) / n)` (units
+    /// squared), row-major.
+    pub fn covariance(&self) -> [[f64; 3]; 3] {
+        let n = self.n as f64;
+        let d = [self.mom[1] / n, self.mom[2] / n, self.mom[3] / n];
+        let c = |k: usize, a: usize, b: usize| self.mom[k] / n - d[a] * d[b];
+        let (c00, c11, c22, c01, c02, c12) = (c(4, 0, 0), c(5, 1, 1), c(6, 2, 2), c(7, 0, 1), c(8, 0, 2), c(9, 1, 2));
+        [[c00, c01, c02], [c01, c11, c12], [c02, c12, c22]]
+    }
+
+    /// Mean and population standard deviation of the raw norms `|x|`.
+    pub fn norm_mean_std(&self) -> (f64, f64) {
+        let n = self.n as f64;
+        let d = self.ns1 / n;
+        (self.norm_shift + d, (self.ns2 / n - d * d).max(0.0).sqrt())
+    }
+
+    /// The 10x10 scatter `S = sum_i d(y_i) d(y_i)^T` of the design vector of the whitened points
+    /// `y = W (x - mu)` (dimensionless), without another pass: `S_jk = f_j f_k m_y(e_j + e_k)`
+    /// with the exponents `e` and factors `f` of the design terms and the monomial sums `m_y` of
+    /// `y`. Those follow from the sums of `d = x - s` through the affine map in homogeneous
+    /// coordinates, `[1, y] = A [1, d]` with `A = [[1, 0], [-W (mu - s), W]]`: the fourth-order
+    /// moment tensor `T_ijkl = sum_i t_i t_j t_k t_l` of `t = [1, d]` holds every monomial sum
+    /// of degree <= 4 and maps as `T' = T x1 A x2 A x3 A x4 A`.
+    pub fn whitened_scatter(&self, mu: &[f64; 3], w: &[[f64; 3]; 3]) -> [[f64; 10]; 10] {
+        let delta = [mu[0] - self.shift[0], mu[1] - self.shift[1], mu[2] - self.shift[2]];
+        let mut a = [[0.0f64; 4]; 4];
+        a[0][0] = 1.0;
+        for p in 0..3 {
+            a[1 + p][0] = -(w[p][0] * delta[0] + w[p][1] * delta[1] + w[p][2] * delta[2]);
+            a[1 + p][1..].copy_from_slice(&w[p]);
+        }
+        let my = transform_moments(&self.mom, &a);
+        scatter_from_moments(&my)
+    }
+}
+
+/// Exponents (powers of coordinates 0, 1, 2) of the tensor entry `idx` (four base-4 digits;
+/// digit 0 is the homogeneous coordinate).
+fn tensor_exponents(idx: usize) -> [u8; 3] {
+    let mut e = [0u8; 3];
+    for k in 0..4 {
+        let digit = (idx >> (2 * k)) & 3;
+        if digit > 0 {
+            e[digit - 1] += 1;
+        }
+    }
+    e
+}
+
+fn monomial_index(e: [u8; 3]) -> usize {
+    MONOMIALS.iter().position(|m| *m == e).unwrap_or(0)
+}
+
+/// Monomial sums of `A t` from those of `t` (see [`RawMoments::whitened_scatter`]).
+fn transform_moments(mom: &[f64; 35], a: &[[f64; 4]; 4]) -> [f64; 35] {
+    let mut t: [f64; 256] = std::array::from_fn(|idx| mom[monomial_index(tensor_exponents(idx))]);
+    for axis in 0..4 {
+        let stride = 1usize << (2 * axis);
+        let out: [f64; 256] = std::array::from_fn(|idx| {
+            let p = (idx / stride) % 4;
+            let base = idx - p * stride;
+            (0..4).map(|i| a[p][i] * t[base + i * stride]).sum()
+        });
+        t = out;
+    }
+    // The entry with digits (0..0, 1..1, 2..2, 3..3) for each monomial.
+    MONOMIALS.map(|e| {
+        let digits = std::iter::repeat_n(1usize, e[0] as usize).chain(std::iter::repeat_n(2, e[1] as usize)).chain(std::iter::repeat_n(3, e[2] as usize));
+        t[digits.enumerate().map(|(k, d)| d << (2 * k)).sum::<usize>()]
+    })
+}
+
+/// `S_jk = f_j f_k m(e_j + e_k)` over the design terms.
+fn scatter_from_moments(mom: &[f64; 35]) -> [[f64; 10]; 10] {
     let mut s = [[0.0f64; 10]; 10];
     for j in 0..10 {
         for k in 0..=j {
             let (ej, fj) = DESIGN[j];
             let (ek, fk) = DESIGN[k];
-            let v = fj * fk * mom[index([ej[0] + ek[0], ej[1] + ek[1], ej[2] + ek[2]])];
+            let v = fj * fk * mom[monomial_index([ej[0] + ek[0], ej[1] + ek[1], ej[2] + ek[2]])];
             s[j][k] = v;
             s[k][j] = v;
         }
     }
-    (s, store)
+    s
 }
 
-/// Lanes `i .. i + LANES` of the stored whitened points (indices past the end repeat `i`).
+/// Three consecutive rows of a block set.
 #[inline(always)]
-fn load_y(ys: &Whitened, i: usize) -> [V; 3] {
-    let n = ys.y[0].len();
-    std::array::from_fn(|a| V(std::array::from_fn(|l| ys.y[a][if i + l < n { i + l } else { i }])))
+fn rows3(row: &[Blk], r0: usize) -> [&Blk; 3] {
+    [&row[r0], &row[r0 + 1], &row[r0 + 2]]
 }
 
-/// Points per block of [`norm_normal`].
-const BLOCK: usize = 32;
+/// The raw points seen through the whitening of the fit: `y = W (x - mu)` computed block by
+/// block from the row-major points (for the refinement passes, which then need no stored copy).
+pub(super) struct Whitening<'a> {
+    pub flat: &'a [f64],
+    pub mu: [f64; 3],
+    pub w: [[f64; 3]; 3],
+}
+
+impl Whitening<'_> {
+    /// Block `bi` minus the centre `c`: `u = W (x - mu) - c`, zero past the end; returns its
+    /// length.
+    #[inline(always)]
+    fn load(&self, bi: usize, c: &[f64; 3], d: &mut [Blk; 3], u: &mut [Blk; 3]) -> usize {
+        let blk = &self.flat[3 * MB * bi..(3 * MB * (bi + 1)).min(self.flat.len())];
+        let len = load_block(blk, &self.mu, d);
+        affine_blk(&self.w, c, d, u);
+        if len < MB {
+            for o in u.iter_mut() {
+                o[len..].fill(0.0);
+            }
+        }
+        len
+    }
+
+    fn blocks(&self) -> usize {
+        (self.flat.len() / 3).div_ceil(MB)
+    }
+}
 
 /// Gauss-Newton pieces of the norm residual `r_i = |M (y_i - c)| - h` over the parameters
 /// `(c0, c1, c2, M00, M11, M22, M01, M02, M12)`: `(RSS = sum r_i^2, J^T J` (lower triangle,
-/// packed by rows), `J^T r)`, rows as in [`jacobian_rows`]. Per block of points the augmented
-/// rows `[J_i, r_i]` are written to a small buffer, then each of the 55 entries of the lower
-/// triangle of `sum [J_i, r_i]^T [J_i, r_i]` is one dot product over the block (accumulators
-/// stay in registers).
-pub(super) fn norm_normal(ys: &Whitened, c: &[f64; 3], m: &[[f64; 3]; 3], h: f64) -> (f64, [f64; 45], [f64; 9]) {
-    let n = ys.y[0].len();
-    let mut acc = [0.0f64; 55];
-    let mut buf = [[V::ZERO; BLOCK / LANES]; 10];
-    let mut i = 0;
-    while i < n {
-        let len = (n - i).min(BLOCK);
-        let lanes = len.div_ceil(LANES);
-        for j in 0..lanes {
-            let row = jacobian_rows(load_y(ys, i + j * LANES), c, m, h);
-            let live = (len - j * LANES).min(LANES);
-            for a in 0..10 {
-                let mut v = row[a];
-                for l in live..LANES {
-                    v.0[l] = 0.0;
-                }
-                buf[a][j] = v;
+/// packed by rows), `J^T r)`. With `u = y - c` and `e = M u / |M u|`: `dr/dc = -(M e)^T`,
+/// `dr/dM_ab = e_a u_b + e_b u_a` (`e_a u_a` on the diagonal). Per block the augmented rows
+/// `[J_i, r_i]` are spread into ten arrays (zero for padding) and each of the 55 entries of the
+/// lower triangle of `sum [J_i, r_i]^T [J_i, r_i]` gathers their lane-wise products ([`tile`]).
+pub(super) fn norm_normal(ys: &Whitening<'_>, c: &[f64; 3], m: &[[f64; 3]; 3], h: f64) -> (f64, [f64; 45], [f64; 9]) {
+    // Tiles (ga, gb), gb <= ga, of rows 3 ga.. by 3 gb..; row 9 against each group; row 9 alone.
+    let mut acc3 = [[[[[0.0f64; TL]; 3]; 3]; 3]; 3];
+    let mut acc_r = [[[[0.0f64; TL]; 3]; 1]; 3];
+    let mut acc_rr = [[[0.0f64; TL]; 1]; 1];
+    let mut d = [ZB; 3];
+    let mut u = [ZB; 3];
+    let mut wv = [ZB; 3];
+    let mut row = [ZB; 10];
+    for bi in 0..ys.blocks() {
+        let len = ys.load(bi, c, &mut d, &mut u);
+        affine_blk(m, &[0.0; 3], &u, &mut wv);
+        for i in 0..MB {
+            let (w0, w1, w2) = (wv[0][i], wv[1][i], wv[2][i]);
+            let nw = (w0 * w0 + w1 * w1 + w2 * w2).sqrt().max(f64::MIN_POSITIVE);
+            let (e0, e1, e2) = (w0 / nw, w1 / nw, w2 / nw);
+            let (u0, u1, u2) = (u[0][i], u[1][i], u[2][i]);
+            row[0][i] = -(m[0][0] * e0 + m[0][1] * e1 + m[0][2] * e2);
+            row[1][i] = -(m[1][0] * e0 + m[1][1] * e1 + m[1][2] * e2);
+            row[2][i] = -(m[2][0] * e0 + m[2][1] * e1 + m[2][2] * e2);
+            row[3][i] = e0 * u0;
+            row[4][i] = e1 * u1;
+            row[5][i] = e2 * u2;
+            row[6][i] = e0 * u1 + e1 * u0;
+            row[7][i] = e0 * u2 + e2 * u0;
+            row[8][i] = e1 * u2 + e2 * u1;
+            // r (field units)
+            row[9][i] = nw - h;
+        }
+        if len < MB {
+            for r in row.iter_mut() {
+                r[len..].fill(0.0);
             }
         }
-        let mut k = 0;
-        for a in 0..9 {
-            for b in 0..=a {
-                acc[k] += dot(&buf[a][..lanes], &buf[b][..lanes]);
-                k += 1;
+        // Register tiles of the product: rows 0..9 in three groups of three, row 9 alone.
+        for ga in 0..3 {
+            for gb in 0..=ga {
+                tile(&mut acc3[ga][gb], rows3(&row, 3 * ga), rows3(&row, 3 * gb));
             }
+            tile(&mut acc_r[ga], [&row[9]], rows3(&row, 3 * ga));
         }
-        for a in 0..10 {
-            acc[45 + a] += dot(&buf[a][..lanes], &buf[9][..lanes]);
+        tile(&mut acc_rr, [&row[9]], [&row[9]]);
+    }
+    let entry = |a: usize, b: usize| -> f64 {
+        let lanes = if a == 9 && b == 9 { acc_rr[0][0] } else if a == 9 { acc_r[b / 3][0][b % 3] } else { acc3[a / 3][b / 3][a % 3][b % 3] };
+        lanes.iter().sum()
+    };
+    // Packed lower triangle of the 10x10 augmented matrix, row a from a (a + 1) / 2.
+    let mut t = [0.0f64; 55];
+    let mut k = 0;
+    for a in 0..10 {
+        for b in 0..=a {
+            t[k] = entry(a, b);
+            k += 1;
         }
-        i += len;
     }
-    (acc[54], std::array::from_fn(|k| acc[k]), std::array::from_fn(|a| acc[45 + a]))
-}
-
-/// `sum_j sum_l x_j,l y_j,l`.
-#[inline(always)]
-fn dot(x: &[V], y: &[V]) -> f64 {
-    let mut s = V::ZERO;
-    for (a, b) in x.iter().zip(y) {
-        s += *a * *b;
-    }
-    s.sum()
-}
-
-/// Jacobian rows of `r = |M (y - c)| - h` at `LANES` points, and `r`: with `u = y - c`,
-/// `e = M u / |M u|`, `dr/dc = -(M e)^T` and `dr/dM_ab = e_a u_b + e_b u_a` (`e_a u_a` on the
-/// diagonal); entries 0..9 are the row, entry 9 is `r` (field units).
-#[inline(always)]
-fn jacobian_rows(y: [V; 3], c: &[f64; 3], m: &[[f64; 3]; 3], h: f64) -> [V; 10] {
-    let u: [V; 3] = std::array::from_fn(|a| y[a] - V::splat(c[a]));
-    let w = mat_vec(m, &u);
-    let nw = V((w[0] * w[0] + w[1] * w[1] + w[2] * w[2]).sqrt().0.map(|x| x.max(f64::MIN_POSITIVE)));
-    let e = [w[0] / nw, w[1] / nw, w[2] / nw];
-    let me = mat_vec(m, &e);
-    [
-        -me[0],
-        -me[1],
-        -me[2],
-        e[0] * u[0],
-        e[1] * u[1],
-        e[2] * u[2],
-        e[0] * u[1] + e[1] * u[0],
-        e[0] * u[2] + e[2] * u[0],
-        e[1] * u[2] + e[2] * u[1],
-        nw - V::splat(h),
-    ]
-}
-
-/// One step of [`norm_rss`]: `acc += (|M (y - c)| - h)^2`.
-#[inline(always)]
-fn rss_step(acc: &mut [V; 1], y: [V; 3], c: &[f64; 3], m: &[[f64; 3]; 3], h: f64) {
-    let u: [V; 3] = std::array::from_fn(|a| y[a] - V::splat(c[a]));
-    let w = mat_vec(m, &u);
-    let r = (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]).sqrt() - V::splat(h);
-    acc[0] += r * r;
+    (t[54], std::array::from_fn(|k| t[k]), std::array::from_fn(|b| t[45 + b]))
 }
 
 /// Sum of squares `sum_i (|M (y_i - c)| - h)^2` alone.
-pub(super) fn norm_rss(ys: &Whitened, c: &[f64; 3], m: &[[f64; 3]; 3], h: f64) -> f64 {
-    let n = ys.y[0].len();
-    let full = n - n % LANES;
-    let mut acc = [V::ZERO; 1];
-    for i in (0..full).step_by(LANES) {
-        rss_step(&mut acc, load_y(ys, i), c, m, h);
+pub(super) fn norm_rss(ys: &Whitening<'_>, c: &[f64; 3], m: &[[f64; 3]; 3], h: f64) -> f64 {
+    let mut acc = [[0.0f64; ACC]; 1];
+    let mut d = [ZB; 3];
+    let mut u = [ZB; 3];
+    let mut wv = [ZB; 3];
+    let mut r = ZB;
+    for bi in 0..ys.blocks() {
+        let len = ys.load(bi, c, &mut d, &mut u);
+        affine_blk(m, &[0.0; 3], &u, &mut wv);
+        for i in 0..MB {
+            r[i] = (wv[0][i] * wv[0][i] + wv[1][i] * wv[1][i] + wv[2][i] * wv[2][i]).sqrt() - h;
+        }
+        if len < MB {
+            r[len..].fill(0.0);
+        }
+        add_dot(&mut acc[0], &r, &r);
     }
-    if full < n {
-        let mut t = [V::ZERO; 1];
-        rss_step(&mut t, load_y(ys, full), c, m, h);
-        add_live(&mut acc, &t, n - full);
-    }
-    acc[0].sum()
+    totals(&acc)[0]
 }
 
 /// `cos` and `sin` of the interior longitude-sector boundaries 36, 72, 108 and 144 degrees.
@@ -451,52 +497,40 @@ impl CorrectedSums {
     }
 }
 
-/// One step of [`corrected_sums`]: `acc += [|v| - h, (|v| - h)^2]` for `v = M (x - b)`;
-/// returns `v` and `|v|`.
-#[inline(always)]
-fn corrected_step(acc: &mut [V; 2], p: [V; 3], b: &[f64; 3], m: &[[f64; 3]; 3], h: f64) -> ([V; 3], V) {
-    let u: [V; 3] = std::array::from_fn(|a| p[a] - V::splat(b[a]));
-    let v = mat_vec(m, &u);
-    let nv = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-    // |v| - h (field units)
-    let r = nv - V::splat(h);
-    acc[0] += r;
-    acc[1] += r * r;
-    (v, nv)
-}
-
-/// Sets the cells of the first `live` lanes.
-#[inline(always)]
-fn mark_cells(cells: &mut u128, v: &[V; 3], nv: V, live: usize) {
-    for l in 0..live {
-        let n = nv.0[l];
-        if n > 0.0 && n.is_finite() {
-            *cells |= 1u128 << cell(&[v[0].0[l], v[1].0[l], v[2].0[l]], n);
-        }
-    }
-}
-
 /// Pass 3: coverage cells and norm residual sums of `v_i = M (x_i - b)` (shifted by `h`). Once
 /// all 100 cells are visited the cell search stops (the count cannot change any more).
 pub(super) fn corrected_sums(flat: &[f64], b: &[f64; 3], m: &[[f64; 3]; 3], h: f64) -> CorrectedSums {
     const ALL: u128 = (1u128 << 100) - 1;
     let mut cells = 0u128;
-    let mut acc = [V::ZERO; 2];
-    let mut blocks = flat.chunks_exact(3 * LANES);
-    for blk in blocks.by_ref() {
-        let (v, nv) = corrected_step(&mut acc, load_rows(blk), b, m, h);
+    let mut acc = [[0.0f64; ACC]; 2];
+    let mut u = [ZB; 3];
+    let mut v = [ZB; 3];
+    let mut nv = ZB;
+    let mut r = ZB;
+    for blk in flat.chunks(3 * MB) {
+        let len = load_block(blk, b, &mut u);
+        affine_blk(m, &[0.0; 3], &u, &mut v);
+        for i in 0..MB {
+            nv[i] = (v[0][i] * v[0][i] + v[1][i] * v[1][i] + v[2][i] * v[2][i]).sqrt();
+            // |v| - h (field units)
+            r[i] = nv[i] - h;
+        }
+        if len < MB {
+            r[len..].fill(0.0);
+        }
+        add_sum(&mut acc[0], &r);
+        add_dot(&mut acc[1], &r, &r);
         if cells != ALL {
-            mark_cells(&mut cells, &v, nv, LANES);
+            for i in 0..len {
+                let nn = nv[i];
+                if nn > 0.0 && nn.is_finite() {
+                    cells |= 1u128 << cell(&[v[0][i], v[1][i], v[2][i]], nn);
+                }
+            }
         }
     }
-    let rem = blocks.remainder();
-    if !rem.is_empty() {
-        let mut t = [V::ZERO; 2];
-        let (v, nv) = corrected_step(&mut t, pad_rows(rem), b, m, h);
-        add_live(&mut acc, &t, rem.len() / 3);
-        mark_cells(&mut cells, &v, nv, rem.len() / 3);
-    }
-    CorrectedSums { cells, d1: acc[0].sum(), d2: acc[1].sum() }
+    let [d1, d2] = totals(&acc);
+    CorrectedSums { cells, d1, d2 }
 }
 
 #[cfg(test)]
@@ -528,34 +562,145 @@ mod tests {
         }
     }
 
+    /// The scatter of `d(W (x - mu))` and the Gauss-Newton sums, straight from their definitions.
+    fn direct(pts: &[f64], mu: &[f64; 3], w: &[[f64; 3]; 3]) -> ([[f64; 10]; 10], Vec<[f64; 3]>) {
+        let mut s = [[0.0f64; 10]; 10];
+        let mut ys = Vec::new();
+        for p in pts.chunks_exact(3) {
+            let d0 = [p[0] - mu[0], p[1] - mu[1], p[2] - mu[2]];
+            let y: [f64; 3] = std::array::from_fn(|a| w[a][0] * d0[0] + w[a][1] * d0[1] + w[a][2] * d0[2]);
+            let d = [y[0] * y[0], y[1] * y[1], y[2] * y[2], 2.0 * y[1] * y[2], 2.0 * y[0] * y[2], 2.0 * y[0] * y[1], 2.0 * y[0], 2.0 * y[1], 2.0 * y[2], 1.0];
+            for j in 0..10 {
+                for k in 0..10 {
+                    s[j][k] += d[j] * d[k];
+                }
+            }
+            ys.push(y);
+        }
+        (s, ys)
+    }
+
+    fn assert_scatter_close(s: &[[f64; 10]; 10], direct: &[[f64; 10]; 10], rel: f64) {
+        // Relative to the diagonal scale of the row and column (the entries' natural size).
+        for j in 0..10 {
+            for k in 0..10 {
+                let scale = (direct[j][j] * direct[k][k]).sqrt().max(1.0);
+                assert!((s[j][k] - direct[j][k]).abs() <= rel * scale, "{j} {k}: {} vs {}", s[j][k], direct[j][k]);
+            }
+        }
+    }
+
     #[test]
     fn moments_match_direct_scatter() {
+        // 37 points: the last block is partial, the centre subsample takes every point.
         let pts: Vec<f64> = (0..37).flat_map(|i| {
             let t = i as f64;
             [3.0 + (0.7 * t).sin(), -1.0 + (1.3 * t).cos(), 0.5 * (0.4 * t).sin() + 0.1 * t]
         }).collect();
         let mu = [0.2, -0.1, 0.3];
         let w = [[1.1, 0.2, 0.0], [0.2, 0.9, -0.1], [0.0, -0.1, 1.4]];
-        let (s, st) = whitened_moments(&pts, &mu, &w, true);
-        let st = st.unwrap();
-        let mut direct = [[0.0f64; 10]; 10];
-        for (i, p) in pts.chunks_exact(3).enumerate() {
-            let d0 = [p[0] - mu[0], p[1] - mu[1], p[2] - mu[2]];
-            let y: Vec<f64> = (0..3).map(|a| w[a][0] * d0[0] + w[a][1] * d0[1] + w[a][2] * d0[2]).collect();
-            for a in 0..3 {
-                assert!((st.y[a][i] - y[a]).abs() < 1e-15);
+        let raw = raw_moments(&pts);
+        let (direct_s, _) = direct(&pts, &mu, &w);
+        assert_scatter_close(&raw.whitened_scatter(&mu, &w), &direct_s, 1e-13);
+        // Mean, covariance and norm statistics against two-pass formulas.
+        let n = 37.0;
+        let mean: [f64; 3] = std::array::from_fn(|a| pts.chunks_exact(3).map(|p| p[a]).sum::<f64>() / n);
+        for a in 0..3 {
+            assert!((raw.mean()[a] - mean[a]).abs() < 1e-14);
+            for b in 0..3 {
+                let c = pts.chunks_exact(3).map(|p| (p[a] - mean[a]) * (p[b] - mean[b])).sum::<f64>() / n;
+                assert!((raw.covariance()[a][b] - c).abs() < 1e-13, "{a} {b}");
             }
-            let d = [y[0] * y[0], y[1] * y[1], y[2] * y[2], 2.0 * y[1] * y[2], 2.0 * y[0] * y[2], 2.0 * y[0] * y[1], 2.0 * y[0], 2.0 * y[1], 2.0 * y[2], 1.0];
-            for j in 0..10 {
-                for k in 0..10 {
-                    direct[j][k] += d[j] * d[k];
+        }
+        let norms: Vec<f64> = pts.chunks_exact(3).map(|p| (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt()).collect();
+        let nm = norms.iter().sum::<f64>() / n;
+        let ns = (norms.iter().map(|v| (v - nm) * (v - nm)).sum::<f64>() / n).sqrt();
+        let (m, sd) = raw.norm_mean_std();
+        assert!((m - nm).abs() < 1e-13 && (sd - ns).abs() < 1e-12, "{m} {nm} {sd} {ns}");
+        assert!(raw.finite);
+        let mut bad = pts.clone();
+        bad[50] = f64::NAN;
+        assert!(!raw_moments(&bad).finite);
+    }
+
+    #[test]
+    fn far_offset_cloud_keeps_its_digits() {
+        // A magnetometer-like cloud: offset 6200 counts, radii ~1000, 10 001 points ordered along
+        // a rotation (so no single block is representative); whitened with its own statistics.
+        let n = 10_001;
+        let pts: Vec<f64> = (0..n).flat_map(|i| {
+            let t = i as f64 / n as f64;
+            let (th, ph) = (std::f64::consts::PI * t, 40.0 * std::f64::consts::PI * t);
+            [6200.0 + 1090.0 * th.sin() * ph.cos(), 240.0 + 720.0 * th.sin() * ph.sin(), 3500.0 + 1600.0 * th.cos()]
+        }).collect();
+        let raw = raw_moments(&pts);
+        let mu = raw.mean();
+        let w = [[1.0 / 1090.0, 0.0, 0.0], [0.0, 1.0 / 720.0, 0.0], [0.0, 0.0, 1.0 / 1600.0]];
+        let (direct_s, ys) = direct(&pts, &mu, &w);
+        assert_scatter_close(&raw.whitened_scatter(&mu, &w), &direct_s, 1e-12);
+        // The refinement view of the same points.
+        let view = Whitening { flat: &pts, mu, w };
+        let (mut d, mut u) = ([ZB; 3], [ZB; 3]);
+        let c = [0.1, -0.2, 0.05];
+        for bi in [0, 77, view.blocks() - 1] {
+            let len = view.load(bi, &c, &mut d, &mut u);
+            for i in 0..MB {
+                for a in 0..3 {
+                    let want = if i < len { ys[bi * MB + i][a] - c[a] } else { 0.0 };
+                    assert!((u[a][i] - want).abs() < 1e-14, "{bi} {i} {a}");
                 }
             }
         }
-        for j in 0..10 {
-            for k in 0..10 {
-                assert!((s[j][k] - direct[j][k]).abs() <= 1e-12 * direct[j][k].abs().max(1.0), "{j} {k}");
+    }
+
+    #[test]
+    fn normal_sums_match_direct_jacobian() {
+        // 150 points (a partial last block); J from the closed form checked against central
+        // differences of r, then J^T J, J^T r and RSS summed directly.
+        let pts: Vec<f64> = (0..150).flat_map(|i| {
+            let t = i as f64;
+            [10.0 + 2.0 * (0.3 * t).sin(), -5.0 + 1.5 * (0.71 * t).cos(), 3.0 + (0.13 * t).sin() * 2.5]
+        }).collect();
+        let view = Whitening { flat: &pts, mu: [10.0, -5.0, 3.0], w: [[0.5, 0.02, 0.0], [0.02, 0.66, 0.01], [0.0, 0.01, 0.4]] };
+        let c = [0.05, -0.1, 0.02];
+        let m = [[1.1, 0.05, -0.02], [0.05, 0.9, 0.03], [-0.02, 0.03, 1.2]];
+        let h = 1.0;
+        let (rss, jtj, jtr) = norm_normal(&view, &c, &m, h);
+        assert!((norm_rss(&view, &c, &m, h) - rss).abs() < 1e-12 * rss);
+        let resid = |x: &[f64; 9], y: &[f64; 3]| {
+            let mm = [[x[3], x[6], x[7]], [x[6], x[4], x[8]], [x[7], x[8], x[5]]];
+            let u = [y[0] - x[0], y[1] - x[1], y[2] - x[2]];
+            let v: [f64; 3] = std::array::from_fn(|a| mm[a][0] * u[0] + mm[a][1] * u[1] + mm[a][2] * u[2]);
+            (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt() - h
+        };
+        let x = [c[0], c[1], c[2], m[0][0], m[1][1], m[2][2], m[0][1], m[0][2], m[1][2]];
+        let (mut a, mut g, mut f) = ([[0.0f64; 9]; 9], [0.0f64; 9], 0.0);
+        for p in pts.chunks_exact(3) {
+            let d0 = [p[0] - view.mu[0], p[1] - view.mu[1], p[2] - view.mu[2]];
+            let y: [f64; 3] = std::array::from_fn(|k| view.w[k][0] * d0[0] + view.w[k][1] * d0[1] + view.w[k][2] * d0[2]);
+            let r = resid(&x, &y);
+            let j: [f64; 9] = std::array::from_fn(|k| {
+                let (mut xp, mut xm) = (x, x);
+                xp[k] += 1e-6;
+                xm[k] -= 1e-6;
+                (resid(&xp, &y) - resid(&xm, &y)) / 2e-6
+            });
+            for k in 0..9 {
+                g[k] += j[k] * r;
+                for l in 0..9 {
+                    a[k][l] += j[k] * j[l];
+                }
             }
+            f += r * r;
+        }
+        assert!((rss - f).abs() < 1e-12 * f);
+        let mut idx = 0;
+        for k in 0..9 {
+            for l in 0..=k {
+                assert!((jtj[idx] - a[k][l]).abs() < 1e-7 * (a[k][k] * a[l][l]).sqrt(), "{k} {l}");
+                idx += 1;
+            }
+            assert!((jtr[k] - g[k]).abs() < 1e-7 * (a[k][k] * f).sqrt(), "{k}");
         }
     }
 }
