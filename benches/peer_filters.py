@@ -4,7 +4,8 @@ Run after `.ci/dev-build`:  PYTHONPATH=python python benches/peer_filters.py [--
 
 Peers: `ahrs` (optional, `pip install ahrs`; not a dependency of quadid), scipy.signal.lfilter
 (the complementary recursion as one linear filter per axis) and a plain numpy algebraic
-ellipsoid fit. Prints the median of several repeats and the ratio peer / quadid. The pure-Python
+ellipsoid fit, alone and with the quality figures quadid returns (residual RMS, norm spreads,
+coverage). Prints the median of several repeats and the ratio peer / quadid. The pure-Python
 ahrs filters are timed on a prefix of the data and scaled per sample (stated in the output).
 """
 
@@ -70,6 +71,36 @@ def numpy_ellipsoid(x):
     return c, V @ np.diag(np.sqrt(w)) @ V.T
 
 
+def numpy_figures(x, c, m, field_norm=1.0):
+    """The quality figures quadid reports with a fit, in numpy: RMS of |corrected| - H_m, norm
+    spread (std / mean) before and after, and the fraction of 100 equal-area cells (10 bands
+    uniform in z times 10 longitude sectors) visited by the corrected directions."""
+    h = (x - c) @ m.T
+    nh = np.sqrt(np.einsum("ij,ij->i", h, h))
+    nx = np.sqrt(np.einsum("ij,ij->i", x, x))
+    band = np.minimum(((h[:, 2] / nh + 1.0) * 5.0).astype(int), 9)
+    sector = np.minimum(((np.arctan2(h[:, 1], h[:, 0]) + np.pi) / (2 * np.pi) * 10.0).astype(int), 9)
+    coverage = np.count_nonzero(np.bincount(band * 10 + sector, minlength=100)) / 100.0
+    return np.sqrt(np.mean((nh - field_norm) ** 2)), nx.std() / nx.mean(), nh.std() / nh.mean(), coverage
+
+
+def numpy_ellipsoid_with_figures(x):
+    c, m = numpy_ellipsoid(x)
+    return c, m, numpy_figures(x, c, m)
+
+
+def interleaved_medians(fns, rounds):
+    """Median time of each callable, the calls interleaved round by round so that a change of
+    machine load hits all of them alike."""
+    ts = {k: [] for k in fns}
+    for _ in range(rounds):
+        for k, f in fns.items():
+            t = time.perf_counter()
+            f()
+            ts[k].append(time.perf_counter() - t)
+    return {k: statistics.median(v) for k, v in ts.items()}
+
+
 def report(name, t_quadid, peers):
     print(f"{name}: quadid {t_quadid * 1e3:9.2f} ms")
     for pname, t, note in peers:
@@ -110,15 +141,24 @@ def main():
     u = rng.normal(size=(10_000, 3))
     u /= np.linalg.norm(u, axis=1)[:, None]
     pts = u @ np.diag([1090.0, 720.0, 1600.0]) + [6200.0, 240.0, 3500.0] + 3 * rng.normal(size=u.shape)
-    # Sub-millisecond calls: more repeats for a stable median. numpy's lstsq goes through BLAS,
-    # whose thread pool is slowed down badly on a loaded machine; OPENBLAS_NUM_THREADS=1 gives
-    # its uncontended single-thread time.
-    r = 7 if QUICK else 31
-    t_full = median_time(lambda: qc.magnetometer(pts), repeats=r)
-    t_alg = median_time(lambda: qc.magnetometer(pts, refine=False), repeats=r)
-    t_np = median_time(lambda: numpy_ellipsoid(pts), repeats=r)
-    report("ellipsoid fit, 10000 points (full: algebraic + LM)", t_full, [("numpy algebraic lstsq fit", t_np, "")])
-    report("ellipsoid fit, 10000 points (algebraic only)", t_alg, [("numpy algebraic lstsq fit", t_np, "")])
+    # The quadid result carries residual RMS, norm spreads and coverage: the figures computed
+    # in numpy from quadid's own offset and matrix must agree (same definitions).
+    res = qc.magnetometer(pts, refine=False)
+    fig = numpy_figures(pts, res.offset, res.matrix)
+    np.testing.assert_allclose(fig[:3], [res.residual_rms, res.norm_spread_before, res.norm_spread_after], rtol=1e-9)
+    assert fig[3] == res.coverage, (fig[3], res.coverage)
+    # Sub-millisecond calls: many interleaved rounds for stable medians. numpy's lstsq goes
+    # through BLAS, whose thread pool is slowed down badly on a loaded machine;
+    # OPENBLAS_NUM_THREADS=1 gives its uncontended single-thread time.
+    m = interleaved_medians({
+        "full": lambda: qc.magnetometer(pts),
+        "alg": lambda: qc.magnetometer(pts, refine=False),
+        "np": lambda: numpy_ellipsoid(pts),
+        "np_fig": lambda: numpy_ellipsoid_with_figures(pts),
+    }, rounds=21 if QUICK else 61)
+    peers = [("numpy algebraic lstsq fit (fit only)", m["np"], ""), ("numpy fit + the same figures", m["np_fig"], "")]
+    report("ellipsoid fit, 10000 points (algebraic, with figures)", m["alg"], peers)
+    report("ellipsoid fit, 10000 points (full: algebraic + LM, with figures)", m["full"], peers)
 
 
 if __name__ == "__main__":

@@ -281,6 +281,14 @@ def test_bad_input_magnetometer_and_baro():
     _raises(qe.InvalidParameterError, qc.magnetometer, pts, min_coverage=1.5)
     _raises(qe.DegenerateGeometryError, qc.magnetometer, np.tile([1.0, 2.0, 3.0], (50, 1)))
     _raises(qe.ShapeError, qc.magnetometer, pts[:, :2])
+    # Finite but so large that fourth powers overflow: refused by name, not fitted into NaN.
+    _raises(qe.InvalidParameterError, qc.magnetometer, pts * 1e80)
+    # Read in place: a NaN in the caller's own float64 C-ordered array is found by the kernel
+    # with its flat index, and the array is left as it was.
+    own = np.ascontiguousarray(nan)
+    with pytest.raises(qe.NonFiniteError) as e:
+        qc.magnetometer(own)
+    assert e.value.index == 7 * 3 + 2 and e.value.count == 1
     _raises(qe.InvalidParameterError, qc.barometric_altitude, np.array([1000.0, 0.0]), 1013.0)
     _raises(qe.InvalidParameterError, qc.barometric_altitude, np.array([1000.0]), -1.0)
     _raises(qe.InvalidParameterError, qc.barometric_altitude, np.array([1000.0]), 1013.0, temperature=0)
@@ -290,3 +298,20 @@ def test_bad_input_magnetometer_and_baro():
     _raises(qe.NonFiniteError, r.apply, np.array([[np.nan, 0, 0]]))
     with pytest.raises(qe.InvalidParameterError):
         qc.from_dict({"schema": "other"})
+
+
+def test_magnetometer_any_layout_gives_the_same_fit():
+    # C-ordered float64 is read in place; Fortran order, strided views, float32 and lists are
+    # copied first. The fit must not depend on the path.
+    a = np.array([[1.2, 0.1, -0.05], [0.1, 0.8, 0.07], [-0.05, 0.07, 1.6]]) * 400.0
+    pts = mag_fixture(3000, a, np.array([600.0, -240.0, 350.0]), noise=2.0, seed=4)
+    ref = qc.magnetometer(pts)
+    before = pts.copy()
+    for variant in (np.asfortranarray(pts), np.repeat(pts, 2, axis=0)[::2], pts.tolist()):
+        r = qc.magnetometer(variant)
+        np.testing.assert_allclose(r.offset, ref.offset, rtol=0, atol=1e-9 * 600)
+        np.testing.assert_allclose(r.matrix, ref.matrix, rtol=1e-9)
+        assert r.coverage == ref.coverage
+    r32 = qc.magnetometer(pts.astype(np.float32))
+    np.testing.assert_allclose(r32.offset, ref.offset, atol=1e-3 * 600)
+    np.testing.assert_array_equal(pts, before)

@@ -8,7 +8,11 @@
 
 from __future__ import annotations
 
-from . import _core
+from . import _cpu
+
+_cpu.check()
+
+from . import _core  # noqa: E402  (after the CPU check)
 from . import errors
 from .data import IdData
 from .errors import (

@@ -226,6 +226,11 @@ pub fn magnetometer(points: &[[f64; 3]], opts: &MagOptions) -> Result<MagCalibra
     let raw = mag_sums::raw_moments(flat);
     if !raw.finite {
         check_finite("points", flat)?;
+        return Err(Error::invalid(
+            "points",
+            format!("max |coordinate| {:e}", flat.iter().fold(0.0f64, |m, v| m.max(v.abs()))),
+            "coordinates so large that their fourth powers overflow; rescale the samples (any consistent unit works)",
+        ));
     }
     let mu = Vector3::from(raw.mean());
     let cov = Matrix3::from_fn(|i, j| raw.covariance()[i][j]);
@@ -408,5 +413,16 @@ mod tests {
         }).collect();
         let e = magnetometer(&cap, &MagOptions::default()).unwrap_err();
         assert!(matches!(e, Error::Degenerate { .. } | Error::Calibration { .. }), "{e:?}");
+    }
+
+    #[test]
+    fn overflowing_coordinates_are_refused_not_fitted() {
+        let a = Matrix3::identity() * 1e80;
+        let pts = cloud(200, a, Vector3::new(3e80, 0.0, 0.0), 1.0, 0.0, 2);
+        let e = magnetometer(&pts, &MagOptions::default()).unwrap_err();
+        assert!(matches!(e, Error::InvalidParameter { ref name, .. } if name == "points"), "{e:?}");
+        // The same cloud in a sane unit fits.
+        let scaled: Vec<[f64; 3]> = pts.iter().map(|p| [p[0] * 1e-80, p[1] * 1e-80, p[2] * 1e-80]).collect();
+        assert!(magnetometer(&scaled, &MagOptions::default()).is_ok());
     }
 }

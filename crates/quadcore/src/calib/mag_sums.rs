@@ -141,7 +141,7 @@ pub(super) struct RawMoments {
     /// `sum (|x| - k0)` and `sum (|x| - k0)^2`.
     pub ns1: f64,
     pub ns2: f64,
-    /// False when some coordinate is NaN or infinite.
+    /// False when some sum is NaN or infinite (a non-finite coordinate, or an overflow).
     pub finite: bool,
 }
 
@@ -167,9 +167,8 @@ pub(super) fn raw_moments(flat: &[f64]) -> RawMoments {
     }
     let s = s.map(|v| v / ns);
     let k0 = (s[0] * s[0] + s[1] * s[1] + s[2] * s[2]).sqrt();
-    // Sums of d (3), q (6), |x| - k0 and the finiteness flag; |x| - k0 squared; products by
-    // register tiles (see below).
-    let mut sums = [[0.0f64; ACC]; 11];
+    // Sums of d (3), q (6) and |x| - k0; |x| - k0 squared; products by register tiles (below).
+    let mut sums = [[0.0f64; ACC]; 10];
     let mut rr = [[[0.0f64; TL]; 1]; 1];
     let mut t_qd = [[[0.0f64; TL]; 3]; 3];
     let mut t_mix = [[[0.0f64; TL]; 3]; 3];
@@ -179,7 +178,6 @@ pub(super) fn raw_moments(flat: &[f64]) -> RawMoments {
     // d0^2, d1^2, d2^2, d0 d1, d0 d2, d1 d2
     let mut q = [ZB; 6];
     let mut r = ZB;
-    let mut z = ZB;
     for blk in flat.chunks(3 * MB) {
         let len = load_block(blk, &s, &mut d);
         for i in 0..MB {
@@ -193,13 +191,11 @@ pub(super) fn raw_moments(flat: &[f64]) -> RawMoments {
             let (p0, p1, p2) = (d0 + s[0], d1 + s[1], d2 + s[2]);
             // |x| - k0 (units of the points)
             r[i] = (p0 * p0 + p1 * p1 + p2 * p2).sqrt() - k0;
-            // 0 * (non-finite) is NaN, 0 * finite is 0: the flag cannot overflow.
-            z[i] = 0.0 * (d0 + d1 + d2);
         }
         if len < MB {
             r[len..].fill(0.0);
         }
-        for (k, x) in d.iter().chain(&q).chain([&r, &z]).enumerate() {
+        for (k, x) in d.iter().chain(&q).chain([&r]).enumerate() {
             add_sum(&mut sums[k], x);
         }
         tile(&mut rr, [&r], [&r]);
@@ -212,8 +208,13 @@ pub(super) fn raw_moments(flat: &[f64]) -> RawMoments {
     }
     let lanes = |l: &[f64; TL]| l.iter().sum::<f64>();
     let sums = totals(&sums);
-    let mut mom = [f64::NAN; 35];
-    let mut put = |e: [u8; 3], v: f64| mom[monomial_index(e)] = v;
+    let mut mom = [0.0f64; 35];
+    let mut filled = 0u64;
+    let mut put = |e: [u8; 3], v: f64| {
+        let k = monomial_index(e);
+        mom[k] = v;
+        filled |= 1 << k;
+    };
     put([0, 0, 0], n as f64);
     for k in 0..9 {
         put(Q_EXP[k], sums[k]);
@@ -229,8 +230,13 @@ pub(super) fn raw_moments(flat: &[f64]) -> RawMoments {
         }
     }
     put([1, 1, 1], lanes(&t_xyz[0][0]));
-    debug_assert!(mom.iter().all(|v| !v.is_nan()) || sums.iter().any(|v| v.is_nan()));
-    RawMoments { n, shift: s, mom, norm_shift: k0, ns1: sums[9], ns2: lanes(&rr[0][0]), finite: sums[10] == 0.0 }
+    // Every one of the 35 monomials is assigned exactly by the tiles above.
+    debug_assert_eq!(filled, (1u64 << 35) - 1);
+    let ns2 = lanes(&rr[0][0]);
+    // A NaN or infinite coordinate reaches every sum of its block; finite data can only make
+    // them non-finite by overflowing |d|^4 (the caller tells the two apart).
+    let finite = mom.iter().all(|v| v.is_finite()) && sums[9].is_finite() && ns2.is_finite();
+    RawMoments { n, shift: s, mom, norm_shift: k0, ns1: sums[9], ns2, finite }
 }
 
 /// Exponents of the per-point quantities of [`raw_moments`]: `d0, d1, d2`, then the products
@@ -281,40 +287,82 @@ impl RawMoments {
     }
 }
 
-/// Exponents (powers of coordinates 0, 1, 2) of the tensor entry `idx` (four base-4 digits;
-/// digit 0 is the homogeneous coordinate).
-fn tensor_exponents(idx: usize) -> [u8; 3] {
-    let mut e = [0u8; 3];
-    for k in 0..4 {
-        let digit = (idx >> (2 * k)) & 3;
-        if digit > 0 {
-            e[digit - 1] += 1;
+/// Position in [`MONOMIALS`] of the exponents `e` (35 for none: degree above 4).
+const fn monomial_position(e: [u8; 3]) -> usize {
+    let mut k = 0;
+    while k < 35 {
+        let m = MONOMIALS[k];
+        if m[0] == e[0] && m[1] == e[1] && m[2] == e[2] {
+            return k;
         }
+        k += 1;
     }
-    e
+    35
 }
 
 fn monomial_index(e: [u8; 3]) -> usize {
-    MONOMIALS.iter().position(|m| *m == e).unwrap_or(0)
+    monomial_position(e).min(34)
 }
+
+/// For each entry `idx` of a fourth-order tensor over `t = [1, d0, d1, d2]` (four base-4
+/// digits, digit 0 the homogeneous coordinate), the position of its monomial in [`MONOMIALS`].
+const TENSOR_MONOMIAL: [u8; 256] = {
+    let mut out = [0u8; 256];
+    let mut idx = 0;
+    while idx < 256 {
+        let mut e = [0u8; 3];
+        let mut k = 0;
+        while k < 4 {
+            let digit = (idx >> (2 * k)) & 3;
+            if digit > 0 {
+                e[digit - 1] += 1;
+            }
+            k += 1;
+        }
+        out[idx] = monomial_position(e) as u8;
+        idx += 1;
+    }
+    out
+};
+
+/// For each monomial of [`MONOMIALS`], one tensor entry that holds it: digits 1 (a times),
+/// 2 (b times), 3 (c times), then 0.
+const MONOMIAL_TENSOR: [usize; 35] = {
+    let mut out = [0usize; 35];
+    let mut k = 0;
+    while k < 35 {
+        let e = MONOMIALS[k];
+        let mut idx = 0;
+        let mut pos = 0;
+        let mut axis = 0;
+        while axis < 3 {
+            let mut j = 0;
+            while j < e[axis] {
+                idx |= (axis + 1) << (2 * pos);
+                pos += 1;
+                j += 1;
+            }
+            axis += 1;
+        }
+        out[k] = idx;
+        k += 1;
+    }
+    out
+};
 
 /// Monomial sums of `A t` from those of `t` (see [`RawMoments::whitened_scatter`]).
 fn transform_moments(mom: &[f64; 35], a: &[[f64; 4]; 4]) -> [f64; 35] {
-    let mut t: [f64; 256] = std::array::from_fn(|idx| mom[monomial_index(tensor_exponents(idx))]);
+    let mut t: [f64; 256] = std::array::from_fn(|idx| mom[TENSOR_MONOMIAL[idx] as usize]);
     for axis in 0..4 {
         let stride = 1usize << (2 * axis);
         let out: [f64; 256] = std::array::from_fn(|idx| {
             let p = (idx / stride) % 4;
             let base = idx - p * stride;
-            (0..4).map(|i| a[p][i] * t[base + i * stride]).sum()
+            a[p][0] * t[base] + a[p][1] * t[base + stride] + a[p][2] * t[base + 2 * stride] + a[p][3] * t[base + 3 * stride]
         });
         t = out;
     }
-    // The entry with digits (0..0, 1..1, 2..2, 3..3) for each monomial.
-    MONOMIALS.map(|e| {
-        let digits = std::iter::repeat_n(1usize, e[0] as usize).chain(std::iter::repeat_n(2, e[1] as usize)).chain(std::iter::repeat_n(3, e[2] as usize));
-        t[digits.enumerate().map(|(k, d)| d << (2 * k)).sum::<usize>()]
-    })
+    MONOMIAL_TENSOR.map(|idx| t[idx])
 }
 
 /// `S_jk = f_j f_k m(e_j + e_k)` over the design terms.
@@ -497,37 +545,43 @@ impl CorrectedSums {
     }
 }
 
-/// Pass 3: coverage cells and norm residual sums of `v_i = M (x_i - b)` (shifted by `h`). Once
-/// all 100 cells are visited the cell search stops (the count cannot change any more).
+/// Last pass: coverage cells and norm residual sums of `v_i = M (x_i - b)` (shifted by `h`).
+/// The norms come from the quadratic form `|v|^2 = u^T (M^T M) u`, `u = x - b` (six products
+/// instead of the matrix-vector product); `v` itself is formed only while the cells are still
+/// filling: once all 100 are visited the count cannot change any more.
 pub(super) fn corrected_sums(flat: &[f64], b: &[f64; 3], m: &[[f64; 3]; 3], h: f64) -> CorrectedSums {
     const ALL: u128 = (1u128 << 100) - 1;
+    // Q = M^T M as the coefficients of u0^2, u1^2, u2^2, u0 u1, u0 u2, u1 u2.
+    let qm = |i: usize, j: usize| m[0][i] * m[0][j] + m[1][i] * m[1][j] + m[2][i] * m[2][j];
+    let qf = [qm(0, 0), qm(1, 1), qm(2, 2), 2.0 * qm(0, 1), 2.0 * qm(0, 2), 2.0 * qm(1, 2)];
     let mut cells = 0u128;
     let mut acc = [[0.0f64; ACC]; 2];
     let mut u = [ZB; 3];
     let mut v = [ZB; 3];
-    let mut nv = ZB;
     let mut r = ZB;
     for blk in flat.chunks(3 * MB) {
         let len = load_block(blk, b, &mut u);
-        affine_blk(m, &[0.0; 3], &u, &mut v);
+        if cells != ALL {
+            affine_blk(m, &[0.0; 3], &u, &mut v);
+            for i in 0..len {
+                let nn = (v[0][i] * v[0][i] + v[1][i] * v[1][i] + v[2][i] * v[2][i]).sqrt();
+                if nn > 0.0 && nn.is_finite() {
+                    cells |= 1u128 << cell(&[v[0][i], v[1][i], v[2][i]], nn);
+                }
+            }
+        }
         for i in 0..MB {
-            nv[i] = (v[0][i] * v[0][i] + v[1][i] * v[1][i] + v[2][i] * v[2][i]).sqrt();
-            // |v| - h (field units)
-            r[i] = nv[i] - h;
+            let (u0, u1, u2) = (u[0][i], u[1][i], u[2][i]);
+            let s2 = qf[0] * u0 * u0 + qf[1] * u1 * u1 + qf[2] * u2 * u2 + qf[3] * u0 * u1 + qf[4] * u0 * u2 + qf[5] * u1 * u2;
+            // |v| - h (field units); rounding cannot make the form of an SPD Q negative by more
+            // than an ulp, the clamp keeps the root defined.
+            r[i] = s2.max(0.0).sqrt() - h;
         }
         if len < MB {
             r[len..].fill(0.0);
         }
         add_sum(&mut acc[0], &r);
         add_dot(&mut acc[1], &r, &r);
-        if cells != ALL {
-            for i in 0..len {
-                let nn = nv[i];
-                if nn > 0.0 && nn.is_finite() {
-                    cells |= 1u128 << cell(&[v[0][i], v[1][i], v[2][i]], nn);
-                }
-            }
-        }
     }
     let [d1, d2] = totals(&acc);
     CorrectedSums { cells, d1, d2 }
@@ -620,6 +674,8 @@ mod tests {
         assert!(raw.finite);
         let mut bad = pts.clone();
         bad[50] = f64::NAN;
+        assert!(!raw_moments(&bad).finite);
+        bad[50] = f64::NEG_INFINITY;
         assert!(!raw_moments(&bad).finite);
     }
 
