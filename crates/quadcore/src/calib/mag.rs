@@ -268,23 +268,22 @@ pub fn magnetometer(points: &[[f64; 3]], opts: &MagOptions) -> Result<MagCalibra
         Some((mu + winv * c, p))
     };
     let (b_alg, m_alg) = to_x(&cy, &my0).ok_or_else(|| Error::Calibration { reason: "algebraic fit: singular correction".into() })?;
-    let (b, m, iterations, termination) = match opts.refine {
-        true => {
-            // The refinement reads the raw points again and whitens them block by block.
-            let ys = Whitening { flat, mu: [mu[0], mu[1], mu[2]], w: w_rows };
-            let x0 = DVector::from_vec(vec![cy[0], cy[1], cy[2], my0[(0, 0)], my0[(1, 1)], my0[(2, 2)], my0[(0, 1)], my0[(0, 2)], my0[(1, 2)]]);
-            // Stop once the Gauss-Newton model predicts a relative RSS gain below 1e-6 / (n - 9):
-            // the remaining distance to the optimum is then under 1e-3 standard errors in every
-            // parameter direction (RSS excess = (distance in standard errors)^2 RSS / (n - 9)),
-            // far below any statistical meaning, and further passes only polish rounding.
-            let lm = LmOptions { ftol: opts.lm.ftol.max(1e-6 / (n - 9) as f64), ..opts.lm };
-            let rep = levenberg_marquardt(&NormProblem::new(&ys, hm), x0, &lm)?;
-            let c = Vector3::new(rep.x[0], rep.x[1], rep.x[2]);
-            let my = sym_from(&rep.x);
-            let (b, m) = to_x(&c, &my).ok_or_else(|| Error::Calibration { reason: "refined correction matrix is singular".into() })?;
-            (b, m, rep.iterations, Some(rep.termination))
-        }
-        false => (b_alg, m_alg, 0, None),
+    let (b, m, iterations, termination) = if opts.refine {
+        // The refinement reads the raw points again and whitens them block by block.
+        let ys = Whitening { flat, mu: [mu[0], mu[1], mu[2]], w: w_rows };
+        let x0 = DVector::from_vec(vec![cy[0], cy[1], cy[2], my0[(0, 0)], my0[(1, 1)], my0[(2, 2)], my0[(0, 1)], my0[(0, 2)], my0[(1, 2)]]);
+        // Stop once the Gauss-Newton model predicts a relative RSS gain below 1e-6 / (n - 9):
+        // the remaining distance to the optimum is then under 1e-3 standard errors in every
+        // parameter direction (RSS excess = (distance in standard errors)^2 RSS / (n - 9)),
+        // far below any statistical meaning, and further passes only polish rounding.
+        let lm = LmOptions { ftol: opts.lm.ftol.max(1e-6 / (n - 9) as f64), ..opts.lm };
+        let rep = levenberg_marquardt(&NormProblem::new(&ys, hm), x0, &lm)?;
+        let c = Vector3::new(rep.x[0], rep.x[1], rep.x[2]);
+        let my = sym_from(&rep.x);
+        let (b, m) = to_x(&c, &my).ok_or_else(|| Error::Calibration { reason: "refined correction matrix is singular".into() })?;
+        (b, m, rep.iterations, Some(rep.termination))
+    } else {
+        (b_alg, m_alg, 0, None)
     };
     // Last pass: coverage and norm residual of the corrected points h_i = M (x_i - b).
     let post = mag_sums::corrected_sums(flat, &[b[0], b[1], b[2]], &rows3(&m), hm);

@@ -28,7 +28,7 @@ fn tile<const P: usize, const Q: usize>(acc: &mut [[[f64; TL]; Q]; P], x: [&Blk;
         for p in 0..P {
             for q in 0..Q {
                 for l in 0..TL {
-                    s[p][q][l] += x[p][i + l] * y[q][i + l];
+                    s[p][q][l] = fmadd(x[p][i + l], y[q][i + l], s[p][q][l]);
                 }
             }
         }
@@ -53,12 +53,25 @@ fn add_sum(acc: &mut Lanes, x: &Blk) {
     }
 }
 
+/// `a b + c`: one fused multiply-add where the target has the instruction (x86-64-v3,
+/// aarch64), else a product and a sum (a fused `mul_add` without the instruction is a slow
+/// library call). The fused form rounds once, so results differ between the two builds by
+/// rounding only.
+#[inline(always)]
+fn fmadd(a: f64, b: f64, c: f64) -> f64 {
+    if cfg!(target_feature = "fma") {
+        a.mul_add(b, c)
+    } else {
+        a * b + c
+    }
+}
+
 /// `acc += x * y` lane-wise over a block.
 #[inline(always)]
 fn add_dot(acc: &mut Lanes, x: &Blk, y: &Blk) {
     for (a, b) in x.chunks_exact(ACC).zip(y.chunks_exact(ACC)) {
         for l in 0..ACC {
-            acc[l] += a[l] * b[l];
+            acc[l] = fmadd(a[l], b[l], acc[l]);
         }
     }
 }
@@ -92,7 +105,7 @@ fn load_block(blk: &[f64], shift: &[f64; 3], out: &mut [Blk; 3]) -> usize {
 fn affine_blk(m: &[[f64; 3]; 3], t: &[f64; 3], u: &[Blk; 3], out: &mut [Blk; 3]) {
     for a in 0..3 {
         for i in 0..MB {
-            out[a][i] = m[a][0] * u[0][i] + m[a][1] * u[1][i] + m[a][2] * u[2][i] - t[a];
+            out[a][i] = fmadd(m[a][0], u[0][i], fmadd(m[a][1], u[1][i], fmadd(m[a][2], u[2][i], -t[a])));
         }
     }
 }
@@ -572,7 +585,8 @@ pub(super) fn corrected_sums(flat: &[f64], b: &[f64; 3], m: &[[f64; 3]; 3], h: f
         }
         for i in 0..MB {
             let (u0, u1, u2) = (u[0][i], u[1][i], u[2][i]);
-            let s2 = qf[0] * u0 * u0 + qf[1] * u1 * u1 + qf[2] * u2 * u2 + qf[3] * u0 * u1 + qf[4] * u0 * u2 + qf[5] * u1 * u2;
+            // u0 (Q00 u0 + 2 Q01 u1 + 2 Q02 u2) + u1 (Q11 u1 + 2 Q12 u2) + Q22 u2^2
+            let s2 = fmadd(u0, fmadd(qf[0], u0, fmadd(qf[3], u1, qf[4] * u2)), fmadd(u1, fmadd(qf[1], u1, qf[5] * u2), qf[2] * u2 * u2));
             // |v| - h (field units); rounding cannot make the form of an SPD Q negative by more
             // than an ulp, the clamp keeps the root defined.
             r[i] = s2.max(0.0).sqrt() - h;
