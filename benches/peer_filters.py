@@ -1,6 +1,7 @@
 """Peer comparison of quadid's filters and ellipsoid fit, same data, same process.
 
-Run after `.ci/dev-build`:  PYTHONPATH=python python benches/peer_filters.py [--quick]
+Run after `.ci/dev-build`:  PYTHONPATH=python python benches/peer_filters.py [--quick] [--ellipsoid]
+(`--ellipsoid`: the ellipsoid fit alone, without the filter runs before it)
 
 Peers: `ahrs` (optional, `pip install ahrs`; not a dependency of quadid), scipy.signal.lfilter
 (the complementary recursion as one linear filter per axis) and a plain numpy algebraic
@@ -107,7 +108,7 @@ def report(name, t_quadid, peers):
         print(f"    {pname:38s} {t * 1e3:10.2f} ms  ratio {t / t_quadid:8.1f}x {note}")
 
 
-def main():
+def filters():
     ts = 0.004
     n = 200_000 if QUICK else 1_000_000
     gyro, acc, mag = imu(n)
@@ -137,6 +138,9 @@ def main():
             peers.append((f"ahrs.filters.{peer}", t * n / m, f"(timed on {m} samples, scaled)"))
         report(f"{name} (IMU), {n} samples", t_q, peers)
 
+
+
+def ellipsoid():
     rng = np.random.default_rng(3)
     u = rng.normal(size=(10_000, 3))
     u /= np.linalg.norm(u, axis=1)[:, None]
@@ -159,6 +163,12 @@ def main():
     peers = [("numpy algebraic lstsq fit (fit only)", m["np"], ""), ("numpy fit + the same figures", m["np_fig"], "")]
     report("ellipsoid fit, 10000 points (algebraic, with figures)", m["alg"], peers)
     report("ellipsoid fit, 10000 points (full: algebraic + LM, with figures)", m["full"], peers)
+
+
+def main():
+    if "--ellipsoid" not in sys.argv:
+        filters()
+    ellipsoid()
 
 
 if __name__ == "__main__":
