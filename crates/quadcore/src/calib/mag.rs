@@ -153,7 +153,7 @@ fn rows3(m: &Matrix3<f64>) -> [[f64; 3]; 3] {
 }
 
 /// Algebraic ellipsoid fit in whitened coordinates `y` from the scatter `s = sum d(y) d(y)^T`
-/// of the design vector `d` (see [`mag_sums::whitened_moments`]): returns the centre `c` and the
+/// of the design vector `d` (see [`mag_sums::RawMoments::whitened_scatter`]): returns the centre `c` and the
 /// shape `Qn` with `(y - c)^T Qn (y - c) = 1`.
 fn algebraic_whitened(s: &[[f64; 10]; 10]) -> Result<(Vector3<f64>, Matrix3<f64>)> {
     // Quadric a y0^2 + b y1^2 + c y2^2 + 2f y1y2 + 2g y0y2 + 2h y0y1 + 2p y0 + 2q y1 + 2r y2 + d = 0.

@@ -4,9 +4,9 @@
 //! per-point temporary vectors. The points are taken in blocks of [`MB`]: a block is first
 //! spread into per-quantity arrays (deinterleaved coordinates, their products, Jacobian rows),
 //! zero past the last live point, and every sum then runs over those fixed-length arrays into
-//! [`ACC`] independent partial sums per quantity that live across blocks ([`Lanes`]), so the
-//! compiler maps them to SIMD instructions and no chain of dependent additions forms. The lanes
-//! are added together once at the end. The sums are the quantities of the straightforward loops
+//! independent partial sums per quantity that live across blocks ([`Lanes`], and the register
+//! tiles of [`tile`] for products), so the compiler maps them to SIMD instructions and no chain
+//! of dependent additions forms. The lanes are added together once at the end. The sums are the quantities of the straightforward loops
 //! of the fit accumulated in a different order (differences are rounding).
 
 /// Points per block.
@@ -53,10 +53,9 @@ fn add_sum(acc: &mut Lanes, x: &Blk) {
     }
 }
 
-/// `a b + c`: one fused multiply-add where the target has the instruction (x86-64-v3,
-/// aarch64), else a product and a sum (a fused `mul_add` without the instruction is a slow
-/// library call). The fused form rounds once, so results differ between the two builds by
-/// rounding only.
+/// `a b + c`: one fused multiply-add where the build targets the instruction (x86-64-v3), else
+/// a product and a sum (a fused `mul_add` without the instruction is a slow library call). The
+/// fused form rounds once, so results differ between the two kinds of build by rounding only.
 #[inline(always)]
 fn fmadd(a: f64, b: f64, c: f64) -> f64 {
     if cfg!(target_feature = "fma") {
@@ -110,8 +109,8 @@ fn affine_blk(m: &[[f64; 3]; 3], t: &[f64; 3], u: &[Blk; 3], out: &mut [Blk; 3])
     }
 }
 
-/// Exponents `(a, b, c)` of the 35 monomials `y0^a y1^b y2^c` of degree <= 4, in the order in
-/// which [`whitened_moments`] accumulates them.
+/// Exponents `(a, b, c)` of the 35 monomials `y0^a y1^b y2^c` of degree <= 4: the order of
+/// [`RawMoments::mom`].
 const MONOMIALS: [[u8; 3]; 35] = [
     [0, 0, 0],
     // degree 1

@@ -113,7 +113,7 @@ fn median(v: &mut [f64]) -> f64 {
 pub struct StepFit {
     pub tau: f64,
     pub tau_std: f64,
-    /// Dead time after the step instant [s].
+    /// Dead time after the step instant (s).
     pub delay: f64,
     pub y0: f64,
     pub y1: f64,
@@ -213,10 +213,10 @@ pub fn step_time_constant(t: &[f64], y: &[f64], t_step: Option<f64>, tail: f64) 
 /// Period estimate of an oscillation.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PeriodEstimate {
-    /// Damped period from the crossing times [s].
+    /// Damped period from the crossing times (s).
     pub period: f64,
     pub period_std: f64,
-    /// Undamped period `T_d sqrt(1 - zeta^2)` [s].
+    /// Undamped period `T_d sqrt(1 - zeta^2)` (s).
     pub period_undamped: f64,
     pub n_crossings: usize,
     /// Crossings rejected as outliers.
