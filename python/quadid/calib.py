@@ -26,7 +26,7 @@ from typing import Any, Optional, Sequence
 import numpy as np
 
 from . import _core
-from ._arrays import as_float_array, positive
+from ._arrays import as_float_array, in_kernel_layout, positive
 from .errors import InvalidParameterError, ShapeError
 
 __all__ = [
@@ -438,8 +438,7 @@ def magnetometer(
     :class:`~quadid.errors.DegenerateGeometryError` (``err.coverage``), clouds that are not
     ellipsoids with :class:`~quadid.errors.CalibrationError`.
     """
-    if isinstance(points, np.ndarray) and points.dtype == np.float64 and points.ndim == 2 and points.shape[1:] == (3,) \
-            and points.flags.c_contiguous and points.flags.aligned and points.dtype.isnative:
+    if in_kernel_layout(points, 3):
         # Already in the kernel's layout: read in place (no copy); the kernel checks finiteness
         # in its first pass (NonFiniteError with the flat index) and keeps the GIL meanwhile so
         # the array cannot change under it.

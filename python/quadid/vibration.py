@@ -40,7 +40,7 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 import numpy as np
 
 from . import _core
-from ._arrays import as_float_array, nonneg_int, positive
+from ._arrays import as_float_array, in_kernel_layout, nonneg_int, positive
 from .errors import InvalidParameterError, QuadidError, QuadidWarning, ShapeError, TooShortError
 
 __all__ = [
@@ -397,8 +397,7 @@ def strength(acc, fs, window=5.0, remove_mean=True):
     fs = positive(fs, "fs")
     window = positive(window, "window")
     # NaN/Inf are found by the kernel in its single pass (NonFiniteError with the flat index)
-    if isinstance(acc, np.ndarray) and acc.dtype == np.float64 and acc.ndim == 2 and acc.flags.c_contiguous \
-            and acc.flags.aligned and acc.dtype.isnative and acc.shape[0] > 0 and acc.shape[1] > 0:
+    if in_kernel_layout(acc):
         # Already in the kernel's layout: read in place (no copy of a possibly huge array); the
         # kernel checks finiteness in its pass and keeps the GIL so the array cannot change.
         a, owned = acc, True

@@ -9,16 +9,9 @@ use quadcore::Error;
 use crate::convert::{arr1, arr2, rows3_view, vec1};
 use crate::errors::{guarded, guarded_attached, to_pyerr};
 
-/// Rows of an (N, 3) array.
+/// Rows of an (N, 3) array, always copied (for callers that keep or reshape them).
 pub(crate) fn rows3(py: Python<'_>, a: &PyReadonlyArray2<'_, f64>, what: &str) -> PyResult<Vec<[f64; 3]>> {
-    let v = a.as_array();
-    if v.ncols() != 3 {
-        return Err(to_pyerr(py, &Error::shape(what, "(N, 3)", format!("({}, {})", v.nrows(), v.ncols()))));
-    }
-    if let Some(s) = v.as_slice() {
-        return Ok(s.chunks_exact(3).map(|r| [r[0], r[1], r[2]]).collect());
-    }
-    Ok(v.rows().into_iter().map(|r| [r[0], r[1], r[2]]).collect())
+    Ok(rows3_view(py, a, what)?.into_owned())
 }
 
 pub(crate) fn vec3(py: Python<'_>, a: &PyReadonlyArray1<'_, f64>, what: &str) -> PyResult<[f64; 3]> {
