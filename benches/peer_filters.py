@@ -63,7 +63,19 @@ def lfilter_complementary(gyro, acc, ts, beta):
 
 def numpy_ellipsoid(x):
     """Plain algebraic fit: least squares on the 9-term quadric = 1, centre and shape."""
-    D = np.column_stack([x[:, 0] ** 2, x[:, 1] ** 2, x[:, 2] ** 2, 2 * x[:, 1] * x[:, 2], 2 * x[:, 0] * x[:, 2], 2 * x[:, 0] * x[:, 1], 2 * x[:, 0], 2 * x[:, 1], 2 * x[:, 2]])
+    D = np.column_stack(
+        [
+            x[:, 0] ** 2,
+            x[:, 1] ** 2,
+            x[:, 2] ** 2,
+            2 * x[:, 1] * x[:, 2],
+            2 * x[:, 0] * x[:, 2],
+            2 * x[:, 0] * x[:, 1],
+            2 * x[:, 0],
+            2 * x[:, 1],
+            2 * x[:, 2],
+        ]
+    )
     v, *_ = np.linalg.lstsq(D, np.ones(len(x)), rcond=None)
     Q = np.array([[v[0], v[5], v[4]], [v[5], v[1], v[3]], [v[4], v[3], v[2]]])
     c = -np.linalg.solve(Q, v[6:9])
@@ -123,11 +135,11 @@ def filters():
     report(f"complementary, {n} samples", t_q, peers)
 
     n = 20_000 if QUICK else 100_000
-    g, a, mg = gyro[:n], acc[:n], mag[:n]
-    for name, fn, peer, kw in (
-        ("ekf", qf.ekf, "EKF", {}),
-        ("mahony", qf.mahony, "Mahony", {}),
-        ("madgwick", qf.madgwick, "Madgwick", {}),
+    g, a = gyro[:n], acc[:n]
+    for name, fn, peer in (
+        ("ekf", qf.ekf, "EKF"),
+        ("mahony", qf.mahony, "Mahony"),
+        ("madgwick", qf.madgwick, "Madgwick"),
     ):
         t_q = median_time(lambda: fn(g, a, ts))
         peers = []
@@ -137,7 +149,6 @@ def filters():
             t = median_time(lambda: cls(gyr=g[:m], acc=a[:m], frequency=1 / ts), repeats=3)
             peers.append((f"ahrs.filters.{peer}", t * n / m, f"(timed on {m} samples, scaled)"))
         report(f"{name} (IMU), {n} samples", t_q, peers)
-
 
 
 def ellipsoid():
@@ -154,12 +165,15 @@ def ellipsoid():
     # Sub-millisecond calls: many interleaved rounds for stable medians. numpy's lstsq goes
     # through BLAS, whose thread pool is slowed down badly on a loaded machine;
     # OPENBLAS_NUM_THREADS=1 gives its uncontended single-thread time.
-    m = interleaved_medians({
-        "full": lambda: qc.magnetometer(pts),
-        "alg": lambda: qc.magnetometer(pts, refine=False),
-        "np": lambda: numpy_ellipsoid(pts),
-        "np_fig": lambda: numpy_ellipsoid_with_figures(pts),
-    }, rounds=21 if QUICK else 61)
+    m = interleaved_medians(
+        {
+            "full": lambda: qc.magnetometer(pts),
+            "alg": lambda: qc.magnetometer(pts, refine=False),
+            "np": lambda: numpy_ellipsoid(pts),
+            "np_fig": lambda: numpy_ellipsoid_with_figures(pts),
+        },
+        rounds=21 if QUICK else 61,
+    )
     peers = [("numpy algebraic lstsq fit (fit only)", m["np"], ""), ("numpy fit + the same figures", m["np_fig"], "")]
     report("ellipsoid fit, 10000 points (algebraic, with figures)", m["alg"], peers)
     report("ellipsoid fit, 10000 points (full: algebraic + LM, with figures)", m["full"], peers)

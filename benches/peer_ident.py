@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import resource
 import subprocess
 import sys
 import time
@@ -83,8 +82,14 @@ def bench_sweep(repeats):
     same = (sw.best.na, sw.best.nb, sw.best.nk) == ref[1:]
     tq = median_time(lambda: qi.arx_sweep(d, **grid), repeats)
     tn = median_time(numpy_loop, max(1, repeats // 3))
-    return {"case": "sweep 900 structures, N=10000", "quadid_s": tq, "numpy_s": tn, "ratio": tn / tq, "same_best": same,
-            "best": [sw.best.na, sw.best.nb, sw.best.nk]}
+    return {
+        "case": "sweep 900 structures, N=10000",
+        "quadid_s": tq,
+        "numpy_s": tn,
+        "ratio": tn / tq,
+        "same_best": same,
+        "best": [sw.best.na, sw.best.nb, sw.best.nk],
+    }
 
 
 _MEM_CHILD = r"""
@@ -104,8 +109,13 @@ print((peak - base) * 1024, y.nbytes + u.nbytes)
 def bench_memory():
     out = subprocess.run([sys.executable, "-c", _MEM_CHILD], capture_output=True, text=True, check=True).stdout.split()
     extra, inputs = int(out[0]), int(out[1])
-    return {"case": "sweep 900 structures, N=1000000: peak extra memory", "extra_bytes": extra, "input_bytes": inputs,
-            "ratio_to_inputs": extra / inputs, "regressor_bytes_if_materialised": 1_000_000 * 20 * 8}
+    return {
+        "case": "sweep 900 structures, N=1000000: peak extra memory",
+        "extra_bytes": extra,
+        "input_bytes": inputs,
+        "ratio_to_inputs": extra / inputs,
+        "regressor_bytes_if_materialised": 1_000_000 * 20 * 8,
+    }
 
 
 def main():
@@ -120,11 +130,19 @@ def main():
         return
     for r in results:
         if "ratio" in r:
-            extra = f"max rel param diff {r['max_rel_param_diff']:.1e}" if "max_rel_param_diff" in r else f"same best structure: {r['same_best']} {r['best']}"
-            print(f"{r['case']:<34} quadid {r['quadid_s'] * 1e3:9.2f} ms   numpy {r['numpy_s'] * 1e3:10.2f} ms   ratio {r['ratio']:7.1f}x   {extra}")
+            extra = (
+                f"max rel param diff {r['max_rel_param_diff']:.1e}"
+                if "max_rel_param_diff" in r
+                else f"same best structure: {r['same_best']} {r['best']}"
+            )
+            print(
+                f"{r['case']:<34} quadid {r['quadid_s'] * 1e3:9.2f} ms   numpy {r['numpy_s'] * 1e3:10.2f} ms   ratio {r['ratio']:7.1f}x   {extra}"
+            )
         else:
-            print(f"{r['case']:<34} extra {r['extra_bytes'] / 2**20:.1f} MiB = {r['ratio_to_inputs']:.2f} x inputs "
-                  f"({r['input_bytes'] / 2**20:.1f} MiB); a materialised regressor would be {r['regressor_bytes_if_materialised'] / 2**20:.0f} MiB")
+            print(
+                f"{r['case']:<34} extra {r['extra_bytes'] / 2**20:.1f} MiB = {r['ratio_to_inputs']:.2f} x inputs "
+                f"({r['input_bytes'] / 2**20:.1f} MiB); a materialised regressor would be {r['regressor_bytes_if_materialised'] / 2**20:.0f} MiB"
+            )
 
 
 if __name__ == "__main__":

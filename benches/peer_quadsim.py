@@ -30,8 +30,14 @@ W0 = np.full(4, P.hover_speed)
 
 
 def qmul(p, q):
-    return np.array([p[0] * q[0] - p[1] * q[1] - p[2] * q[2] - p[3] * q[3], p[0] * q[1] + p[1] * q[0] + p[2] * q[3] - p[3] * q[2],
-                     p[0] * q[2] - p[1] * q[3] + p[2] * q[0] + p[3] * q[1], p[0] * q[3] + p[1] * q[2] - p[2] * q[1] + p[3] * q[0]])
+    return np.array(
+        [
+            p[0] * q[0] - p[1] * q[1] - p[2] * q[2] - p[3] * q[3],
+            p[0] * q[1] + p[1] * q[0] + p[2] * q[3] - p[3] * q[2],
+            p[0] * q[2] - p[1] * q[3] + p[2] * q[0] + p[3] * q[1],
+            p[0] * q[3] + p[1] * q[2] - p[2] * q[1] + p[3] * q[0],
+        ]
+    )
 
 
 def f(x, wcmd):
@@ -40,7 +46,13 @@ def f(x, wcmd):
     w2 = w * w
     ob = w[0] - w[2] + w[1] - w[3]
     dob = dw[0] - dw[2] + dw[1] - dw[3]
-    tau = np.array([H * MIX[0] @ w2 + P.rotor_inertia * ob * om[1], H * MIX[1] @ w2 - P.rotor_inertia * ob * om[0], P.ktau * MIX[2] @ w2 + P.rotor_inertia * dob])
+    tau = np.array(
+        [
+            H * MIX[0] @ w2 + P.rotor_inertia * ob * om[1],
+            H * MIX[1] @ w2 - P.rotor_inertia * ob * om[0],
+            P.ktau * MIX[2] @ w2 + P.rotor_inertia * dob,
+        ]
+    )
     dom = (tau - np.cross(om, I * om)) / I
     dq = 0.5 * qmul(q, np.r_[0.0, om])
     qw, qx, qy, qz = q
@@ -101,7 +113,9 @@ def main():
     print(f"  quadid (Rust)      median {tq * 1e3:9.2f} ms")
     print(f"  numpy RK4          median {tn * 1e3:9.2f} ms   ratio numpy/quadid = {tn / tq:8.1f}")
     print(f"  scipy solve_ivp    median {ts_ * 1e3:9.2f} ms   ratio scipy/quadid = {ts_ / tq:8.1f}")
-    print(f"  max |state difference| quadid vs numpy RK4: {np.max(np.abs(xq - xn)):.3e}; vs scipy RK45: {np.max(np.abs(xq - xs)):.3e}")
+    print(
+        f"  max |state difference| quadid vs numpy RK4: {np.max(np.abs(xq - xn)):.3e}; vs scipy RK45: {np.max(np.abs(xq - xs)):.3e}"
+    )
 
 
 if __name__ == "__main__":

@@ -15,8 +15,8 @@ import statistics
 import time
 
 import numpy as np
-
 import quadid._core as core
+
 from quadid import tune
 from quadid.sim import thesis_arx10105
 
@@ -44,10 +44,10 @@ def python_loop_itae(a, b, ts, r, g):
         y = 0.0
         m = min(na, k)
         if m:
-            y -= float(np.dot(ar[:m], rate[k - 1::-1][:m]))
+            y -= float(np.dot(ar[:m], rate[k - 1 :: -1][:m]))
         m = min(nb, k + 1)
         if m > 1:
-            y += float(np.dot(b[1:m], u[k - 1::-1][: m - 1]))
+            y += float(np.dot(b[1:m], u[k - 1 :: -1][: m - 1]))
         angle += ts * y
         e1 = r[k] - angle
         rr = c1_kp * e1
@@ -123,10 +123,22 @@ def main() -> None:
                 j = python_loop_itae(a, b, TS, r, sol)
                 return -1e12 if j is None else -j
 
-            ga = pygad.GA(num_generations=20, num_parents_mating=10, sol_per_pop=25, num_genes=4, fitness_func=fitness,
-                          gene_space=[{"low": lo, "high": hi} for lo, hi in BOUNDS], random_seed=1, keep_elitism=2,
-                          parent_selection_type="tournament", K_tournament=3, crossover_type="single_point",
-                          mutation_type="random", mutation_percent_genes=25, suppress_warnings=True)
+            ga = pygad.GA(
+                num_generations=20,
+                num_parents_mating=10,
+                sol_per_pop=25,
+                num_genes=4,
+                fitness_func=fitness,
+                gene_space=[{"low": lo, "high": hi} for lo, hi in BOUNDS],
+                random_seed=1,
+                keep_elitism=2,
+                parent_selection_type="tournament",
+                K_tournament=3,
+                crossover_type="single_point",
+                mutation_type="random",
+                mutation_percent_genes=25,
+                suppress_warnings=True,
+            )
             ga.run()
             return ga.best_solution()
 

@@ -55,7 +55,7 @@ def numpy_strength(acc, fs, window):
     rms = np.sqrt((m * m).mean(axis=1))
     d = m - mean[:, None]
     m2 = (d * d).mean(axis=1)
-    kurt = (d ** 4).mean(axis=1) / m2 ** 2
+    kurt = (d**4).mean(axis=1) / m2**2
     peak, mn = m.max(axis=1), m.min(axis=1)
     return {"mean": mean, "rms": rms, "std": np.sqrt(m2), "peak": peak, "p2p": peak - mn, "crest": peak / rms, "kurtosis": kurt}
 
@@ -78,8 +78,13 @@ def main():
     t_q = median_time(lambda: qv.welch(x, fs, nperseg=nperseg), reps)
     t_s = median_time(lambda: ss.welch(x, fs, nperseg=nperseg), reps)
     t_n = median_time(lambda: numpy_welch(x, fs, nperseg), reps)
-    out["welch_3x1e6_nperseg4096"] = {"quadid_s": t_q, "scipy_s": t_s, "numpy_s": t_n,
-                                      "ratio_vs_scipy": t_s / t_q, "ratio_vs_numpy": t_n / t_q}
+    out["welch_3x1e6_nperseg4096"] = {
+        "quadid_s": t_q,
+        "scipy_s": t_s,
+        "numpy_s": t_n,
+        "ratio_vs_scipy": t_s / t_q,
+        "ratio_vs_numpy": t_n / t_q,
+    }
 
     n = 10_000_000
     acc = 0.3 * rng.standard_normal((n, 3)) + np.array([0.0, 0.0, 1.0])
@@ -92,9 +97,15 @@ def main():
     t_n = median_time(lambda: numpy_strength(acc, fs, 5.0), reps_s)
     # the native kernel alone, without the defensive input copy of the Python layer
     from quadid import _core
+
     t_k = median_time(lambda: _core.vib_strength(acc, fs, window=5.0), reps_s)
-    out["strength_1e7x3_window5s"] = {"quadid_s": t_q, "kernel_s": t_k, "numpy_s": t_n,
-                                      "ratio_vs_numpy": t_n / t_q, "ratio_kernel_vs_numpy": t_n / t_k}
+    out["strength_1e7x3_window5s"] = {
+        "quadid_s": t_q,
+        "kernel_s": t_k,
+        "numpy_s": t_n,
+        "ratio_vs_numpy": t_n / t_q,
+        "ratio_kernel_vs_numpy": t_n / t_k,
+    }
 
     if args.json:
         print(json.dumps(out, indent=2))

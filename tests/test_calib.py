@@ -203,6 +203,7 @@ def test_barometric_altitude_thesis_short_form_and_eq_3_15():
 
 # ----------------------------------------------------------------- bad input
 
+
 def _raises(cls, fn, *args, **kw):
     copies = [a.copy() if isinstance(a, np.ndarray) else a for a in args]
     with pytest.raises(cls):

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 import quadid as qi
-from quadid.cli import main
 from conftest import simulate_arx
+from quadid.cli import main
 
 
 def _csv(path, y, u):
@@ -23,11 +23,34 @@ def test_identify_on_csv_matches_the_api(tmp_path, capsys):
     y = simulate_arx([1.0, -1.2, 0.5], [[0.0, 0.0, 0.7, 0.2]], u, 0.05 * rng.standard_normal(2000))
     _csv(tmp_path / "est.csv", y[:1400], u[:1400])
     _csv(tmp_path / "val.csv", y[1400:], u[1400:])
-    rc = main(["identify", str(tmp_path / "est.csv"), "--y", "rate", "--u", "u_roll", "--ts", "0.004", "--na", "1:3",
-               "--nb", "1:3", "--nk", "1:3", "--val", str(tmp_path / "val.csv"), "--json", "--out", str(tmp_path / "m.json")])
+    rc = main(
+        [
+            "identify",
+            str(tmp_path / "est.csv"),
+            "--y",
+            "rate",
+            "--u",
+            "u_roll",
+            "--ts",
+            "0.004",
+            "--na",
+            "1:3",
+            "--nb",
+            "1:3",
+            "--nk",
+            "1:3",
+            "--val",
+            str(tmp_path / "val.csv"),
+            "--json",
+            "--out",
+            str(tmp_path / "m.json"),
+        ]
+    )
     assert rc == 0
     out = json.loads(capsys.readouterr().out)
-    sw = qi.arx_sweep(qi.IdData(y[:1400], u[:1400], 0.004), qi.IdData(y[1400:], u[1400:], 0.004), na=range(1, 4), nb=range(1, 4), nk=range(1, 4))
+    sw = qi.arx_sweep(
+        qi.IdData(y[:1400], u[:1400], 0.004), qi.IdData(y[1400:], u[1400:], 0.004), na=range(1, 4), nb=range(1, 4), nk=range(1, 4)
+    )
     assert (out["best"]["na"], out["best"]["nb"], out["best"]["nk"]) == (sw.best.na, sw.best.nb, sw.best.nk)
     assert out["validation"]["fit"] == pytest.approx(qi.compare(sw.best, qi.IdData(y[1400:], u[1400:], 0.004)), rel=1e-6)
     m = qi.load(tmp_path / "m.json")
@@ -45,7 +68,12 @@ def test_identify_bad_input_exit_code(tmp_path, capsys):
 
 
 def test_demo_end_to_end(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "quadid", "demo", "--out", str(tmp_path / "d"), "--json"], capture_output=True, text=True, timeout=300)
+    r = subprocess.run(
+        [sys.executable, "-m", "quadid", "demo", "--out", str(tmp_path / "d"), "--json"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert r.returncode == 0, r.stderr
     s = json.loads(r.stdout)
     # Calibration recovers the simulator's error models.
@@ -71,8 +99,18 @@ def test_demo_end_to_end(tmp_path):
     assert s["flight"]["itae_improvement_percent"] > 0.0
     # The spine recovers the thesis' published structure from its own rig.
     assert s["thesis_model_check"]["best"] == [10, 10, 5]
-    for f in ("model.json", "sweep.json", "accel_calibration.json", "mag_calibration.json", "tuned_gains.json", "lqr_roll.json",
-              "quadid_params.h", "flights.csv", "summary.json", "summary.txt"):
+    for f in (
+        "model.json",
+        "sweep.json",
+        "accel_calibration.json",
+        "mag_calibration.json",
+        "tuned_gains.json",
+        "lqr_roll.json",
+        "quadid_params.h",
+        "flights.csv",
+        "summary.json",
+        "summary.txt",
+    ):
         assert (tmp_path / "d" / f).exists(), f
     m = qi.load(tmp_path / "d" / "model.json")
     assert isinstance(m, qi.PolyModel) and m.nk == 1

@@ -11,13 +11,26 @@ from quadid import errors as qe
 def qmul(p, q):
     w0, x0, y0, z0 = p
     w1, x1, y1, z1 = q
-    return np.array([w0 * w1 - x0 * x1 - y0 * y1 - z0 * z1, w0 * x1 + x0 * w1 + y0 * z1 - z0 * y1, w0 * y1 - x0 * z1 + y0 * w1 + z0 * x1, w0 * z1 + x0 * y1 - y0 * x1 + z0 * w1])
+    return np.array(
+        [
+            w0 * w1 - x0 * x1 - y0 * y1 - z0 * z1,
+            w0 * x1 + x0 * w1 + y0 * z1 - z0 * y1,
+            w0 * y1 - x0 * z1 + y0 * w1 + z0 * x1,
+            w0 * z1 + x0 * y1 - y0 * x1 + z0 * w1,
+        ]
+    )
 
 
 def rot_inv(q, v):
     """R(q)^T v for unit q (world -> body)."""
     w, x, y, z = q
-    R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    R = np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
     return R.T @ v
 
 
@@ -40,6 +53,7 @@ def constant_rate(n, ts, w, mref=(0.4, 0.0, -0.9)):
 
 
 # ----------------------------------------------------------------- complementary
+
 
 def reference_complementary(gyro, acc, ts, beta):
     """The issue's recursion written out in numpy."""
@@ -68,7 +82,9 @@ def test_complementary_matches_issue_recursion_and_streaming():
     np.testing.assert_array_equal(stream, out)
     # tau form of eq 5.2
     tau = 0.5
-    np.testing.assert_allclose(qf.complementary(gyro, acc, ts, tau=tau), reference_complementary(gyro, acc, ts, tau / (ts + tau)), rtol=1e-13, atol=1e-15)
+    np.testing.assert_allclose(
+        qf.complementary(gyro, acc, ts, tau=tau), reference_complementary(gyro, acc, ts, tau / (ts + tau)), rtol=1e-13, atol=1e-15
+    )
 
 
 def test_complementary_static_tilt_analytic_angles():
@@ -115,6 +131,7 @@ def test_propose_cutoffs_bandwidth_rule():
 
 
 # ----------------------------------------------------------------- Kalman filter
+
 
 def numpy_kf(A, B, C, Q, R, x0, P0, Y, U):
     """Eq 3.17-3.19 written out."""
@@ -227,6 +244,7 @@ def test_ekf_tracks_gyro_bias_step():
 
 
 # ----------------------------------------------------------------- bad input
+
 
 def test_bad_inputs_filters():
     n = 20

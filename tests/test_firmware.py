@@ -26,8 +26,23 @@ def build(tmp_path, real="double", **kw):
     flags = ["-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", f"-DQUADID_REAL={real}"]
     if real == "double":
         flags.append("-DQUADID_F(x)=x")
-    subprocess.run([GCC, *flags, "-I", str(ROOT / "firmware"), "-I", str(tmp_path), str(ROOT / "tests" / "firmware_harness.c"),
-                    str(ROOT / "firmware" / "quadid_fc.c"), "-lm", "-o", str(exe)], check=True, capture_output=True)
+    subprocess.run(
+        [
+            GCC,
+            *flags,
+            "-I",
+            str(ROOT / "firmware"),
+            "-I",
+            str(tmp_path),
+            str(ROOT / "tests" / "firmware_harness.c"),
+            str(ROOT / "firmware" / "quadid_fc.c"),
+            "-lm",
+            "-o",
+            str(exe),
+        ],
+        check=True,
+        capture_output=True,
+    )
     return exe
 
 

@@ -73,14 +73,23 @@ def test_bifilar_recovers_the_inertia_within_its_uncertainty(axis):
     ex = qs.bifilar_run(axis, seed={"roll": 1, "pitch": 2, "yaw": 3}[axis])
     t = ex.truth
     # Realistic rig measurement uncertainties: m to 1 g, b to 0.5 mm, L to 1 mm.
-    r = gb.bifilar_inertia(t["mass"], t["b"], t["l_wire"], signal=ex.angle, fs=ex.fs, g=t["g"], sigma_mass=0.001, sigma_b=0.0005, sigma_length=0.001)
+    r = gb.bifilar_inertia(
+        t["mass"], t["b"], t["l_wire"], signal=ex.angle, fs=ex.fs, g=t["g"], sigma_mass=0.001, sigma_b=0.0005, sigma_length=0.001
+    )
     assert abs(r.inertia - t["inertia"]) < 2 * r.std
     assert r.inertia == pytest.approx(P.inertia[["roll", "pitch", "yaw"].index(axis)], rel=0.01)
     # Propagation: (sI/I)^2 = (sm/m)^2 + (2 sb/b)^2 + (sL/L)^2 + (2 sT/T)^2.
-    expect = math.sqrt((0.001 / t["mass"]) ** 2 + (2 * 0.0005 / t["b"]) ** 2 + (0.001 / t["l_wire"]) ** 2 + (2 * r.period_std / r.period_mean) ** 2)
+    expect = math.sqrt(
+        (0.001 / t["mass"]) ** 2
+        + (2 * 0.0005 / t["b"]) ** 2
+        + (0.001 / t["l_wire"]) ** 2
+        + (2 * r.period_std / r.period_mean) ** 2
+    )
     assert r.rel_std == pytest.approx(expect, rel=1e-9)
     # Formula eq 5.4 on the estimated period.
-    assert r.inertia == pytest.approx(t["mass"] * t["g"] * t["b"] ** 2 * r.period_mean ** 2 / (4 * math.pi ** 2 * t["l_wire"]), rel=1e-12)
+    assert r.inertia == pytest.approx(
+        t["mass"] * t["g"] * t["b"] ** 2 * r.period_mean**2 / (4 * math.pi**2 * t["l_wire"]), rel=1e-12
+    )
 
 
 def test_bifilar_from_periods_and_pendulum_check():

@@ -35,7 +35,7 @@ def test_bad_sigmas_and_sources():
 
 def test_bad_arrays_and_no_mutation():
     w = np.linspace(100, 1000, 20)
-    f = 1e-5 * w ** 2
+    f = 1e-5 * w**2
     keep = (w.copy(), f.copy())
     with pytest.raises(ShapeError):
         gb.test_bed(w, f[:-1])

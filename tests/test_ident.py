@@ -273,7 +273,7 @@ def test_prbs_design_eq_4_14():
     dt = 0.6 * np.pi * 0.016
     assert d.dt_exact == pytest.approx(dt)
     assert d.clock == round(dt / 0.004) == 8
-    assert d.length == 2 ** d.nbits - 1
+    assert d.length == 2**d.nbits - 1
     assert d.length * d.dt >= 4 * 10.0 > (2 ** (d.nbits - 1) - 1) * d.dt
 
 

@@ -3,7 +3,8 @@ is asserted and the caller's arrays are left unchanged."""
 
 import numpy as np
 import pytest
-from hypothesis import given, strategies as st
+from hypothesis import given
+from hypothesis import strategies as st
 
 import quadid as qi
 from conftest import simulate_arx
@@ -199,6 +200,7 @@ def test_panic_guard_maps_to_internal_error():
 
 # -- property tests -----------------------------------------------------------------------
 
+
 @given(scale_u=st.floats(0.01, 100.0), scale_y=st.floats(0.01, 100.0), seed=st.integers(0, 10_000))
 def test_scaling_u_and_y_scales_b_and_leaves_a(scale_u, scale_y, seed):
     rng = np.random.default_rng(seed)
@@ -256,7 +258,7 @@ def test_merge_and_slicing_bad_input(good):
     with pytest.raises(qi.InvalidParameterError):
         d1.split(1.0)
     with pytest.raises(qi.ShapeError):
-        qi.IdData.merge(d1, d1).y
+        _ = qi.IdData.merge(d1, d1).y
 
 
 def test_rig_bad_input():
@@ -292,10 +294,10 @@ def test_rig_is_reproducible_and_echoes_its_seed():
 def test_core_accepts_any_memory_order_of_the_input_channels(good):
     # The binding borrows C-ordered buffers and copies others; both give the same fit.
     y, u = good
-    u2 = np.vstack([u, np.roll(u, 7)])                 # (nu, N), C order
+    u2 = np.vstack([u, np.roll(u, 7)])  # (nu, N), C order
     f_c = qi._core.arx_fit([y], [u2], 1, [1, 1], [1, 2])
     f_f = qi._core.arx_fit([y], [np.asfortranarray(u2)], 1, [1, 1], [1, 2])
-    strided = np.repeat(u2, 2, axis=0)[::2]           # rows 0 and 2 of a (4, N) array: a view
+    strided = np.repeat(u2, 2, axis=0)[::2]  # rows 0 and 2 of a (4, N) array: a view
     f_s = qi._core.arx_fit([y[::-1][::-1]], [strided], 1, [1, 1], [1, 2])
     np.testing.assert_array_equal(f_c["params"], f_f["params"])
     np.testing.assert_array_equal(f_c["params"], f_s["params"])

@@ -31,23 +31,31 @@ def test_thesis_parameters_and_hover_thrust():
 def test_free_rotation_conserves_angular_momentum_and_energy():
     p = P.replace(drag=[0.0, 0.0, 0.0])
     w0 = np.array([1.0, -2.0, 0.5])
-    run = qs.simulate(5.0, params=p, init={"omega": w0, "w": [0, 0, 0, 0]}, pwm=np.full((1250, 4), 1000.0), sensors={"ideal": True})
+    run = qs.simulate(
+        5.0, params=p, init={"omega": w0, "w": [0, 0, 0, 0]}, pwm=np.full((1250, 4), 1000.0), sensors={"ideal": True}
+    )
     I = np.array(p.inertia)
+
     # World angular momentum R(q) I w (rotors off) and kinetic energy, independently in numpy.
     def rot(q):
         w, x, y, z = q
-        return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                         [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+        return np.array(
+            [
+                [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+            ]
+        )
+
     h = np.array([rot(q) @ (I * om) for q, om in zip(run.quat, run.omega)])
-    e = 0.5 * np.sum(I * run.omega ** 2, axis=1)
+    e = 0.5 * np.sum(I * run.omega**2, axis=1)
     np.testing.assert_allclose(h, np.tile(I * w0, (len(h), 1)), rtol=0, atol=1e-9)
-    np.testing.assert_allclose(e, 0.5 * np.sum(I * w0 ** 2), rtol=1e-9)
+    np.testing.assert_allclose(e, 0.5 * np.sum(I * w0**2), rtol=1e-9)
     # Asymmetric body: the rates really change (Euler's equations act).
     assert np.ptp(run.omega[:, 0]) > 0.1
     # Free fall without drag: z = -g t^2 / 2.
     t = run.t
-    np.testing.assert_allclose(run.pos[:, 2], -0.5 * p.g * t ** 2, atol=1e-9)
+    np.testing.assert_allclose(run.pos[:, 2], -0.5 * p.g * t**2, atol=1e-9)
 
 
 def test_pure_roll_torque_gives_u2_over_ix():
@@ -62,7 +70,7 @@ def test_pure_roll_torque_gives_u2_over_ix():
     run = qs.simulate(1.0, params=P.replace(drag=[0, 0, 0]), init={"w": w}, pwm=pwm, sensors={"ideal": True})
     alpha = u2 / P.inertia[0]
     np.testing.assert_allclose(run.omega[:, 0], alpha * run.t, rtol=1e-9, atol=1e-12)
-    np.testing.assert_allclose(run.euler[:, 0], 0.5 * alpha * run.t ** 2, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(run.euler[:, 0], 0.5 * alpha * run.t**2, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(run.omega[:, 1:], 0.0, atol=1e-12)
     # The ideal gyro reads the body rate.
     np.testing.assert_allclose(run.gyro[:, 0], run.omega[:, 0], atol=1e-12)
@@ -175,10 +183,12 @@ def test_balancing_vibration_at_the_rotor_frequency():
             assert f[np.argmax(spec)] == pytest.approx(f_rot, abs=0.5)
             # Amplitudes at 1x and 2x by least squares on cos/sin at the known frequency.
             t = np.arange(len(x)) / fs
+
             def amp_at(fr):
                 X = np.column_stack([np.cos(2 * np.pi * fr * t), np.sin(2 * np.pi * fr * t)])
                 c = np.linalg.lstsq(X, x, rcond=None)[0]
                 return np.hypot(*c)
+
             # 1x radial amplitude [g] at the bench speed, the second harmonic at 0.3 of it.
             amp = ex.truth[f"{cond}_amplitude_bench"][i]
             assert amp_at(f_rot) == pytest.approx(amp, rel=0.02)
@@ -190,8 +200,8 @@ def test_balancing_vibration_at_the_rotor_frequency():
 def test_hover_hold_keeps_altitude():
     ex = qs.hover_hold(8.0, z_ref=2.0, seed=6, wind={"mean": [1.0, 0, 0], "gust_std": [0.3, 0.3, 0.1], "gust_tau": 1.0})
     z = ex.pos[:, 2]
-    assert np.abs(z[len(z) // 2:] - 2.0).max() < 0.15
-    assert np.abs(np.degrees(ex.euler[len(z) // 2:, :2])).max() < 5.0
+    assert np.abs(z[len(z) // 2 :] - 2.0).max() < 0.15
+    assert np.abs(np.degrees(ex.euler[len(z) // 2 :, :2])).max() < 5.0
 
 
 @pytest.mark.parametrize("mount", ["ball_joint", "free"])
@@ -209,19 +219,35 @@ def test_matches_an_independent_numpy_rk4_of_eq_4_4_to_4_10():
     k_pwm = P.w_max / (P.pwm_full - P.pwm_zero)
     n = 125
     tt = np.arange(n) * TS
-    pwm = P.hover_pwm + 3.0 * np.sin(2 * np.pi * 2 * tt)[:, None] * MIX[0] + 2.0 * np.cos(2 * np.pi * 1.5 * tt)[:, None] * MIX[1] + 1.0 * MIX[2]
+    pwm = (
+        P.hover_pwm
+        + 3.0 * np.sin(2 * np.pi * 2 * tt)[:, None] * MIX[0]
+        + 2.0 * np.cos(2 * np.pi * 1.5 * tt)[:, None] * MIX[1]
+        + 1.0 * MIX[2]
+    )
 
     def f(x, wc):
         q, om, w = x[6:10], x[10:13], x[13:17]
         dw = (wc - w) / P.motor_tau
         w2 = w * w
         ob = w[0] - w[2] + w[1] - w[3]
-        tau = np.array([H * MIX[0] @ w2 + P.rotor_inertia * ob * om[1], H * MIX[1] @ w2 - P.rotor_inertia * ob * om[0],
-                        P.ktau * MIX[2] @ w2 + P.rotor_inertia * (dw[0] - dw[2] + dw[1] - dw[3])])
+        tau = np.array(
+            [
+                H * MIX[0] @ w2 + P.rotor_inertia * ob * om[1],
+                H * MIX[1] @ w2 - P.rotor_inertia * ob * om[0],
+                P.ktau * MIX[2] @ w2 + P.rotor_inertia * (dw[0] - dw[2] + dw[1] - dw[3]),
+            ]
+        )
         dom = (tau - np.cross(om, I * om)) / I
         qw, qx, qy, qz = q
-        dq = 0.5 * np.array([-qx * om[0] - qy * om[1] - qz * om[2], qw * om[0] + qy * om[2] - qz * om[1],
-                             qw * om[1] - qx * om[2] + qz * om[0], qw * om[2] + qx * om[1] - qy * om[0]])
+        dq = 0.5 * np.array(
+            [
+                -qx * om[0] - qy * om[1] - qz * om[2],
+                qw * om[0] + qy * om[2] - qz * om[1],
+                qw * om[1] - qx * om[2] + qz * om[0],
+                qw * om[2] + qx * om[1] - qy * om[0],
+            ]
+        )
         up = np.array([2 * (qx * qz + qw * qy), 2 * (qy * qz - qw * qx), 1 - 2 * (qx * qx + qy * qy)])
         acc = (up * P.kt * w2.sum() - np.array(P.drag) * x[3:6]) / P.mass - [0, 0, P.g]
         return np.concatenate([x[3:6], acc, dq, dom, dw])

@@ -4,11 +4,21 @@ import numpy as np
 import pytest
 
 import quadid.quadsim as qs
-from quadid.errors import (DTypeError, InvalidParameterError, NonFiniteError, QuadidError, ShapeError, UnstableSimulationError)
+from quadid.errors import DTypeError, InvalidParameterError, NonFiniteError, QuadidError, ShapeError, UnstableSimulationError
 
 
-@pytest.mark.parametrize("bad", [{"mass": -1.0}, {"inertia": [0.0124, 0.0, 0.0281]}, {"kt": float("nan")}, {"motor_tau": 0.0},
-                                 {"ktau": -1e-6}, {"inertia": [1, 2]}, {"nonsense": 1.0}])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        {"mass": -1.0},
+        {"inertia": [0.0124, 0.0, 0.0281]},
+        {"kt": float("nan")},
+        {"motor_tau": 0.0},
+        {"ktau": -1e-6},
+        {"inertia": [1, 2]},
+        {"nonsense": 1.0},
+    ],
+)
 def test_bad_parameters(bad):
     with pytest.raises((InvalidParameterError, ShapeError)):
         qs.QuadParams(**bad)

@@ -13,7 +13,6 @@ import signal
 import control
 import numpy as np
 import pytest
-import scipy.linalg as sla
 import scipy.signal as ss
 
 import quadid as qi
@@ -40,9 +39,9 @@ def _reference_loop(a, b, ts, g, sign):
     one = control.tf([1], [1], ts)
     P = sign * _tf_q(b, a, ts)
     C2 = g["c2_kp"] * one + g["c2_ki"] * ts * z / (z - 1) + (g["c2_kd"] / ts) * (z - 1) / z
-    T2 = control.feedback(C2 * P, 1)                     # rate_ref -> rate
-    G1 = ts * z / (z - 1)                                # rate -> angle (angle(k) = angle(k-1) + ts rate(k))
-    return control.feedback(g["c1_kp"] * G1 * T2, 1)     # r -> angle
+    T2 = control.feedback(C2 * P, 1)  # rate_ref -> rate
+    G1 = ts * z / (z - 1)  # rate -> angle (angle(k) = angle(k-1) + ts rate(k))
+    return control.feedback(g["c1_kp"] * G1 * T2, 1)  # r -> angle
 
 
 # -- simulation against python-control -------------------------------------------------------
@@ -152,7 +151,16 @@ def test_ga_on_known_optima():
     r = tune.ga_minimize(lambda x: float(np.sum((x - 0.3) ** 2)), [(-2, 2)] * 3, population=40, generations=60, seed=4)
     np.testing.assert_allclose(r["best"], 0.3, atol=0.05)
     rast = lambda x: float(10 * x.size + np.sum(x**2 - 10 * np.cos(2 * np.pi * x)))  # noqa: E731
-    r = tune.ga_minimize(rast, [(-5.12, 5.12)] * 2, population=80, generations=150, seed=3, mutation="gaussian", mutation_param=0.05, mutation_rate=0.3)
+    r = tune.ga_minimize(
+        rast,
+        [(-5.12, 5.12)] * 2,
+        population=80,
+        generations=150,
+        seed=3,
+        mutation="gaussian",
+        mutation_param=0.05,
+        mutation_rate=0.3,
+    )
     assert r["cost"] < 0.05
     # Bounded optimum on the bound: min (x - 3)^2 on [-1, 2] is x = 2.
     r = tune.ga_minimize(lambda x: float((x[0] - 3) ** 2), [(-1, 2)], population=20, generations=40, seed=1)

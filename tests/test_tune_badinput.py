@@ -3,7 +3,6 @@
 import numpy as np
 import pytest
 
-import quadid as qi
 from quadid import tune
 from quadid.errors import (
     ConvergenceError,
@@ -48,7 +47,14 @@ def test_bad_population(arx, population):
 
 
 def test_bad_ga_options(arx):
-    for kw in (dict(elitism=25), dict(tournament=0), dict(crossover="uniform"), dict(mutation="flip"), dict(crossover_rate=2.0), dict(mutation_rate=-0.1)):
+    for kw in (
+        dict(elitism=25),
+        dict(tournament=0),
+        dict(crossover="uniform"),
+        dict(mutation="flip"),
+        dict(crossover_rate=2.0),
+        dict(mutation_rate=-0.1),
+    ):
         with pytest.raises(InvalidParameterError):
             tune.pid_cascade(arx, population=25, generations=1, margins=False, **kw)
     with pytest.raises(InvalidParameterError):
@@ -96,7 +102,13 @@ def test_non_finite_gains(arx, bad):
 
 
 def test_bad_gain_dicts(arx):
-    for g in ({"c1_kp": 1.0}, {"c1_kp": 1, "c2_kp": 1, "c3": 1}, {"k1": 1.0, "k2": 1.0, "k3": 0.0}, [1, 2, 3, 4], {"c1_kp": "a", "c2_kp": 1}):
+    for g in (
+        {"c1_kp": 1.0},
+        {"c1_kp": 1, "c2_kp": 1, "c3": 1},
+        {"k1": 1.0, "k2": 1.0, "k3": 0.0},
+        [1, 2, 3, 4],
+        {"c1_kp": "a", "c2_kp": 1},
+    ):
         with pytest.raises(InvalidParameterError):
             tune.simulate_cascade(arx, g, 1.0)
 

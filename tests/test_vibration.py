@@ -35,10 +35,12 @@ def noisy():
 @pytest.mark.parametrize("scaling", ["density", "spectrum"])
 def test_welch_matches_scipy(noisy, window, detrend, scaling):
     for nperseg, noverlap, nfft in [(256, None, None), (257, 100, None), (131, None, 263), (1009, 0, None)]:
-        f, p = v.welch(noisy, 500.0, window=window, nperseg=nperseg, noverlap=noverlap, nfft=nfft,
-                       detrend=detrend, scaling=scaling)
-        f2, p2 = ss.welch(noisy, 500.0, window=window, nperseg=nperseg, noverlap=noverlap, nfft=nfft,
-                          detrend=detrend, scaling=scaling)
+        f, p = v.welch(
+            noisy, 500.0, window=window, nperseg=nperseg, noverlap=noverlap, nfft=nfft, detrend=detrend, scaling=scaling
+        )
+        f2, p2 = ss.welch(
+            noisy, 500.0, window=window, nperseg=nperseg, noverlap=noverlap, nfft=nfft, detrend=detrend, scaling=scaling
+        )
         assert np.allclose(f, f2, rtol=1e-14, atol=0)
         assert p.shape == p2.shape
         assert rel_err(p, p2) < RTOL
@@ -103,7 +105,7 @@ def test_binned_spectrogram_against_welch_per_bin():
     assert b.counts.tolist() == [16, 16]
     # each bin holds exactly the segments of one half: equals Welch on that half
     f1, p1 = ss.welch(x[: n // 2], fs, nperseg=256, noverlap=0)
-    f2, p2 = ss.welch(x[n // 2:], fs, nperseg=256, noverlap=0)
+    f2, p2 = ss.welch(x[n // 2 :], fs, nperseg=256, noverlap=0)
     assert rel_err(b.pxx[0], p1) < RTOL and rel_err(b.pxx[1], p2) < RTOL
     assert b.freqs[np.argmax(b.pxx[1])] == pytest.approx(120.0, abs=fs / 256)
     assert json.loads(json.dumps(b.to_dict()))["kind"] == "vibration.binned_spectrogram"
@@ -142,11 +144,15 @@ def numpy_strength(acc, fs, window, remove_mean=True):
     a = acc[: nw * l].reshape(nw, l, acc.shape[1])
     if remove_mean:
         a = a - a.mean(axis=1, keepdims=True)
-    m = np.sqrt((a ** 2).sum(axis=2))
+    m = np.sqrt((a**2).sum(axis=2))
     return {
-        "mean": m.mean(axis=1), "rms": np.sqrt((m ** 2).mean(axis=1)), "std": m.std(axis=1),
-        "peak": m.max(axis=1), "p2p": m.max(axis=1) - m.min(axis=1),
-        "crest": m.max(axis=1) / np.sqrt((m ** 2).mean(axis=1)), "kurtosis": st.kurtosis(m, axis=1, fisher=False),
+        "mean": m.mean(axis=1),
+        "rms": np.sqrt((m**2).mean(axis=1)),
+        "std": m.std(axis=1),
+        "peak": m.max(axis=1),
+        "p2p": m.max(axis=1) - m.min(axis=1),
+        "crest": m.max(axis=1) / np.sqrt((m**2).mean(axis=1)),
+        "kurtosis": st.kurtosis(m, axis=1, fisher=False),
     }
 
 
@@ -276,7 +282,9 @@ def test_balance_report_reproduces_thesis_table_5_9():
     text = rep.summary()
     assert "M1" in text and "1.090" in text and "0.560" in text
     d = json.loads(json.dumps(rep.to_dict()))
-    assert d["kind"] == "vibration.balance_report" and d["change_percent"]["M1"] == pytest.approx(100 * (0.56 - 1.09) / 1.09, rel=1e-5)
+    assert d["kind"] == "vibration.balance_report" and d["change_percent"]["M1"] == pytest.approx(
+        100 * (0.56 - 1.09) / 1.09, rel=1e-5
+    )
     # the other accepted layout
     rep2 = v.balance_report({m: {c: a for mm, c, a in runs if mm == m} for m in THESIS_TABLE}, fs)
     assert rep2.table == rep.table
@@ -295,7 +303,9 @@ def test_cli_table_json_and_balance(tmp_path, capsys):
     d = json.loads(capsys.readouterr().out)
     assert d["files"][0]["fs"] == pytest.approx(fs) and d["files"][0]["strength"]["strength"] == pytest.approx(0.3, rel=0.05)
     q = tmp_path / "after.csv"
-    np.savetxt(q, np.column_stack([t, imbalance(fs, 12.0, 0.1, 40.0, noise=0.01)]), delimiter=",", header="time,ax,ay,az", comments="")
+    np.savetxt(
+        q, np.column_stack([t, imbalance(fs, 12.0, 0.1, 40.0, noise=0.01)]), delimiter=",", header="time,ax,ay,az", comments=""
+    )
     assert v.cli_main([f"M1:before={p}", f"M1:after={q}"]) == 0
     assert "M1" in capsys.readouterr().out
     assert v.cli_main([f"M1:before={p}", f"M2:after={q}"]) == 2

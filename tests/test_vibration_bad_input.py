@@ -4,8 +4,7 @@ import numpy as np
 import pytest
 
 import quadid.vibration as v
-from quadid.errors import (DTypeError, InvalidParameterError, NonFiniteError, QuadidError, ShapeError,
-                           TooShortError)
+from quadid.errors import DTypeError, InvalidParameterError, NonFiniteError, QuadidError, ShapeError, TooShortError
 
 
 def sig(n=2000, seed=0):
@@ -92,9 +91,20 @@ def test_mismatched_lengths():
 def test_segment_parameters():
     x = sig(500)
     keep = x.copy()
-    for kw in [dict(nperseg=0), dict(nperseg=64, noverlap=64), dict(nperseg=64, nfft=32), dict(nperseg=-3),
-               dict(nperseg=2.5), dict(window="nosuchwindow"), dict(detrend="quadratic"), dict(detrend=np.mean),
-               dict(scaling="power"), dict(average="mode"), dict(return_onesided=False), dict(axis=3)]:
+    for kw in [
+        dict(nperseg=0),
+        dict(nperseg=64, noverlap=64),
+        dict(nperseg=64, nfft=32),
+        dict(nperseg=-3),
+        dict(nperseg=2.5),
+        dict(window="nosuchwindow"),
+        dict(detrend="quadratic"),
+        dict(detrend=np.mean),
+        dict(scaling="power"),
+        dict(average="mode"),
+        dict(return_onesided=False),
+        dict(axis=3),
+    ]:
         with pytest.raises(InvalidParameterError):
             v.welch(x, 10.0, **kw)
     with pytest.raises(ShapeError):

@@ -39,7 +39,6 @@ of the three gyro axes summed:
 import csv
 import functools
 import math
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -107,7 +106,8 @@ def _betaflight():
 
     t = c("time") * 1e-6
     return {
-        "t": t, "loop": c("loopIteration"),
+        "t": t,
+        "loop": c("loopIteration"),
         "gyro": np.vstack([c(f"gyroADC[{i}]") for i in range(3)]),
         "raw": np.vstack([c(f"debug[{i}]") for i in range(3)]),
         # measured frame rate: (N - 1) / span (the header's nominal rate is 1 kHz)
@@ -154,7 +154,9 @@ def check_peaks_against_scipy(f, pxx_q, pxx_s, n=5, min_snr=5.0, fmin=None):
         assert abs(pk["freq"] - pk["bin_freq"]) <= 0.5 * df + 1e-12
         # the lobe holds at least the top bin and at most the whole spectrum
         assert 2.0 * pxx_s[i] * df * (1 - 1e-9) <= pk["amplitude"] ** 2 <= 2.0 * total * (1 + 1e-9)
-        assert pk["snr"] == pytest.approx(pxx_s[i] / np.median(pxx_s[0 if fmin is None else np.searchsorted(f, fmin):]), rel=1e-9)
+        assert pk["snr"] == pytest.approx(
+            pxx_s[i] / np.median(pxx_s[0 if fmin is None else np.searchsorted(f, fmin) :]), rel=1e-9
+        )
     return res
 
 
@@ -266,7 +268,7 @@ def test_px4_metric_relation_to_quadid_strength():
     s = v.strength(d, fs, window=5.0, remove_mean=False)
     L = s.window_len
     assert L == 1250 and s.n_windows == 6
-    lengths = np.sqrt(np.sum(d ** 2, axis=1))
+    lengths = np.sqrt(np.sum(d**2, axis=1))
     ref = lengths[: s.n_windows * L].reshape(s.n_windows, L).mean(axis=1)
     assert np.allclose(s.mean, ref, rtol=1e-12, atol=0)
     for w in range(s.n_windows):
@@ -359,7 +361,7 @@ def test_vibration_metric_analytic():
     assert np.mean(m3[1000:]) == pytest.approx(2.0 * sigma * math.sqrt(2.0 / math.pi) * math.sqrt(2.0), rel=0.01)
     # the spectrum predicts E|d|^2 = 2 * 3 sigma^2 for white noise
     f, p = v.welch(w.T, 250.0, nperseg=256)
-    assert px4.diff_power_from_psd(f, p, 250.0) == pytest.approx(6.0 * sigma ** 2, rel=0.02)
+    assert px4.diff_power_from_psd(f, p, 250.0) == pytest.approx(6.0 * sigma**2, rel=0.02)
 
 
 def test_metric_definition_and_value_at():

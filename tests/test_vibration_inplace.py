@@ -12,9 +12,9 @@ def test_in_place_and_copy_paths_agree():
     rng = np.random.default_rng(3)
     acc = rng.standard_normal((20_000, 3))
     before = acc.copy()
-    a = qi.vibration.strength(acc, 1000.0, window=2.0)            # float64, C order: in place
+    a = qi.vibration.strength(acc, 1000.0, window=2.0)  # float64, C order: in place
     b = qi.vibration.strength(np.asfortranarray(acc), 1000.0, window=2.0)  # copied
-    c = qi.vibration.strength(acc.tolist(), 1000.0, window=2.0)   # a list: converted
+    c = qi.vibration.strength(acc.tolist(), 1000.0, window=2.0)  # a list: converted
     for k in ("mean", "rms", "peak", "kurtosis"):
         np.testing.assert_array_equal(getattr(a, k), getattr(b, k))
         np.testing.assert_array_equal(getattr(a, k), getattr(c, k))

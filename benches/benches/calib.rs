@@ -2,9 +2,9 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use quadcore::calib::{self, AccelOptions, MagOptions};
+use rand::Rng;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use rand::Rng;
 
 fn unit(rng: &mut ChaCha8Rng) -> [f64; 3] {
     loop {
@@ -26,7 +26,9 @@ fn bench(c: &mut Criterion) {
         })
         .collect();
     c.bench_function("magnetometer_fit_n10000", |b| b.iter(|| calib::magnetometer(&pts, &MagOptions::default()).unwrap()));
-    c.bench_function("magnetometer_algebraic_n10000", |b| b.iter(|| calib::magnetometer(&pts, &MagOptions { refine: false, ..Default::default() }).unwrap()));
+    c.bench_function("magnetometer_algebraic_n10000", |b| {
+        b.iter(|| calib::magnetometer(&pts, &MagOptions { refine: false, ..Default::default() }).unwrap())
+    });
     let means: Vec<[f64; 3]> = (0..24)
         .map(|_| {
             let u = unit(&mut rng);

@@ -1,7 +1,7 @@
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use quadbench::arx10105_data;
-use quadcore::ident::{arx, resid::ResidSegment, resid, sweep, Criterion as Sel, Record, Structure, SweepGrid};
 use quadcore::ident::arx::ArxOptions;
+use quadcore::ident::{arx, resid, resid::ResidSegment, sweep, Criterion as Sel, Record, Structure, SweepGrid};
 
 fn bench_arx(c: &mut Criterion) {
     let mut g = c.benchmark_group("arx");
@@ -24,9 +24,7 @@ fn bench_sweep(c: &mut Criterion) {
 
 fn bench_resid(c: &mut Criterion) {
     let (y, u) = arx10105_data(100_000, 3);
-    c.bench_function("resid_25_lags_n100000", |b| {
-        b.iter(|| resid(&[ResidSegment { e: &y, u: vec![&u] }], 25, 0.99).unwrap())
-    });
+    c.bench_function("resid_25_lags_n100000", |b| b.iter(|| resid(&[ResidSegment { e: &y, u: vec![&u] }], 25, 0.99).unwrap()));
 }
 
 criterion_group!(benches, bench_arx, bench_sweep, bench_resid);

@@ -2,10 +2,10 @@
 //! four derivative evaluations each), flight software and sensors at 250 Hz.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use quadcore::sim::quad::experiments::{hover_hold, prbs_identification, HoverOptions, PrbsOptions};
-use quadcore::sim::quad::run::{simulate, Drive, SimConfig};
-use quadcore::sim::quad::sensors::SensorSuite;
-use quadcore::sim::quad::Mount;
+use quadcore::quadsim::experiments::{hover_hold, prbs_identification, HoverOptions, PrbsOptions};
+use quadcore::quadsim::run::{simulate, Drive, SimConfig};
+use quadcore::quadsim::sensors::SensorSuite;
+use quadcore::quadsim::Mount;
 
 fn bench_hover_60s(c: &mut Criterion) {
     let mut g = c.benchmark_group("quadsim");

@@ -2,11 +2,13 @@
 //! 10 s of the 250 Hz cascade per evaluation).
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use quadcore::ga::{Bounds, GaOptions};
-use quadcore::sim::cascade::{closed_loop_radius, reference, simulate, Chromosome, ClosedLoopObjective, Controller, LoopOptions, Plant, ReferenceShape};
-use quadcore::sim::metrics::Cost;
-use quadcore::sim::tune::tune;
 use quadcore::sim::{thesis_arx10105, CascadeGains};
+use quadcore::tune::cascade::{
+    closed_loop_radius, reference, simulate, Chromosome, ClosedLoopObjective, Controller, LoopOptions, Plant, ReferenceShape,
+};
+use quadcore::tune::ga::{Bounds, GaOptions};
+use quadcore::tune::metrics::Cost;
+use quadcore::tune::tune;
 
 fn objective() -> ClosedLoopObjective {
     let (a, b) = thesis_arx10105();
@@ -22,9 +24,7 @@ fn bench_eval(c: &mut Criterion) {
     let ctrl0 = Controller::cascade(CascadeGains { c1_kp: 5.0, c2_kp: 1.3, c2_ki: 0.01, c2_kd: 0.025 });
     c.bench_function("closed_loop_radius", |b| b.iter(|| closed_loop_radius(&obj.plant, std::hint::black_box(&ctrl0), &obj.opts).unwrap()));
     let ctrl = Controller::cascade(CascadeGains { c1_kp: 5.0, c2_kp: 1.3, c2_ki: 0.01, c2_kd: 0.025 });
-    c.bench_function("cascade_simulate_10s_recorded", |b| {
-        b.iter(|| simulate(&obj.plant, &ctrl, &obj.opts, &obj.reference, None).unwrap())
-    });
+    c.bench_function("cascade_simulate_10s_recorded", |b| b.iter(|| simulate(&obj.plant, &ctrl, &obj.opts, &obj.reference, None).unwrap()));
 }
 
 fn bench_ga(c: &mut Criterion) {

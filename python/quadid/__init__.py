@@ -12,8 +12,10 @@ from . import _cpu
 
 _cpu.check()
 
-from . import _core  # noqa: E402  (after the CPU check)
-from . import errors
+from . import (
+    _core,  # noqa: E402  (after the CPU check)
+    errors,
+)
 from .data import IdData
 from .errors import (
     CalibrationError,
@@ -56,35 +58,65 @@ register_kind("poly_model", PolyModel.from_dict)
 register_kind("sweep_result", SweepResult.from_dict)
 register_kind("id_data", IdData.from_dict)
 
-# Capability modules (same names as in the Rust core).
-import importlib as _importlib
-
-for _name in ("calib", "filters", "vibration", "tune", "sim", "greybox", "quadsim", "px4"):
-    try:
-        globals()[_name] = _importlib.import_module(f".{_name}", __name__)
-    except ImportError as _exc:  # a capability whose module is absent in this build
-        if getattr(_exc, "name", "") != f"{__name__}.{_name}":
-            raise
-
+# Capability modules: the same names as the Rust core (quadcore::<name>) and the bindings
+# (quadpy/src/<name>.rs). Every one is always built, so an import error here is an error.
+from . import calib, filters, greybox, ident, px4, quadsim, sim, tune, vibration  # noqa: E402
 
 # Calibration results load through qi.load as well.
-if "calib" in globals():
-    for _kind in calib._KINDS:  # noqa: F821
-        register_kind(_kind, calib.from_dict)  # noqa: F821
+for _kind in calib._KINDS:
+    register_kind(_kind, calib.from_dict)
 
 
 def demo(out_dir: str = "quadid-demo", seed: int = 2024, quiet: bool = False):
-    """Runs the end-to-end demonstration (see :mod:`quadid.demo`) and returns its summary."""
-    from .demo import run
+    """Runs the end-to-end demonstration (see ``quadid._demo``) and returns its summary."""
+    from ._demo import run
 
     return run(out_dir=out_dir, seed=seed, progress=not quiet)
 
 
 __all__ = [
-    "IdData", "PolyModel", "SweepResult", "ResidResult", "arx", "iv", "arx_sweep", "compare", "resid",
-    "prbs", "prbs_design", "excitation_order", "save", "load", "register_kind", "demo", "errors",
-    "QuadidError", "DataError", "NonFiniteError", "ShapeError", "DTypeError", "TooShortError", "ExcitationError",
-    "IdentificationError", "RankDeficientError", "ConvergenceError", "UnstableSimulationError", "CalibrationError",
-    "DegenerateGeometryError", "InvalidParameterError", "ResourceLimitError", "LogFormatError", "InternalError",
+    "IdData",
+    "PolyModel",
+    "SweepResult",
+    "ResidResult",
+    "arx",
+    "iv",
+    "arx_sweep",
+    "compare",
+    "resid",
+    "prbs",
+    "prbs_design",
+    "excitation_order",
+    "save",
+    "load",
+    "register_kind",
+    "demo",
+    "errors",
+    "calib",
+    "filters",
+    "greybox",
+    "ident",
+    "px4",
+    "quadsim",
+    "sim",
+    "tune",
+    "vibration",
+    "QuadidError",
+    "DataError",
+    "NonFiniteError",
+    "ShapeError",
+    "DTypeError",
+    "TooShortError",
+    "ExcitationError",
+    "IdentificationError",
+    "RankDeficientError",
+    "ConvergenceError",
+    "UnstableSimulationError",
+    "CalibrationError",
+    "DegenerateGeometryError",
+    "InvalidParameterError",
+    "ResourceLimitError",
+    "LogFormatError",
+    "InternalError",
     "QuadidWarning",
 ]

@@ -76,7 +76,13 @@ def in_kernel_layout(x: Any, ncols: Optional[int] = None) -> bool:
     """True when ``x`` is a non-empty 2-D native float64 C-contiguous aligned array (with
     ``ncols`` columns if given): the layout a kernel can read in place, so no copy is made."""
     return (
-        isinstance(x, np.ndarray) and x.dtype == np.float64 and x.ndim == 2 and x.flags.c_contiguous
-        and x.flags.aligned and x.dtype.isnative and x.shape[0] > 0 and x.shape[1] > 0
+        isinstance(x, np.ndarray)
+        and x.dtype == np.float64
+        and x.ndim == 2
+        and x.flags.c_contiguous
+        and x.flags.aligned
+        and x.dtype.isnative
+        and x.shape[0] > 0
+        and x.shape[1] > 0
         and (ncols is None or x.shape[1] == ncols)
     )

@@ -21,7 +21,7 @@ import json
 import math
 import os
 import tempfile
-from typing import Any, Optional, Sequence
+from typing import Any, Optional, Sequence, Union
 
 import numpy as np
 
@@ -94,7 +94,11 @@ class _Affine:
         if single:
             a = a.reshape(1, -1)
         a = _rows3(a, "raw")
-        out = _core.calib_apply_affine(a, np.ascontiguousarray(getattr(self, self._offset_attr), dtype=float), np.ascontiguousarray(self._matrix(), dtype=float))
+        out = _core.calib_apply_affine(
+            a,
+            np.ascontiguousarray(getattr(self, self._offset_attr), dtype=float),
+            np.ascontiguousarray(self._matrix(), dtype=float),
+        )
         return out[0] if single else out
 
     def save(self, path: "os.PathLike[str] | str") -> None:
@@ -146,7 +150,7 @@ class StaticIntervals:
             "threshold": self.threshold,
             "gyro_threshold": self.gyro_threshold,
         }
-        if self.gyro_mean is not None:
+        if self.gyro_mean is not None and self.gyro_std is not None:
             d["gyro_mean"] = self.gyro_mean.tolist()
             d["gyro_std"] = self.gyro_std.tolist()
         return d
@@ -155,7 +159,9 @@ class StaticIntervals:
         lines = [f"{len(self)} static intervals (threshold {self.threshold:.4g})"]
         for k in range(len(self)):
             m = self.mean[k]
-            lines.append(f"  [{self.start[k]:7d}, {self.stop[k]:7d})  {self.duration[k]:6.2f} s  mean ({m[0]:.5g}, {m[1]:.5g}, {m[2]:.5g})")
+            lines.append(
+                f"  [{self.start[k]:7d}, {self.stop[k]:7d})  {self.duration[k]:6.2f} s  mean ({m[0]:.5g}, {m[1]:.5g}, {m[2]:.5g})"
+            )
         return "\n".join(lines)
 
     def __repr__(self) -> str:
@@ -260,14 +266,18 @@ class AccelCalibration(_Affine):
         }
 
     def summary(self) -> str:
-        lines = [f"accelerometer model {self.model}: RMSE |a|-g {self.rmse_before:.6g} -> {self.rmse_after:.6g} ({self.residuals.size} orientations, {self.termination})"]
+        lines = [
+            f"accelerometer model {self.model}: RMSE |a|-g {self.rmse_before:.6g} -> {self.rmse_after:.6g} ({self.residuals.size} orientations, {self.termination})"
+        ]
         for n, v in zip(self.param_names, self.params):
             s = "" if self.std is None else f" +- {self.std[n]:.3g}"
             lines.append(f"  {n:4s} = {v: .6g}{s}")
         return "\n".join(lines)
 
 
-def accelerometer(means: Any, g: float = 1.0, model: str = "9", saturation: Optional[float] = None, max_iter: int = 200) -> AccelCalibration:
+def accelerometer(
+    means: Any, g: float = 1.0, model: str = "9", saturation: Optional[float] = None, max_iter: int = 200
+) -> AccelCalibration:
     """Fits the accelerometer error model to static orientation means.
 
     ``means`` is an (M, 3) array of per-orientation mean accelerometer readings (raw units) or a
@@ -454,11 +464,20 @@ def magnetometer(
         raise InvalidParameterError(f"min_coverage = {min_coverage!r}: must be in [0, 1]")
     if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 1:
         raise InvalidParameterError(f"max_iter = {max_iter!r}: must be an integer >= 1")
-    d = _core.calib_magnetometer(p, field_norm, min_coverage, positive(max_rel_residual, "max_rel_residual"), positive(max_axis_ratio, "max_axis_ratio"), bool(refine), int(max_iter), caller_owned=owned)
+    d = _core.calib_magnetometer(
+        p,
+        field_norm,
+        min_coverage,
+        positive(max_rel_residual, "max_rel_residual"),
+        positive(max_axis_ratio, "max_axis_ratio"),
+        bool(refine),
+        int(max_iter),
+        caller_owned=owned,
+    )
     return MagCalibration(d)
 
 
-def barometric_altitude(p: Any, p0: float, temperature: Optional[float] = None, h0: float = 0.0) -> np.ndarray:
+def barometric_altitude(p: Any, p0: float, temperature: Optional[float] = None, h0: float = 0.0) -> Union[np.ndarray, float]:
     """Altitude (m) from pressure (THESIS eq 3.15 solved for h):
     ``h = h0 + (R T / (g M)) ln(p0 / p)``, T in kelvin; without a temperature the thesis'
     short form eq 3.16, ``h = h0 + 8453.669 ln(p0 / p)``. ``p`` and ``p0`` in any one unit."""

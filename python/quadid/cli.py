@@ -68,7 +68,7 @@ def read_csv_columns(path: str, columns: Sequence[str]) -> Dict[str, np.ndarray]
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from .demo import run
+    from ._demo import run
 
     s = run(out_dir=args.out, seed=args.seed, progress=not args.json and not args.quiet)
     if args.json:
@@ -99,13 +99,28 @@ def _cmd_identify(args: argparse.Namespace) -> int:
         val = None
     sweep = arx_sweep(est, val, na=args.na, nb=args.nb, nk=args.nk, criterion=args.criterion)
     m = sweep.best
-    result: Dict[str, Any] = {"best": {"na": m.na, "nb": m.nb, "nk": m.nk, "aic": m.aic, "params": dict(zip(m.param_names, m.params.tolist())),
-                                       "std": m.std.tolist(), "stable": m.is_stable},
-                              "structures": len(sweep.table), "top": sweep.top(10)}
+    result: Dict[str, Any] = {
+        "best": {
+            "na": m.na,
+            "nb": m.nb,
+            "nk": m.nk,
+            "aic": m.aic,
+            "params": dict(zip(m.param_names, m.params.tolist())),
+            "std": m.std.tolist(),
+            "stable": m.is_stable,
+        },
+        "structures": len(sweep.table),
+        "top": sweep.top(10),
+    }
     if val is not None:
         rr = resid(m, val)
-        result["validation"] = {"fit": compare(m, val), "white": rr.white, "independent": rr.independent,
-                                "p_white": rr.p_white, "p_independent": rr.p_indep}
+        result["validation"] = {
+            "fit": compare(m, val),
+            "white": rr.white,
+            "independent": rr.independent,
+            "p_white": rr.p_white,
+            "p_independent": rr.p_indep,
+        }
     if args.out:
         save(m, args.out)
         result["saved"] = args.out
@@ -135,7 +150,9 @@ def _delegate(module: str) -> Any:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="quadid", description="Flight-test data to calibrated sensors, identified dynamics and tuned controllers.")
+    p = argparse.ArgumentParser(
+        prog="quadid", description="Flight-test data to calibrated sensors, identified dynamics and tuned controllers."
+    )
     sub = p.add_subparsers(dest="verb", required=True)
 
     d = sub.add_parser("demo", help="identify the thesis rig from simulated closed-loop PRBS data")
@@ -160,7 +177,10 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument("--json", action="store_true")
     i.set_defaults(func=_cmd_identify)
 
-    for verb, helptext in (("vibration", "vibration spectra, strength and balancing reports"), ("tune", "tune controllers on an identified model")):
+    for verb, helptext in (
+        ("vibration", "vibration spectra, strength and balancing reports"),
+        ("tune", "tune controllers on an identified model"),
+    ):
         v = sub.add_parser(verb, help=helptext, add_help=False)
         v.add_argument("rest", nargs=argparse.REMAINDER)
         v.set_defaults(func=_delegate(verb))

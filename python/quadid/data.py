@@ -74,7 +74,14 @@ class IdData:
 
     # -- construction helpers -------------------------------------------------------------
     @classmethod
-    def _from_parts(cls, parent: "IdData", ys: List[np.ndarray], us: List[np.ndarray], starts: List[float], trend: Optional[List[Dict[str, Any]]] = None) -> "IdData":
+    def _from_parts(
+        cls,
+        parent: "IdData",
+        ys: List[np.ndarray],
+        us: List[np.ndarray],
+        starts: List[float],
+        trend: Optional[List[Dict[str, Any]]] = None,
+    ) -> "IdData":
         obj = cls.__new__(cls)
         obj.ts = parent.ts
         obj._y, obj._u, obj._t_start = ys, us, starts
@@ -169,7 +176,9 @@ class IdData:
             raise InvalidParameterError("slicing with a step would change ts; resample explicitly")
         if stop - start < 2:
             raise TooShortError(f"slice [{start}:{stop}] keeps fewer than 2 samples")
-        return IdData._from_parts(self, [self._y[i][start:stop].copy()], [self._u[i][start:stop].copy()], [self._t_start[i] + start * self.ts])
+        return IdData._from_parts(
+            self, [self._y[i][start:stop].copy()], [self._u[i][start:stop].copy()], [self._t_start[i] + start * self.ts]
+        )
 
     def time_slice(self, t_from: Optional[float] = None, t_to: Optional[float] = None) -> "IdData":
         """Samples with ``t_from <= t < t_to`` (seconds)."""
@@ -232,16 +241,22 @@ class IdData:
             "output_names": self.output_names,
             "input_names": self.input_names,
             "units": self.units,
-            "experiments": [
-                {"t_start": s, "y": y.tolist(), "u": u.tolist()} for y, u, s in zip(self._y, self._u, self._t_start)
-            ],
+            "experiments": [{"t_start": s, "y": y.tolist(), "u": u.tolist()} for y, u, s in zip(self._y, self._u, self._t_start)],
         }
 
     @classmethod
     def from_dict(cls, d: Dict[str, Any]) -> "IdData":
         exps = d["experiments"]
         parts = [
-            cls(e["y"], e["u"], d["ts"], output_names=d.get("output_names"), input_names=d.get("input_names"), units=d.get("units"), t_start=e.get("t_start", 0.0))
+            cls(
+                e["y"],
+                e["u"],
+                d["ts"],
+                output_names=d.get("output_names"),
+                input_names=d.get("input_names"),
+                units=d.get("units"),
+                t_start=e.get("t_start", 0.0),
+            )
             for e in exps
         ]
         return IdData.merge(*parts)

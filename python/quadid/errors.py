@@ -8,6 +8,8 @@ Rust core carry their structured fields as attributes (``err.index``, ``err.rank
 
 from __future__ import annotations
 
+from typing import Any
+
 
 class QuadidError(Exception):
     """Base class of every quadid error."""
@@ -24,10 +26,18 @@ class DataError(QuadidError, ValueError):
 class NonFiniteError(DataError):
     """NaN or Inf in a channel; ``channel``, ``index`` (first) and ``count`` say where."""
 
+    channel: str
+    index: int
+    count: int
 
 class ShapeError(DataError):
     """Lengths, shapes or channel counts that do not agree."""
 
+    what: str
+    expected: Any
+    got: Any
+    motor: Any  # set by the balancing comparison for a motor without every condition
+    missing: Any
 
 class DTypeError(DataError, TypeError):
     """An array of a kind quadid does not convert (bool, complex, object, strings)."""
@@ -36,10 +46,16 @@ class DTypeError(DataError, TypeError):
 class TooShortError(DataError):
     """Too few samples for the requested structure (``needed``, ``got``)."""
 
+    needed: int
+    got: int
+    reason: str
 
 class ExcitationError(DataError):
     """An input that does not excite the structure (``needed``, ``achieved`` orders)."""
 
+    channel: Any
+    needed: int
+    achieved: int
 
 class TimestampError(DataError):
     """Time stamps that are not strictly increasing."""
@@ -52,14 +68,21 @@ class IdentificationError(QuadidError, ValueError):
 class RankDeficientError(IdentificationError):
     """Regressor of lower numerical rank than columns (``rank``, ``cols``, ``rcond``)."""
 
+    rank: int
+    cols: int
+    rcond: float
 
 class ConvergenceError(IdentificationError):
     """An iterative method that did not converge."""
 
+    what: str
+    reason: str
 
 class UnstableSimulationError(IdentificationError):
     """Simulation of an unstable model or loop (``max_pole_radius``)."""
 
+    reason: str
+    max_pole_radius: float
 
 class CalibrationError(QuadidError, ValueError):
     """A calibration that the data cannot support."""
@@ -68,14 +91,21 @@ class CalibrationError(QuadidError, ValueError):
 class DegenerateGeometryError(CalibrationError):
     """A point cloud that does not determine the fit (``coverage``)."""
 
+    coverage: float
 
 class InvalidParameterError(QuadidError, ValueError):
     """An option outside its domain (``name``, ``value``, ``constraint``)."""
 
+    name: str
+    value: Any
+    constraint: str
 
 class ResourceLimitError(QuadidError, MemoryError):
     """A request beyond a size guard (``what``, ``requested``, ``limit``)."""
 
+    what: str
+    requested: Any
+    limit: Any
 
 class LogFormatError(QuadidError, ValueError):
     """A log file that cannot be decoded."""

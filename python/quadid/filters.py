@@ -134,16 +134,38 @@ def complementary(
     g = _rows3(gyro, "gyro", finite=False)
     a = _rows3(acc, "acc", finite=False)
     _same_len(a.shape[0], gyro=g)
-    return _core.filters_complementary(g, a, ts, b, _cutoff(acc_cutoff, "acc_cutoff"), _cutoff(gyro_cutoff, "gyro_cutoff"), _cutoff(gyro_highpass, "gyro_highpass"))
+    return _core.filters_complementary(
+        g,
+        a,
+        ts,
+        b,
+        _cutoff(acc_cutoff, "acc_cutoff"),
+        _cutoff(gyro_cutoff, "gyro_cutoff"),
+        _cutoff(gyro_highpass, "gyro_highpass"),
+    )
 
 
 class Complementary:
     """Streaming form of :func:`complementary`: ``step(gyro, acc)`` -> ``[roll, pitch]`` (rad)."""
 
-    def __init__(self, ts: float, beta: Optional[float] = None, tau: Optional[float] = None, acc_cutoff: Optional[float] = None, gyro_cutoff: Optional[float] = None, gyro_highpass: Optional[float] = None):
+    def __init__(
+        self,
+        ts: float,
+        beta: Optional[float] = None,
+        tau: Optional[float] = None,
+        acc_cutoff: Optional[float] = None,
+        gyro_cutoff: Optional[float] = None,
+        gyro_highpass: Optional[float] = None,
+    ):
         self.ts = positive(ts, "ts")
         self.beta = _beta(self.ts, beta, tau)
-        self._f = _core._Complementary(self.ts, self.beta, _cutoff(acc_cutoff, "acc_cutoff"), _cutoff(gyro_cutoff, "gyro_cutoff"), _cutoff(gyro_highpass, "gyro_highpass"))
+        self._f = _core._Complementary(
+            self.ts,
+            self.beta,
+            _cutoff(acc_cutoff, "acc_cutoff"),
+            _cutoff(gyro_cutoff, "gyro_cutoff"),
+            _cutoff(gyro_highpass, "gyro_highpass"),
+        )
 
     def step(self, gyro: Any, acc: Any) -> np.ndarray:
         return np.array(self._f.step(_sample3(gyro, "gyro"), _sample3(acc, "acc")))
@@ -160,7 +182,16 @@ class CutoffProposal:
         self.satisfied = bool(cutoff < fs / 2.0)
 
     def to_dict(self) -> dict:
-        return {"schema": "quadid/1", "kind": "cutoff_proposal", "f_max": self.f_max, "cutoff": self.cutoff, "fs": self.fs, "factor": self.factor, "energy": self.energy, "satisfied": self.satisfied}
+        return {
+            "schema": "quadid/1",
+            "kind": "cutoff_proposal",
+            "f_max": self.f_max,
+            "cutoff": self.cutoff,
+            "fs": self.fs,
+            "factor": self.factor,
+            "energy": self.energy,
+            "satisfied": self.satisfied,
+        }
 
     def summary(self) -> str:
         ok = "satisfied" if self.satisfied else "NOT satisfied: sample faster or accept a lower cut-off"
@@ -170,7 +201,9 @@ class CutoffProposal:
         return f"<CutoffProposal {self.summary()}>"
 
 
-def propose_cutoffs(x: Any, fs: float, energy: float = 0.99, factor: float = 5.0, nperseg: Optional[int] = None) -> CutoffProposal:
+def propose_cutoffs(
+    x: Any, fs: float, energy: float = 0.99, factor: float = 5.0, nperseg: Optional[int] = None
+) -> CutoffProposal:
     """Proposes a filter cut-off from the PSD of a signal by the bandwidth rule of THESIS §3:
     ``f_cutoff > 5 f_max`` and the sampling rate above the cut-off (here: above twice it, the
     Nyquist condition). ``f_max`` is the frequency below which ``energy`` of the power of the
@@ -303,7 +336,21 @@ def _ekf_kw(gyro_noise, bias_noise, acc_noise, mag_noise, p0_q, p0_bias, estimat
     )
 
 
-def ekf(gyro: Any, acc: Any, ts: float, mag: Any = None, q0: Any = None, gyro_noise: float = 0.005, bias_noise: float = 1e-5, acc_noise: float = 0.05, mag_noise: float = 0.1, p0_q: float = 0.1, p0_bias: float = 0.01, estimate_bias: bool = True, return_bias: bool = False):
+def ekf(
+    gyro: Any,
+    acc: Any,
+    ts: float,
+    mag: Any = None,
+    q0: Any = None,
+    gyro_noise: float = 0.005,
+    bias_noise: float = 1e-5,
+    acc_noise: float = 0.05,
+    mag_noise: float = 0.1,
+    p0_q: float = 0.1,
+    p0_bias: float = 0.01,
+    estimate_bias: bool = True,
+    return_bias: bool = False,
+):
     """Attitude EKF (THESIS eq 3.20-3.23) on the state ``[q (w, x, y, z), gyro bias (3)]``.
 
     Predict ``q_k = q_(k-1) (x) exp((gyro_k - bias) ts / 2)``, process noise from ``gyro_noise``
@@ -313,11 +360,15 @@ def ekf(gyro: Any, acc: Any, ts: float, mag: Any = None, q0: Any = None, gyro_no
     Returns (N, 4) unit quaternions (and the final bias with ``return_bias=True``).
     """
     ts, g, a, m = _prep(gyro, acc, mag, ts)
-    q, b = _core.filters_ekf(g, a, ts, m, _q0(q0), **_ekf_kw(gyro_noise, bias_noise, acc_noise, mag_noise, p0_q, p0_bias, estimate_bias))
+    q, b = _core.filters_ekf(
+        g, a, ts, m, _q0(q0), **_ekf_kw(gyro_noise, bias_noise, acc_noise, mag_noise, p0_q, p0_bias, estimate_bias)
+    )
     return (q, b) if return_bias else q
 
 
 class _Streaming:
+    _f: Any  # the compiled streaming filter (quadid._core._Ekf, _Mahony, _Madgwick)
+
     def step(self, gyro: Any, acc: Any, mag: Any = None) -> np.ndarray:
         """One sample; returns the quaternion (w, x, y, z)."""
         m = None if mag is None else _sample3(mag, "mag")
@@ -327,9 +378,22 @@ class _Streaming:
 class EKF(_Streaming):
     """Streaming form of :func:`ekf`; ``bias`` is the current gyro-bias estimate."""
 
-    def __init__(self, ts: float, q0: Any = None, gyro_noise: float = 0.005, bias_noise: float = 1e-5, acc_noise: float = 0.05, mag_noise: float = 0.1, p0_q: float = 0.1, p0_bias: float = 0.01, estimate_bias: bool = True):
+    def __init__(
+        self,
+        ts: float,
+        q0: Any = None,
+        gyro_noise: float = 0.005,
+        bias_noise: float = 1e-5,
+        acc_noise: float = 0.05,
+        mag_noise: float = 0.1,
+        p0_q: float = 0.1,
+        p0_bias: float = 0.01,
+        estimate_bias: bool = True,
+    ):
         self.ts = positive(ts, "ts")
-        self._f = _core._Ekf(self.ts, _q0(q0), **_ekf_kw(gyro_noise, bias_noise, acc_noise, mag_noise, p0_q, p0_bias, estimate_bias))
+        self._f = _core._Ekf(
+            self.ts, _q0(q0), **_ekf_kw(gyro_noise, bias_noise, acc_noise, mag_noise, p0_q, p0_bias, estimate_bias)
+        )
 
     @property
     def bias(self) -> np.ndarray:

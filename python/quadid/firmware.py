@@ -12,8 +12,6 @@ import os
 from pathlib import Path
 from typing import Any, Dict, Mapping, Optional, Union
 
-import numpy as np
-
 from ._arrays import as_float_array, positive
 from .errors import InvalidParameterError
 from .io import write_text_atomic

@@ -16,7 +16,7 @@ The numbers come from the Rust core (``quadcore::greybox``).
 from __future__ import annotations
 
 import math
-from typing import Any, Dict, Mapping, Optional, Sequence, Tuple
+from typing import Any, Dict, Mapping, Optional, Tuple
 
 import numpy as np
 
@@ -81,8 +81,16 @@ class CoefficientFit:
         self.x, self.y = x, y
 
     def to_dict(self) -> Dict[str, Any]:
-        return {"schema": SCHEMA, "kind": "coefficient_fit", "name": self.name, "coef": self.coef, "std": self.std, "rss": self.rss,
-                "r2": self.r2, "n": self.n}
+        return {
+            "schema": SCHEMA,
+            "kind": "coefficient_fit",
+            "name": self.name,
+            "coef": self.coef,
+            "std": self.std,
+            "rss": self.rss,
+            "r2": self.r2,
+            "n": self.n,
+        }
 
     def summary(self) -> str:
         return f"{self.name} = {self.coef:.6g} +- {self.std:.3g} ({100 * self.rel_std:.3f} %), n = {self.n}, R^2 = {self.r2:.6f}"
@@ -109,8 +117,16 @@ class TestBedResult:
         self.ktau_std = ktau.std if ktau else math.nan
 
     def to_dict(self) -> Dict[str, Any]:
-        return {"schema": SCHEMA, "kind": "test_bed", "kt": self.kt, "kt_std": self.kt_std, "ktau": self.ktau, "ktau_std": self.ktau_std,
-                "kt_fit": self.kt_fit.to_dict(), "ktau_fit": self.ktau_fit.to_dict() if self.ktau_fit else None}
+        return {
+            "schema": SCHEMA,
+            "kind": "test_bed",
+            "kt": self.kt,
+            "kt_std": self.kt_std,
+            "ktau": self.ktau,
+            "ktau_std": self.ktau_std,
+            "kt_fit": self.kt_fit.to_dict(),
+            "ktau_fit": self.ktau_fit.to_dict() if self.ktau_fit else None,
+        }
 
     def summary(self) -> str:
         s = f"kT = {self.kt:.5g} +- {self.kt_std:.2g} N/(rad/s)^2"
@@ -173,8 +189,16 @@ class PwmMap:
         return np.maximum(self.intercept + self.slope * p, 0.0)
 
     def to_dict(self) -> Dict[str, Any]:
-        return {"schema": SCHEMA, "kind": "pwm_map", "slope": self.slope, "slope_std": self.slope_std, "intercept": self.intercept,
-                "intercept_std": self.intercept_std, "pwm_zero": self.pwm_zero, "pwm_zero_std": self.pwm_zero_std}
+        return {
+            "schema": SCHEMA,
+            "kind": "pwm_map",
+            "slope": self.slope,
+            "slope_std": self.slope_std,
+            "intercept": self.intercept,
+            "intercept_std": self.intercept_std,
+            "pwm_zero": self.pwm_zero,
+            "pwm_zero_std": self.pwm_zero_std,
+        }
 
     def summary(self) -> str:
         return f"speed = {self.slope:.5g} (+- {self.slope_std:.2g}) rad/s/us x (pwm - {self.pwm_zero:.1f} +- {self.pwm_zero_std:.2g} us)"
@@ -204,13 +228,25 @@ class StepResult:
     """First-order step fit: ``tau`` [s] +- ``tau_std``, ``delay`` [s], ``y0``, ``y1``, ``t_step``,
     ``residual_rms``, ``n_used``."""
 
+    tau: float
+    tau_std: float
+    delay: float
+    y0: float
+    y1: float
+    t_step: float
+    residual_rms: float
+
     def __init__(self, raw: Mapping[str, Any]) -> None:
         for k in ("tau", "tau_std", "delay", "y0", "y1", "t_step", "residual_rms"):
             setattr(self, k, float(raw[k]))
         self.n_used = int(raw["n_used"])
 
     def to_dict(self) -> Dict[str, Any]:
-        return {"schema": SCHEMA, "kind": "step_fit", **{k: getattr(self, k) for k in ("tau", "tau_std", "delay", "y0", "y1", "t_step", "residual_rms", "n_used")}}
+        return {
+            "schema": SCHEMA,
+            "kind": "step_fit",
+            **{k: getattr(self, k) for k in ("tau", "tau_std", "delay", "y0", "y1", "t_step", "residual_rms", "n_used")},
+        }
 
     def summary(self) -> str:
         return f"tau = {self.tau * 1e3:.2f} +- {self.tau_std * 1e3:.2f} ms, delay {self.delay * 1e3:.2f} ms, {self.y0:.1f} -> {self.y1:.1f}"
@@ -230,6 +266,12 @@ class PeriodResult:
     """Robust period estimate: ``period`` (damped) +- ``period_std``, ``period_undamped``,
     ``damping_ratio``, ``n_crossings``, ``n_rejected``, ``peaks``, ``crossings``, ``hysteresis``."""
 
+    period: float
+    period_std: float
+    period_undamped: float
+    damping_ratio: float
+    hysteresis: float
+
     def __init__(self, raw: Mapping[str, Any]) -> None:
         for k in ("period", "period_std", "period_undamped", "damping_ratio", "hysteresis"):
             setattr(self, k, float(raw[k]))
@@ -237,8 +279,16 @@ class PeriodResult:
         self.peaks, self.crossings = np.asarray(raw["peaks"]), np.asarray(raw["crossings"])
 
     def to_dict(self) -> Dict[str, Any]:
-        return {"schema": SCHEMA, "kind": "period", "period": self.period, "period_std": self.period_std, "period_undamped": self.period_undamped,
-                "damping_ratio": self.damping_ratio, "n_crossings": self.n_crossings, "n_rejected": self.n_rejected}
+        return {
+            "schema": SCHEMA,
+            "kind": "period",
+            "period": self.period,
+            "period_std": self.period_std,
+            "period_undamped": self.period_undamped,
+            "damping_ratio": self.damping_ratio,
+            "n_crossings": self.n_crossings,
+            "n_rejected": self.n_rejected,
+        }
 
     def summary(self) -> str:
         return f"T = {self.period:.6f} +- {self.period_std:.2g} s (undamped {self.period_undamped:.6f} s, zeta {self.damping_ratio:.4f}, {self.n_crossings} crossings)"
@@ -254,7 +304,9 @@ def estimate_period(signal: Any, fs: float) -> PeriodResult:
     return PeriodResult(_core.greybox_period(x, positive(fs, "fs")))
 
 
-def _periods(periods: Any, signal: Any, fs: Any, sigma_period: float, undamped: bool) -> Tuple[list, float, Optional[PeriodResult]]:
+def _periods(
+    periods: Any, signal: Any, fs: Any, sigma_period: float, undamped: bool
+) -> Tuple[list, float, Optional[PeriodResult]]:
     if (periods is None) == (signal is None):
         raise InvalidParameterError("give either periods or signal (with fs)")
     if periods is not None:
@@ -265,8 +317,8 @@ def _periods(periods: Any, signal: Any, fs: Any, sigma_period: float, undamped: 
     if fs is None:
         raise InvalidParameterError("signal needs fs")
     est = estimate_period(signal, fs)
-    t = est.period_undamped if undamped else est.period
-    return [t], max(sigma_period, est.period_std), est
+    tp = est.period_undamped if undamped else est.period
+    return [tp], max(sigma_period, est.period_std), est
 
 
 class InertiaResult:
@@ -284,8 +336,17 @@ class InertiaResult:
         self.inputs = inputs
 
     def to_dict(self) -> Dict[str, Any]:
-        return {"schema": SCHEMA, "kind": "bifilar_inertia", "inertia": self.inertia, "std": self.std, "period_mean": self.period_mean,
-                "period_std": self.period_std, "n_periods": self.n_periods, "contributions": self.contributions, "inputs": self.inputs}
+        return {
+            "schema": SCHEMA,
+            "kind": "bifilar_inertia",
+            "inertia": self.inertia,
+            "std": self.std,
+            "period_mean": self.period_mean,
+            "period_std": self.period_std,
+            "n_periods": self.n_periods,
+            "contributions": self.contributions,
+            "inputs": self.inputs,
+        }
 
     def summary(self) -> str:
         return f"I = {self.inertia:.6g} +- {self.std:.2g} kg m^2 ({100 * self.rel_std:.2f} %), T = {self.period_mean:.5f} s"
@@ -294,16 +355,38 @@ class InertiaResult:
         return self.summary()
 
 
-def bifilar_inertia(mass: float, b: float, length: float, periods: Any = None, *, signal: Any = None, fs: Optional[float] = None, g: float = 9.81,
-                    sigma_mass: float = 0.0, sigma_b: float = 0.0, sigma_length: float = 0.0, sigma_period: float = 0.0, sigma_g: float = 0.0,
-                    undamped: bool = True) -> InertiaResult:
+def bifilar_inertia(
+    mass: float,
+    b: float,
+    length: float,
+    periods: Any = None,
+    *,
+    signal: Any = None,
+    fs: Optional[float] = None,
+    g: float = 9.81,
+    sigma_mass: float = 0.0,
+    sigma_b: float = 0.0,
+    sigma_length: float = 0.0,
+    sigma_period: float = 0.0,
+    sigma_g: float = 0.0,
+    undamped: bool = True,
+) -> InertiaResult:
     """Moment of inertia from a bifilar pendulum, THESIS eq 5.4: ``I = m g b^2 T^2 / (4 pi^2 L)``
     with ``b`` [m] the distance of each wire from the centre of gravity and ``L`` [m] the wire
     length, from measured ``periods`` [s] or a recorded ``signal`` at ``fs`` Hz (the period is then
     estimated robustly, corrected for damping when ``undamped``). Uncertainty:
     ``(sI/I)^2 = (sm/m)^2 + (2 sb/b)^2 + (sL/L)^2 + (2 sT/T)^2 + (sg/g)^2`` with ``sT`` the
     standard deviation of the mean period."""
-    sig = [_nonneg(v, n) for v, n in ((sigma_mass, "sigma_mass"), (sigma_b, "sigma_b"), (sigma_length, "sigma_length"), (sigma_period, "sigma_period"), (sigma_g, "sigma_g"))]
+    sig = [
+        _nonneg(v, n)
+        for v, n in (
+            (sigma_mass, "sigma_mass"),
+            (sigma_b, "sigma_b"),
+            (sigma_length, "sigma_length"),
+            (sigma_period, "sigma_period"),
+            (sigma_g, "sigma_g"),
+        )
+    ]
     t, st, est = _periods(periods, signal, fs, sig[3], undamped)
     sig[3] = st
     raw = _core.greybox_bifilar(positive(mass, "mass"), positive(b, "b"), positive(length, "length"), t, positive(g, "g"), sig)
@@ -323,8 +406,16 @@ class GravityCheck:
         self.period_estimate = est
 
     def to_dict(self) -> Dict[str, Any]:
-        return {"schema": SCHEMA, "kind": "gravity_check", "g": self.g, "std": self.std, "g_ref": self.g_ref, "period_mean": self.period_mean,
-                "period_std": self.period_std, "n_periods": self.n_periods}
+        return {
+            "schema": SCHEMA,
+            "kind": "gravity_check",
+            "g": self.g,
+            "std": self.std,
+            "g_ref": self.g_ref,
+            "period_mean": self.period_mean,
+            "period_std": self.period_std,
+            "n_periods": self.n_periods,
+        }
 
     def summary(self) -> str:
         return f"g = {self.g:.4f} +- {self.std:.2g} m/s^2 (reference {self.g_ref}, {self.deviation:+.2f} sigma)"
@@ -333,8 +424,17 @@ class GravityCheck:
         return self.summary()
 
 
-def pendulum_check(length: float, periods: Any = None, *, signal: Any = None, fs: Optional[float] = None, sigma_length: float = 0.0,
-                   sigma_period: float = 0.0, g_ref: float = 9.81, undamped: bool = True) -> GravityCheck:
+def pendulum_check(
+    length: float,
+    periods: Any = None,
+    *,
+    signal: Any = None,
+    fs: Optional[float] = None,
+    sigma_length: float = 0.0,
+    sigma_period: float = 0.0,
+    g_ref: float = 9.81,
+    undamped: bool = True,
+) -> GravityCheck:
     """The rig as a simple pendulum, THESIS eq 5.5: ``g = 4 pi^2 L / T^2`` (the thesis measured
     9.7, 9.8, 9.6, 9.9); ``(sg/g)^2 = (sL/L)^2 + (2 sT/T)^2``."""
     sl = _nonneg(sigma_length, "sigma_length")
@@ -369,8 +469,16 @@ class HoverModel:
         return self.A[:6, :6].copy(), self.B[:6, 1:].copy(), np.eye(6), np.zeros((6, 3))
 
     def to_dict(self) -> Dict[str, Any]:
-        return {"schema": SCHEMA, "kind": "hover_model", "A": self.A.tolist(), "B": self.B.tolist(), "B_std": self.B_std.tolist(),
-                "state_names": list(self.state_names), "input_names": list(self.input_names), "inputs": self.inputs}
+        return {
+            "schema": SCHEMA,
+            "kind": "hover_model",
+            "A": self.A.tolist(),
+            "B": self.B.tolist(),
+            "B_std": self.B_std.tolist(),
+            "state_names": list(self.state_names),
+            "input_names": list(self.input_names),
+            "inputs": self.inputs,
+        }
 
     def summary(self) -> str:
         i = self.inputs
@@ -380,7 +488,9 @@ class HoverModel:
         return self.summary()
 
 
-def hover_model(mass: float, inertia: Any, g: float = 9.81, mass_std: float = 0.0, inertia_std: Any = (0.0, 0.0, 0.0)) -> HoverModel:
+def hover_model(
+    mass: float, inertia: Any, g: float = 9.81, mass_std: float = 0.0, inertia_std: Any = (0.0, 0.0, 0.0)
+) -> HoverModel:
     """State space of the hover linearisation (eq 4.12) from the estimated parameters:
     ``phi'' = U2/Ix``, ``theta'' = U3/Iy``, ``psi'' = U4/Iz``, ``x'' = g theta``, ``y'' = -g phi``,
     ``z'' = dU1/m`` (frames of :mod:`quadid.quadsim`)."""

@@ -68,14 +68,14 @@ class PolyModel:
 
     def __init__(
         self,
-        a: Sequence[float],
-        b: Sequence[Sequence[float]],
+        a: Union[Sequence[float], np.ndarray],
+        b: Union[Sequence[Sequence[float]], np.ndarray],
         ts: float,
         *,
         na: int,
         nb: Sequence[int],
         nk: Sequence[int],
-        params: Optional[Sequence[float]] = None,
+        params: Union[None, Sequence[float], np.ndarray] = None,
         cov: Optional[Any] = None,
         noise_variance: float = float("nan"),
         n_obs: int = 0,
@@ -232,7 +232,9 @@ class PolyModel:
     def warnings(self) -> List[str]:
         w = []
         if math.isfinite(self.cond) and self.cond > COND_WARN:
-            w.append(f"the scaled regressor is ill-conditioned (condition number {self.cond:.3g}); parameters may be poorly determined")
+            w.append(
+                f"the scaled regressor is ill-conditioned (condition number {self.cond:.3g}); parameters may be poorly determined"
+            )
         if self.solver == "qr" and self.method == "arx":
             w.append("the normal equations were too ill-conditioned; the estimate was computed by Householder QR")
         if not self.is_stable:
@@ -309,10 +311,24 @@ class PolyModel:
             return float("nan") if v is None else float(v)
 
         return cls(
-            d["a"], d["b"], d["ts"], na=d["na"], nb=d["nb"], nk=d["nk"], params=d.get("params"), cov=d.get("cov"),
-            noise_variance=num("noise_variance"), n_obs=d.get("n_obs", 0), aic=num("aic"),
-            fpe=num("fpe"), method=d.get("method", "arx"), solver=d.get("solver", ""), cond=num("cond"),
-            input_names=d.get("input_names"), output_name=d.get("output_name", "y"), info=d.get("info"),
+            d["a"],
+            d["b"],
+            d["ts"],
+            na=d["na"],
+            nb=d["nb"],
+            nk=d["nk"],
+            params=d.get("params"),
+            cov=d.get("cov"),
+            noise_variance=num("noise_variance"),
+            n_obs=d.get("n_obs", 0),
+            aic=num("aic"),
+            fpe=num("fpe"),
+            method=d.get("method", "arx"),
+            solver=d.get("solver", ""),
+            cond=num("cond"),
+            input_names=d.get("input_names"),
+            output_name=d.get("output_name", "y"),
+            info=d.get("info"),
         )
 
 
@@ -326,13 +342,34 @@ def _build_model(fit: Dict[str, Any], data: IdData, na: int, nb: List[int], nk: 
         b[i, k : k + n] = params[off : off + n]
         off += n
     m = PolyModel(
-        a, b, data.ts, na=na, nb=nb, nk=nk, params=params, cov=fit["cov"], noise_variance=fit["noise_variance"],
-        n_obs=fit["n_obs"], aic=fit["aic"], fpe=fit["fpe"], method=method, solver=fit["solver"], cond=fit["cond"],
-        input_names=data.input_names, output_name=data.output_names[0],
-        info={"excitation_checked": list(fit["excitation"]), "rss": fit["rss"], "sigma2": fit["sigma2"], "n_experiments": data.n_experiments},
+        a,
+        b,
+        data.ts,
+        na=na,
+        nb=nb,
+        nk=nk,
+        params=params,
+        cov=fit["cov"],
+        noise_variance=fit["noise_variance"],
+        n_obs=fit["n_obs"],
+        aic=fit["aic"],
+        fpe=fit["fpe"],
+        method=method,
+        solver=fit["solver"],
+        cond=fit["cond"],
+        input_names=data.input_names,
+        output_name=data.output_names[0],
+        info={
+            "excitation_checked": list(fit["excitation"]),
+            "rss": fit["rss"],
+            "sigma2": fit["sigma2"],
+            "n_experiments": data.n_experiments,
+        },
     )
     if not m.is_stable:
-        warnings.warn(f"identified model is unstable (largest pole radius {m.max_pole_radius:.4f})", UnstableModelWarning, stacklevel=3)
+        warnings.warn(
+            f"identified model is unstable (largest pole radius {m.max_pole_radius:.4f})", UnstableModelWarning, stacklevel=3
+        )
     if m.cond > COND_WARN:
         warnings.warn(f"ill-conditioned regressor (condition number {m.cond:.3g})", IllConditionedWarning, stacklevel=3)
     return m
@@ -403,7 +440,16 @@ class SweepResult:
     chosen structure refitted on the estimation data, ``best_row`` its table row.
     """
 
-    def __init__(self, table: List[Dict[str, Any]], best: PolyModel, best_index: int, criterion: str, n_obs: int, t0: int, require_stable: bool = True) -> None:
+    def __init__(
+        self,
+        table: List[Dict[str, Any]],
+        best: PolyModel,
+        best_index: int,
+        criterion: str,
+        n_obs: int,
+        t0: int,
+        require_stable: bool = True,
+    ) -> None:
         self.require_stable = require_stable
         self._params: Optional[List[np.ndarray]] = None
         self.table = table
@@ -428,15 +474,34 @@ class SweepResult:
         a = np.concatenate([[1.0], p[:na]])
         b = np.zeros((nu, r["nk"] + r["nb"]))
         for i in range(nu):
-            b[i, r["nk"]:] = p[na + i * r["nb"] : na + (i + 1) * r["nb"]]
-        return PolyModel(a, b, self.best.ts, na=na, nb=nb, nk=nk, params=p, n_obs=self.n_obs, aic=r["aic"] or float("nan"),
-                         fpe=r["fpe"] or float("nan"), noise_variance=r["loss"] or float("nan"), method="arx", solver="cholesky",
-                         input_names=self.best.input_names, output_name=self.best.output_name)
+            b[i, r["nk"] :] = p[na + i * r["nb"] : na + (i + 1) * r["nb"]]
+        return PolyModel(
+            a,
+            b,
+            self.best.ts,
+            na=na,
+            nb=nb,
+            nk=nk,
+            params=p,
+            n_obs=self.n_obs,
+            aic=r["aic"] or float("nan"),
+            fpe=r["fpe"] or float("nan"),
+            noise_variance=r["loss"] or float("nan"),
+            method="arx",
+            solver="cholesky",
+            input_names=self.best.input_names,
+            output_name=self.best.output_name,
+        )
 
     def top(self, k: int = 10) -> List[Dict[str, Any]]:
         """The ``k`` best rows by the sweep's criterion."""
-        ok = [r for r in self.table if r["status"] == "ok" and (self.criterion != "val_fit" or r["val_fit"] is not None)
-              and (not self.require_stable or (r["max_pole_radius"] is not None and r["max_pole_radius"] < 1.0))]
+        ok = [
+            r
+            for r in self.table
+            if r["status"] == "ok"
+            and (self.criterion != "val_fit" or r["val_fit"] is not None)
+            and (not self.require_stable or (r["max_pole_radius"] is not None and r["max_pole_radius"] < 1.0))
+        ]
         if self.criterion == "val_fit":
             ok.sort(key=lambda r: (-r["val_fit"], r["n_params"]))
         else:
@@ -444,23 +509,44 @@ class SweepResult:
         return ok[:k]
 
     def summary(self, k: int = 10) -> str:
-        lines = [f"ARX sweep: {len(self.table)} structures, N = {self.n_obs} common rows (t >= {self.t0}), criterion {self.criterion}"]
+        lines = [
+            f"ARX sweep: {len(self.table)} structures, N = {self.n_obs} common rows (t >= {self.t0}), criterion {self.criterion}"
+        ]
         lines.append(f"{'na':>4}{'nb':>4}{'nk':>4}{'d':>5}{'loss V':>14}{'AIC':>16}{'FPE':>14}{'val fit %':>11}")
         for r in self.top(k):
             vf = "" if r["val_fit"] is None else f"{r['val_fit']:.2f}"
-            lines.append(f"{r['na']:>4}{r['nb']:>4}{r['nk']:>4}{r['n_params']:>5}{r['loss']:>14.6g}{r['aic']:>16.6f}{r['fpe']:>14.6g}{vf:>11}")
+            lines.append(
+                f"{r['na']:>4}{r['nb']:>4}{r['nk']:>4}{r['n_params']:>5}{r['loss']:>14.6g}{r['aic']:>16.6f}{r['fpe']:>14.6g}{vf:>11}"
+            )
         skipped = sum(1 for r in self.table if r["status"] != "ok")
         if skipped:
             lines.append(f"{skipped} structure(s) not ranked (rank deficient, not excited or unstable on validation)")
         return "\n".join(lines)
 
     def to_dict(self) -> Dict[str, Any]:
-        return {"schema": "quadid/1", "kind": "sweep_result", "criterion": self.criterion, "n_obs": self.n_obs, "t0": self.t0,
-                "best_index": self.best_index, "require_stable": self.require_stable, "table": self.table, "best": self.best.to_dict()}
+        return {
+            "schema": "quadid/1",
+            "kind": "sweep_result",
+            "criterion": self.criterion,
+            "n_obs": self.n_obs,
+            "t0": self.t0,
+            "best_index": self.best_index,
+            "require_stable": self.require_stable,
+            "table": self.table,
+            "best": self.best.to_dict(),
+        }
 
     @classmethod
     def from_dict(cls, d: Dict[str, Any]) -> "SweepResult":
-        return cls(d["table"], PolyModel.from_dict(d["best"]), d["best_index"], d["criterion"], d["n_obs"], d["t0"], d.get("require_stable", True))
+        return cls(
+            d["table"],
+            PolyModel.from_dict(d["best"]),
+            d["best_index"],
+            d["criterion"],
+            d["n_obs"],
+            d["t0"],
+            d.get("require_stable", True),
+        )
 
 
 def arx_sweep(
@@ -500,14 +586,24 @@ def arx_sweep(
         out = _core.arx_sweep(ys, us, ga, gb, gk, None, None, criterion, bool(require_stable))
     table = []
     for i in range(len(out["na"])):
+
         def f(x: float) -> Optional[float]:
             return None if x is None or not math.isfinite(x) else float(x)
-        table.append({
-            "na": out["na"][i], "nb": out["nb"][i], "nk": out["nk"][i], "n_params": out["n_params"][i],
-            "loss": f(out["loss"][i]), "aic": f(out["aic"][i]), "fpe": f(out["fpe"][i]),
-            "val_fit": f(out["val_fit"][i]) if out["val_fit"][i] is not None else None,
-            "max_pole_radius": f(out["max_pole_radius"][i]), "status": out["status"][i],
-        })
+
+        table.append(
+            {
+                "na": out["na"][i],
+                "nb": out["nb"][i],
+                "nk": out["nk"][i],
+                "n_params": out["n_params"][i],
+                "loss": f(out["loss"][i]),
+                "aic": f(out["aic"][i]),
+                "fpe": f(out["fpe"][i]),
+                "val_fit": f(out["val_fit"][i]) if out["val_fit"][i] is not None else None,
+                "max_pole_radius": f(out["max_pole_radius"][i]),
+                "status": out["status"][i],
+            }
+        )
     b = out["best"]
     row = table[b]
     with warnings.catch_warnings():
@@ -576,19 +672,34 @@ class ResidResult:
         return "residuals " + " and ".join(parts)
 
     def summary(self) -> str:
-        return "\n".join([
-            f"Residual analysis: N = {self.n}, lags up to {self.max_lag}, {100 * self.confidence:g}% bound +-{self.bound:.4f}",
-            f"  whiteness   Q = {self.q_white:.3f}, p = {self.p_white:.4f}, {self.n_outside_auto}/{self.max_lag} lags outside -> {'pass' if self.white else 'FAIL'}",
-            f"  independence S = {', '.join(f'{q:.3f}' for q in self.q_indep)}, p = {', '.join(f'{p:.4f}' for p in self.p_indep)}, "
-            f"{', '.join(str(n) for n in self.n_outside_cross)}/{2 * self.max_lag + 1} lags outside -> {'pass' if self.independent else 'FAIL'}",
-        ])
+        return "\n".join(
+            [
+                f"Residual analysis: N = {self.n}, lags up to {self.max_lag}, {100 * self.confidence:g}% bound +-{self.bound:.4f}",
+                f"  whiteness   Q = {self.q_white:.3f}, p = {self.p_white:.4f}, {self.n_outside_auto}/{self.max_lag} lags outside -> {'pass' if self.white else 'FAIL'}",
+                f"  independence S = {', '.join(f'{q:.3f}' for q in self.q_indep)}, p = {', '.join(f'{p:.4f}' for p in self.p_indep)}, "
+                f"{', '.join(str(n) for n in self.n_outside_cross)}/{2 * self.max_lag + 1} lags outside -> {'pass' if self.independent else 'FAIL'}",
+            ]
+        )
 
     def to_dict(self) -> Dict[str, Any]:
-        return {"schema": "quadid/1", "kind": "resid_result", "n": self.n, "max_lag": self.max_lag, "bound": self.bound,
-                "confidence": self.confidence, "autocorr": self.autocorr.tolist(), "crosscorr": np.asarray(self.crosscorr).tolist(),
-                "q_white": self.q_white, "p_white": self.p_white, "q_indep": self.q_indep, "p_indep": self.p_indep,
-                "n_outside_auto": self.n_outside_auto, "n_outside_cross": self.n_outside_cross, "white": self.white,
-                "independent": self.independent}
+        return {
+            "schema": "quadid/1",
+            "kind": "resid_result",
+            "n": self.n,
+            "max_lag": self.max_lag,
+            "bound": self.bound,
+            "confidence": self.confidence,
+            "autocorr": self.autocorr.tolist(),
+            "crosscorr": np.asarray(self.crosscorr).tolist(),
+            "q_white": self.q_white,
+            "p_white": self.p_white,
+            "q_indep": self.q_indep,
+            "p_indep": self.p_indep,
+            "n_outside_auto": self.n_outside_auto,
+            "n_outside_cross": self.n_outside_cross,
+            "white": self.white,
+            "independent": self.independent,
+        }
 
 
 def resid(model: PolyModel, data: IdData, max_lag: int = 25, confidence: float = 0.99) -> ResidResult:
@@ -624,7 +735,11 @@ def prbs(nbits: int, n_samples: Optional[int] = None, clock: int = 1, amplitude:
 class PrbsDesign(dict):
     """PRBS design of THESIS eq 4.14 (a dict with attribute access)."""
 
-    __getattr__ = dict.__getitem__
+    def __getattr__(self, k: str) -> Any:
+        try:
+            return self[k]
+        except KeyError:
+            raise AttributeError(k) from None
 
 
 def prbs_design(tau_min: float, tau_max: float, ts: float, ratio: float = 4.0) -> PrbsDesign:

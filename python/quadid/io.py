@@ -93,9 +93,11 @@ def load(path: Union[str, os.PathLike]) -> Any:
     except json.JSONDecodeError as exc:
         raise LogFormatError(f"{p}: not a quadid JSON file ({exc})") from None
     if not isinstance(d, dict) or d.get("schema") != SCHEMA:
-        raise LogFormatError(f"{p}: missing or unknown schema (expected {SCHEMA!r}, got {d.get('schema') if isinstance(d, dict) else None!r})")
+        raise LogFormatError(
+            f"{p}: missing or unknown schema (expected {SCHEMA!r}, got {d.get('schema') if isinstance(d, dict) else None!r})"
+        )
     kind = d.get("kind")
-    loader = _LOADERS.get(kind)
+    loader = _LOADERS.get(kind) if isinstance(kind, str) else None
     if loader is None:
         raise LogFormatError(f"{p}: unknown kind {kind!r} (known: {sorted(_LOADERS)})")
     return loader(d)

@@ -187,9 +187,14 @@ def read_sensor_combined(path) -> Dict[str, Any]:
     except InvalidParameterError:
         definition = None
     return {
-        "t": t, "acc": acc, "gyro": gyro, "acc_dt": interval("accelerometer_integral_dt"),
-        "gyro_dt": interval("gyro_integral_dt"), "fs": float(1.0 / np.median(np.diff(t))),
-        "ver_sw_release": ver, "definition": definition,
+        "t": t,
+        "acc": acc,
+        "gyro": gyro,
+        "acc_dt": interval("accelerometer_integral_dt"),
+        "gyro_dt": interval("gyro_integral_dt"),
+        "fs": float(1.0 / np.median(np.diff(t))),
+        "ver_sw_release": ver,
+        "definition": definition,
     }
 
 
@@ -204,11 +209,13 @@ def read_imu_status(path) -> List[Dict[str, Any]]:
     for d in u.data_list:
         if d.name != "vehicle_imu_status" or "accel_vibration_metric" not in d.data:
             continue
-        out.append({
-            "instance": int(d.multi_id),
-            "t": d.data["timestamp"].astype(np.float64) * 1e-6,
-            "accel_device_id": int(d.data["accel_device_id"][0]),
-            "accel_vibration_metric": d.data["accel_vibration_metric"].astype(np.float64),
-            "gyro_vibration_metric": d.data["gyro_vibration_metric"].astype(np.float64),
-        })
+        out.append(
+            {
+                "instance": int(d.multi_id),
+                "t": d.data["timestamp"].astype(np.float64) * 1e-6,
+                "accel_device_id": int(d.data["accel_device_id"][0]),
+                "accel_vibration_metric": d.data["accel_vibration_metric"].astype(np.float64),
+                "gyro_vibration_metric": d.data["gyro_vibration_metric"].astype(np.float64),
+            }
+        )
     return sorted(out, key=lambda s: s["instance"])

@@ -27,7 +27,7 @@ from __future__ import annotations
 import csv
 import math
 import os
-from typing import Any, Dict, Mapping, Optional, Sequence, Union
+from typing import Any, Dict, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
@@ -70,7 +70,21 @@ VIBRATION_BEFORE = (1.99, 1.89, 1.78, 1.92)
 VIBRATION_AFTER = (1.09, 0.89, 1.28, 1.12)
 
 _PARAM_VEC = {"inertia": 3, "drag": 3, "rot_damping": 3}
-_PARAM_KEYS = ("mass", "arm", "kt", "ktau", "inertia", "rotor_inertia", "motor_tau", "w_max", "pwm_zero", "pwm_full", "g", "drag", "rot_damping")
+_PARAM_KEYS = (
+    "mass",
+    "arm",
+    "kt",
+    "ktau",
+    "inertia",
+    "rotor_inertia",
+    "motor_tau",
+    "w_max",
+    "pwm_zero",
+    "pwm_full",
+    "g",
+    "drag",
+    "rot_damping",
+)
 
 
 def _axis(axis: Any) -> int:
@@ -99,7 +113,7 @@ def _floats(v: Any, name: str) -> list:
     return [float(x) for x in a.reshape(-1)]
 
 
-def _opts(d: Optional[Mapping[str, Any]], name: str) -> Optional[Dict[str, list]]:
+def _opts(d: Union[None, Mapping[str, Any], QuadParams], name: str) -> Optional[Dict[str, list]]:
     if d is None:
         return None
     if isinstance(d, QuadParams):
@@ -128,6 +142,20 @@ class QuadParams:
     ``hover_speed``, ``hover_pwm``, ``k_pwm``, ``torque_per_us`` (per axis) and ``rig_damping``.
     Invalid values (negative mass, zero inertia, NaN, ...) raise ``InvalidParameterError``."""
 
+    mass: float
+    arm: float
+    kt: float
+    ktau: float
+    inertia: Tuple[float, float, float]
+    rotor_inertia: float
+    motor_tau: float
+    w_max: float
+    pwm_zero: float
+    pwm_full: float
+    g: float
+    drag: float
+    rot_damping: float
+
     def __init__(self, **overrides: Any) -> None:
         for k in overrides:
             if k not in _PARAM_KEYS:
@@ -155,7 +183,12 @@ class QuadParams:
         if plain:
             return d
         d.update({"schema": SCHEMA, "kind": "quad_params"})
-        d["derived"] = {"hover_speed": self.hover_speed, "hover_pwm": self.hover_pwm, "k_pwm": self.k_pwm, "torque_per_us": list(self.torque_per_us)}
+        d["derived"] = {
+            "hover_speed": self.hover_speed,
+            "hover_pwm": self.hover_pwm,
+            "k_pwm": self.k_pwm,
+            "torque_per_us": list(self.torque_per_us),
+        }
         return d
 
     @classmethod
@@ -217,20 +250,31 @@ class Experiment:
         return self.data.keys()
 
     def to_dict(self) -> Dict[str, Any]:
-        return {"schema": SCHEMA, "kind": "sim_experiment", "experiment": self.kind, "seed": self.seed,
-                "options": _jsonable(self.options), "data": _jsonable(self.data), "truth": _jsonable(self.truth)}
+        return {
+            "schema": SCHEMA,
+            "kind": "sim_experiment",
+            "experiment": self.kind,
+            "seed": self.seed,
+            "options": _jsonable(self.options),
+            "data": _jsonable(self.data),
+            "truth": _jsonable(self.truth),
+        }
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> "Experiment":
         conv = lambda m: {k: (np.asarray(v, dtype=float) if isinstance(v, list) else v) for k, v in m.items()}
-        return cls({"kind": d["experiment"], "data": conv(d["data"]), "truth": conv(d["truth"]), "seed": d["seed"]}, d.get("options"))
+        return cls(
+            {"kind": d["experiment"], "data": conv(d["data"]), "truth": conv(d["truth"]), "seed": d["seed"]}, d.get("options")
+        )
 
     def to_csv(self, path: Union[str, "os.PathLike[str]"], keys: Optional[Sequence[str]] = None) -> str:
         """Writes the time series that have as many rows as ``data['t']`` (or the given keys) to
         one CSV file (2-D arrays become ``name_0, name_1, ...``); atomic replace."""
         n = len(self.data["t"]) if "t" in self.data else None
         if keys is None:
-            keys = [k for k, v in self.data.items() if isinstance(v, np.ndarray) and v.ndim >= 1 and (n is None or v.shape[0] == n)]
+            keys = [
+                k for k, v in self.data.items() if isinstance(v, np.ndarray) and v.ndim >= 1 and (n is None or v.shape[0] == n)
+            ]
         cols, names = [], []
         for k in keys:
             v = np.asarray(self.data[k], dtype=float)
@@ -309,6 +353,7 @@ def simulate(
     ticks = int(round(duration / 0.004))
     if ticks < 1:
         raise InvalidParameterError(f"duration = {duration}: shorter than one control period (0.004 s)")
+
     def rows(x: Any, name: str, c: int) -> Optional[np.ndarray]:
         if x is None:
             return None
@@ -316,6 +361,7 @@ def simulate(
         if a.shape != (ticks, c):
             raise ShapeError(f"{name}: expected shape ({ticks}, {c}) for {duration} s at 250 Hz, got {a.shape}")
         return a
+
     pw = rows(pwm, "pwm", 4)
     ref = rows(reference, "reference", 3)
     exc = rows(excitation, "excitation", 3)
@@ -336,13 +382,27 @@ def simulate(
             raise InvalidParameterError(f"altitude = {altitude}: must be finite")
     p = params if isinstance(params, QuadParams) else QuadParams(**(params or {}))
     raw = _core.quadsim_simulate(
-        ticks, mount=str(mount), axis=_axis(axis), damping=None if damping is None else _floats(damping, "damping"),
-        params=_opts(p, "params"), sensors=_opts(sensors, "sensors"), wind=_opts(wind, "wind"), init=_opts(init, "init"),
-        pwm=pw, reference=ref, excitation=exc, throttle=thr, altitude=altitude, gains=_gains(gains), fsw=_opts(fsw, "fsw"),
-        dt=positive(dt, "dt"), seed=nonneg_int(seed, "seed"),
+        ticks,
+        mount=str(mount),
+        axis=_axis(axis),
+        damping=None if damping is None else _floats(damping, "damping"),
+        params=_opts(p, "params"),
+        sensors=_opts(sensors, "sensors"),
+        wind=_opts(wind, "wind"),
+        init=_opts(init, "init"),
+        pwm=pw,
+        reference=ref,
+        excitation=exc,
+        throttle=thr,
+        altitude=altitude,
+        gains=_gains(gains),
+        fsw=_opts(fsw, "fsw"),
+        dt=positive(dt, "dt"),
+        seed=nonneg_int(seed, "seed"),
     )
-    return SimRun({"kind": "simulation", "data": raw, "truth": p.to_dict(), "seed": seed},
-                  {"duration": duration, "mount": mount, "dt": dt})
+    return SimRun(
+        {"kind": "simulation", "data": raw, "truth": p.to_dict(), "seed": seed}, {"duration": duration, "mount": mount, "dt": dt}
+    )
 
 
 def rate_model(axis: Any = "roll", damping: Optional[float] = None, params: Any = None, ts: float = 0.004) -> Dict[str, Any]:
@@ -386,26 +446,47 @@ def prbs_experiment(
     the gains and the aircraft parameters. Mounts: ``"single_axis"``, ``"ball_joint"``, ``"free"``."""
     p = params if isinstance(params, QuadParams) else QuadParams(**(params or {}))
     raw = _core.quadsim_prbs(
-        axis=_axis(axis), mount=str(mount), damping=None if damping is None else float(damping), gains=_gains(gains),
-        nbits=nonneg_int(nbits, "nbits"), clock=nonneg_int(clock, "clock"), amplitude=positive(amplitude, "amplitude"),
-        periods=nonneg_int(periods, "periods"), settle=float(settle), params=_opts(p, "params"), sensors=_sens(sensors),
-        calibrated=bool(calibrated), seed=nonneg_int(seed, "seed"),
+        axis=_axis(axis),
+        mount=str(mount),
+        damping=None if damping is None else float(damping),
+        gains=_gains(gains),
+        nbits=nonneg_int(nbits, "nbits"),
+        clock=nonneg_int(clock, "clock"),
+        amplitude=positive(amplitude, "amplitude"),
+        periods=nonneg_int(periods, "periods"),
+        settle=float(settle),
+        params=_opts(p, "params"),
+        sensors=_sens(sensors),
+        calibrated=bool(calibrated),
+        seed=nonneg_int(seed, "seed"),
     )
-    return Experiment(raw, {"axis": _axis(axis), "mount": mount, "nbits": nbits, "clock": clock, "amplitude": amplitude, "periods": periods})
+    return Experiment(
+        raw, {"axis": _axis(axis), "mount": mount, "nbits": nbits, "clock": clock, "amplitude": amplitude, "periods": periods}
+    )
 
 
-def accel_session(n_orient: int = 24, hold: float = 2.0, transition: float = 1.0, *, sensors: Optional[Mapping[str, Any]] = None, seed: int = 0) -> Experiment:
+def accel_session(
+    n_orient: int = 24, hold: float = 2.0, transition: float = 1.0, *, sensors: Optional[Mapping[str, Any]] = None, seed: int = 0
+) -> Experiment:
     """Static multi-orientation accelerometer session (THESIS eq 3.3-3.5; the thesis used 24
     poses): ``data['means']`` (n, 3) per-pose means [g] (after 0.3 s of settling), the raw
     ``acc``/``gyro``/``mag`` streams with ``segment`` (pose index, -1 in transitions) and
     ``transition`` (transition index, -1 elsewhere), ``rotation_vectors`` of the transitions
     (body frame, rad: gyro calibration data); ``truth['acc_params']`` are the eq 3.1 parameters
     in the order (bx, by, bz, sx, sy, sz, txy, txz, tyz)."""
-    raw = _core.quadsim_accel_session(nonneg_int(n_orient, "n_orient"), positive(hold, "hold"), positive(transition, "transition"), _sens(sensors), nonneg_int(seed, "seed"))
+    raw = _core.quadsim_accel_session(
+        nonneg_int(n_orient, "n_orient"),
+        positive(hold, "hold"),
+        positive(transition, "transition"),
+        _sens(sensors),
+        nonneg_int(seed, "seed"),
+    )
     return Experiment(raw, {"n_orient": n_orient, "hold": hold, "transition": transition})
 
 
-def mag_session(duration: float = 60.0, fs: float = 50.0, *, sensors: Optional[Mapping[str, Any]] = None, seed: int = 0) -> Experiment:
+def mag_session(
+    duration: float = 60.0, fs: float = 50.0, *, sensors: Optional[Mapping[str, Any]] = None, seed: int = 0
+) -> Experiment:
     """Magnetometer rotation session (THESIS eq 3.6-3.14): the aircraft is turned through all
     orientations; ``data['mag']`` raw [uT]; ``truth``: ``mag_matrix`` (A), ``mag_offset`` (b),
     ``mag_correction`` (A^-1), ``field``, ``field_norm``."""
@@ -413,8 +494,15 @@ def mag_session(duration: float = 60.0, fs: float = 50.0, *, sensors: Optional[M
     return Experiment(raw, {"duration": duration, "fs": fs})
 
 
-def balancing_runs(pwm: Optional[float] = None, duration: float = 10.0, fs: float = 1000.0, *, before: Sequence[float] = VIBRATION_BEFORE,
-                   after: Sequence[float] = VIBRATION_AFTER, seed: int = 0) -> Experiment:
+def balancing_runs(
+    pwm: Optional[float] = None,
+    duration: float = 10.0,
+    fs: float = 1000.0,
+    *,
+    before: Sequence[float] = VIBRATION_BEFORE,
+    after: Sequence[float] = VIBRATION_AFTER,
+    seed: int = 0,
+) -> Experiment:
     """Motor/propeller balancing runs on the bench (THESIS §4): each motor alone and all four at
     ``pwm`` (default: hover) for ``duration`` s, accelerometer at ``fs`` Hz with the chip low-pass
     off, before and after balancing. ``data['before/m1']`` ... ``data['after/all']`` (N, 3) [g];
@@ -423,22 +511,57 @@ def balancing_runs(pwm: Optional[float] = None, duration: float = 10.0, fs: floa
     a = as_float_array(after, "after", ndim=1)
     if b.shape != (4,) or a.shape != (4,):
         raise ShapeError("before and after: four amplitudes (g), one per motor")
-    raw = _core.quadsim_balancing(None if pwm is None else float(pwm), positive(duration, "duration"), positive(fs, "fs"), b.tolist(), a.tolist(), nonneg_int(seed, "seed"))
+    raw = _core.quadsim_balancing(
+        None if pwm is None else float(pwm),
+        positive(duration, "duration"),
+        positive(fs, "fs"),
+        b.tolist(),
+        a.tolist(),
+        nonneg_int(seed, "seed"),
+    )
     return Experiment(raw, {"duration": duration, "fs": fs})
 
 
-def hover_hold(duration: float = 30.0, z_ref: float = 1.0, *, wind: Optional[Mapping[str, Any]] = None, gains: Any = None, params: Any = None,
-               sensors: Optional[Mapping[str, Any]] = None, calibrated: bool = True, reference: Any = None, seed: int = 0) -> Experiment:
+def hover_hold(
+    duration: float = 30.0,
+    z_ref: float = 1.0,
+    *,
+    wind: Optional[Mapping[str, Any]] = None,
+    gains: Any = None,
+    params: Any = None,
+    sensors: Optional[Mapping[str, Any]] = None,
+    calibrated: bool = True,
+    reference: Any = None,
+    seed: int = 0,
+) -> Experiment:
     """Hover hold in free flight with the flight software (flown gains by default) and an
     altitude hold at ``z_ref`` m; optional ``reference`` (ticks, 3) [deg] and ``wind``."""
     p = params if isinstance(params, QuadParams) else QuadParams(**(params or {}))
     ref = None if reference is None else as_float_array(reference, "reference", ndim=2)
-    raw = _core.quadsim_hover(positive(duration, "duration"), float(z_ref), _opts(wind, "wind"), _gains(gains), _opts(p, "params"), _sens(sensors), bool(calibrated), ref, nonneg_int(seed, "seed"))
+    raw = _core.quadsim_hover(
+        positive(duration, "duration"),
+        float(z_ref),
+        _opts(wind, "wind"),
+        _gains(gains),
+        _opts(p, "params"),
+        _sens(sensors),
+        bool(calibrated),
+        ref,
+        nonneg_int(seed, "seed"),
+    )
     return Experiment(raw, {"duration": duration, "z_ref": z_ref})
 
 
-def thrust_stand(levels: Any = None, *, settle: float = 1.0, hold: float = 2.0, motor: int = 0, noise: Sequence[float] = (2.0, 0.02, 0.002),
-                 params: Any = None, seed: int = 0) -> Experiment:
+def thrust_stand(
+    levels: Any = None,
+    *,
+    settle: float = 1.0,
+    hold: float = 2.0,
+    motor: int = 0,
+    noise: Sequence[float] = (2.0, 0.02, 0.002),
+    params: Any = None,
+    seed: int = 0,
+) -> Experiment:
     """Test-bed sweep of one motor (THESIS §5.7.1): PWM ``levels`` [us] (default 1100-2000 by 50),
     per level ``hold`` s at 1 kHz after ``settle`` s; ``data``: ``pwm``, ``speed`` (tachometer,
     rad/s), ``thrust`` [N], ``torque`` [N m], ``level``; ``noise`` = (speed, thrust, torque) 1-sigma."""
@@ -447,34 +570,86 @@ def thrust_stand(levels: Any = None, *, settle: float = 1.0, hold: float = 2.0, 
     if nz.shape != (3,):
         raise ShapeError("noise: (speed, thrust, torque)")
     p = params if isinstance(params, QuadParams) else QuadParams(**(params or {}))
-    raw = _core.quadsim_thrust_stand(lv.tolist(), float(settle), positive(hold, "hold"), nonneg_int(motor, "motor"), nz.tolist(), _opts(p, "params"), nonneg_int(seed, "seed"))
+    raw = _core.quadsim_thrust_stand(
+        lv.tolist(),
+        float(settle),
+        positive(hold, "hold"),
+        nonneg_int(motor, "motor"),
+        nz.tolist(),
+        _opts(p, "params"),
+        nonneg_int(seed, "seed"),
+    )
     return Experiment(raw, {"settle": settle, "hold": hold, "motor": motor})
 
 
-def motor_step(pwm0: float = 1300.0, pwm1: float = 1700.0, *, t_step: float = 0.5, duration: float = 2.0, noise: float = 2.0, params: Any = None, seed: int = 0) -> Experiment:
+def motor_step(
+    pwm0: float = 1300.0,
+    pwm1: float = 1700.0,
+    *,
+    t_step: float = 0.5,
+    duration: float = 2.0,
+    noise: float = 2.0,
+    params: Any = None,
+    seed: int = 0,
+) -> Experiment:
     """PWM step of one motor on the bench, tachometer at 1 kHz; ``truth['tau']`` is the motor
     time constant."""
     p = params if isinstance(params, QuadParams) else QuadParams(**(params or {}))
-    raw = _core.quadsim_motor_step(float(pwm0), float(pwm1), float(t_step), float(duration), float(noise), _opts(p, "params"), nonneg_int(seed, "seed"))
+    raw = _core.quadsim_motor_step(
+        float(pwm0), float(pwm1), float(t_step), float(duration), float(noise), _opts(p, "params"), nonneg_int(seed, "seed")
+    )
     return Experiment(raw, {"pwm0": pwm0, "pwm1": pwm1})
 
 
-def bifilar_run(axis: Any = "roll", *, b: float = 0.15, length: float = 0.6, theta0: float = 0.0873, zeta: float = 0.003, duration: float = 40.0,
-                fs: float = 100.0, noise: Sequence[float] = (0.001, 0.005), params: Any = None, seed: int = 0) -> Experiment:
+def bifilar_run(
+    axis: Any = "roll",
+    *,
+    b: float = 0.15,
+    length: float = 0.6,
+    theta0: float = 0.0873,
+    zeta: float = 0.003,
+    duration: float = 40.0,
+    fs: float = 100.0,
+    noise: Sequence[float] = (0.001, 0.005),
+    params: Any = None,
+    seed: int = 0,
+) -> Experiment:
     """Bifilar pendulum about ``axis`` (THESIS eq 5.2-5.4; exact geometry integrated): ``data``:
     ``t``, ``angle`` [rad], ``rate`` [rad/s] with white noise ``noise``; ``truth``: ``inertia``,
     ``period`` (small-angle), ``mass``, ``b``, ``l_wire``, ``g``."""
     nz = as_float_array(noise, "noise", ndim=1)
     p = params if isinstance(params, QuadParams) else QuadParams(**(params or {}))
-    raw = _core.quadsim_bifilar(_axis(axis), float(b), float(length), float(theta0), float(zeta), float(duration), float(fs), nz.tolist(), _opts(p, "params"), nonneg_int(seed, "seed"))
+    raw = _core.quadsim_bifilar(
+        _axis(axis),
+        float(b),
+        float(length),
+        float(theta0),
+        float(zeta),
+        float(duration),
+        float(fs),
+        nz.tolist(),
+        _opts(p, "params"),
+        nonneg_int(seed, "seed"),
+    )
     return Experiment(raw, {"axis": _axis(axis), "b": b, "length": length})
 
 
-def pendulum_run(length: float = 0.6, *, theta0: float = 0.0873, zeta: float = 0.003, duration: float = 40.0, fs: float = 100.0,
-                 noise: Sequence[float] = (0.001, 0.005), g: float = 9.81, seed: int = 0) -> Experiment:
+def pendulum_run(
+    length: float = 0.6,
+    *,
+    theta0: float = 0.0873,
+    zeta: float = 0.003,
+    duration: float = 40.0,
+    fs: float = 100.0,
+    noise: Sequence[float] = (0.001, 0.005),
+    g: float = 9.81,
+    seed: int = 0,
+) -> Experiment:
     """The rig self-check as a simple pendulum (THESIS eq 5.5)."""
     nz = as_float_array(noise, "noise", ndim=1)
-    raw = _core.quadsim_pendulum(float(length), float(theta0), float(zeta), float(duration), float(fs), nz.tolist(), float(g), nonneg_int(seed, "seed"))
+    raw = _core.quadsim_pendulum(
+        float(length), float(theta0), float(zeta), float(duration), float(fs), nz.tolist(), float(g), nonneg_int(seed, "seed")
+    )
     return Experiment(raw, {"length": length})
 
 

@@ -30,7 +30,11 @@ class RigRun(dict):
     ``rate`` (true), ``rate_measured`` (gyro), ``u`` (plant input), ``controller`` (C2 output),
     ``sign`` (loop sign used), ``seed``, ``ts``."""
 
-    __getattr__ = dict.__getitem__
+    def __getattr__(self, k: str) -> Any:
+        try:
+            return self[k]
+        except KeyError:
+            raise AttributeError(k) from None
 
 
 def rig(
@@ -62,15 +66,27 @@ def rig(
     ref = as_float_array(reference, "reference", ndim=1)
     exc = as_float_array(excitation, "excitation", ndim=1)
     out = _core.rig_run(
-        a[1:].copy(), b, positive(ts, "ts"), float(g["c1_kp"]), float(g["c2_kp"]), float(g["c2_ki"]), float(g["c2_kd"]),
-        ref, exc, None if sign is None else float(sign), None if u_limit is None else float(u_limit),
-        float(process_noise), float(sensor_noise), int(seed),
+        a[1:].copy(),
+        b,
+        positive(ts, "ts"),
+        float(g["c1_kp"]),
+        float(g["c2_kp"]),
+        float(g["c2_ki"]),
+        float(g["c2_kd"]),
+        ref,
+        exc,
+        None if sign is None else float(sign),
+        None if u_limit is None else float(u_limit),
+        float(process_noise),
+        float(sensor_noise),
+        int(seed),
     )
     out["ts"] = float(ts)
     return RigRun(out)
 
 
 # The 6-DOF aircraft, its flight software and its test benches (see quadid.quadsim).
+# They stay reachable as qi.sim.<name>, as they were before quadid.quadsim existed.
 from .quadsim import (  # noqa: E402
     THESIS_FLOWN_GAINS,
     VIBRATION_AFTER,
@@ -92,3 +108,30 @@ from .quadsim import (  # noqa: E402
     thrust_stand,
 )
 from .quadsim import THESIS_ID_GAINS as THESIS_AXIS_GAINS  # noqa: E402  per-axis lists [c1_kp, c2_kp, c2_ki, c2_kd]
+
+__all__ = [
+    "THESIS_ID_GAINS",
+    "RigRun",
+    "rig",
+    "thesis_arx10105",
+    # re-exported from quadid.quadsim
+    "THESIS_AXIS_GAINS",
+    "THESIS_FLOWN_GAINS",
+    "VIBRATION_AFTER",
+    "VIBRATION_BEFORE",
+    "Experiment",
+    "QuadParams",
+    "SimRun",
+    "accel_session",
+    "balancing_runs",
+    "bifilar_run",
+    "hover_hold",
+    "mag_session",
+    "motor_step",
+    "pendulum_run",
+    "prbs_experiment",
+    "rate_model",
+    "simulate",
+    "thesis_params",
+    "thrust_stand",
+]

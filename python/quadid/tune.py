@@ -121,7 +121,9 @@ def plant_polynomials(model: Any, ts: Optional[float] = None, input: int = 0) ->
         a, b = model.a, model.b
         ts_f = positive(model.ts if ts is None else ts, "ts")
     else:
-        raise InvalidParameterError(f"cannot use {type(model).__name__} as a plant: give a PolyModel, (a, b, ts) or a control.TransferFunction")
+        raise InvalidParameterError(
+            f"cannot use {type(model).__name__} as a plant: give a PolyModel, (a, b, ts) or a control.TransferFunction"
+        )
     a = as_float_array(a, "a", ndim=1, min_len=1)
     b = as_float_array(b, "b")
     if b.ndim == 2:
@@ -170,7 +172,7 @@ def _finite(name: str, v: Any) -> float:
 
 def _controller(gains: Any) -> Tuple[str, List[float], Dict[str, float]]:
     """('cascade' | 'state_feedback', core gain vector, normalised dict)."""
-    if hasattr(gains, "gains") and isinstance(getattr(gains, "gains"), Mapping):
+    if hasattr(gains, "gains") and isinstance(gains.gains, Mapping):
         gains = gains.gains
     if not isinstance(gains, Mapping):
         raise InvalidParameterError("gains must be a dict: c1_kp, c2_kp, c2_ki, c2_kd (cascade) or k1, k2 (state feedback)")
@@ -206,7 +208,17 @@ def discrete_gains(gains: Mapping[str, float], ts: float) -> Dict[str, float]:
     return out
 
 
-def make_reference(kind: Any, t_end: Optional[float], ts: float, amplitude: float = 1.0, period: float = 5.0, t_step: float = 0.0, prbs_bits: int = 7, prbs_clock: int = 25, prbs_state: int = 1) -> np.ndarray:
+def make_reference(
+    kind: Any,
+    t_end: Optional[float],
+    ts: float,
+    amplitude: float = 1.0,
+    period: float = 5.0,
+    t_step: float = 0.0,
+    prbs_bits: int = 7,
+    prbs_clock: int = 25,
+    prbs_state: int = 1,
+) -> np.ndarray:
     """A reference signal: ``"step"`` (``amplitude`` from ``t_step``), ``"square"`` (+-amplitude,
     ``+`` for the first half of each ``period``), ``"prbs"`` (+-amplitude maximal-length PRBS, each
     state held ``prbs_clock`` samples) or an array (used as given)."""
@@ -222,7 +234,17 @@ def make_reference(kind: Any, t_end: Optional[float], ts: float, amplitude: floa
             from .errors import ResourceLimitError
 
             raise ResourceLimitError(f"t_end / ts = {n} samples exceeds the limit of 50000000")
-        return _core.cascade_reference(kind, n, ts, amplitude=float(amplitude), period=float(period), t_step=float(t_step), nbits=int(prbs_bits), clock=int(prbs_clock), state=int(prbs_state))
+        return _core.cascade_reference(
+            kind,
+            n,
+            ts,
+            amplitude=float(amplitude),
+            period=float(period),
+            t_step=float(t_step),
+            nbits=int(prbs_bits),
+            clock=int(prbs_clock),
+            state=int(prbs_state),
+        )
     r = as_float_array(kind, "reference", ndim=1, min_len=2)
     return r
 
@@ -264,6 +286,15 @@ class CascadeResponse:
     ``effort`` (energy, peak, total variation).
     """
 
+    reference: np.ndarray
+    angle: np.ndarray
+    rate: np.ndarray
+    rate_ref: np.ndarray
+    e1: np.ndarray
+    e2: np.ndarray
+    controller: np.ndarray
+    u: np.ndarray
+
     def __init__(self, raw: Dict[str, Any], ts: float, gains: Dict[str, float], kind: str) -> None:
         self.ts = ts
         self.gains = dict(gains)
@@ -277,15 +308,27 @@ class CascadeResponse:
         self.metrics = _flat_metrics(raw)
 
     def to_dict(self) -> Dict[str, Any]:
-        d = {"schema": SCHEMA, "kind": "cascade_response", "ts": self.ts, "gains": self.gains, "controller": self.controller_kind,
-             "sign": self.sign, "stable": self.stable, "max_pole_radius": self.max_pole_radius, "metrics": self.metrics}
+        d = {
+            "schema": SCHEMA,
+            "kind": "cascade_response",
+            "ts": self.ts,
+            "gains": self.gains,
+            "controller": self.controller_kind,
+            "sign": self.sign,
+            "stable": self.stable,
+            "max_pole_radius": self.max_pole_radius,
+            "metrics": self.metrics,
+        }
         for k in ("reference", "angle", "rate", "rate_ref", "e1", "e2", "controller", "u"):
             d["signal_" + k] = getattr(self, k).tolist()
         return d
 
     @classmethod
     def from_dict(cls, d: Dict[str, Any]) -> "CascadeResponse":
-        raw = {k: np.asarray(d["signal_" + k], dtype=float) for k in ("reference", "angle", "rate", "rate_ref", "e1", "e2", "controller", "u")}
+        raw = {
+            k: np.asarray(d["signal_" + k], dtype=float)
+            for k in ("reference", "angle", "rate", "rate_ref", "e1", "e2", "controller", "u")
+        }
         obj = cls.__new__(cls)
         obj.ts = float(d["ts"])
         obj.gains = dict(d["gains"])
@@ -302,11 +345,13 @@ class CascadeResponse:
     def summary(self) -> str:
         m = self.metrics
         fmt = lambda v, u="": "-" if v is None else f"{v:.4g}{u}"  # noqa: E731
-        return (f"{self.controller_kind} loop, {self.reference.size} samples at ts = {self.ts} s, "
-                f"{'stable' if self.stable else 'UNSTABLE'} (max pole radius {self.max_pole_radius:.6f})\n"
-                f"ITAE {m['itae']:.5g}  IAE {m['iae']:.5g}  ISE {m['ise']:.5g}  ITSE {m['itse']:.5g}\n"
-                f"overshoot {fmt(m['overshoot'], ' %')}  rise {fmt(m['rise_time'], ' s')}  settling {fmt(m['settling_time'], ' s')}  "
-                f"steady-state error {fmt(m['steady_state_error'])}  effort {m['control_effort']:.4g}")
+        return (
+            f"{self.controller_kind} loop, {self.reference.size} samples at ts = {self.ts} s, "
+            f"{'stable' if self.stable else 'UNSTABLE'} (max pole radius {self.max_pole_radius:.6f})\n"
+            f"ITAE {m['itae']:.5g}  IAE {m['iae']:.5g}  ISE {m['ise']:.5g}  ITSE {m['itse']:.5g}\n"
+            f"overshoot {fmt(m['overshoot'], ' %')}  rise {fmt(m['rise_time'], ' s')}  settling {fmt(m['settling_time'], ' s')}  "
+            f"steady-state error {fmt(m['steady_state_error'])}  effort {m['control_effort']:.4g}"
+        )
 
     def __repr__(self) -> str:
         return f"CascadeResponse(n={self.reference.size}, stable={self.stable}, itae={self.metrics['itae']:.5g})"
@@ -339,14 +384,18 @@ def simulate_cascade(
     d = _disturbance(disturbance, r.size)
     raw = _core.cascade_simulate(a[1:], b, ts_f, kind, vec, r, disturbance=d, sign=sign, d_cutoff_hz=d_cutoff_hz, u_limit=u_limit)
     if not raw["stable"] and not allow_unstable:
-        err = UnstableSimulationError(f"the closed loop is unstable: largest pole radius {raw['max_pole_radius']:.6f} >= 1 (pass allow_unstable=True to see the run)")
+        err = UnstableSimulationError(
+            f"the closed loop is unstable: largest pole radius {raw['max_pole_radius']:.6f} >= 1 (pass allow_unstable=True to see the run)"
+        )
         err.max_pole_radius = float(raw["max_pole_radius"])
         err.reason = "closed-loop poles outside the unit circle"
         raise err
     return CascadeResponse(raw, ts_f, g, kind)
 
 
-def closed_loop_poles(model: Any, gains: Any, *, sign: Optional[float] = None, d_cutoff_hz: Optional[float] = None, ts: Optional[float] = None) -> Tuple[np.ndarray, float]:
+def closed_loop_poles(
+    model: Any, gains: Any, *, sign: Optional[float] = None, d_cutoff_hz: Optional[float] = None, ts: Optional[float] = None
+) -> Tuple[np.ndarray, float]:
     """Closed-loop characteristic polynomial ``[1, c1..cn]`` in ``q^-1`` and its largest root modulus."""
     a, b, ts_f = plant_polynomials(model, ts)
     kind, vec, _ = _controller(gains)
@@ -367,9 +416,9 @@ def step_metrics(r: Any, y: Any, ts: float, band: float = 0.02) -> Optional[Dict
 
 
 def _margin_dict(L: Any) -> Dict[str, Any]:
-    import control
-
     import warnings
+
+    import control
 
     with warnings.catch_warnings():
         # python-control notes when it switches from its polynomial to its frequency-response
@@ -388,7 +437,9 @@ def _margin_dict(L: Any) -> Dict[str, Any]:
     }
 
 
-def loop_transfer_functions(model: Any, gains: Any, *, sign: Optional[float] = None, d_cutoff_hz: Optional[float] = None, ts: Optional[float] = None) -> Dict[str, Any]:
+def loop_transfer_functions(
+    model: Any, gains: Any, *, sign: Optional[float] = None, d_cutoff_hz: Optional[float] = None, ts: Optional[float] = None
+) -> Dict[str, Any]:
     """Discrete python-control loop transfer functions: ``inner`` = sign C2 G2 (broken at the plant
     input), ``outer`` = C1 G1 T2 with T2 the closed inner loop (cascade); for state feedback
     ``loop`` = sign G2 (k1 G1 + k2)."""
@@ -431,11 +482,15 @@ def loop_transfer_functions(model: Any, gains: Any, *, sign: Optional[float] = N
     return {"inner": L2, "outer": L1}
 
 
-def margins(model: Any, gains: Any, *, sign: Optional[float] = None, d_cutoff_hz: Optional[float] = None, ts: Optional[float] = None) -> Dict[str, Dict[str, Any]]:
+def margins(
+    model: Any, gains: Any, *, sign: Optional[float] = None, d_cutoff_hz: Optional[float] = None, ts: Optional[float] = None
+) -> Dict[str, Dict[str, Any]]:
     """Gain margin (ratio and dB), phase margin (deg), stability margin and crossover frequencies
     (rad/s) of each loop, from python-control's ``stability_margins`` on the discrete loop transfer
     functions of :func:`loop_transfer_functions`. Infinite margins are None."""
-    return {k: _margin_dict(L) for k, L in loop_transfer_functions(model, gains, sign=sign, d_cutoff_hz=d_cutoff_hz, ts=ts).items()}
+    return {
+        k: _margin_dict(L) for k, L in loop_transfer_functions(model, gains, sign=sign, d_cutoff_hz=d_cutoff_hz, ts=ts).items()
+    }
 
 
 # -- GA tuning ------------------------------------------------------------------------------
@@ -487,12 +542,44 @@ class TuneResult:
     ``ts`` and the model's own dict), ``bounds``, ``options``.
     """
 
+    controller: str
+    gains: Dict[str, float]
+    discrete_gains: Dict[str, float]
+    cost: float
+    cost_name: str
+    history: List[Dict[str, Any]]
+    termination: str
+    evaluations: int
+    seed: int
+    response: Optional[CascadeResponse]
+    metrics: Dict[str, Any]
+    margins: Dict[str, Any]
+    max_pole_radius: float
+    plant: Dict[str, Any]
+    bounds: Dict[str, Any]
+    options: Dict[str, Any]
+
     def __init__(self, **kw: Any) -> None:
         self.__dict__.update(kw)
 
     def to_dict(self) -> Dict[str, Any]:
-        keys = ("controller", "gains", "discrete_gains", "cost", "cost_name", "history", "termination", "evaluations", "seed",
-                "metrics", "margins", "max_pole_radius", "plant", "bounds", "options")
+        keys = (
+            "controller",
+            "gains",
+            "discrete_gains",
+            "cost",
+            "cost_name",
+            "history",
+            "termination",
+            "evaluations",
+            "seed",
+            "metrics",
+            "margins",
+            "max_pole_radius",
+            "plant",
+            "bounds",
+            "options",
+        )
         d = {"schema": SCHEMA, "kind": "tune_result"}
         d.update({k: getattr(self, k) for k in keys})
         return json.loads(json.dumps(d, default=_json_default))
@@ -507,16 +594,23 @@ class TuneResult:
 
     def summary(self) -> str:
         g = ", ".join(f"{k} = {v:.5g}" for k, v in self.gains.items())
-        lines = [f"{self.controller} gains by GA ({self.cost_name.upper()} = {self.cost:.6g}; seed {self.seed}; "
-                 f"{self.evaluations} evaluations; {self.termination})", f"  {g}",
-                 f"  max closed-loop pole radius {self.max_pole_radius:.6f}"]
+        lines = [
+            f"{self.controller} gains by GA ({self.cost_name.upper()} = {self.cost:.6g}; seed {self.seed}; "
+            f"{self.evaluations} evaluations; {self.termination})",
+            f"  {g}",
+            f"  max closed-loop pole radius {self.max_pole_radius:.6f}",
+        ]
         m = self.metrics
         if m:
-            lines.append(f"  ITAE {m['itae']:.5g}  IAE {m['iae']:.5g}  ISE {m['ise']:.5g}  overshoot {m['overshoot']}  "
-                         f"rise {m['rise_time']}  settling {m['settling_time']}")
+            lines.append(
+                f"  ITAE {m['itae']:.5g}  IAE {m['iae']:.5g}  ISE {m['ise']:.5g}  overshoot {m['overshoot']}  "
+                f"rise {m['rise_time']}  settling {m['settling_time']}"
+            )
         for loop, mm in (self.margins or {}).items():
-            lines.append(f"  {loop}: gain margin {mm['gain_margin_db']} dB, phase margin {mm['phase_margin_deg']} deg, "
-                         f"crossover {mm['gain_crossover_rad_s']} rad/s")
+            lines.append(
+                f"  {loop}: gain margin {mm['gain_margin_db']} dB, phase margin {mm['phase_margin_deg']} deg, "
+                f"crossover {mm['gain_crossover_rad_s']} rad/s"
+            )
         return "\n".join(lines)
 
     def __repr__(self) -> str:
@@ -578,7 +672,21 @@ def _tune(
                 init.append(v.tolist())
     ga_kw = dict(population=population, generations=generations, seed=seed, initial=init, **ga)
     if objective is None:
-        out = _core.cascade_tune(a[1:], b, ts_f, kind, lower, upper, r, disturbance=d, sign=sign, d_cutoff_hz=d_cutoff_hz, u_limit=u_limit, cost=cost, **ga_kw)
+        out = _core.cascade_tune(
+            a[1:],
+            b,
+            ts_f,
+            kind,
+            lower,
+            upper,
+            r,
+            disturbance=d,
+            sign=sign,
+            d_cutoff_hz=d_cutoff_hz,
+            u_limit=u_limit,
+            cost=cost,
+            **ga_kw,
+        )
     else:
         if not callable(objective):
             raise InvalidParameterError("objective must be callable: objective(gains: dict) -> float")
@@ -615,9 +723,19 @@ def _tune(
         max_pole_radius=response.max_pole_radius,
         plant=_model_dict(model, a, b, ts_f),
         bounds={n: [lo, hi] for n, lo, hi in zip(names, lower, upper)},
-        options={"reference": reference if isinstance(reference, str) else "array", "t_end": t_end, "amplitude": amplitude,
-                 "period": period, "sign": sign, "d_cutoff_hz": d_cutoff_hz, "u_limit": u_limit, "population": population,
-                 "generations": generations, "objective": "python" if objective is not None else "builtin", **ga},
+        options={
+            "reference": reference if isinstance(reference, str) else "array",
+            "t_end": t_end,
+            "amplitude": amplitude,
+            "period": period,
+            "sign": sign,
+            "d_cutoff_hz": d_cutoff_hz,
+            "u_limit": u_limit,
+            "population": population,
+            "generations": generations,
+            "objective": "python" if objective is not None else "builtin",
+            **ga,
+        },
     )
 
 
@@ -658,11 +776,37 @@ def pid_cascade(
     callable ``objective(gains) -> float``) replaces the built-in criterion (slower path, one call
     per candidate; Ctrl-C stops the run). ``initial`` seeds the population with gain dicts.
     Identical ``seed``, identical result."""
-    return _tune("cascade", model, bounds, cost, population, generations, seed, t_end=t_end, reference=reference, amplitude=amplitude,
-                 period=period, disturbance=disturbance, sign=sign, d_cutoff_hz=d_cutoff_hz, u_limit=u_limit, ts=ts, objective=objective,
-                 initial=initial, with_margins=margins,
-                 ga=dict(elitism=elitism, tournament=tournament, crossover=crossover, crossover_rate=crossover_rate, mutation=mutation,
-                         mutation_rate=mutation_rate, target=target, stall_generations=stall_generations))
+    return _tune(
+        "cascade",
+        model,
+        bounds,
+        cost,
+        population,
+        generations,
+        seed,
+        t_end=t_end,
+        reference=reference,
+        amplitude=amplitude,
+        period=period,
+        disturbance=disturbance,
+        sign=sign,
+        d_cutoff_hz=d_cutoff_hz,
+        u_limit=u_limit,
+        ts=ts,
+        objective=objective,
+        initial=initial,
+        with_margins=margins,
+        ga=dict(
+            elitism=elitism,
+            tournament=tournament,
+            crossover=crossover,
+            crossover_rate=crossover_rate,
+            mutation=mutation,
+            mutation_rate=mutation_rate,
+            target=target,
+            stall_generations=stall_generations,
+        ),
+    )
 
 
 def state_feedback(
@@ -696,14 +840,42 @@ def state_feedback(
     """Angle/rate state-feedback gains ``c = k1 (r - angle) - k2 rate`` by GA (THESIS §9, Table
     5.19: population 30, 25 generations), fitness the criterion of the angle error. Same options
     as :func:`pid_cascade`; default bounds :data:`DEFAULT_STATE_FEEDBACK_BOUNDS`."""
-    return _tune("state_feedback", model, bounds, cost, population, generations, seed, t_end=t_end, reference=reference, amplitude=amplitude,
-                 period=period, disturbance=disturbance, sign=sign, d_cutoff_hz=None, u_limit=u_limit, ts=ts, objective=objective,
-                 initial=initial, with_margins=margins,
-                 ga=dict(elitism=elitism, tournament=tournament, crossover=crossover, crossover_rate=crossover_rate, mutation=mutation,
-                         mutation_rate=mutation_rate, target=target, stall_generations=stall_generations))
+    return _tune(
+        "state_feedback",
+        model,
+        bounds,
+        cost,
+        population,
+        generations,
+        seed,
+        t_end=t_end,
+        reference=reference,
+        amplitude=amplitude,
+        period=period,
+        disturbance=disturbance,
+        sign=sign,
+        d_cutoff_hz=None,
+        u_limit=u_limit,
+        ts=ts,
+        objective=objective,
+        initial=initial,
+        with_margins=margins,
+        ga=dict(
+            elitism=elitism,
+            tournament=tournament,
+            crossover=crossover,
+            crossover_rate=crossover_rate,
+            mutation=mutation,
+            mutation_rate=mutation_rate,
+            target=target,
+            stall_generations=stall_generations,
+        ),
+    )
 
 
-def ga_minimize(f: Callable[[np.ndarray], Any], bounds: Any, population: int = 25, generations: int = 20, seed: int = 0, **options: Any) -> Dict[str, Any]:
+def ga_minimize(
+    f: Callable[[np.ndarray], Any], bounds: Any, population: int = 25, generations: int = 20, seed: int = 0, **options: Any
+) -> Dict[str, Any]:
     """The real-coded GA on any Python function ``f(x) -> float`` (None or non-finite: rejected).
     ``bounds`` is a sequence of (low, high) pairs. Returns a dict with ``best``, ``cost``,
     ``history``, ``termination``, ``evaluations``, ``seed``. Options: ``elitism``, ``tournament``,
@@ -720,13 +892,27 @@ def ga_minimize(f: Callable[[np.ndarray], Any], bounds: Any, population: int = 2
         raise InvalidParameterError("bounds are empty")
     lower, upper = _bounds(pairs, [f"x{i}" for i in range(len(pairs))], {})
     population, generations = _population(population, generations)
-    allowed = {"elitism", "tournament", "crossover", "crossover_param", "crossover_rate", "mutation", "mutation_param", "mutation_rate", "target", "stall_generations", "initial"}
+    allowed = {
+        "elitism",
+        "tournament",
+        "crossover",
+        "crossover_param",
+        "crossover_rate",
+        "mutation",
+        "mutation_param",
+        "mutation_rate",
+        "target",
+        "stall_generations",
+        "initial",
+    }
     bad = set(options) - allowed
     if bad:
         raise InvalidParameterError(f"unknown option(s) {sorted(bad)}")
     if "initial" in options:
         options["initial"] = [as_float_array(x, "initial", ndim=1).tolist() for x in options["initial"]]
-    return _core.ga_minimize(f, lower, upper, population=population, generations=generations, seed=nonneg_int(seed, "seed"), **options)
+    return _core.ga_minimize(
+        f, lower, upper, population=population, generations=generations, seed=nonneg_int(seed, "seed"), **options
+    )
 
 
 # -- LQR, Bryson's rule and state-space forms ------------------------------------------------
@@ -736,6 +922,16 @@ class LqrResult:
     """``K`` (u = -K x), ``S`` (the Riccati solution), closed-loop ``poles`` (eigenvalues of
     A - B K, or of Ad - Bd K for a discrete design), ``ts`` (None: continuous), ``method``,
     and the ``A, B, Q, R`` used (for a discrete design ``Ad``, ``Bd`` too)."""
+
+    K: np.ndarray
+    S: np.ndarray
+    poles: np.ndarray
+    ts: Optional[float]
+    method: str
+    A: np.ndarray
+    B: np.ndarray
+    Q: np.ndarray
+    R: np.ndarray
 
     def __init__(self, **kw: Any) -> None:
         self.__dict__.update(kw)
@@ -751,7 +947,10 @@ class LqrResult:
 
     @classmethod
     def from_dict(cls, d: Dict[str, Any]) -> "LqrResult":
-        kw = {k: (None if d.get(k) is None else np.asarray(d[k], dtype=float)) for k in ("K", "S", "A", "B", "Q", "R", "Ad", "Bd", "N")}
+        kw = {
+            k: (None if d.get(k) is None else np.asarray(d[k], dtype=float))
+            for k in ("K", "S", "A", "B", "Q", "R", "Ad", "Bd", "N")
+        }
         kw["poles"] = np.asarray(d["poles_re"]) + 1j * np.asarray(d["poles_im"])
         kw["ts"] = d["ts"]
         kw["method"] = d["method"]
@@ -803,7 +1002,9 @@ def lqr(A: Any, B: Any, Q: Any, R: Any, ts: Optional[float] = None, method: str 
         raise ShapeError(f"Q must be {n}x{n}, got {Q.shape}")
     if R.shape != (m, m):
         raise ShapeError(f"R must be {m}x{m}, got {R.shape}")
-    if not np.allclose(Q, Q.T, atol=1e-12 * max(1.0, np.abs(Q).max())) or not np.allclose(R, R.T, atol=1e-12 * max(1.0, np.abs(R).max())):
+    if not np.allclose(Q, Q.T, atol=1e-12 * max(1.0, np.abs(Q).max())) or not np.allclose(
+        R, R.T, atol=1e-12 * max(1.0, np.abs(R).max())
+    ):
         raise InvalidParameterError("Q and R must be symmetric")
     if np.linalg.eigvalsh(Q).min() < -1e-10 * max(1.0, np.abs(Q).max()):
         raise InvalidParameterError("Q must be positive semi-definite")
@@ -832,18 +1033,22 @@ def lqr(A: Any, B: Any, Q: Any, R: Any, ts: Optional[float] = None, method: str 
                 W = sla.block_diag(Q, R)
                 M = np.block([[-F.T, W], [np.zeros_like(F), F]])
                 E = sla.expm(M * ts)
-                Phi = E[n + m:, n + m:]
-                G = Phi.T @ E[: n + m, n + m:]
+                Phi = E[n + m :, n + m :]
+                G = Phi.T @ E[: n + m, n + m :]
                 G = 0.5 * (G + G.T)
                 Qd, Rd, N = G[:n, :n], G[n:, n:], G[:n, n:]
             S = sla.solve_discrete_are(Ad, Bd, Qd, Rd, s=N)
             K = np.linalg.solve(Rd + Bd.T @ S @ Bd, Bd.T @ S @ Ad + N.T)
             poles = np.linalg.eigvals(Ad - Bd @ K)
     except (np.linalg.LinAlgError, ValueError) as exc:
-        raise ConvergenceError(f"the Riccati equation has no stabilising solution ({exc}); check that (A, B) is stabilisable and (A, Q) detectable") from None
+        raise ConvergenceError(
+            f"the Riccati equation has no stabilising solution ({exc}); check that (A, B) is stabilisable and (A, Q) detectable"
+        ) from None
     if not (np.all(np.isfinite(K)) and np.all(np.isfinite(S))):
         raise ConvergenceError("the Riccati solution is not finite")
-    return LqrResult(K=K, S=S, poles=poles, ts=ts, method=method if ts is not None else "continuous", A=A, B=B, Q=Q, R=R, Ad=Ad, Bd=Bd, N=N)
+    return LqrResult(
+        K=K, S=S, poles=poles, ts=ts, method=method if ts is not None else "continuous", A=A, B=B, Q=Q, R=R, Ad=Ad, Bd=Bd, N=N
+    )
 
 
 def bryson(x_max: Any, u_max: Any, alpha: Any = None, beta: Any = None, rho: float = 1.0) -> Tuple[np.ndarray, np.ndarray]:
@@ -913,8 +1118,8 @@ def hover_state_space(ix: float, iy: float, iz: float) -> Tuple[np.ndarray, np.n
     B = np.zeros((6, 3))
     for k, inertia in enumerate((ix, iy, iz)):
         a, b, _, _ = hover_axis(inertia)
-        A[2 * k: 2 * k + 2, 2 * k: 2 * k + 2] = a
-        B[2 * k: 2 * k + 2, k: k + 1] = b
+        A[2 * k : 2 * k + 2, 2 * k : 2 * k + 2] = a
+        B[2 * k : 2 * k + 2, k : k + 1] = b
     return A, B, np.eye(6), np.zeros((6, 3))
 
 
@@ -957,12 +1162,16 @@ def _parse_bounds(text: str) -> List[Tuple[float, float]]:
             out.append((float(lo), float(hi)))
         return out
     except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r}: bounds are low:high pairs separated by commas, e.g. 0.1:10,0.01:3,0:1,0:0.1") from None
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: bounds are low:high pairs separated by commas, e.g. 0.1:10,0.01:3,0:1,0:0.1"
+        ) from None
 
 
 def cli_main(argv: List[str]) -> int:
     """``quadid tune MODEL.json [--cascade | --state-feedback] ... [--json] [--out GAINS.json]``."""
-    p = argparse.ArgumentParser(prog="quadid tune", description="Tune the attitude cascade (or state feedback) on an identified model by GA.")
+    p = argparse.ArgumentParser(
+        prog="quadid tune", description="Tune the attitude cascade (or state feedback) on an identified model by GA."
+    )
     p.add_argument("model", help="model JSON saved by quadid (or a JSON object with a, b, ts)")
     mode = p.add_mutually_exclusive_group()
     mode.add_argument("--cascade", action="store_true", help="C1 P + C2 PID (default)")
@@ -992,8 +1201,19 @@ def cli_main(argv: List[str]) -> int:
             kw["generations"] = args.generations
         if args.d_cutoff is not None and not args.state_feedback:
             kw["d_cutoff_hz"] = args.d_cutoff
-        res = fn(model, bounds=args.bounds, cost=args.cost, seed=args.seed, t_end=args.t_end, reference=args.reference,
-                 amplitude=args.amplitude, period=args.period, u_limit=args.u_limit, sign=args.sign, **kw)
+        res = fn(
+            model,
+            bounds=args.bounds,
+            cost=args.cost,
+            seed=args.seed,
+            t_end=args.t_end,
+            reference=args.reference,
+            amplitude=args.amplitude,
+            period=args.period,
+            u_limit=args.u_limit,
+            sign=args.sign,
+            **kw,
+        )
     except QuadidError as exc:
         print(f"quadid tune: {type(exc).__name__}: {exc}", file=sys.stderr)
         return 2
@@ -1006,8 +1226,30 @@ def cli_main(argv: List[str]) -> int:
         save(res, args.out)
     if args.json:
         d = res.to_dict()
-        print(json.dumps({k: d[k] for k in ("schema", "kind", "controller", "gains", "discrete_gains", "cost", "cost_name", "margins", "metrics",
-                                            "max_pole_radius", "termination", "evaluations", "seed")}, indent=1, allow_nan=False))
+        print(
+            json.dumps(
+                {
+                    k: d[k]
+                    for k in (
+                        "schema",
+                        "kind",
+                        "controller",
+                        "gains",
+                        "discrete_gains",
+                        "cost",
+                        "cost_name",
+                        "margins",
+                        "metrics",
+                        "max_pole_radius",
+                        "termination",
+                        "evaluations",
+                        "seed",
+                    )
+                },
+                indent=1,
+                allow_nan=False,
+            )
+        )
     else:
         print(res.summary())
         if args.out:

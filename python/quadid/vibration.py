@@ -72,17 +72,39 @@ __all__ = [
 
 SCHEMA = "quadid/1"
 _NATIVE_WINDOWS = {
-    "hann", "hanning", "han", "hamming", "hamm", "ham", "blackman", "black", "blk",
-    "boxcar", "box", "ones", "rect", "rectangular", "tukey", "tuk",
+    "hann",
+    "hanning",
+    "han",
+    "hamming",
+    "hamm",
+    "ham",
+    "blackman",
+    "black",
+    "blk",
+    "boxcar",
+    "box",
+    "ones",
+    "rect",
+    "rectangular",
+    "tukey",
+    "tuk",
 }
 
 
 # ----------------------------------------------------------------------------------------------
 # helpers
 
+
 def _opt_int(v: Any, name: str, minimum: int = 0) -> Optional[int]:
     if v is None:
         return None
+    iv = nonneg_int(v, name)
+    if iv < minimum:
+        raise InvalidParameterError(f"{name} = {v!r}: must be >= {minimum}")
+    return iv
+
+
+def _req_int(v: Any, name: str, minimum: int = 0) -> int:
     iv = nonneg_int(v, name)
     if iv < minimum:
         raise InvalidParameterError(f"{name} = {v!r}: must be >= {minimum}")
@@ -140,6 +162,7 @@ def _window_args(window: Any, nperseg: Optional[int], n: int, default_len: int =
         m = min(m, n)
         try:
             from scipy.signal import get_window
+
             vals = get_window(window, m)
         except Exception as exc:  # unknown window names and bad parameters
             raise InvalidParameterError(f"window = {window!r}: {exc}") from None
@@ -150,9 +173,7 @@ def _window_args(window: Any, nperseg: Optional[int], n: int, default_len: int =
 
 def _warn_clipped(res: Mapping[str, Any], n: int) -> None:
     if res.get("nperseg_clipped"):
-        warnings.warn(
-            f"nperseg is greater than the signal length {n}, using nperseg = {n}", QuadidWarning, stacklevel=3
-        )
+        warnings.warn(f"nperseg is greater than the signal length {n}, using nperseg = {n}", QuadidWarning, stacklevel=3)
 
 
 def _restore(values: np.ndarray, outer: Tuple[int, ...], ax: int) -> np.ndarray:
@@ -164,8 +185,20 @@ def _restore(values: np.ndarray, outer: Tuple[int, ...], ax: int) -> np.ndarray:
 # ----------------------------------------------------------------------------------------------
 # spectra
 
-def welch(x, fs=1.0, window="hann", nperseg=None, noverlap=None, nfft=None, detrend="constant",
-          return_onesided=True, scaling="density", axis=-1, average="mean"):
+
+def welch(
+    x,
+    fs=1.0,
+    window="hann",
+    nperseg=None,
+    noverlap=None,
+    nfft=None,
+    detrend="constant",
+    return_onesided=True,
+    scaling="density",
+    axis=-1,
+    average="mean",
+):
     """Welch power spectral density, as ``scipy.signal.welch``; returns ``(f, Pxx)``.
 
     ``Pxx`` has the shape of ``x`` with ``axis`` replaced by the ``nfft // 2 + 1`` frequencies.
@@ -179,15 +212,21 @@ def welch(x, fs=1.0, window="hann", nperseg=None, noverlap=None, nfft=None, detr
     nperseg = _opt_int(nperseg, "nperseg", 1)
     kw = _window_args(window, nperseg, n)
     res = _core.vib_welch(
-        rows, fs, nperseg=nperseg, noverlap=_opt_int(noverlap, "noverlap"), nfft=_opt_int(nfft, "nfft", 1),
-        detrend=_detrend_name(detrend), scaling=str(scaling), average=str(average), **kw,
+        rows,
+        fs,
+        nperseg=nperseg,
+        noverlap=_opt_int(noverlap, "noverlap"),
+        nfft=_opt_int(nfft, "nfft", 1),
+        detrend=_detrend_name(detrend),
+        scaling=str(scaling),
+        average=str(average),
+        **kw,
     )
     _warn_clipped(res, n)
     return res["freqs"], _restore(res["pxx"], outer, ax)
 
 
-def periodogram(x, fs=1.0, window="boxcar", nfft=None, detrend="constant", return_onesided=True,
-                scaling="density", axis=-1):
+def periodogram(x, fs=1.0, window="boxcar", nfft=None, detrend="constant", return_onesided=True, scaling="density", axis=-1):
     """Periodogram, as ``scipy.signal.periodogram``; returns ``(f, Pxx)``."""
     fs = positive(fs, "fs")
     _onesided(return_onesided)
@@ -200,8 +239,19 @@ def periodogram(x, fs=1.0, window="boxcar", nfft=None, detrend="constant", retur
     return res["freqs"], _restore(res["pxx"], outer, ax)
 
 
-def spectrogram(x, fs=1.0, window=("tukey", 0.25), nperseg=None, noverlap=None, nfft=None,
-                detrend="constant", return_onesided=True, scaling="density", axis=-1, mode="psd"):
+def spectrogram(
+    x,
+    fs=1.0,
+    window=("tukey", 0.25),
+    nperseg=None,
+    noverlap=None,
+    nfft=None,
+    detrend="constant",
+    return_onesided=True,
+    scaling="density",
+    axis=-1,
+    mode="psd",
+):
     """Spectrogram, as ``scipy.signal.spectrogram`` (modes ``psd`` and ``magnitude``).
 
     Returns ``(f, t, Sxx)``; for ``axis=-1`` ``Sxx`` has shape ``x.shape[:-1] + (len(f), len(t))``;
@@ -214,8 +264,15 @@ def spectrogram(x, fs=1.0, window=("tukey", 0.25), nperseg=None, noverlap=None, 
     nperseg = _opt_int(nperseg, "nperseg", 1)
     kw = _window_args(window, nperseg, n)
     res = _core.vib_spectrogram(
-        rows, fs, nperseg=nperseg, noverlap=_opt_int(noverlap, "noverlap"), nfft=_opt_int(nfft, "nfft", 1),
-        detrend=_detrend_name(detrend), scaling=str(scaling), mode=str(mode), **kw,
+        rows,
+        fs,
+        nperseg=nperseg,
+        noverlap=_opt_int(noverlap, "noverlap"),
+        nfft=_opt_int(nfft, "nfft", 1),
+        detrend=_detrend_name(detrend),
+        scaling=str(scaling),
+        mode=str(mode),
+        **kw,
     )
     _warn_clipped(res, n)
     f, t = res["freqs"], res["times"]
@@ -237,7 +294,7 @@ class BinnedSpectrogram:
         self.freqs = res["freqs"]
         self.edges = res["edges"]
         self.centers = 0.5 * (self.edges[1:] + self.edges[:-1])
-        self.counts = np.asarray(res["counts"], dtype=int)
+        self.counts: np.ndarray = np.asarray(res["counts"], dtype=int)
         nb, nf = len(self.centers), len(self.freqs)
         self.pxx = res["pxx"].reshape(outer + (nb, nf))
         self.segment_by = res["segment_by"]
@@ -248,10 +305,16 @@ class BinnedSpectrogram:
 
     def to_dict(self) -> Dict[str, Any]:
         return {
-            "schema": SCHEMA, "kind": "vibration.binned_spectrogram", "by": self.by_name, "fs": self.fs,
-            "nperseg": self.nperseg, "noverlap": self.noverlap, "freqs": self.freqs.tolist(),
-            "edges": self.edges.tolist(), "counts": self.counts.tolist(),
-            "pxx": np.where(np.isnan(self.pxx), None, self.pxx).tolist(),
+            "schema": SCHEMA,
+            "kind": "vibration.binned_spectrogram",
+            "by": self.by_name,
+            "fs": self.fs,
+            "nperseg": self.nperseg,
+            "noverlap": self.noverlap,
+            "freqs": self.freqs.tolist(),
+            "edges": self.edges.tolist(),
+            "counts": self.counts.tolist(),
+            "pxx": np.asarray(np.where(np.isnan(self.pxx), None, self.pxx)).tolist(),
         }
 
     def summary(self) -> str:
@@ -266,8 +329,20 @@ class BinnedSpectrogram:
         return "\n".join(lines)
 
 
-def binned_spectrogram(x, by, fs=1.0, bins=10, range=None, window="hann", nperseg=None, noverlap=None,
-                       nfft=None, detrend="constant", scaling="density", by_name="by"):
+def binned_spectrogram(
+    x,
+    by,
+    fs=1.0,
+    bins=10,
+    range=None,
+    window="hann",
+    nperseg=None,
+    noverlap=None,
+    nfft=None,
+    detrend="constant",
+    scaling="density",
+    by_name="by",
+):
     """PSD per bin of ``by`` (same length as ``x``, sampled with it), e.g. throttle or motor RPM.
 
     Every Welch segment of ``x`` (last axis) is assigned to the bin of the mean of ``by`` over that
@@ -281,7 +356,7 @@ def binned_spectrogram(x, by, fs=1.0, bins=10, range=None, window="hann", nperse
     if b.shape[0] != n:
         raise ShapeError(f"by: expected {n} samples (the length of x), got {b.shape[0]}")
     if isinstance(bins, (int, np.integer)) and not isinstance(bins, bool):
-        nb = _opt_int(bins, "bins", 1)
+        nb = _req_int(bins, "bins", 1)
         lo, hi = (float(b.min()), float(b.max())) if range is None else (float(range[0]), float(range[1]))
         if not (math.isfinite(lo) and math.isfinite(hi)):
             raise InvalidParameterError(f"range = {range!r}: must be finite")
@@ -295,8 +370,16 @@ def binned_spectrogram(x, by, fs=1.0, bins=10, range=None, window="hann", nperse
     nperseg = _opt_int(nperseg, "nperseg", 1)
     kw = _window_args(window, nperseg, n)
     res = _core.vib_binned_spectrogram(
-        rows, b, edges, fs, nperseg=nperseg, noverlap=_opt_int(noverlap, "noverlap"), nfft=_opt_int(nfft, "nfft", 1),
-        detrend=_detrend_name(detrend), scaling=str(scaling), **kw,
+        rows,
+        b,
+        edges,
+        fs,
+        nperseg=nperseg,
+        noverlap=_opt_int(noverlap, "noverlap"),
+        nfft=_opt_int(nfft, "nfft", 1),
+        detrend=_detrend_name(detrend),
+        scaling=str(scaling),
+        **kw,
     )
     _warn_clipped(res, n)
     return BinnedSpectrogram(res, fs, str(by_name), outer)
@@ -317,6 +400,7 @@ def amplitude_spectrum(x, fs=1.0, window="hann", detrend="constant", axis=-1):
 
 # ----------------------------------------------------------------------------------------------
 # vibration strength
+
 
 def _acc(acc: Any, name: str = "acc", finite: bool = True) -> np.ndarray:
     """(N, k) float array from an (N, k) array, an (N,) array or a sequence of k 1-D axes."""
@@ -339,6 +423,16 @@ def _acc(acc: Any, name: str = "acc", finite: bool = True) -> np.ndarray:
 class StrengthResult:
     """Vibration strength per window (THESIS eq 3.33) and its time-domain statistics."""
 
+    t_start: np.ndarray
+    mean: np.ndarray
+    rms: np.ndarray
+    std: np.ndarray
+    peak: np.ndarray
+    min: np.ndarray
+    p2p: np.ndarray
+    crest: np.ndarray
+    kurtosis: np.ndarray
+
     _ARRAYS = ("t_start", "mean", "rms", "std", "peak", "min", "p2p", "crest", "kurtosis")
 
     def __init__(self, res: Mapping[str, Any], fs: float, window: float, remove_mean: bool, n_axes: int):
@@ -354,9 +448,16 @@ class StrengthResult:
 
     def to_dict(self) -> Dict[str, Any]:
         d = {
-            "schema": SCHEMA, "kind": "vibration.strength", "fs": self.fs, "window_s": self.window,
-            "window_len": self.window_len, "remove_mean": self.remove_mean, "n_axes": self.n_axes,
-            "n_windows": self.n_windows, "n_unused": self.n_unused, "strength": self.strength,
+            "schema": SCHEMA,
+            "kind": "vibration.strength",
+            "fs": self.fs,
+            "window_s": self.window,
+            "window_len": self.window_len,
+            "remove_mean": self.remove_mean,
+            "n_axes": self.n_axes,
+            "n_windows": self.n_windows,
+            "n_unused": self.n_unused,
+            "strength": self.strength,
             "overall_rms": self.overall_rms,
         }
         d["windows"] = {k: np.asarray(getattr(self, k)).tolist() for k in self._ARRAYS}
@@ -365,8 +466,7 @@ class StrengthResult:
     def summary(self, max_rows: int = 12) -> str:
         lines = [
             f"vibration strength ACC_xyz (eq 3.33): {self.strength:.4g}  (RMS {self.overall_rms:.4g}); "
-            f"{self.n_windows} window(s) of {self.window:g} s"
-            + ("" if self.remove_mean else ", static component included"),
+            f"{self.n_windows} window(s) of {self.window:g} s" + ("" if self.remove_mean else ", static component included"),
             f"{'t0 [s]':>8} {'mean':>9} {'rms':>9} {'peak':>9} {'p2p':>9} {'crest':>7} {'kurt':>7}",
         ]
         for i in range(min(self.n_windows, max_rows)):
@@ -416,6 +516,7 @@ def magnitude(acc):
 # ----------------------------------------------------------------------------------------------
 # peaks
 
+
 def _spectrum(f: Any, pxx: Any) -> Tuple[np.ndarray, np.ndarray]:
     fa = as_float_array(f, "f", ndim=1, min_len=3)
     pa = as_float_array(pxx, "pxx")
@@ -443,8 +544,13 @@ class PeaksResult:
 
     def to_dict(self) -> Dict[str, Any]:
         return {
-            "schema": SCHEMA, "kind": "vibration.peaks", "scaling": self.scaling, "peaks": self.peaks,
-            "rotor_hz": self.rotor_hz, "rotor_source": self.rotor_source, "harmonics": self.harmonics,
+            "schema": SCHEMA,
+            "kind": "vibration.peaks",
+            "scaling": self.scaling,
+            "peaks": self.peaks,
+            "rotor_hz": self.rotor_hz,
+            "rotor_source": self.rotor_source,
+            "harmonics": self.harmonics,
             "bands": self.bands,
         }
 
@@ -457,7 +563,9 @@ class PeaksResult:
         if self.rotor_hz is not None:
             lines.append(f"rotor frequency {self.rotor_hz:.2f} Hz ({self.rotor_source}); harmonics:")
             for h in self.harmonics:
-                lines.append(f"  {h['order']}x {h['expected_hz']:8.2f} Hz -> {h['freq']:8.2f} Hz, amplitude {h['amplitude']:.4g}, snr {h['snr']:.1f}")
+                lines.append(
+                    f"  {h['order']}x {h['expected_hz']:8.2f} Hz -> {h['freq']:8.2f} Hz, amplitude {h['amplitude']:.4g}, snr {h['snr']:.1f}"
+                )
         for b in self.bands:
             lines.append(f"band {b['lo']:g}-{b['hi']:g} Hz: RMS {b['rms']:.4g}")
         return "\n".join(lines)
@@ -472,8 +580,20 @@ def band_rms(f, pxx, lo, hi):
     return float(_core.vib_band_rms(fa, pa, float(lo), float(hi)))
 
 
-def peaks(f, pxx, n=5, min_snr=10.0, fmin=None, fmax=None, rotor_hz=None, rpm=None, n_harmonics=5,
-          estimate_rotor=True, bands=None, scaling="density"):
+def peaks(
+    f,
+    pxx,
+    n=5,
+    min_snr=10.0,
+    fmin=None,
+    fmax=None,
+    rotor_hz=None,
+    rpm=None,
+    n_harmonics=5,
+    estimate_rotor=True,
+    bands=None,
+    scaling="density",
+):
     """Dominant peaks of a one-sided spectrum (from :func:`welch`), rotor harmonics, band RMS.
 
     A peak must stand ``min_snr`` times above the median of the spectrum in ``[fmin, fmax]``;
@@ -486,7 +606,7 @@ def peaks(f, pxx, n=5, min_snr=10.0, fmin=None, fmax=None, rotor_hz=None, rpm=No
     """
     fa, pa = _spectrum(f, pxx)
     n = _opt_int(n, "n", 0)
-    nh = _opt_int(n_harmonics, "n_harmonics", 0)
+    nh = _req_int(n_harmonics, "n_harmonics", 0)
     fmin = None if fmin is None else float(fmin)
     fmax = None if fmax is None else float(fmax)
     pk = _core.vib_peaks(fa, pa, max_peaks=n, min_snr=float(min_snr), fmin=fmin, fmax=fmax, scaling=str(scaling))
@@ -515,6 +635,7 @@ def peaks(f, pxx, n=5, min_snr=10.0, fmin=None, fmax=None, rotor_hz=None, rpm=No
 # ----------------------------------------------------------------------------------------------
 # filters
 
+
 class FilterAdvice:
     """Advised low-pass cut-off and notches for one spectrum."""
 
@@ -537,8 +658,14 @@ class FilterAdvice:
 
     def to_dict(self) -> Dict[str, Any]:
         return {
-            "schema": SCHEMA, "kind": "vibration.filter_advice", "fs": self.fs, "bandwidth_hz": self.bandwidth,
-            "lowpass_hz": self.lowpass_hz, "rule": self.rule, "notches": self.notches, "notes": self.notes,
+            "schema": SCHEMA,
+            "kind": "vibration.filter_advice",
+            "fs": self.fs,
+            "bandwidth_hz": self.bandwidth,
+            "lowpass_hz": self.lowpass_hz,
+            "rule": self.rule,
+            "notches": self.notches,
+            "notes": self.notes,
         }
 
     def summary(self) -> str:
@@ -556,8 +683,18 @@ class FilterAdvice:
         return "\n".join(lines)
 
 
-def filter_advice(f=None, pxx=None, fs=None, peaks=None, bandwidth=None, lowpass_ratio=0.5, min_notch_width=None,
-                  max_notches=3, n=5, min_snr=10.0):
+def filter_advice(
+    f=None,
+    pxx=None,
+    fs=None,
+    peaks=None,
+    bandwidth=None,
+    lowpass_ratio=0.5,
+    min_notch_width=None,
+    max_notches=3,
+    n=5,
+    min_snr=10.0,
+):
     """Low-pass cut-off and notch advice (see :mod:`quadcore::vibration::filter` notes).
 
     The low-pass goes to ``lowpass_ratio`` (1/2) times the lowest dominant peak, where a
@@ -595,8 +732,16 @@ def filter_advice(f=None, pxx=None, fs=None, peaks=None, bandwidth=None, lowpass
         widths = [max(float(p.get("width_hz", 0.0)), relw * float(p["freq"])) for p in pk]
     except (TypeError, KeyError):
         raise InvalidParameterError("peaks: expected dicts with 'freq', 'value' and 'width_hz'") from None
-    d = _core.vib_filter_advice(freqs, values, widths, fs, bandwidth=bw, lowpass_ratio=float(lowpass_ratio),
-                                min_notch_width=mnw, max_notches=_opt_int(max_notches, "max_notches"))
+    d = _core.vib_filter_advice(
+        freqs,
+        values,
+        widths,
+        fs,
+        bandwidth=bw,
+        lowpass_ratio=float(lowpass_ratio),
+        min_notch_width=mnw,
+        max_notches=_req_int(max_notches, "max_notches"),
+    )
     return FilterAdvice(d, fs, bw)
 
 
@@ -611,7 +756,11 @@ def notch_coeffs(f0, q, fs):
     return np.array(b), np.array(a)
 
 
-def lowpass_coeffs(cutoff, fs, q=1.0 / math.sqrt(2.0)):
+#: Q of the 2nd-order Butterworth low-pass, 1 / sqrt(2).
+_BUTTERWORTH_Q = 1.0 / math.sqrt(2.0)
+
+
+def lowpass_coeffs(cutoff, fs, q=_BUTTERWORTH_Q):
     """``(b, a)`` of the 2nd-order low-pass; the default Q is ``scipy.signal.butter(2, cutoff, fs=fs)``."""
     b, a = _core.vib_lowpass_coeffs(positive(cutoff, "cutoff"), positive(fs, "fs"), positive(q, "q"))
     return np.array(b), np.array(a)
@@ -629,7 +778,7 @@ def notch(x, f0, q, fs, axis=-1):
     return _sos_filter(x, [np.concatenate([b, a])], axis)
 
 
-def lowpass(x, cutoff, fs, q=1.0 / math.sqrt(2.0), axis=-1):
+def lowpass(x, cutoff, fs, q=_BUTTERWORTH_Q, axis=-1):
     """Applies the 2nd-order low-pass (zero initial state; Butterworth for the default Q)."""
     b, a = lowpass_coeffs(cutoff, fs, q)
     return _sos_filter(x, [np.concatenate([b, a])], axis)
@@ -637,6 +786,7 @@ def lowpass(x, cutoff, fs, q=1.0 / math.sqrt(2.0), axis=-1):
 
 # ----------------------------------------------------------------------------------------------
 # clipping
+
 
 class ClippingResult:
     """Clipped samples per channel."""
@@ -648,8 +798,14 @@ class ClippingResult:
         self.n_clipped = int(sum(c["n_clipped"] for c in channels))
 
     def to_dict(self) -> Dict[str, Any]:
-        return {"schema": SCHEMA, "kind": "vibration.clipping", "limit": self.limit, "clipped": self.clipped,
-                "n_clipped": self.n_clipped, "channels": self.channels}
+        return {
+            "schema": SCHEMA,
+            "kind": "vibration.clipping",
+            "limit": self.limit,
+            "clipped": self.clipped,
+            "n_clipped": self.n_clipped,
+            "channels": self.channels,
+        }
 
     def summary(self) -> str:
         lines = []
@@ -670,13 +826,14 @@ def detect_clipping(acc, limit=None, rel_tol=1e-9, min_run=3):
     """
     a = _acc(acc)
     lim = None if limit is None else positive(limit, "limit")
-    mr = _opt_int(min_run, "min_run", 1)
+    mr = _req_int(min_run, "min_run", 1)
     rep = _core.vib_detect_clipping(np.ascontiguousarray(a.T), limit=lim, rel_tol=float(rel_tol), min_run=mr)
     return ClippingResult([dict(c) for c in rep], lim)
 
 
 # ----------------------------------------------------------------------------------------------
 # balancing
+
 
 class BalanceReport:
     """Vibration strength per motor and condition (THESIS tables 5.9 / 5.10) and changed peaks."""
@@ -705,9 +862,15 @@ class BalanceReport:
 
     def to_dict(self) -> Dict[str, Any]:
         return {
-            "schema": SCHEMA, "kind": "vibration.balance_report", "window_s": self.window, "fs": self.fs,
-            "motors": self.motors, "conditions": self.conditions, "table": self.table,
-            "change_percent": self.change_percent(), "peak_changes": self.peak_changes,
+            "schema": SCHEMA,
+            "kind": "vibration.balance_report",
+            "window_s": self.window,
+            "fs": self.fs,
+            "motors": self.motors,
+            "conditions": self.conditions,
+            "table": self.table,
+            "change_percent": self.change_percent(),
+            "peak_changes": self.peak_changes,
         }
 
     def summary(self) -> str:
@@ -716,15 +879,23 @@ class BalanceReport:
         head = f"{'Vibration strength':<{cw}}" + "".join(f"{m:>{w}}" for m in self.motors) + f"{'Total':>{w}}"
         lines = [head]
         for row in self.table:
-            lines.append(f"{row['condition']:<{cw}}" + "".join(f"{row[m]:>{w}.3f}" for m in self.motors) + f"{row['total']:>{w}.3f}")
+            lines.append(
+                f"{row['condition']:<{cw}}" + "".join(f"{row[m]:>{w}.3f}" for m in self.motors) + f"{row['total']:>{w}.3f}"
+            )
         ch = self.change_percent()
         lines.append(f"{'change %':<{cw}}" + "".join(f"{ch[m]:>{w}.1f}" for m in self.motors) + f"{ch['total']:>{w}.1f}")
         for m in self.motors:
             pcs = self.peak_changes.get(m, [])
             if pcs:
-                lines.append(f"{m}: peaks " + "; ".join(
-                    f"{p['freq']:.1f} Hz {p['change_db']:+.1f} dB" if p["change_db"] is not None else f"{p['freq']:.1f} Hz ({p['status']})"
-                    for p in pcs))
+                lines.append(
+                    f"{m}: peaks "
+                    + "; ".join(
+                        f"{p['freq']:.1f} Hz {p['change_db']:+.1f} dB"
+                        if p["change_db"] is not None
+                        else f"{p['freq']:.1f} Hz ({p['status']})"
+                        for p in pcs
+                    )
+                )
         return "\n".join(lines)
 
 
@@ -756,21 +927,45 @@ def _match_peaks(pa: List[Dict[str, Any]], pb: List[Dict[str, Any]], tol: float)
         if j is not None and abs(pb[j]["freq"] - p["freq"]) <= tol:
             used.add(j)
             q = pb[j]
-            out.append({"freq": p["freq"], "freq_after": q["freq"], "value_before": p["value"], "value_after": q["value"],
-                        "change_db": 10.0 * math.log10(q["value"] / p["value"]) if p["value"] > 0 and q["value"] > 0 else None,
-                        "status": "changed"})
+            out.append(
+                {
+                    "freq": p["freq"],
+                    "freq_after": q["freq"],
+                    "value_before": p["value"],
+                    "value_after": q["value"],
+                    "change_db": 10.0 * math.log10(q["value"] / p["value"]) if p["value"] > 0 and q["value"] > 0 else None,
+                    "status": "changed",
+                }
+            )
         else:
-            out.append({"freq": p["freq"], "freq_after": None, "value_before": p["value"], "value_after": None,
-                        "change_db": None, "status": "gone"})
+            out.append(
+                {
+                    "freq": p["freq"],
+                    "freq_after": None,
+                    "value_before": p["value"],
+                    "value_after": None,
+                    "change_db": None,
+                    "status": "gone",
+                }
+            )
     for j, q in enumerate(pb):
         if j not in used:
-            out.append({"freq": q["freq"], "freq_after": q["freq"], "value_before": None, "value_after": q["value"],
-                        "change_db": None, "status": "new"})
+            out.append(
+                {
+                    "freq": q["freq"],
+                    "freq_after": q["freq"],
+                    "value_before": None,
+                    "value_after": q["value"],
+                    "change_db": None,
+                    "status": "new",
+                }
+            )
     return sorted(out, key=lambda d: d["freq"])
 
 
-def balance_report(runs, fs, motors=None, conditions=("before", "after"), window=5.0, remove_mean=True,
-                   nperseg=1024, n_peaks=5, min_snr=10.0):
+def balance_report(
+    runs, fs, motors=None, conditions=("before", "after"), window=5.0, remove_mean=True, nperseg=1024, n_peaks=5, min_snr=10.0
+):
     """Before/after balancing table of THESIS section 5.4 (tables 5.9 and 5.10).
 
     ``runs`` is a list of ``(motor, condition, acc)``, or ``{motor: {condition: acc}}``, or
@@ -886,8 +1081,11 @@ def cli_main(argv: Optional[Sequence[str]] = None) -> int:
     """``quadid vibration FILE...``: strength, peaks, filter advice and clipping per CSV file;
     a balancing table when the files are labelled ``MOTOR:CONDITION=PATH``. Exit code 0 on
     success, 2 on bad input (one-line reason on stderr)."""
-    ap = argparse.ArgumentParser(prog="quadid vibration", description="Vibration analysis of accelerometer CSV files "
-                                 "(columns time, ax, ay, az). Label files MOTOR:CONDITION=PATH for a balancing report.")
+    ap = argparse.ArgumentParser(
+        prog="quadid vibration",
+        description="Vibration analysis of accelerometer CSV files "
+        "(columns time, ax, ay, az). Label files MOTOR:CONDITION=PATH for a balancing report.",
+    )
     ap.add_argument("files", nargs="+", metavar="FILE")
     ap.add_argument("--fs", type=float, default=None, help="sampling rate [Hz] (default: from the time column)")
     ap.add_argument("--window", type=float, default=5.0, help="strength window [s] (default 5)")
@@ -918,8 +1116,15 @@ def cli_main(argv: Optional[Sequence[str]] = None) -> int:
                 fss.append(fs)
             if max(fss) - min(fss) > 1e-3 * max(fss):
                 raise InvalidParameterError(f"the files have different sampling rates {sorted(set(round(v, 3) for v in fss))}")
-            rep = balance_report(runs, fss[0], conditions=[c.strip() for c in args.conditions.split(",")],
-                                 window=args.window, nperseg=args.nperseg, n_peaks=args.peaks, min_snr=args.min_snr)
+            rep = balance_report(
+                runs,
+                fss[0],
+                conditions=[c.strip() for c in args.conditions.split(",")],
+                window=args.window,
+                nperseg=args.nperseg,
+                n_peaks=args.peaks,
+                min_snr=args.min_snr,
+            )
             if args.json:
                 print(json.dumps(rep.to_dict(), indent=2, default=float))
             else:
@@ -930,10 +1135,28 @@ def cli_main(argv: Optional[Sequence[str]] = None) -> int:
             r = _file_report(*_read_csv(path, args.fs), args)
             out.append((path, r))
         if args.json:
-            print(json.dumps({"schema": SCHEMA, "kind": "vibration.cli", "files": [
-                {"path": p, "fs": r["fs"], "n_samples": r["n_samples"], "strength": r["strength"].to_dict(),
-                 "peaks": r["peaks"].to_dict(), "advice": r["advice"].to_dict(), "clipping": r["clipping"].to_dict()}
-                for p, r in out]}, indent=2, default=float))
+            print(
+                json.dumps(
+                    {
+                        "schema": SCHEMA,
+                        "kind": "vibration.cli",
+                        "files": [
+                            {
+                                "path": p,
+                                "fs": r["fs"],
+                                "n_samples": r["n_samples"],
+                                "strength": r["strength"].to_dict(),
+                                "peaks": r["peaks"].to_dict(),
+                                "advice": r["advice"].to_dict(),
+                                "clipping": r["clipping"].to_dict(),
+                            }
+                            for p, r in out
+                        ],
+                    },
+                    indent=2,
+                    default=float,
+                )
+            )
         else:
             for p, r in out:
                 print(f"== {p}: {r['n_samples']} samples at {r['fs']:.2f} Hz")

@@ -63,11 +63,7 @@ pub enum Error {
 impl Error {
     /// Shorthand for [`Error::InvalidParameter`].
     pub fn invalid(name: &str, value: impl fmt::Display, constraint: &str) -> Self {
-        Error::InvalidParameter {
-            name: name.to_string(),
-            value: value.to_string(),
-            constraint: constraint.to_string(),
-        }
+        Error::InvalidParameter { name: name.to_string(), value: value.to_string(), constraint: constraint.to_string() }
     }
 
     /// Shorthand for [`Error::Shape`].

@@ -256,7 +256,8 @@ pub fn qr_lstsq(x: &DMatrix<f64>, y: &DVector<f64>) -> Result<(DVector<f64>, DMa
     let qr = nalgebra::QR::new(xs);
     let r_full = qr.r();
     let r = r_full.rows(0, p).into_owned();
-    let sv = singular_values(&r).ok_or_else(|| Error::NoConvergence { what: "singular values of R".into(), reason: "80 Jacobi sweeps".into() })?;
+    let sv = singular_values(&r)
+        .ok_or_else(|| Error::NoConvergence { what: "singular values of R".into(), reason: "80 Jacobi sweeps".into() })?;
     let smax = sv.first().copied().unwrap_or(0.0);
     let smin = sv.last().copied().unwrap_or(0.0);
     let rcond = default_rcond(m, p);
@@ -270,9 +271,7 @@ pub fn qr_lstsq(x: &DMatrix<f64>, y: &DVector<f64>) -> Result<(DVector<f64>, DMa
     let theta_s = r.solve_upper_triangular(&qty).ok_or(Error::RankDeficient { rank: p - 1, cols: p, rcond })?;
     let theta = theta_s.component_mul(&scale);
     // (X^T X)^-1 = D R^-1 R^-T D.
-    let rinv = r
-        .solve_upper_triangular(&DMatrix::identity(p, p))
-        .ok_or(Error::RankDeficient { rank: p - 1, cols: p, rcond })?;
+    let rinv = r.solve_upper_triangular(&DMatrix::identity(p, p)).ok_or(Error::RankDeficient { rank: p - 1, cols: p, rcond })?;
     let ginv_s = &rinv * rinv.transpose();
     let ginv = DMatrix::from_fn(p, p, |i, j| ginv_s[(i, j)] * scale[i] * scale[j]);
     Ok((theta, ginv, smax / smin))
@@ -299,7 +298,8 @@ pub fn solve_square(m: &DMatrix<f64>, b: &DVector<f64>) -> Result<(DVector<f64>,
         rs[i] = if n > 0.0 { 1.0 / n } else { 1.0 };
     }
     let ms = DMatrix::from_fn(p, p, |i, j| m[(i, j)] * rs[i] * cs[j]);
-    let sv = singular_values(&ms).ok_or_else(|| Error::NoConvergence { what: "singular values".into(), reason: "80 Jacobi sweeps".into() })?;
+    let sv =
+        singular_values(&ms).ok_or_else(|| Error::NoConvergence { what: "singular values".into(), reason: "80 Jacobi sweeps".into() })?;
     let smax = sv.first().copied().unwrap_or(0.0);
     let smin = sv.last().copied().unwrap_or(0.0);
     let rcond = default_rcond(p, p) * 1e3;

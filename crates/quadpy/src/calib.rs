@@ -70,7 +70,14 @@ fn static_intervals<'py>(
 #[pyfunction]
 #[pyo3(name = "calib_accelerometer")]
 #[pyo3(signature = (means, g=1.0, model="9", saturation=None, max_iter=200))]
-fn accelerometer<'py>(py: Python<'py>, means: PyReadonlyArray2<'py, f64>, g: f64, model: &str, saturation: Option<f64>, max_iter: usize) -> PyResult<Bound<'py, PyDict>> {
+fn accelerometer<'py>(
+    py: Python<'py>,
+    means: PyReadonlyArray2<'py, f64>,
+    g: f64,
+    model: &str,
+    saturation: Option<f64>,
+    max_iter: usize,
+) -> PyResult<Bound<'py, PyDict>> {
     let m = rows3(py, &means, "means")?;
     let model = match model {
         "9" => AccelModel::Nine,
@@ -97,7 +104,13 @@ fn accelerometer<'py>(py: Python<'py>, means: PyReadonlyArray2<'py, f64>, g: f64
 
 #[pyfunction]
 #[pyo3(name = "calib_gyro")]
-fn gyro<'py>(py: Python<'py>, rotations: Vec<PyReadonlyArray2<'py, f64>>, angles: PyReadonlyArray2<'py, f64>, ts: f64, bias: PyReadonlyArray1<'py, f64>) -> PyResult<Bound<'py, PyDict>> {
+fn gyro<'py>(
+    py: Python<'py>,
+    rotations: Vec<PyReadonlyArray2<'py, f64>>,
+    angles: PyReadonlyArray2<'py, f64>,
+    ts: f64,
+    bias: PyReadonlyArray1<'py, f64>,
+) -> PyResult<Bound<'py, PyDict>> {
     let rots = rotations.iter().enumerate().map(|(i, r)| rows3(py, r, &format!("rotation {i}"))).collect::<PyResult<Vec<_>>>()?;
     let ang = rows3(py, &angles, "angles")?;
     let b = vec3(py, &bias, "bias")?;
@@ -156,7 +169,12 @@ fn magnetometer<'py>(
 
 #[pyfunction]
 #[pyo3(name = "calib_apply_affine")]
-fn apply_affine<'py>(py: Python<'py>, raw: PyReadonlyArray2<'py, f64>, offset: PyReadonlyArray1<'py, f64>, matrix: PyReadonlyArray2<'py, f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+fn apply_affine<'py>(
+    py: Python<'py>,
+    raw: PyReadonlyArray2<'py, f64>,
+    offset: PyReadonlyArray1<'py, f64>,
+    matrix: PyReadonlyArray2<'py, f64>,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let r = rows3(py, &raw, "raw")?;
     let o = vec3(py, &offset, "offset")?;
     let m = rows3(py, &matrix, "matrix")?;
@@ -171,7 +189,13 @@ fn apply_affine<'py>(py: Python<'py>, raw: PyReadonlyArray2<'py, f64>, offset: P
 #[pyfunction]
 #[pyo3(name = "calib_barometric_altitude")]
 #[pyo3(signature = (p, p0, temperature=None, h0=0.0))]
-fn barometric_altitude<'py>(py: Python<'py>, p: PyReadonlyArray1<'py, f64>, p0: f64, temperature: Option<f64>, h0: f64) -> PyResult<Bound<'py, numpy::PyArray1<f64>>> {
+fn barometric_altitude<'py>(
+    py: Python<'py>,
+    p: PyReadonlyArray1<'py, f64>,
+    p0: f64,
+    temperature: Option<f64>,
+    h0: f64,
+) -> PyResult<Bound<'py, numpy::PyArray1<f64>>> {
     let v = vec1(&p);
     let h = guarded(py, || calib::barometric_altitude(&v, p0, temperature, h0))?;
     Ok(arr1(py, h))

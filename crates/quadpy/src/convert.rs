@@ -72,4 +72,3 @@ pub fn arr2_rows<'py>(py: Python<'py>, rows: &[Vec<f64>]) -> Bound<'py, PyArray2
     let a = Array2::from_shape_fn((r, c), |(i, j)| rows[i][j]);
     a.into_pyarray(py)
 }
-

@@ -1,6 +1,5 @@
 //! Bindings of `quadcore::filters`: array calls and streaming classes that hold the core state.
 
-
 use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 use quadcore::filters::{self, ComplementaryOptions, EkfOptions};
@@ -30,7 +29,6 @@ fn q0_of(py: Python<'_>, q0: Option<PyReadonlyArray1<'_, f64>>) -> PyResult<Opti
         }
     }
 }
-
 
 #[pyfunction]
 #[pyo3(name = "filters_complementary", signature = (gyro, acc, ts, beta, acc_lowpass=None, gyro_lowpass=None, gyro_highpass=None))]
@@ -66,7 +64,14 @@ struct PyComplementary {
 impl PyComplementary {
     #[new]
     #[pyo3(signature = (ts, beta, acc_lowpass=None, gyro_lowpass=None, gyro_highpass=None))]
-    fn new(py: Python<'_>, ts: f64, beta: f64, acc_lowpass: Option<f64>, gyro_lowpass: Option<f64>, gyro_highpass: Option<f64>) -> PyResult<Self> {
+    fn new(
+        py: Python<'_>,
+        ts: f64,
+        beta: f64,
+        acc_lowpass: Option<f64>,
+        gyro_lowpass: Option<f64>,
+        gyro_highpass: Option<f64>,
+    ) -> PyResult<Self> {
         let opts = ComplementaryOptions { acc_lowpass, gyro_lowpass, gyro_highpass };
         let inner = filters::Complementary::new(ts, beta, &opts).map_err(|e| to_pyerr(py, &e))?;
         Ok(PyComplementary { inner })
@@ -81,6 +86,9 @@ impl PyComplementary {
 fn ekf_opts(gyro_noise: f64, bias_noise: f64, acc_noise: f64, mag_noise: f64, p0_q: f64, p0_bias: f64, estimate_bias: bool) -> EkfOptions {
     EkfOptions { gyro_noise, bias_noise, acc_noise, mag_noise, p0_q, p0_bias, estimate_bias }
 }
+
+/// Quaternions (N, 4) and the final gyro bias estimate (3,).
+type QuatsAndBias<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<f64>>);
 
 #[pyfunction]
 #[pyo3(name = "filters_ekf", signature = (gyro, acc, ts, mag=None, q0=None, gyro_noise=0.005, bias_noise=1e-5, acc_noise=0.05, mag_noise=0.1, p0_q=0.1, p0_bias=0.01, estimate_bias=true))]
@@ -99,7 +107,7 @@ fn ekf<'py>(
     p0_q: f64,
     p0_bias: f64,
     estimate_bias: bool,
-) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<f64>>)> {
+) -> PyResult<QuatsAndBias<'py>> {
     let g = rows3(py, &gyro, "gyro")?;
     let a = rows3(py, &acc, "acc")?;
     let m = mag.as_ref().map(|m| rows3(py, m, "mag")).transpose()?;
@@ -123,7 +131,18 @@ impl PyEkf {
     #[new]
     #[pyo3(signature = (ts, q0=None, gyro_noise=0.005, bias_noise=1e-5, acc_noise=0.05, mag_noise=0.1, p0_q=0.1, p0_bias=0.01, estimate_bias=true))]
     #[allow(clippy::too_many_arguments)]
-    fn new(py: Python<'_>, ts: f64, q0: Option<PyReadonlyArray1<'_, f64>>, gyro_noise: f64, bias_noise: f64, acc_noise: f64, mag_noise: f64, p0_q: f64, p0_bias: f64, estimate_bias: bool) -> PyResult<Self> {
+    fn new(
+        py: Python<'_>,
+        ts: f64,
+        q0: Option<PyReadonlyArray1<'_, f64>>,
+        gyro_noise: f64,
+        bias_noise: f64,
+        acc_noise: f64,
+        mag_noise: f64,
+        p0_q: f64,
+        p0_bias: f64,
+        estimate_bias: bool,
+    ) -> PyResult<Self> {
         let q0 = q0_of(py, q0)?;
         let opts = ekf_opts(gyro_noise, bias_noise, acc_noise, mag_noise, p0_q, p0_bias, estimate_bias);
         let inner = filters::Ekf::new(ts, q0, opts).map_err(|e| to_pyerr(py, &e))?;
@@ -146,7 +165,16 @@ impl PyEkf {
 #[pyfunction]
 #[pyo3(name = "filters_mahony", signature = (gyro, acc, ts, mag=None, q0=None, kp=1.0, ki=0.3))]
 #[allow(clippy::too_many_arguments)]
-fn mahony<'py>(py: Python<'py>, gyro: PyReadonlyArray2<'py, f64>, acc: PyReadonlyArray2<'py, f64>, ts: f64, mag: Option<PyReadonlyArray2<'py, f64>>, q0: Option<PyReadonlyArray1<'py, f64>>, kp: f64, ki: f64) -> PyResult<Bound<'py, PyArray2<f64>>> {
+fn mahony<'py>(
+    py: Python<'py>,
+    gyro: PyReadonlyArray2<'py, f64>,
+    acc: PyReadonlyArray2<'py, f64>,
+    ts: f64,
+    mag: Option<PyReadonlyArray2<'py, f64>>,
+    q0: Option<PyReadonlyArray1<'py, f64>>,
+    kp: f64,
+    ki: f64,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let g = rows3(py, &gyro, "gyro")?;
     let a = rows3(py, &acc, "acc")?;
     let m = mag.as_ref().map(|m| rows3(py, m, "mag")).transpose()?;
@@ -183,7 +211,15 @@ impl PyMahony {
 #[pyfunction]
 #[pyo3(name = "filters_madgwick", signature = (gyro, acc, ts, mag=None, q0=None, beta=0.1))]
 #[allow(clippy::too_many_arguments)]
-fn madgwick<'py>(py: Python<'py>, gyro: PyReadonlyArray2<'py, f64>, acc: PyReadonlyArray2<'py, f64>, ts: f64, mag: Option<PyReadonlyArray2<'py, f64>>, q0: Option<PyReadonlyArray1<'py, f64>>, beta: f64) -> PyResult<Bound<'py, PyArray2<f64>>> {
+fn madgwick<'py>(
+    py: Python<'py>,
+    gyro: PyReadonlyArray2<'py, f64>,
+    acc: PyReadonlyArray2<'py, f64>,
+    ts: f64,
+    mag: Option<PyReadonlyArray2<'py, f64>>,
+    q0: Option<PyReadonlyArray1<'py, f64>>,
+    beta: f64,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let g = rows3(py, &gyro, "gyro")?;
     let a = rows3(py, &acc, "acc")?;
     let m = mag.as_ref().map(|m| rows3(py, m, "mag")).transpose()?;
@@ -237,20 +273,33 @@ impl PyKalman {
         x0: PyReadonlyArray1<'_, f64>,
         p0: PyReadonlyArray2<'_, f64>,
     ) -> PyResult<Self> {
-        let bm: Vec<Vec<f64>> = { let v = b.as_array(); (0..v.nrows()).map(|i| (0..v.ncols()).map(|j| v[(i, j)]).collect()).collect() };
+        let bm: Vec<Vec<f64>> = {
+            let v = b.as_array();
+            (0..v.nrows()).map(|i| (0..v.ncols()).map(|j| v[(i, j)]).collect()).collect()
+        };
         let inner = filters::KalmanFilter::from_rows(&rows2(&a), &bm, &rows2(&c), &rows2(&q), &rows2(&r), &vec1(&x0), &rows2(&p0))
             .map_err(|e| to_pyerr(py, &e))?;
         Ok(PyKalman { inner })
     }
 
-    fn step<'py>(&mut self, py: Python<'py>, y: PyReadonlyArray1<'py, f64>, u: PyReadonlyArray1<'py, f64>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        y: PyReadonlyArray1<'py, f64>,
+        u: PyReadonlyArray1<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let (y, u) = (vec1(&y), vec1(&u));
         let x = self.inner.step(&y, &u).map_err(|e| to_pyerr(py, &e))?;
         Ok(arr1(py, x.iter().copied().collect()))
     }
 
     #[pyo3(signature = (y, u=None))]
-    fn filter<'py>(&mut self, py: Python<'py>, y: PyReadonlyArray2<'py, f64>, u: Option<PyReadonlyArray2<'py, f64>>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    fn filter<'py>(
+        &mut self,
+        py: Python<'py>,
+        y: PyReadonlyArray2<'py, f64>,
+        u: Option<PyReadonlyArray2<'py, f64>>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let y = rows2(&y);
         let u = u.map(|u| rows2(&u));
         let inner = &mut self.inner;

@@ -41,7 +41,13 @@ fn greybox_affine<'py>(py: Python<'py>, x: PyReadonlyArray1<'py, f64>, y: PyRead
 
 #[pyfunction]
 #[pyo3(signature = (t, y, t_step=None, tail=0.2))]
-fn greybox_step<'py>(py: Python<'py>, t: PyReadonlyArray1<'py, f64>, y: PyReadonlyArray1<'py, f64>, t_step: Option<f64>, tail: f64) -> PyResult<Bound<'py, PyDict>> {
+fn greybox_step<'py>(
+    py: Python<'py>,
+    t: PyReadonlyArray1<'py, f64>,
+    y: PyReadonlyArray1<'py, f64>,
+    t_step: Option<f64>,
+    tail: f64,
+) -> PyResult<Bound<'py, PyDict>> {
     let (t, y) = (vec1(&t), vec1(&y));
     let f = guarded(py, || gb::step_time_constant(&t, &y, t_step, tail))?;
     let d = PyDict::new(py);
@@ -78,7 +84,15 @@ fn sig(s: [f64; 5]) -> RigSigmas {
 }
 
 #[pyfunction]
-fn greybox_bifilar<'py>(py: Python<'py>, mass: f64, b: f64, length: f64, periods: Vec<f64>, g: f64, sigmas: [f64; 5]) -> PyResult<Bound<'py, PyDict>> {
+fn greybox_bifilar<'py>(
+    py: Python<'py>,
+    mass: f64,
+    b: f64,
+    length: f64,
+    periods: Vec<f64>,
+    g: f64,
+    sigmas: [f64; 5],
+) -> PyResult<Bound<'py, PyDict>> {
     let r = guarded(py, || gb::bifilar_inertia(mass, b, length, &periods, g, &sig(sigmas)))?;
     let d = PyDict::new(py);
     d.set_item("inertia", r.inertia)?;
@@ -103,7 +117,14 @@ fn greybox_pendulum_g<'py>(py: Python<'py>, length: f64, periods: Vec<f64>, sigm
 }
 
 #[pyfunction]
-fn greybox_hover_ss<'py>(py: Python<'py>, mass: f64, inertia: [f64; 3], g: f64, mass_std: f64, inertia_std: [f64; 3]) -> PyResult<Bound<'py, PyDict>> {
+fn greybox_hover_ss<'py>(
+    py: Python<'py>,
+    mass: f64,
+    inertia: [f64; 3],
+    g: f64,
+    mass_std: f64,
+    inertia_std: [f64; 3],
+) -> PyResult<Bound<'py, PyDict>> {
     let (a, b, bs) = guarded(py, || gb::hover_state_space(mass, inertia, g, mass_std, inertia_std))?;
     let d = PyDict::new(py);
     d.set_item("A", arr2(py, (12, 12, a)))?;

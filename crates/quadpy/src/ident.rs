@@ -154,7 +154,13 @@ fn arx_sweep<'py>(
 
 /// Simulation of A y = B u with initial outputs `init`; `u` is (nu, N).
 #[pyfunction]
-fn simulate<'py>(py: Python<'py>, a: PyReadonlyArray1<'py, f64>, b: Vec<PyReadonlyArray1<'py, f64>>, u: PyReadonlyArray2<'py, f64>, init: PyReadonlyArray1<'py, f64>) -> PyResult<Bound<'py, numpy::PyArray1<f64>>> {
+fn simulate<'py>(
+    py: Python<'py>,
+    a: PyReadonlyArray1<'py, f64>,
+    b: Vec<PyReadonlyArray1<'py, f64>>,
+    u: PyReadonlyArray2<'py, f64>,
+    init: PyReadonlyArray1<'py, f64>,
+) -> PyResult<Bound<'py, numpy::PyArray1<f64>>> {
     let a = vec1(&a);
     let b: Vec<Vec<f64>> = b.iter().map(vec1).collect();
     let u = rows2(&u);
@@ -169,7 +175,14 @@ fn simulate<'py>(py: Python<'py>, a: PyReadonlyArray1<'py, f64>, b: Vec<PyReadon
 /// k-step prediction of one record (horizon None = simulation).
 #[pyfunction]
 #[pyo3(signature = (a, b, y, u, horizon=None))]
-fn predict<'py>(py: Python<'py>, a: PyReadonlyArray1<'py, f64>, b: Vec<PyReadonlyArray1<'py, f64>>, y: PyReadonlyArray1<'py, f64>, u: PyReadonlyArray2<'py, f64>, horizon: Option<usize>) -> PyResult<Bound<'py, numpy::PyArray1<f64>>> {
+fn predict<'py>(
+    py: Python<'py>,
+    a: PyReadonlyArray1<'py, f64>,
+    b: Vec<PyReadonlyArray1<'py, f64>>,
+    y: PyReadonlyArray1<'py, f64>,
+    u: PyReadonlyArray2<'py, f64>,
+    horizon: Option<usize>,
+) -> PyResult<Bound<'py, numpy::PyArray1<f64>>> {
     let a = vec1(&a);
     let b: Vec<Vec<f64>> = b.iter().map(vec1).collect();
     let y = vec1(&y);
@@ -183,7 +196,13 @@ fn predict<'py>(py: Python<'py>, a: PyReadonlyArray1<'py, f64>, b: Vec<PyReadonl
 
 /// Residual analysis over segments `es[r]` (N_r,) and `us[r]` (nu, N_r).
 #[pyfunction]
-fn resid<'py>(py: Python<'py>, es: Vec<PyReadonlyArray1<'py, f64>>, us: Vec<PyReadonlyArray2<'py, f64>>, max_lag: usize, confidence: f64) -> PyResult<Bound<'py, PyDict>> {
+fn resid<'py>(
+    py: Python<'py>,
+    es: Vec<PyReadonlyArray1<'py, f64>>,
+    us: Vec<PyReadonlyArray2<'py, f64>>,
+    max_lag: usize,
+    confidence: f64,
+) -> PyResult<Bound<'py, PyDict>> {
     let data = owned(&es, &us)?;
     let r = guarded(py, || {
         let segs: Vec<ResidSegment<'_>> = data.iter().map(|(e, u)| ResidSegment { e, u: u.iter().map(|c| c.as_ref()).collect() }).collect();
@@ -208,7 +227,14 @@ fn resid<'py>(py: Python<'py>, es: Vec<PyReadonlyArray1<'py, f64>>, us: Vec<PyRe
 }
 
 #[pyfunction]
-fn prbs<'py>(py: Python<'py>, nbits: u32, clock: usize, amplitude: f64, n_samples: usize, state: u32) -> PyResult<Bound<'py, numpy::PyArray1<f64>>> {
+fn prbs<'py>(
+    py: Python<'py>,
+    nbits: u32,
+    clock: usize,
+    amplitude: f64,
+    n_samples: usize,
+    state: u32,
+) -> PyResult<Bound<'py, numpy::PyArray1<f64>>> {
     let v = guarded(py, || ident::prbs(nbits, clock, amplitude, n_samples, state))?;
     Ok(arr1(py, v))
 }

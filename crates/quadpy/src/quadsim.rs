@@ -1,4 +1,4 @@
-//! Bindings of `quadcore::sim::quad`: the 6-DOF simulator and its experiment recipes.
+//! Bindings of `quadcore::quadsim`: the 6-DOF simulator and its experiment recipes.
 //!
 //! Options travel as dicts of float lists (`{"mass": [1.05], "inertia": [..3..]}`), built by
 //! `python/quadid/quadsim.py`; empty lists mean "off" (a low-pass cut-off, for instance).
@@ -8,11 +8,11 @@ use std::collections::HashMap;
 use numpy::PyReadonlyArray2;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-use quadcore::sim::quad::experiments::{self as ex, Experiment, HoverOptions, PrbsOptions};
-use quadcore::sim::quad::fsw::{thesis_flown_gains, AltitudeHold, FswConfig};
-use quadcore::sim::quad::run::{self, Drive, Named, SimConfig, Throttle, Wind};
-use quadcore::sim::quad::sensors::{SensorSuite, Triad, Vibration};
-use quadcore::sim::quad::{Mount, QuadParams, State};
+use quadcore::quadsim::experiments::{self as ex, Experiment, HoverOptions, PrbsOptions};
+use quadcore::quadsim::fsw::{thesis_flown_gains, AltitudeHold, FswConfig};
+use quadcore::quadsim::run::{self, Drive, Named, SimConfig, Throttle, Wind};
+use quadcore::quadsim::sensors::{SensorSuite, Triad, Vibration};
+use quadcore::quadsim::{Mount, QuadParams, State};
 use quadcore::sim::CascadeGains;
 use quadcore::Error;
 
@@ -46,7 +46,8 @@ fn known(o: &Opts, keys: &[&str], what: &str) -> quadcore::Result<()> {
     Ok(())
 }
 
-const PARAM_KEYS: [&str; 13] = ["mass", "arm", "kt", "ktau", "inertia", "rotor_inertia", "motor_tau", "w_max", "pwm_zero", "pwm_full", "g", "drag", "rot_damping"];
+const PARAM_KEYS: [&str; 13] =
+    ["mass", "arm", "kt", "ktau", "inertia", "rotor_inertia", "motor_tau", "w_max", "pwm_zero", "pwm_full", "g", "drag", "rot_damping"];
 
 fn params(o: &Opts) -> quadcore::Result<QuadParams> {
     known(o, &PARAM_KEYS, "params")?;
@@ -86,9 +87,33 @@ fn lowpass(o: &Opts, k: &str) -> Option<Option<f64>> {
 }
 
 const SENSOR_KEYS: [&str; 27] = [
-    "ideal", "fs", "acc_b", "acc_s", "acc_t", "gyro_bias", "gyro_scale", "gyro_nonorth", "gyro_misalign", "mag_a", "mag_b", "no_mag", "field", "noise_scale",
-    "gyro_noise", "acc_noise", "mag_noise", "gyro_lowpass_hz", "acc_lowpass_hz", "vibration", "vibration_w_ref", "harmonics", "axial", "quantise", "gyro_bias_walk",
-    "vibration_phase", "saturate",
+    "ideal",
+    "fs",
+    "acc_b",
+    "acc_s",
+    "acc_t",
+    "gyro_bias",
+    "gyro_scale",
+    "gyro_nonorth",
+    "gyro_misalign",
+    "mag_a",
+    "mag_b",
+    "no_mag",
+    "field",
+    "noise_scale",
+    "gyro_noise",
+    "acc_noise",
+    "mag_noise",
+    "gyro_lowpass_hz",
+    "acc_lowpass_hz",
+    "vibration",
+    "vibration_w_ref",
+    "harmonics",
+    "axial",
+    "quantise",
+    "gyro_bias_walk",
+    "vibration_phase",
+    "saturate",
 ];
 
 fn sensors(o: &Opts, p: &QuadParams) -> quadcore::Result<SensorSuite> {
@@ -101,7 +126,9 @@ fn sensors(o: &Opts, p: &QuadParams) -> quadcore::Result<SensorSuite> {
     if let (Some(b), Some(sc), Some(t)) = (take3(o, "acc_b")?, take3(o, "acc_s")?, take3(o, "acc_t")?) {
         s.acc = keep(&s.acc, Triad::accel_eq31(b, sc, t)?);
     }
-    if let (Some(b), Some(sc), Some(t), Some(m)) = (take3(o, "gyro_bias")?, take3(o, "gyro_scale")?, take3(o, "gyro_nonorth")?, take3(o, "gyro_misalign")?) {
+    if let (Some(b), Some(sc), Some(t), Some(m)) =
+        (take3(o, "gyro_bias")?, take3(o, "gyro_scale")?, take3(o, "gyro_nonorth")?, take3(o, "gyro_misalign")?)
+    {
         s.gyro = keep(&s.gyro, Triad::gyro_eq32(b, sc, t, m));
     }
     if let (Some(a), Some(b)) = (take(o, "mag_a", 9)?, take3(o, "mag_b")?) {
@@ -375,7 +402,23 @@ fn quadsim_simulate<'py>(
                 None => vec![[0.0; 3]; ticks],
             };
             let fo = fsw.unwrap_or_default();
-            known(&fo, &["beta", "acc_lowpass", "gyro_lowpass", "d_cutoff_hz", "rate_limit", "u_limit", "pwm_min", "pwm_max", "hover_pwm", "calibrated", "altitude_gains"], "fsw")?;
+            known(
+                &fo,
+                &[
+                    "beta",
+                    "acc_lowpass",
+                    "gyro_lowpass",
+                    "d_cutoff_hz",
+                    "rate_limit",
+                    "u_limit",
+                    "pwm_min",
+                    "pwm_max",
+                    "hover_pwm",
+                    "calibrated",
+                    "altitude_gains",
+                ],
+                "fsw",
+            )?;
             let mut f = FswConfig::thesis(self::gains(gains)?.unwrap_or_else(thesis_flown_gains), p.hover_pwm());
             f.ts = cfg.control_ts;
             if let Some(v) = take1(&fo, "beta")? {
@@ -390,7 +433,13 @@ fn quadsim_simulate<'py>(
             if let Some(v) = lowpass(&fo, "d_cutoff_hz") {
                 f.d_cutoff_hz = v;
             }
-            for (k, slot) in [("rate_limit", &mut f.rate_limit), ("u_limit", &mut f.u_limit), ("pwm_min", &mut f.pwm_min), ("pwm_max", &mut f.pwm_max), ("hover_pwm", &mut f.hover_pwm)] {
+            for (k, slot) in [
+                ("rate_limit", &mut f.rate_limit),
+                ("u_limit", &mut f.u_limit),
+                ("pwm_min", &mut f.pwm_min),
+                ("pwm_max", &mut f.pwm_max),
+                ("hover_pwm", &mut f.hover_pwm),
+            ] {
                 if let Some(v) = take1(&fo, k)? {
                     *slot = v;
                 }
@@ -444,7 +493,21 @@ fn quadsim_prbs<'py>(
             Some(s) => Some(self::sensors(&s, &p)?),
             None => None,
         };
-        Ok(PrbsOptions { axis, mount: mount.to_string(), damping, gains: self::gains(gains)?, nbits, clock, amplitude, periods, settle, params: p, sensors: s, calibrated, seed })
+        Ok(PrbsOptions {
+            axis,
+            mount: mount.to_string(),
+            damping,
+            gains: self::gains(gains)?,
+            nbits,
+            clock,
+            amplitude,
+            periods,
+            settle,
+            params: p,
+            sensors: s,
+            calibrated,
+            seed,
+        })
     })()
     .map_err(|e| err(py, e))?;
     let e = guarded(py, || ex::prbs_identification(&o))?;
@@ -453,7 +516,14 @@ fn quadsim_prbs<'py>(
 
 #[pyfunction]
 #[pyo3(signature = (n_orient=24, hold=2.0, transition=1.0, sensors=None, seed=0))]
-fn quadsim_accel_session<'py>(py: Python<'py>, n_orient: usize, hold: f64, transition: f64, sensors: Option<Opts>, seed: u64) -> PyResult<Bound<'py, PyDict>> {
+fn quadsim_accel_session<'py>(
+    py: Python<'py>,
+    n_orient: usize,
+    hold: f64,
+    transition: f64,
+    sensors: Option<Opts>,
+    seed: u64,
+) -> PyResult<Bound<'py, PyDict>> {
     let s = match sensors {
         Some(s) => Some(self::sensors(&s, &QuadParams::thesis()).map_err(|e| err(py, e))?),
         None => None,
@@ -475,7 +545,15 @@ fn quadsim_mag_session<'py>(py: Python<'py>, duration: f64, fs: f64, sensors: Op
 
 #[pyfunction]
 #[pyo3(signature = (pwm=None, duration=10.0, fs=1000.0, before=None, after=None, seed=0))]
-fn quadsim_balancing<'py>(py: Python<'py>, pwm: Option<f64>, duration: f64, fs: f64, before: Option<[f64; 4]>, after: Option<[f64; 4]>, seed: u64) -> PyResult<Bound<'py, PyDict>> {
+fn quadsim_balancing<'py>(
+    py: Python<'py>,
+    pwm: Option<f64>,
+    duration: f64,
+    fs: f64,
+    before: Option<[f64; 4]>,
+    after: Option<[f64; 4]>,
+    seed: u64,
+) -> PyResult<Bound<'py, PyDict>> {
     let e = guarded(py, || ex::balancing(pwm, duration, fs, before.unwrap_or(Vibration::BEFORE), after.unwrap_or(Vibration::AFTER), seed))?;
     experiment(py, &e)
 }
@@ -511,7 +589,17 @@ fn quadsim_hover<'py>(
             }
             None => None,
         };
-        Ok(HoverOptions { duration, z_ref, wind: self::wind(&wind.unwrap_or_default())?, gains: self::gains(gains)?, params: p, sensors: s, calibrated, reference, seed })
+        Ok(HoverOptions {
+            duration,
+            z_ref,
+            wind: self::wind(&wind.unwrap_or_default())?,
+            gains: self::gains(gains)?,
+            params: p,
+            sensors: s,
+            calibrated,
+            reference,
+            seed,
+        })
     })()
     .map_err(|e| err(py, e))?;
     let e = guarded(py, || ex::hover_hold(&o))?;
@@ -521,7 +609,16 @@ fn quadsim_hover<'py>(
 #[pyfunction]
 #[pyo3(signature = (levels, settle=1.0, hold=2.0, motor=0, noise=[2.0, 0.02, 0.002], params=None, seed=0))]
 #[allow(clippy::too_many_arguments)]
-fn quadsim_thrust_stand<'py>(py: Python<'py>, levels: Vec<f64>, settle: f64, hold: f64, motor: usize, noise: [f64; 3], params: Option<Opts>, seed: u64) -> PyResult<Bound<'py, PyDict>> {
+fn quadsim_thrust_stand<'py>(
+    py: Python<'py>,
+    levels: Vec<f64>,
+    settle: f64,
+    hold: f64,
+    motor: usize,
+    noise: [f64; 3],
+    params: Option<Opts>,
+    seed: u64,
+) -> PyResult<Bound<'py, PyDict>> {
     let p = self::params(&params.unwrap_or_default()).map_err(|e| err(py, e))?;
     let e = guarded(py, || ex::thrust_stand(&levels, settle, hold, motor, noise, Some(p), seed))?;
     experiment(py, &e)
@@ -530,7 +627,16 @@ fn quadsim_thrust_stand<'py>(py: Python<'py>, levels: Vec<f64>, settle: f64, hol
 #[pyfunction]
 #[pyo3(signature = (pwm0=1300.0, pwm1=1700.0, t_step=0.5, duration=2.0, noise=2.0, params=None, seed=0))]
 #[allow(clippy::too_many_arguments)]
-fn quadsim_motor_step<'py>(py: Python<'py>, pwm0: f64, pwm1: f64, t_step: f64, duration: f64, noise: f64, params: Option<Opts>, seed: u64) -> PyResult<Bound<'py, PyDict>> {
+fn quadsim_motor_step<'py>(
+    py: Python<'py>,
+    pwm0: f64,
+    pwm1: f64,
+    t_step: f64,
+    duration: f64,
+    noise: f64,
+    params: Option<Opts>,
+    seed: u64,
+) -> PyResult<Bound<'py, PyDict>> {
     let p = self::params(&params.unwrap_or_default()).map_err(|e| err(py, e))?;
     let e = guarded(py, || ex::motor_step(pwm0, pwm1, t_step, duration, noise, Some(p), seed))?;
     experiment(py, &e)
@@ -539,7 +645,19 @@ fn quadsim_motor_step<'py>(py: Python<'py>, pwm0: f64, pwm1: f64, t_step: f64, d
 #[pyfunction]
 #[pyo3(signature = (axis=0, b=0.15, length=0.6, theta0=0.0873, zeta=0.003, duration=40.0, fs=100.0, noise=[0.001, 0.005], params=None, seed=0))]
 #[allow(clippy::too_many_arguments)]
-fn quadsim_bifilar<'py>(py: Python<'py>, axis: usize, b: f64, length: f64, theta0: f64, zeta: f64, duration: f64, fs: f64, noise: [f64; 2], params: Option<Opts>, seed: u64) -> PyResult<Bound<'py, PyDict>> {
+fn quadsim_bifilar<'py>(
+    py: Python<'py>,
+    axis: usize,
+    b: f64,
+    length: f64,
+    theta0: f64,
+    zeta: f64,
+    duration: f64,
+    fs: f64,
+    noise: [f64; 2],
+    params: Option<Opts>,
+    seed: u64,
+) -> PyResult<Bound<'py, PyDict>> {
     let p = self::params(&params.unwrap_or_default()).map_err(|e| err(py, e))?;
     let e = guarded(py, || ex::bifilar(axis, b, length, theta0, zeta, duration, fs, noise, Some(p), seed))?;
     experiment(py, &e)
@@ -548,7 +666,17 @@ fn quadsim_bifilar<'py>(py: Python<'py>, axis: usize, b: f64, length: f64, theta
 #[pyfunction]
 #[pyo3(signature = (length=0.6, theta0=0.0873, zeta=0.003, duration=40.0, fs=100.0, noise=[0.001, 0.005], g=9.81, seed=0))]
 #[allow(clippy::too_many_arguments)]
-fn quadsim_pendulum<'py>(py: Python<'py>, length: f64, theta0: f64, zeta: f64, duration: f64, fs: f64, noise: [f64; 2], g: f64, seed: u64) -> PyResult<Bound<'py, PyDict>> {
+fn quadsim_pendulum<'py>(
+    py: Python<'py>,
+    length: f64,
+    theta0: f64,
+    zeta: f64,
+    duration: f64,
+    fs: f64,
+    noise: [f64; 2],
+    g: f64,
+    seed: u64,
+) -> PyResult<Bound<'py, PyDict>> {
     let e = guarded(py, || ex::pendulum(length, theta0, zeta, duration, fs, noise, g, seed))?;
     experiment(py, &e)
 }

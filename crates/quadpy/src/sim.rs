@@ -29,7 +29,17 @@ fn rig_run<'py>(
     sensor_noise: f64,
     seed: u64,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let rig = Rig { a: vec1(&a), b: vec1(&b), ts, gains: CascadeGains { c1_kp, c2_kp, c2_ki, c2_kd }, sign, u_limit, process_noise, sensor_noise, seed };
+    let rig = Rig {
+        a: vec1(&a),
+        b: vec1(&b),
+        ts,
+        gains: CascadeGains { c1_kp, c2_kp, c2_ki, c2_kd },
+        sign,
+        u_limit,
+        process_noise,
+        sensor_noise,
+        seed,
+    };
     let reference = vec1(&reference);
     let excitation = vec1(&excitation);
     let run = guarded(py, || run_rig(&rig, &reference, &excitation))?;
@@ -45,8 +55,11 @@ fn rig_run<'py>(
     Ok(d)
 }
 
+/// `a[1..]` and `b` of a polynomial model as numpy arrays.
+type Polynomials<'py> = (Bound<'py, numpy::PyArray1<f64>>, Bound<'py, numpy::PyArray1<f64>>);
+
 #[pyfunction]
-fn thesis_arx10105<'py>(py: Python<'py>) -> PyResult<(Bound<'py, numpy::PyArray1<f64>>, Bound<'py, numpy::PyArray1<f64>>)> {
+fn thesis_arx10105(py: Python<'_>) -> PyResult<Polynomials<'_>> {
     let (a, b) = quadcore::sim::thesis_arx10105();
     Ok((arr1(py, a), arr1(py, b)))
 }

@@ -1,13 +1,13 @@
-//! Bindings of `quadcore::sim::cascade`, `quadcore::sim::tune` and `quadcore::ga`.
+//! Bindings of `quadcore::tune`: the cascade simulation, its metrics, GA tuning and the GA itself.
 
 use std::sync::Mutex;
 
 use numpy::{PyArray1, PyReadonlyArray1};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
-use quadcore::ga::{self, Bounds, Crossover, GaOptions, GaResult, Mutation};
-use quadcore::sim::cascade::{self, Chromosome, ClosedLoopObjective, Controller, LoopOptions, PidGains, Plant, ReferenceShape};
-use quadcore::sim::metrics::{self, Cost, LoopMetrics, StepMetrics};
+use quadcore::tune::cascade::{self, Chromosome, ClosedLoopObjective, Controller, LoopOptions, PidGains, Plant, ReferenceShape};
+use quadcore::tune::ga::{self, Bounds, Crossover, GaOptions, GaResult, Mutation};
+use quadcore::tune::metrics::{self, Cost, LoopMetrics, StepMetrics};
 use quadcore::Error;
 
 use crate::convert::{arr1, vec1};
@@ -62,7 +62,12 @@ fn step_dict<'py>(py: Python<'py>, s: &StepMetrics) -> PyResult<Bound<'py, PyDic
     Ok(d)
 }
 
-fn plant(a: &PyReadonlyArray1<'_, f64>, b: &PyReadonlyArray1<'_, f64>, ts: f64, sign: Option<f64>) -> (Vec<f64>, Vec<f64>, f64, Option<f64>) {
+fn plant(
+    a: &PyReadonlyArray1<'_, f64>,
+    b: &PyReadonlyArray1<'_, f64>,
+    ts: f64,
+    sign: Option<f64>,
+) -> (Vec<f64>, Vec<f64>, f64, Option<f64>) {
     (vec1(a), vec1(b), ts, sign)
 }
 
@@ -151,7 +156,18 @@ fn cascade_poles<'py>(
 #[pyfunction]
 #[pyo3(signature = (kind, n, ts, amplitude=1.0, period=5.0, t_step=0.0, nbits=7, clock=1, state=1))]
 #[allow(clippy::too_many_arguments)]
-fn cascade_reference<'py>(py: Python<'py>, kind: &str, n: usize, ts: f64, amplitude: f64, period: f64, t_step: f64, nbits: u32, clock: usize, state: u32) -> PyResult<Bound<'py, PyArray1<f64>>> {
+fn cascade_reference<'py>(
+    py: Python<'py>,
+    kind: &str,
+    n: usize,
+    ts: f64,
+    amplitude: f64,
+    period: f64,
+    t_step: f64,
+    nbits: u32,
+    clock: usize,
+    state: u32,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
     let shape = match kind {
         "step" => ReferenceShape::Step { amplitude, t_step },
         "square" => ReferenceShape::Square { amplitude, period },
@@ -173,7 +189,13 @@ fn loop_metrics<'py>(py: Python<'py>, e: PyReadonlyArray1<'py, f64>, ts: f64) ->
 /// Step metrics of `y` on the first step of `r` (None if `r` never steps).
 #[pyfunction]
 #[pyo3(signature = (r, y, ts, band=0.02))]
-fn step_metrics<'py>(py: Python<'py>, r: PyReadonlyArray1<'py, f64>, y: PyReadonlyArray1<'py, f64>, ts: f64, band: f64) -> PyResult<Option<Bound<'py, PyDict>>> {
+fn step_metrics<'py>(
+    py: Python<'py>,
+    r: PyReadonlyArray1<'py, f64>,
+    y: PyReadonlyArray1<'py, f64>,
+    ts: f64,
+    band: f64,
+) -> PyResult<Option<Bound<'py, PyDict>>> {
     let r = vec1(&r);
     let y = vec1(&y);
     let s = guarded(py, move || metrics::step_metrics(&r, &y, ts, band))?;
@@ -207,7 +229,20 @@ fn ga_options(
         "gaussian" => Mutation::Gaussian { sigma: mutation_param.unwrap_or(0.1) },
         _ => return Err(Error::invalid("mutation", mutation, "must be 'polynomial' or 'gaussian'")),
     };
-    Ok(GaOptions { population, generations, elitism, tournament, crossover, crossover_rate, mutation, mutation_rate, seed, target, stall_generations, initial })
+    Ok(GaOptions {
+        population,
+        generations,
+        elitism,
+        tournament,
+        crossover,
+        crossover_rate,
+        mutation,
+        mutation_rate,
+        seed,
+        target,
+        stall_generations,
+        initial,
+    })
 }
 
 fn ga_dict<'py>(py: Python<'py>, r: &GaResult) -> PyResult<Bound<'py, PyDict>> {
@@ -269,13 +304,35 @@ fn cascade_tune<'py>(
     let disturbance = disturbance.map(|d| vec1(&d));
     let kind = chromosome_kind.to_string();
     let cost = cost.to_string();
-    let o = ga_options(population, generations, elitism, tournament, crossover, crossover_param, crossover_rate, mutation, mutation_param, mutation_rate, seed, target, stall_generations, initial);
+    let o = ga_options(
+        population,
+        generations,
+        elitism,
+        tournament,
+        crossover,
+        crossover_param,
+        crossover_rate,
+        mutation,
+        mutation_param,
+        mutation_rate,
+        seed,
+        target,
+        stall_generations,
+        initial,
+    );
     let t = guarded(py, move || {
         let o = o?;
         let p = Plant::new(&a, &b, ts, sign)?;
-        let obj = ClosedLoopObjective::new(p, LoopOptions { d_cutoff_hz, u_limit }, reference, disturbance, Cost::parse(&cost)?, chromosome(&kind)?)?;
+        let obj = ClosedLoopObjective::new(
+            p,
+            LoopOptions { d_cutoff_hz, u_limit },
+            reference,
+            disturbance,
+            Cost::parse(&cost)?,
+            chromosome(&kind)?,
+        )?;
         let bounds = Bounds::new(lower, upper)?;
-        quadcore::sim::tune::tune(&obj, &bounds, &o)
+        quadcore::tune::tune(&obj, &bounds, &o)
     })?;
     let d = ga_dict(py, &t.ga)?;
     d.set_item("max_pole_radius", t.max_pole_radius)?;
@@ -342,7 +399,22 @@ fn ga_minimize<'py>(
     stall_generations: Option<usize>,
     initial: Vec<Vec<f64>>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let o = ga_options(population, generations, elitism, tournament, crossover, crossover_param, crossover_rate, mutation, mutation_param, mutation_rate, seed, target, stall_generations, initial);
+    let o = ga_options(
+        population,
+        generations,
+        elitism,
+        tournament,
+        crossover,
+        crossover_param,
+        crossover_rate,
+        mutation,
+        mutation_param,
+        mutation_rate,
+        seed,
+        target,
+        stall_generations,
+        initial,
+    );
     let failure: Mutex<Option<PyErr>> = Mutex::new(None);
     let fail = &failure;
     let f = &f;

@@ -218,7 +218,14 @@ fn vib_amplitude_spectrum<'py>(
 /// `caller_owned`: the array is the caller's own buffer, read in place; the GIL is then kept for
 /// the call so no Python code can modify it meanwhile (quadid's private copies run detached).
 #[pyo3(signature = (acc, fs, window=5.0, remove_mean=true, caller_owned=false))]
-fn vib_strength<'py>(py: Python<'py>, acc: PyReadonlyArray2<'py, f64>, fs: f64, window: f64, remove_mean: bool, caller_owned: bool) -> PyResult<Bound<'py, PyDict>> {
+fn vib_strength<'py>(
+    py: Python<'py>,
+    acc: PyReadonlyArray2<'py, f64>,
+    fs: f64,
+    window: f64,
+    remove_mean: bool,
+    caller_owned: bool,
+) -> PyResult<Bound<'py, PyDict>> {
     let (data, _, k) = flat2(&acc);
     let s = if caller_owned {
         crate::errors::guarded_attached(py, || vib::strength_interleaved(&data, k, fs, window, remove_mean))?
@@ -275,6 +282,7 @@ fn peak_opts(py: Python<'_>, max_peaks: usize, min_snr: f64, fmin: Option<f64>, 
 /// Dominant peaks of a one-sided spectrum.
 #[pyfunction]
 #[pyo3(signature = (f, pxx, max_peaks=5, min_snr=10.0, fmin=None, fmax=None, scaling="density"))]
+#[allow(clippy::too_many_arguments)] // the Python signature, one argument per keyword
 fn vib_peaks<'py>(
     py: Python<'py>,
     f: PyReadonlyArray1<'py, f64>,
@@ -298,7 +306,14 @@ fn vib_peaks<'py>(
 /// Harmonics of `f0` [Hz].
 #[pyfunction]
 #[pyo3(signature = (f, pxx, f0, n=5, scaling="density"))]
-fn vib_harmonics<'py>(py: Python<'py>, f: PyReadonlyArray1<'py, f64>, pxx: PyReadonlyArray1<'py, f64>, f0: f64, n: usize, scaling: &str) -> PyResult<Bound<'py, PyList>> {
+fn vib_harmonics<'py>(
+    py: Python<'py>,
+    f: PyReadonlyArray1<'py, f64>,
+    pxx: PyReadonlyArray1<'py, f64>,
+    f0: f64,
+    n: usize,
+    scaling: &str,
+) -> PyResult<Bound<'py, PyList>> {
     let sc = core(py, Scaling::from_name(scaling))?;
     let (f, p) = (vec1(&f), vec1(&pxx));
     let hs = guarded(py, || vib::harmonics(&f, &p, f0, n, sc))?;
@@ -366,7 +381,17 @@ fn vib_filter_advice<'py>(
         quadcore::error::check_finite("peak values", &values)?;
         quadcore::error::check_finite("peak widths", &widths)?;
         let pk: Vec<Peak> = (0..freqs.len())
-            .map(|i| Peak { index: 0, freq: freqs[i], bin_freq: freqs[i], value: values[i], prominence: values[i], width_hz: widths[i], power: 0.0, amplitude: 0.0, snr: 0.0 })
+            .map(|i| Peak {
+                index: 0,
+                freq: freqs[i],
+                bin_freq: freqs[i],
+                value: values[i],
+                prominence: values[i],
+                width_hz: widths[i],
+                power: 0.0,
+                amplitude: 0.0,
+                snr: 0.0,
+            })
             .collect();
         vib::filter_advice(&pk, fs, bandwidth, lowpass_ratio, min_notch_width, max_notches)
     })?;
@@ -439,7 +464,13 @@ fn vib_apply_sos<'py>(py: Python<'py>, x: PyReadonlyArray2<'py, f64>, sos: Vec<[
 /// Clipping per row of `x`.
 #[pyfunction]
 #[pyo3(signature = (x, limit=None, rel_tol=1e-9, min_run=3))]
-fn vib_detect_clipping<'py>(py: Python<'py>, x: PyReadonlyArray2<'py, f64>, limit: Option<f64>, rel_tol: f64, min_run: usize) -> PyResult<Bound<'py, PyList>> {
+fn vib_detect_clipping<'py>(
+    py: Python<'py>,
+    x: PyReadonlyArray2<'py, f64>,
+    limit: Option<f64>,
+    rel_tol: f64,
+    min_run: usize,
+) -> PyResult<Bound<'py, PyList>> {
     let (data, r, c) = flat2(&x);
     let rep = guarded(py, || vib::detect_clipping(&channels(&data, r, c), limit, rel_tol, min_run))?;
     let l = PyList::empty(py);

@@ -215,7 +215,11 @@ pub fn accelerometer(means: &[[f64; 3]], opts: &AccelOptions) -> Result<AccelCal
     }
     let m = means.len();
     if m < p {
-        return Err(Error::TooShort { needed: p, got: m, reason: format!("the {p}-parameter accelerometer model needs one static orientation per unknown (21+ recommended)") });
+        return Err(Error::TooShort {
+            needed: p,
+            got: m,
+            reason: format!("the {p}-parameter accelerometer model needs one static orientation per unknown (21+ recommended)"),
+        });
     }
     let flat: Vec<f64> = means.iter().flat_map(|a| a.iter().copied()).collect();
     crate::error::check_finite("orientation means", &flat)?;
@@ -373,10 +377,12 @@ pub(crate) mod tests {
 
     #[test]
     fn planar_orientations_are_refused() {
-        let means: Vec<[f64; 3]> = (0..12).map(|k| {
-            let a = k as f64 * 0.5;
-            [0.0, a.cos(), a.sin()]
-        }).collect();
+        let means: Vec<[f64; 3]> = (0..12)
+            .map(|k| {
+                let a = k as f64 * 0.5;
+                [0.0, a.cos(), a.sin()]
+            })
+            .collect();
         let e = accelerometer(&means, &AccelOptions::default()).unwrap_err();
         assert!(matches!(e, Error::Degenerate { .. }), "{e:?}");
     }

@@ -75,10 +75,14 @@ pub fn gyro(rotations: &[Vec<[f64; 3]>], angles: &[[f64; 3]], ts: f64, bias: [f6
         integrated.push(th);
     }
     let x = DMatrix::from_fn(r, 3, |i, j| integrated[i][j]);
-    let sv = singular_values(&x).ok_or_else(|| Error::NoConvergence { what: "singular values of the rotations".into(), reason: "80 Jacobi sweeps".into() })?;
+    let sv = singular_values(&x)
+        .ok_or_else(|| Error::NoConvergence { what: "singular values of the rotations".into(), reason: "80 Jacobi sweeps".into() })?;
     let spread = if sv[0] > 0.0 { sv[2] / sv[0] } else { 0.0 };
     if spread < 1e-3 {
-        return Err(Error::Degenerate { reason: "the rotations do not span three axes (all about one axis or in one plane)".into(), coverage: spread });
+        return Err(Error::Degenerate {
+            reason: "the rotations do not span three axes (all about one axis or in one plane)".into(),
+            coverage: spread,
+        });
     }
     let mut k = [[0.0; 3]; 3];
     for row in 0..3 {

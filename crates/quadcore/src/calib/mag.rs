@@ -18,8 +18,8 @@ use std::cell::{Cell, RefCell};
 
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 
-use super::mag_sums::{self, norm_normal, norm_rss, Whitening};
 use super::lm::{levenberg_marquardt, sqrtm_spd3, sym_eigen3, LmOptions, Problem, Termination};
+use super::mag_sums::{self, norm_normal, norm_rss, Whitening};
 use crate::error::{check_finite, check_positive, Error, Result};
 
 /// Options of [`magnetometer`].
@@ -40,7 +40,14 @@ pub struct MagOptions {
 
 impl Default for MagOptions {
     fn default() -> Self {
-        MagOptions { field_norm: 1.0, min_coverage: 0.3, max_rel_residual: 0.25, max_axis_ratio: 20.0, refine: true, lm: LmOptions::default() }
+        MagOptions {
+            field_norm: 1.0,
+            min_coverage: 0.3,
+            max_rel_residual: 0.25,
+            max_axis_ratio: 20.0,
+            refine: true,
+            lm: LmOptions::default(),
+        }
     }
 }
 
@@ -235,9 +242,7 @@ pub fn magnetometer(points: &[[f64; 3]], opts: &MagOptions) -> Result<MagCalibra
     let mu = Vector3::from(raw.mean());
     let cov = Matrix3::from_fn(|i, j| raw.covariance()[i][j]);
     // Only needed to explain a refusal: computed on those paths alone.
-    let pre_coverage = || {
-        sphere_coverage(points.iter().map(|x| [x[0] - mu[0], x[1] - mu[1], x[2] - mu[2]]))
-    };
+    let pre_coverage = || sphere_coverage(points.iter().map(|x| [x[0] - mu[0], x[1] - mu[1], x[2] - mu[2]]));
     let (ev, evec) = sym_eigen3(&cov).ok_or_else(|| Error::Calibration { reason: "covariance eigen-decomposition failed".into() })?;
     let lmax = ev.iter().copied().fold(0.0, f64::max);
     let lmin = ev.iter().copied().fold(f64::INFINITY, f64::min);
@@ -260,7 +265,8 @@ pub fn magnetometer(points: &[[f64; 3]], opts: &MagOptions) -> Result<MagCalibra
     let scatter = raw.whitened_scatter(&[mu[0], mu[1], mu[2]], &w_rows);
     let (cy, qy) = algebraic_whitened(&scatter)?;
     let hm = opts.field_norm;
-    let my0 = sqrtm_spd3(&qy).ok_or_else(|| Error::Calibration { reason: "algebraic fit: shape matrix not positive definite".into() })? * hm;
+    let my0 =
+        sqrtm_spd3(&qy).ok_or_else(|| Error::Calibration { reason: "algebraic fit: shape matrix not positive definite".into() })? * hm;
     let to_x = |c: &Vector3<f64>, my: &Matrix3<f64>| -> Option<(Vector3<f64>, Matrix3<f64>)> {
         // corrected = My W (x - (mu + W^-1 c)); the symmetric polar factor keeps every norm.
         let a = my * w;
@@ -317,7 +323,10 @@ pub fn magnetometer(points: &[[f64; 3]], opts: &MagOptions) -> Result<MagCalibra
     let (mev, _) = sym_eigen3(&m).ok_or_else(|| Error::Calibration { reason: "eigen-decomposition of the correction failed".into() })?;
     let ratio = mev.iter().copied().fold(0.0, f64::max) / mev.iter().copied().fold(f64::INFINITY, f64::min);
     if !(ratio <= opts.max_axis_ratio) {
-        return Err(Error::Degenerate { reason: format!("fitted ellipsoid axis ratio {ratio:.1} exceeds {}", opts.max_axis_ratio), coverage });
+        return Err(Error::Degenerate {
+            reason: format!("fitted ellipsoid axis ratio {ratio:.1} exceeds {}", opts.max_axis_ratio),
+            coverage,
+        });
     }
     let (rm, rs) = raw.norm_mean_std();
     // mean |h| = H_m + d1 / n, var |h| = d2 / n - (d1 / n)^2 (shifted by H_m).
@@ -398,18 +407,22 @@ mod tests {
 
     #[test]
     fn planar_and_cluster_clouds_are_refused() {
-        let planar: Vec<[f64; 3]> = (0..500).map(|k| {
-            let t = k as f64 * 0.05;
-            [100.0 + 30.0 * t.cos(), -20.0 + 30.0 * t.sin(), 5.0]
-        }).collect();
+        let planar: Vec<[f64; 3]> = (0..500)
+            .map(|k| {
+                let t = k as f64 * 0.05;
+                [100.0 + 30.0 * t.cos(), -20.0 + 30.0 * t.sin(), 5.0]
+            })
+            .collect();
         assert!(matches!(magnetometer(&planar, &MagOptions::default()), Err(Error::Degenerate { .. })));
         // A 15 degree cap around +x.
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         let nr = Normal::new(0.0, 0.13).unwrap();
-        let cap: Vec<[f64; 3]> = (0..500).map(|_| {
-            let v = Vector3::new(1.0, nr.sample(&mut rng), nr.sample(&mut rng)).normalize();
-            [v[0], v[1], v[2]]
-        }).collect();
+        let cap: Vec<[f64; 3]> = (0..500)
+            .map(|_| {
+                let v = Vector3::new(1.0, nr.sample(&mut rng), nr.sample(&mut rng)).normalize();
+                [v[0], v[1], v[2]]
+            })
+            .collect();
         let e = magnetometer(&cap, &MagOptions::default()).unwrap_err();
         assert!(matches!(e, Error::Degenerate { .. } | Error::Calibration { .. }), "{e:?}");
     }

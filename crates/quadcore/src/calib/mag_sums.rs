@@ -114,14 +114,43 @@ fn affine_blk(m: &[[f64; 3]; 3], t: &[f64; 3], u: &[Blk; 3], out: &mut [Blk; 3])
 const MONOMIALS: [[u8; 3]; 35] = [
     [0, 0, 0],
     // degree 1
-    [1, 0, 0], [0, 1, 0], [0, 0, 1],
+    [1, 0, 0],
+    [0, 1, 0],
+    [0, 0, 1],
     // degree 2
-    [2, 0, 0], [0, 2, 0], [0, 0, 2], [1, 1, 0], [1, 0, 1], [0, 1, 1],
+    [2, 0, 0],
+    [0, 2, 0],
+    [0, 0, 2],
+    [1, 1, 0],
+    [1, 0, 1],
+    [0, 1, 1],
     // degree 3
-    [3, 0, 0], [2, 1, 0], [2, 0, 1], [1, 2, 0], [0, 3, 0], [0, 2, 1], [1, 0, 2], [0, 1, 2], [0, 0, 3], [1, 1, 1],
+    [3, 0, 0],
+    [2, 1, 0],
+    [2, 0, 1],
+    [1, 2, 0],
+    [0, 3, 0],
+    [0, 2, 1],
+    [1, 0, 2],
+    [0, 1, 2],
+    [0, 0, 3],
+    [1, 1, 1],
     // degree 4
-    [4, 0, 0], [0, 4, 0], [0, 0, 4], [3, 1, 0], [3, 0, 1], [1, 3, 0], [0, 3, 1], [1, 0, 3], [0, 1, 3],
-    [2, 2, 0], [2, 0, 2], [0, 2, 2], [2, 1, 1], [1, 2, 1], [1, 1, 2],
+    [4, 0, 0],
+    [0, 4, 0],
+    [0, 0, 4],
+    [3, 1, 0],
+    [3, 0, 1],
+    [1, 3, 0],
+    [0, 3, 1],
+    [1, 0, 3],
+    [0, 1, 3],
+    [2, 2, 0],
+    [2, 0, 2],
+    [0, 2, 2],
+    [2, 1, 1],
+    [1, 2, 1],
+    [1, 1, 2],
 ];
 
 /// Terms of the design vector `d(y) = [y0^2, y1^2, y2^2, 2 y1 y2, 2 y0 y2, 2 y0 y1, 2 y0, 2 y1,
@@ -477,7 +506,13 @@ pub(super) fn norm_normal(ys: &Whitening<'_>, c: &[f64; 3], m: &[[f64; 3]; 3], h
         tile(&mut acc_rr, [&row[9]], [&row[9]]);
     }
     let entry = |a: usize, b: usize| -> f64 {
-        let lanes = if a == 9 && b == 9 { acc_rr[0][0] } else if a == 9 { acc_r[b / 3][0][b % 3] } else { acc3[a / 3][b / 3][a % 3][b % 3] };
+        let lanes = if a == 9 && b == 9 {
+            acc_rr[0][0]
+        } else if a == 9 {
+            acc_r[b / 3][0][b % 3]
+        } else {
+            acc3[a / 3][b / 3][a % 3][b % 3]
+        };
         lanes.iter().sum()
     };
     // Packed lower triangle of the 10x10 augmented matrix, row a from a (a + 1) / 2.
@@ -636,7 +671,18 @@ mod tests {
         for p in pts.chunks_exact(3) {
             let d0 = [p[0] - mu[0], p[1] - mu[1], p[2] - mu[2]];
             let y: [f64; 3] = std::array::from_fn(|a| w[a][0] * d0[0] + w[a][1] * d0[1] + w[a][2] * d0[2]);
-            let d = [y[0] * y[0], y[1] * y[1], y[2] * y[2], 2.0 * y[1] * y[2], 2.0 * y[0] * y[2], 2.0 * y[0] * y[1], 2.0 * y[0], 2.0 * y[1], 2.0 * y[2], 1.0];
+            let d = [
+                y[0] * y[0],
+                y[1] * y[1],
+                y[2] * y[2],
+                2.0 * y[1] * y[2],
+                2.0 * y[0] * y[2],
+                2.0 * y[0] * y[1],
+                2.0 * y[0],
+                2.0 * y[1],
+                2.0 * y[2],
+                1.0,
+            ];
             for j in 0..10 {
                 for k in 0..10 {
                     s[j][k] += d[j] * d[k];
@@ -660,10 +706,12 @@ mod tests {
     #[test]
     fn moments_match_direct_scatter() {
         // 37 points: the last block is partial, the centre subsample takes every point.
-        let pts: Vec<f64> = (0..37).flat_map(|i| {
-            let t = i as f64;
-            [3.0 + (0.7 * t).sin(), -1.0 + (1.3 * t).cos(), 0.5 * (0.4 * t).sin() + 0.1 * t]
-        }).collect();
+        let pts: Vec<f64> = (0..37)
+            .flat_map(|i| {
+                let t = i as f64;
+                [3.0 + (0.7 * t).sin(), -1.0 + (1.3 * t).cos(), 0.5 * (0.4 * t).sin() + 0.1 * t]
+            })
+            .collect();
         let mu = [0.2, -0.1, 0.3];
         let w = [[1.1, 0.2, 0.0], [0.2, 0.9, -0.1], [0.0, -0.1, 1.4]];
         let raw = raw_moments(&pts);
@@ -697,11 +745,13 @@ mod tests {
         // A magnetometer-like cloud: offset 6200 counts, radii ~1000, 10 001 points ordered along
         // a rotation (so no single block is representative); whitened with its own statistics.
         let n = 10_001;
-        let pts: Vec<f64> = (0..n).flat_map(|i| {
-            let t = i as f64 / n as f64;
-            let (th, ph) = (std::f64::consts::PI * t, 40.0 * std::f64::consts::PI * t);
-            [6200.0 + 1090.0 * th.sin() * ph.cos(), 240.0 + 720.0 * th.sin() * ph.sin(), 3500.0 + 1600.0 * th.cos()]
-        }).collect();
+        let pts: Vec<f64> = (0..n)
+            .flat_map(|i| {
+                let t = i as f64 / n as f64;
+                let (th, ph) = (std::f64::consts::PI * t, 40.0 * std::f64::consts::PI * t);
+                [6200.0 + 1090.0 * th.sin() * ph.cos(), 240.0 + 720.0 * th.sin() * ph.sin(), 3500.0 + 1600.0 * th.cos()]
+            })
+            .collect();
         let raw = raw_moments(&pts);
         let mu = raw.mean();
         let w = [[1.0 / 1090.0, 0.0, 0.0], [0.0, 1.0 / 720.0, 0.0], [0.0, 0.0, 1.0 / 1600.0]];
@@ -726,10 +776,12 @@ mod tests {
     fn normal_sums_match_direct_jacobian() {
         // 150 points (a partial last block); J from the closed form checked against central
         // differences of r, then J^T J, J^T r and RSS summed directly.
-        let pts: Vec<f64> = (0..150).flat_map(|i| {
-            let t = i as f64;
-            [10.0 + 2.0 * (0.3 * t).sin(), -5.0 + 1.5 * (0.71 * t).cos(), 3.0 + (0.13 * t).sin() * 2.5]
-        }).collect();
+        let pts: Vec<f64> = (0..150)
+            .flat_map(|i| {
+                let t = i as f64;
+                [10.0 + 2.0 * (0.3 * t).sin(), -5.0 + 1.5 * (0.71 * t).cos(), 3.0 + (0.13 * t).sin() * 2.5]
+            })
+            .collect();
         let view = Whitening { flat: &pts, mu: [10.0, -5.0, 3.0], w: [[0.5, 0.02, 0.0], [0.02, 0.66, 0.01], [0.0, 0.01, 0.4]] };
         let c = [0.05, -0.1, 0.02];
         let m = [[1.1, 0.05, -0.02], [0.05, 0.9, 0.03], [-0.02, 0.03, 1.2]];

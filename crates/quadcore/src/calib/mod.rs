@@ -2,6 +2,9 @@
 //! (eq 3.1-3.5), gyro bias/scale/misalignment (eq 3.2), the magnetometer ellipsoid fit
 //! (eq 3.6-3.14) and the barometric altitude (eq 3.15-3.16).
 //!
+//! Owns: the sensor error models and their fits, with quality figures. Leaves to others: attitude
+//! estimation from calibrated samples ([`crate::filters`]), simulated sensors ([`crate::quadsim`]).
+//!
 //! Samples are rows `[x, y, z]`; every routine checks finiteness and shapes first and reports
 //! failures as [`crate::Error`] values. Iterative fits use the bounded Levenberg-Marquardt of
 //! [`lm`].
@@ -146,7 +149,11 @@ pub fn static_intervals(acc: &[[f64; 3]], gyro: Option<&[[f64; 3]]>, opts: &Stat
     }
     let n = acc.len();
     if n < opts.window.max(opts.min_len) {
-        return Err(Error::TooShort { needed: opts.window.max(opts.min_len), got: n, reason: "static detection needs at least one window and one minimum interval".into() });
+        return Err(Error::TooShort {
+            needed: opts.window.max(opts.min_len),
+            got: n,
+            reason: "static detection needs at least one window and one minimum interval".into(),
+        });
     }
     if let Some(k) = opts.init {
         if k < opts.window || k > n {
@@ -237,6 +244,27 @@ pub fn barometric_altitude(p: &[f64], p0: f64, temperature: Option<f64>, h0: f64
     Ok(p.iter().map(|v| h0 + scale * (p0 / v).ln()).collect())
 }
 
+/// Affine correction `M (raw_i - offset)` of every row (`matrix` row-major 3x3): the `apply`
+/// of every calibration result (accelerometer `T S`, gyro `K`, magnetometer `M`).
+pub fn apply_affine(raw: &[[f64; 3]], offset: &[f64; 3], matrix: &[[f64; 3]; 3]) -> Result<Vec<[f64; 3]>> {
+    let flat: Vec<f64> = raw.iter().flat_map(|a| a.iter().copied()).collect();
+    check_finite("raw", &flat)?;
+    check_finite("offset", offset)?;
+    check_finite("matrix", &matrix.concat())?;
+    let m = matrix;
+    Ok(raw
+        .iter()
+        .map(|v| {
+            let u = [v[0] - offset[0], v[1] - offset[1], v[2] - offset[2]];
+            [
+                m[0][0] * u[0] + m[0][1] * u[1] + m[0][2] * u[2],
+                m[1][0] * u[0] + m[1][1] * u[1] + m[1][2] * u[2],
+                m[2][0] * u[0] + m[2][1] * u[1] + m[2][2] * u[2],
+            ]
+        })
+        .collect())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -267,25 +295,4 @@ mod tests {
         assert!((h[0] - expect).abs() < 1e-9);
         assert!(barometric_altitude(&[0.0], 1.0, None, 0.0).is_err());
     }
-}
-
-/// Affine correction `M (raw_i - offset)` of every row (`matrix` row-major 3x3): the `apply`
-/// of every calibration result (accelerometer `T S`, gyro `K`, magnetometer `M`).
-pub fn apply_affine(raw: &[[f64; 3]], offset: &[f64; 3], matrix: &[[f64; 3]; 3]) -> Result<Vec<[f64; 3]>> {
-    let flat: Vec<f64> = raw.iter().flat_map(|a| a.iter().copied()).collect();
-    check_finite("raw", &flat)?;
-    check_finite("offset", offset)?;
-    check_finite("matrix", &matrix.concat())?;
-    let m = matrix;
-    Ok(raw
-        .iter()
-        .map(|v| {
-            let u = [v[0] - offset[0], v[1] - offset[1], v[2] - offset[2]];
-            [
-                m[0][0] * u[0] + m[0][1] * u[1] + m[0][2] * u[2],
-                m[1][0] * u[0] + m[1][1] * u[1] + m[1][2] * u[2],
-                m[2][0] * u[0] + m[2][1] * u[1] + m[2][2] * u[2],
-            ]
-        })
-        .collect())
 }

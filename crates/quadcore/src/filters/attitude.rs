@@ -108,7 +108,15 @@ impl Ekf {
         for i in 4..7 {
             p[(i, i)] = pb;
         }
-        Ok(Ekf { ts, opts, q: q0.map(|q| quat::normalize(&q)).unwrap_or([1.0, 0.0, 0.0, 0.0]), bias: [0.0; 3], p, mag_ref: None, started: q0.is_some() })
+        Ok(Ekf {
+            ts,
+            opts,
+            q: q0.map(|q| quat::normalize(&q)).unwrap_or([1.0, 0.0, 0.0, 0.0]),
+            bias: [0.0; 3],
+            p,
+            mag_ref: None,
+            started: q0.is_some(),
+        })
     }
 
     pub fn quaternion(&self) -> Quat {
@@ -127,7 +135,8 @@ impl Ekf {
         self.q = quat::normalize(&quat::mul(&q, &dq));
         // Jacobian F = [[R(dq), -(ts/2) Xi(q)], [0, I]], R(dq) the right-multiplication matrix.
         let mut f = M7::identity();
-        let r = [[dq[0], -dq[1], -dq[2], -dq[3]], [dq[1], dq[0], dq[3], -dq[2]], [dq[2], -dq[3], dq[0], dq[1]], [dq[3], dq[2], -dq[1], dq[0]]];
+        let r =
+            [[dq[0], -dq[1], -dq[2], -dq[3]], [dq[1], dq[0], dq[3], -dq[2]], [dq[2], -dq[3], dq[0], dq[1]], [dq[3], dq[2], -dq[1], dq[0]]];
         let xi = [[-q[1], -q[2], -q[3]], [q[0], -q[3], q[2]], [q[3], q[0], -q[1]], [-q[2], q[1], q[0]]];
         for i in 0..4 {
             for j in 0..4 {
@@ -250,7 +259,14 @@ impl Mahony {
         if let Some(q) = &q0 {
             check_unit_quaternion(q)?;
         }
-        Ok(Mahony { ts, kp, ki, q: q0.map(|q| quat::normalize(&q)).unwrap_or([1.0, 0.0, 0.0, 0.0]), integral: [0.0; 3], started: q0.is_some() })
+        Ok(Mahony {
+            ts,
+            kp,
+            ki,
+            q: q0.map(|q| quat::normalize(&q)).unwrap_or([1.0, 0.0, 0.0, 0.0]),
+            integral: [0.0; 3],
+            started: q0.is_some(),
+        })
     }
 
     pub fn quaternion(&self) -> Quat {

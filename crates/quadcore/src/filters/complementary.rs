@@ -262,7 +262,14 @@ pub fn complementary(gyro: &[[f64; 3]], acc: &[[f64; 3]], ts: f64, beta: f64, op
 // `v - v` is deliberate throughout: it is 0 for finite v and NaN for NaN and +-Inf, the
 // branch-free finiteness screen of the vectorised passes.
 #[allow(clippy::eq_op)]
-pub fn complementary_into(gyro: &[[f64; 3]], acc: &[[f64; 3]], ts: f64, beta: f64, opts: &ComplementaryOptions, out: &mut [[f64; 2]]) -> Result<()> {
+pub fn complementary_into(
+    gyro: &[[f64; 3]],
+    acc: &[[f64; 3]],
+    ts: f64,
+    beta: f64,
+    opts: &ComplementaryOptions,
+    out: &mut [[f64; 2]],
+) -> Result<()> {
     if gyro.len() != acc.len() {
         return Err(Error::shape("gyro vs acc samples", acc.len(), gyro.len()));
     }

@@ -32,14 +32,19 @@ fn check_psd(name: &str, m: &DMatrix<f64>, strict: bool) -> Result<()> {
         for j in 0..i {
             let tol = 1e-9 * (m[(i, j)].abs() + m[(j, i)].abs()).max(1.0);
             if (m[(i, j)] - m[(j, i)]).abs() > tol {
-                return Err(Error::invalid(name, format!("entry ({i},{j}) = {} vs ({j},{i}) = {}", m[(i, j)], m[(j, i)]), "must be symmetric"));
+                return Err(Error::invalid(
+                    name,
+                    format!("entry ({i},{j}) = {} vs ({j},{i}) = {}", m[(i, j)], m[(j, i)]),
+                    "must be symmetric",
+                ));
             }
         }
     }
     if n == 0 {
         return Ok(());
     }
-    let e = nalgebra::SymmetricEigen::try_new(m.clone(), 1e-14, 10_000).ok_or_else(|| Error::NoConvergence { what: format!("eigenvalues of {name}"), reason: "bounded iteration".into() })?;
+    let e = nalgebra::SymmetricEigen::try_new(m.clone(), 1e-14, 10_000)
+        .ok_or_else(|| Error::NoConvergence { what: format!("eigenvalues of {name}"), reason: "bounded iteration".into() })?;
     let lmax = e.eigenvalues.iter().copied().fold(0.0f64, |a, v| a.max(v.abs()));
     let lmin = e.eigenvalues.iter().copied().fold(f64::INFINITY, f64::min);
     let tol = 1e-12 * lmax.max(f64::MIN_POSITIVE);
@@ -55,7 +60,15 @@ fn check_psd(name: &str, m: &DMatrix<f64>, strict: bool) -> Result<()> {
 impl KalmanFilter {
     /// `A` (n x n), `B` (n x m, m may be 0), `C` (p x n), `Q` (n x n, PSD), `R` (p x p, PD),
     /// initial state `x0` (n) and covariance `P0` (n x n, PSD).
-    pub fn new(a: DMatrix<f64>, b: DMatrix<f64>, c: DMatrix<f64>, q: DMatrix<f64>, r: DMatrix<f64>, x0: DVector<f64>, p0: DMatrix<f64>) -> Result<KalmanFilter> {
+    pub fn new(
+        a: DMatrix<f64>,
+        b: DMatrix<f64>,
+        c: DMatrix<f64>,
+        q: DMatrix<f64>,
+        r: DMatrix<f64>,
+        x0: DVector<f64>,
+        p0: DMatrix<f64>,
+    ) -> Result<KalmanFilter> {
         let n = a.nrows();
         if n == 0 || a.ncols() != n {
             return Err(Error::shape("A", "n x n with n >= 1", format!("{} x {}", a.nrows(), a.ncols())));
@@ -90,7 +103,15 @@ impl KalmanFilter {
     }
 
     /// [`KalmanFilter::new`] from row lists (for callers without nalgebra types).
-    pub fn from_rows(a: &[Vec<f64>], b: &[Vec<f64>], c: &[Vec<f64>], q: &[Vec<f64>], r: &[Vec<f64>], x0: &[f64], p0: &[Vec<f64>]) -> Result<KalmanFilter> {
+    pub fn from_rows(
+        a: &[Vec<f64>],
+        b: &[Vec<f64>],
+        c: &[Vec<f64>],
+        q: &[Vec<f64>],
+        r: &[Vec<f64>],
+        x0: &[f64],
+        p0: &[Vec<f64>],
+    ) -> Result<KalmanFilter> {
         fn m(name: &str, rows: &[Vec<f64>]) -> Result<DMatrix<f64>> {
             let nc = rows.first().map(|r| r.len()).unwrap_or(0);
             if let Some(i) = rows.iter().position(|r| r.len() != nc) {
@@ -130,7 +151,10 @@ impl KalmanFilter {
         let pm = &self.a * &self.p * self.a.transpose() + &self.q;
         // eq 3.18: K = P- C^T S^-1, S = C P- C^T + R (S is SPD: R is PD).
         let s = &self.c * &pm * self.c.transpose() + &self.r;
-        let chol = nalgebra::Cholesky::new(s).ok_or_else(|| Error::UnstableSimulation { reason: "innovation covariance lost positive definiteness".into(), max_pole_radius: f64::NAN })?;
+        let chol = nalgebra::Cholesky::new(s).ok_or_else(|| Error::UnstableSimulation {
+            reason: "innovation covariance lost positive definiteness".into(),
+            max_pole_radius: f64::NAN,
+        })?;
         let pct = &pm * self.c.transpose();
         let k = chol.solve(&pct.transpose()).transpose();
         // eq 3.19
@@ -139,7 +163,10 @@ impl KalmanFilter {
         let n = self.n_states();
         self.p = (DMatrix::identity(n, n) - &k * &self.c) * pm;
         if self.x.iter().any(|v| !v.is_finite()) {
-            return Err(Error::UnstableSimulation { reason: "Kalman state diverged to non-finite values".into(), max_pole_radius: f64::NAN });
+            return Err(Error::UnstableSimulation {
+                reason: "Kalman state diverged to non-finite values".into(),
+                max_pole_radius: f64::NAN,
+            });
         }
         Ok(&self.x)
     }

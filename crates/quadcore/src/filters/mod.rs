@@ -2,6 +2,9 @@
 //! with first-order pre-filters, a linear Kalman filter with user matrices, and quaternion
 //! attitude estimators (EKF, Mahony, Madgwick).
 //!
+//! Owns: per-sample estimators of attitude and their streaming state. Leaves to others: sensor
+//! calibration ([`crate::calib`]), spectra and vibration figures ([`crate::vibration`]).
+//!
 //! Every filter is a streaming object with `step`; the array functions step the same object
 //! over all samples, so both give identical numbers. Quaternions are `[w, x, y, z]`
 //! (see [`quat`] for frames).

@@ -1,5 +1,8 @@
 //! Grey-box estimation of the physical parameters (THESIS §6, ch. 5.7.1).
 //!
+//! Owns: physical coefficients from test-bench records, with uncertainties. Leaves to others:
+//! black-box models ([`crate::ident`]), the simulated benches that produce such records ([`crate::quadsim`]).
+//!
 //! - [`through_origin`]: `y = k x` by least squares with the standard deviation of `k`
 //!   (thrust `F = kT w^2` and drag torque `Q = ktau w^2` from a test-bed sweep, `x = w^2`);
 //! - [`affine`]: `y = a + b x` (the PWM-to-speed map of the ESC);
@@ -96,7 +99,17 @@ pub fn affine(x: &[f64], y: &[f64]) -> Result<AffineFit> {
     // x0 = -a / b: gradient (-1/b, a/b^2).
     let g = [-1.0 / b, a / (b * b)];
     let v0 = g[0] * g[0] * va + 2.0 * g[0] * g[1] * cab + g[1] * g[1] * vb;
-    Ok(AffineFit { intercept: a, slope: b, intercept_std: va.sqrt(), slope_std: vb.sqrt(), cov: [[va, cab], [cab, vb]], x_zero: x0, x_zero_std: v0.max(0.0).sqrt(), residuals, n: x.len() })
+    Ok(AffineFit {
+        intercept: a,
+        slope: b,
+        intercept_std: va.sqrt(),
+        slope_std: vb.sqrt(),
+        cov: [[va, cab], [cab, vb]],
+        x_zero: x0,
+        x_zero_std: v0.max(0.0).sqrt(),
+        residuals,
+        n: x.len(),
+    })
 }
 
 fn median(v: &mut [f64]) -> f64 {
@@ -105,7 +118,11 @@ fn median(v: &mut [f64]) -> f64 {
     if n == 0 {
         return f64::NAN;
     }
-    if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
 }
 
 /// A first-order step response fit.
@@ -224,7 +241,7 @@ pub struct PeriodEstimate {
     pub damping_ratio: f64,
     /// Peak amplitude of each half cycle.
     pub peaks: Vec<f64>,
-    /// Crossing instants (upward and downward interleaved) [s].
+    /// Crossing instants (upward and downward interleaved) \[s\].
     pub crossings: Vec<f64>,
     /// Hysteresis half-width used [signal units].
     pub hysteresis: f64,
@@ -392,7 +409,7 @@ pub struct RigSigmas {
     pub mass: f64,
     pub b: f64,
     pub length: f64,
-    /// Of each period measurement [s].
+    /// Of each period measurement \[s\].
     pub period: f64,
     pub g: f64,
 }
@@ -441,8 +458,8 @@ fn mean_period(periods: &[f64], sigma: f64) -> (f64, f64) {
 }
 
 /// Moment of inertia from a bifilar pendulum, eq 5.4: `I = m g b^2 T^2 / (4 pi^2 L)` [kg m^2]
-/// with `m` [kg], `b` [m] the distance of each wire from the centre of gravity, `L` [m] the wire
-/// length and `T` [s] the mean period. First-order propagation:
+/// with `m` \[kg\], `b` \[m\] the distance of each wire from the centre of gravity, `L` \[m\] the wire
+/// length and `T` \[s\] the mean period. First-order propagation:
 /// `(sigma_I / I)^2 = (sigma_m/m)^2 + (2 sigma_b/b)^2 + (sigma_L/L)^2 + (2 sigma_T/T)^2 + (sigma_g/g)^2`.
 pub fn bifilar_inertia(mass: f64, b: f64, length: f64, periods: &[f64], g: f64, sig: &RigSigmas) -> Result<Inertia> {
     check_positive("mass", mass)?;
@@ -454,7 +471,8 @@ pub fn bifilar_inertia(mass: f64, b: f64, length: f64, periods: &[f64], g: f64, 
     let (t, st) = mean_period(periods, sig.period);
     let four_pi2 = 4.0 * std::f64::consts::PI * std::f64::consts::PI;
     let i = mass * g * b * b * t * t / (four_pi2 * length);
-    let c = [(sig.mass / mass).powi(2), (2.0 * sig.b / b).powi(2), (sig.length / length).powi(2), (2.0 * st / t).powi(2), (sig.g / g).powi(2)];
+    let c =
+        [(sig.mass / mass).powi(2), (2.0 * sig.b / b).powi(2), (sig.length / length).powi(2), (2.0 * st / t).powi(2), (sig.g / g).powi(2)];
     let rel = c.iter().sum::<f64>().sqrt();
     Ok(Inertia { inertia: i, std: i * rel, period_mean: t, period_std: st, n_periods: periods.len(), contributions: c })
 }
@@ -483,11 +501,17 @@ pub fn pendulum_g(length: f64, periods: &[f64], sig: &RigSigmas) -> Result<GChec
 
 /// Hover linearisation (eq 4.12, small angles, `U1 = m g` nominal), state
 /// `[phi, phi', theta, theta', psi, psi', x, x', y, y', z, z']` (rad, rad/s, m, m/s; world z up,
-/// body x forward, y left as in `sim::quad`), input `[dU1, U2, U3, U4]` (N, N m):
+/// body x forward, y left as in `quadsim`), input `[dU1, U2, U3, U4]` (N, N m):
 /// `phi'' = U2/Ix`, `theta'' = U3/Iy`, `psi'' = U4/Iz`, `x'' = g theta`, `y'' = -g phi`,
 /// `z'' = dU1/m`. Returns `(A, B, B_std)` row-major (12x12, 12x4, 12x4) where `B_std` carries
 /// the first-order uncertainty of `1/I` and `1/m` (`sigma(1/I) = sigma_I / I^2`).
-pub fn hover_state_space(mass: f64, inertia: [f64; 3], g: f64, mass_std: f64, inertia_std: [f64; 3]) -> Result<(Vec<f64>, Vec<f64>, Vec<f64>)> {
+pub fn hover_state_space(
+    mass: f64,
+    inertia: [f64; 3],
+    g: f64,
+    mass_std: f64,
+    inertia_std: [f64; 3],
+) -> Result<(Vec<f64>, Vec<f64>, Vec<f64>)> {
     check_positive("mass", mass)?;
     check_positive("g", g)?;
     for (n, v) in ["ix", "iy", "iz"].iter().zip(inertia) {

@@ -42,7 +42,7 @@ fn period_of_a_noisy_damped_sine() {
     let x: Vec<f64> = (0..4000)
         .map(|k| {
             let t = k as f64 / fs;
-            0.1 * (-zeta * wn * t).exp() * (wd * t).cos() + 0.002 * crate::sim::quad::sensors::randn(&mut rng) + 0.01
+            0.1 * (-zeta * wn * t).exp() * (wd * t).cos() + 0.002 * crate::quadsim::sensors::randn(&mut rng) + 0.01
         })
         .collect();
     let p = estimate_period(&x, fs).unwrap();

@@ -213,7 +213,11 @@ pub fn arx(records: &[Record<'_>], s: &Structure, opts: &ArxOptions) -> Result<A
         }
         None => {
             if rows.saturating_mul(p) > MAX_REGRESSOR_ELEMENTS {
-                return Err(Error::ResourceLimit { what: "QR fallback regressor (elements)".into(), requested: rows.saturating_mul(p), limit: MAX_REGRESSOR_ELEMENTS });
+                return Err(Error::ResourceLimit {
+                    what: "QR fallback regressor (elements)".into(),
+                    requested: rows.saturating_mul(p),
+                    limit: MAX_REGRESSOR_ELEMENTS,
+                });
             }
             let (x, y) = regressor_matrix(records, &cols, t0, rows);
             let y = DVector::from_vec(y);
@@ -223,7 +227,10 @@ pub fn arx(records: &[Record<'_>], s: &Structure, opts: &ArxOptions) -> Result<A
         }
     };
     if theta.iter().any(|v| !v.is_finite()) || !rss.is_finite() {
-        return Err(Error::NoConvergence { what: "ARX least squares".into(), reason: "non-finite estimate (check the scaling of the data)".into() });
+        return Err(Error::NoConvergence {
+            what: "ARX least squares".into(),
+            reason: "non-finite estimate (check the scaling of the data)".into(),
+        });
     }
     let sigma2 = rss / (rows - p) as f64;
     let cov = ginv * sigma2;
@@ -299,7 +306,8 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(3);
         let u: Vec<f64> = (0..400).map(|_| rng.random_range(-1.0..1.0)).collect();
         let y: Vec<f64> = (0..400).map(|_| rng.random_range(-1.0..1.0)).collect();
-        let e = arx(&[Record::new(&y, vec![&u, &u])], &Structure { na: 1, nb: vec![1, 1], nk: vec![1, 1] }, &ArxOptions::default()).unwrap_err();
+        let e = arx(&[Record::new(&y, vec![&u, &u])], &Structure { na: 1, nb: vec![1, 1], nk: vec![1, 1] }, &ArxOptions::default())
+            .unwrap_err();
         assert!(matches!(e, Error::RankDeficient { rank: 2, cols: 3, .. }), "{e:?}");
     }
 
@@ -307,13 +315,19 @@ mod tests {
     fn too_short_and_bad_lengths_are_typed() {
         let y = vec![0.0; 5];
         let u = vec![1.0; 5];
-        assert!(matches!(arx(&[Record::new(&y, vec![&u])], &Structure::siso(4, 4, 1), &ArxOptions::default()), Err(Error::TooShort { .. })));
+        assert!(matches!(
+            arx(&[Record::new(&y, vec![&u])], &Structure::siso(4, 4, 1), &ArxOptions::default()),
+            Err(Error::TooShort { .. })
+        ));
         let u2 = vec![1.0; 4];
         assert!(matches!(arx(&[Record::new(&y, vec![&u2])], &Structure::siso(1, 1, 1), &ArxOptions::default()), Err(Error::Shape { .. })));
         let mut yn = vec![0.0; 50];
         yn[7] = f64::NAN;
         let un = vec![1.0; 50];
-        assert!(matches!(arx(&[Record::new(&yn, vec![&un])], &Structure::siso(1, 1, 1), &ArxOptions::default()), Err(Error::NonFinite { index: 7, .. })));
+        assert!(matches!(
+            arx(&[Record::new(&yn, vec![&un])], &Structure::siso(1, 1, 1), &ArxOptions::default()),
+            Err(Error::NonFinite { index: 7, .. })
+        ));
     }
 }
 

@@ -1,6 +1,10 @@
 //! System identification: ARX and IV estimation, structure sweeps, simulation and prediction,
 //! validation fit, residual analysis, PRBS design.
 //!
+//! Owns: data records, polynomial model estimation, structure selection, validation. Leaves to
+//! others: the rig that produces closed-loop data ([`crate::sim`]), control design on the models
+//! ([`crate::tune`]), the guarded solvers ([`crate::linalg`]).
+//!
 //! Model (SISO shown, MISO adds one B per input):
 //!
 //! ```text
@@ -109,7 +113,11 @@ impl Structure {
         }
         // Guard against absurd orders before any allocation.
         if self.t0() > 100_000 || self.n_params() > 2_000 {
-            return Err(Error::ResourceLimit { what: "model structure (parameters)".into(), requested: self.n_params().max(self.t0()), limit: 2_000 });
+            return Err(Error::ResourceLimit {
+                what: "model structure (parameters)".into(),
+                requested: self.n_params().max(self.t0()),
+                limit: 2_000,
+            });
         }
         Ok(())
     }
@@ -155,13 +163,21 @@ pub fn count_rows(records: &[Record<'_>], t0: usize, p: usize) -> Result<usize> 
             return Err(Error::TooShort {
                 needed: t0 + 1,
                 got: rec.len(),
-                reason: if records.len() > 1 { format!("record {r} is shorter than the first regressor row") } else { "the data is shorter than the first regressor row".into() },
+                reason: if records.len() > 1 {
+                    format!("record {r} is shorter than the first regressor row")
+                } else {
+                    "the data is shorter than the first regressor row".into()
+                },
             });
         }
         n += rec.len() - t0;
     }
     if n <= p {
-        return Err(Error::TooShort { needed: p + t0 * records.len() + 1, got: records.iter().map(|r| r.len()).sum(), reason: format!("{p} parameters need more than {p} regressor rows") });
+        return Err(Error::TooShort {
+            needed: p + t0 * records.len() + 1,
+            got: records.iter().map(|r| r.len()).sum(),
+            reason: format!("{p} parameters need more than {p} regressor rows"),
+        });
     }
     Ok(n)
 }
@@ -193,7 +209,14 @@ pub(crate) fn lag_gram(records: &[Record<'_>], ranges: &[LagRange], t0: usize) -
     use rayon::prelude::*;
     let p: usize = ranges.iter().map(|r| r.n).sum();
     let mut g = DMatrix::zeros(p, p);
-    let offsets: Vec<usize> = ranges.iter().scan(0, |acc, r| { let o = *acc; *acc += r.n; Some(o) }).collect();
+    let offsets: Vec<usize> = ranges
+        .iter()
+        .scan(0, |acc, r| {
+            let o = *acc;
+            *acc += r.n;
+            Some(o)
+        })
+        .collect();
     for rec in records {
         let n = rec.len();
         let len = n - t0;

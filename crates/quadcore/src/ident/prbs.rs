@@ -97,7 +97,7 @@ pub fn prbs_design(tau_min: f64, tau_max: f64, ts: f64, ratio: f64) -> Result<Pr
     check_positive("tau_min", tau_min)?;
     check_positive("tau_max", tau_max)?;
     check_positive("ts", ts)?;
-    if !(ratio >= 3.0 && ratio <= 5.0) {
+    if !(3.0..=5.0).contains(&ratio) {
         return Err(Error::invalid("ratio", ratio, "eq 4.14 asks for N dt between 3 and 5 tau_max"));
     }
     if tau_min > tau_max {

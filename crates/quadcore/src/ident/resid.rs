@@ -76,12 +76,20 @@ pub fn analyse(segments: &[ResidSegment<'_>], max_lag: usize, confidence: f64) -
         return Err(Error::invalid("max_lag", 0, "must be >= 1"));
     }
     if max_lag + 2 > shortest {
-        return Err(Error::TooShort { needed: max_lag + 2, got: shortest, reason: format!("max_lag = {max_lag} needs longer residual records") });
+        return Err(Error::TooShort {
+            needed: max_lag + 2,
+            got: shortest,
+            reason: format!("max_lag = {max_lag} needs longer residual records"),
+        });
     }
     let es = centred(&segments.iter().map(|s| s.e).collect::<Vec<_>>());
     let ee: f64 = es.iter().flat_map(|s| s.iter()).map(|v| v * v).sum();
     if !(ee > 0.0) {
-        return Err(Error::NotExcited { channel: "residuals (all zero: the model reproduces the data exactly)".into(), needed: 1, achieved: 0 });
+        return Err(Error::NotExcited {
+            channel: "residuals (all zero: the model reproduces the data exactly)".into(),
+            needed: 1,
+            achieved: 0,
+        });
     }
     let lagged = |a: &[Vec<f64>], b: &[Vec<f64>], k: isize| -> f64 {
         // sum_t a(t + k) b(t)
@@ -127,7 +135,22 @@ pub fn analyse(segments: &[ResidSegment<'_>], max_lag: usize, confidence: f64) -
     }
     let white = p_white > alpha;
     let independent = p_indep.iter().all(|p| *p > alpha);
-    Ok(ResidAnalysis { max_lag, n, autocorr, crosscorr, bound, confidence, q_white, p_white, q_indep, p_indep, n_outside_auto, n_outside_cross, white, independent })
+    Ok(ResidAnalysis {
+        max_lag,
+        n,
+        autocorr,
+        crosscorr,
+        bound,
+        confidence,
+        q_white,
+        p_white,
+        q_indep,
+        p_indep,
+        n_outside_auto,
+        n_outside_cross,
+        white,
+        independent,
+    })
 }
 
 #[cfg(test)]

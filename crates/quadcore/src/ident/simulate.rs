@@ -40,7 +40,10 @@ fn exogenous(b: &[Vec<f64>], u: &[&[f64]], t: usize) -> f64 {
 }
 
 fn diverged(a: &[f64]) -> Error {
-    Error::UnstableSimulation { reason: "the simulated output grew beyond 1e150; the model is unstable".into(), max_pole_radius: max_root_radius(a) }
+    Error::UnstableSimulation {
+        reason: "the simulated output grew beyond 1e150; the model is unstable".into(),
+        max_pole_radius: max_root_radius(a),
+    }
 }
 
 /// Simulates `A(q) y = B(q) u` from the inputs. The first `init.len()` outputs are taken from
@@ -128,7 +131,11 @@ pub fn fit_percent(y: &[f64], yhat: &[f64], t0: usize) -> Result<f64> {
         return Err(Error::shape("prediction", y.len(), yhat.len()));
     }
     if y.len() <= t0 + 1 {
-        return Err(Error::TooShort { needed: t0 + 2, got: y.len(), reason: "fit needs at least two samples after the initial conditions".into() });
+        return Err(Error::TooShort {
+            needed: t0 + 2,
+            got: y.len(),
+            reason: "fit needs at least two samples after the initial conditions".into(),
+        });
     }
     check_finite("y", y)?;
     check_finite("yhat", yhat)?;

@@ -124,7 +124,13 @@ fn val_fit(a: &[f64], b: &[Vec<f64>], val: &[Record<'_>]) -> Option<f64> {
 /// Runs the sweep. `val` adds a validation fit to every row; `criterion` picks the best row
 /// (ties go to fewer parameters); with `require_stable` only structures whose estimated A has
 /// all poles inside the unit circle can be chosen (all are still scored and reported).
-pub fn sweep(est: &[Record<'_>], grid: &SweepGrid, val: Option<&[Record<'_>]>, criterion: Criterion, require_stable: bool) -> Result<SweepOutput> {
+pub fn sweep(
+    est: &[Record<'_>],
+    grid: &SweepGrid,
+    val: Option<&[Record<'_>]>,
+    criterion: Criterion,
+    require_stable: bool,
+) -> Result<SweepOutput> {
     let nu = validate_records(est)?;
     if let Some(v) = val {
         let nv = validate_records(v)?;
@@ -190,7 +196,19 @@ pub fn sweep(est: &[Record<'_>], grid: &SweepGrid, val: Option<&[Record<'_>]>, c
         .par_iter()
         .map(|&(na, nb, nk)| {
             let d = na + nu * nb;
-            let mut row = SweepRow { na, nb, nk, n_params: d, loss: f64::NAN, aic: f64::NAN, fpe: f64::NAN, val_fit: None, status: RowStatus::Ok, max_pole_radius: f64::NAN, params: vec![] };
+            let mut row = SweepRow {
+                na,
+                nb,
+                nk,
+                n_params: d,
+                loss: f64::NAN,
+                aic: f64::NAN,
+                fpe: f64::NAN,
+                val_fit: None,
+                status: RowStatus::Ok,
+                max_pole_radius: f64::NAN,
+                params: vec![],
+            };
             if d == 0 || d >= n_obs {
                 row.status = RowStatus::RankDeficient;
                 return row;

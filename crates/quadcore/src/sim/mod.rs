@@ -1,5 +1,9 @@
 //! Closed-loop simulation of identified models inside the thesis' attitude cascade.
 //!
+//! Owns: the single-axis identification rig ([`run_rig`]), the discrete PID and cascade gains it
+//! shares with [`crate::tune`] and [`crate::quadsim`], and the thesis' ARX10105 plant. Leaves to
+//! others: cascade metrics and GA tuning ([`crate::tune`]), the 6-DOF aircraft ([`crate::quadsim`]).
+//!
 //! The cascade of THESIS §7 (Figure 5.47), one axis, sample time `ts`:
 //!
 //! ```text
@@ -14,12 +18,6 @@
 //! sign convention); `sign` multiplies the controller output so that positive gains close a
 //! negative-feedback loop. The excitation (a PRBS in identification runs) is added at the plant
 //! input, after the sign, as in the thesis.
-
-pub mod cascade;
-pub mod metrics;
-pub mod tune;
-
-pub mod quad;
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -47,7 +45,7 @@ pub struct Pid {
 }
 
 impl Pid {
-    /// From continuous parallel gains (Kp, Ki [1/s], Kd [s]).
+    /// From continuous parallel gains (Kp, Ki [1/s], Kd \[s\]).
     pub fn new(kp: f64, ki: f64, kd: f64, ts: f64) -> Result<Pid> {
         for (n, v) in [("kp", kp), ("ki", ki), ("kd", kd)] {
             if !v.is_finite() {
@@ -202,7 +200,10 @@ pub fn run_rig(rig: &Rig, reference: &[f64], excitation: &[f64]) -> Result<RigRu
             }
         }
         if !(r.abs() < 1e12) {
-            return Err(Error::UnstableSimulation { reason: format!("the closed loop diverged at sample {t}"), max_pole_radius: max_root_radius(&rig.a) });
+            return Err(Error::UnstableSimulation {
+                reason: format!("the closed loop diverged at sample {t}"),
+                max_pole_radius: max_root_radius(&rig.a),
+            });
         }
         run.rate[t] = r;
         let meas = r + rig.sensor_noise * nd.sample(&mut rng);
@@ -249,7 +250,17 @@ mod tests {
     fn thesis_loop_is_stable_and_tracks_the_angle() {
         let (a, b) = thesis_arx10105();
         assert!((dc_gain(&a, &b) + 8.5357).abs() < 1e-3);
-        let rig = Rig { a, b, ts: 0.004, gains: CascadeGains { c1_kp: 5.0, c2_kp: 1.3, c2_ki: 0.01, c2_kd: 0.025 }, sign: None, u_limit: None, process_noise: 0.0, sensor_noise: 0.0, seed: 1 };
+        let rig = Rig {
+            a,
+            b,
+            ts: 0.004,
+            gains: CascadeGains { c1_kp: 5.0, c2_kp: 1.3, c2_ki: 0.01, c2_kd: 0.025 },
+            sign: None,
+            u_limit: None,
+            process_noise: 0.0,
+            sensor_noise: 0.0,
+            seed: 1,
+        };
         let n = 2500;
         let reference = vec![10.0; n];
         let run = run_rig(&rig, &reference, &vec![0.0; n]).unwrap();

@@ -28,7 +28,7 @@ pub fn detect_clipping(x: &[&[f64]], limit: Option<f64>, rel_tol: f64, min_run: 
     if let Some(l) = limit {
         crate::error::check_positive("limit", l)?;
     }
-    if !(rel_tol >= 0.0 && rel_tol < 1.0) {
+    if !(0.0..1.0).contains(&rel_tol) {
         return Err(Error::invalid("rel_tol", rel_tol, "must be in [0, 1)"));
     }
     if min_run == 0 {

@@ -17,8 +17,11 @@ pub const MAX_FFT_LEN: usize = 1 << 26;
 
 type Plan = Arc<dyn RealToComplex<f64>>;
 
-fn cache() -> &'static Mutex<(RealFftPlanner<f64>, HashMap<usize, Plan>)> {
-    static CACHE: OnceLock<Mutex<(RealFftPlanner<f64>, HashMap<usize, Plan>)>> = OnceLock::new();
+/// The planner and the plans made so far, keyed by FFT length.
+type PlanCache = Mutex<(RealFftPlanner<f64>, HashMap<usize, Plan>)>;
+
+fn cache() -> &'static PlanCache {
+    static CACHE: OnceLock<PlanCache> = OnceLock::new();
     CACHE.get_or_init(|| Mutex::new((RealFftPlanner::new(), HashMap::new())))
 }
 
@@ -183,7 +186,7 @@ fn tukey(m: usize, alpha: f64) -> Vec<f64> {
         .collect()
 }
 
-/// Frequencies of a one-sided spectrum of an `nfft`-point transform: f_k = k fs / nfft [Hz].
+/// Frequencies of a one-sided spectrum of an `nfft`-point transform: f_k = k fs / nfft \[Hz\].
 pub fn rfft_freqs(nfft: usize, fs: f64) -> Vec<f64> {
     (0..nfft / 2 + 1).map(|k| k as f64 * fs / nfft as f64).collect()
 }

@@ -34,7 +34,7 @@ fn check_freq(name: &str, f: f64, fs: f64) -> Result<()> {
 }
 
 impl Biquad {
-    /// Notch at `f0` [Hz] with quality factor Q = f0 / bandwidth(-3 dB), the definition of
+    /// Notch at `f0` \[Hz\] with quality factor Q = f0 / bandwidth(-3 dB), the definition of
     /// `scipy.signal.iirnotch`: with w0 = 2 pi f0 / fs, beta = tan(w0 / (2 Q)), g = 1 / (1 + beta),
     /// b = g [1, -2 cos w0, 1], a = [1, -2 g cos w0, 2 g - 1].
     pub fn notch(f0: f64, q: f64, fs: f64) -> Result<Biquad> {
@@ -47,7 +47,7 @@ impl Biquad {
         Ok(Biquad { b: [g, -2.0 * g * c, g], a: [1.0, -2.0 * g * c, 2.0 * g - 1.0] })
     }
 
-    /// Low-pass at `fc` [Hz] by the bilinear transform of 1 / (s^2 + s / Q + 1) prewarped at fc
+    /// Low-pass at `fc` \[Hz\] by the bilinear transform of 1 / (s^2 + s / Q + 1) prewarped at fc
     /// (K = tan(pi fc / fs)); Q = 1/sqrt(2) is the second-order Butterworth of
     /// `scipy.signal.butter(2, fc, fs=fs)`.
     pub fn lowpass(fc: f64, fs: f64, q: f64) -> Result<Biquad> {
@@ -109,7 +109,7 @@ pub fn apply(x: &[&[f64]], stages: &[Biquad]) -> Result<Vec<Vec<f64>>> {
 /// THESIS eq 5.2 checked for a cut-off.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CutoffRule {
-    /// 5 f_max [Hz]: the cut-off must exceed it.
+    /// 5 f_max \[Hz\]: the cut-off must exceed it.
     pub min_cutoff_hz: f64,
     /// f_cutoff > 5 f_max.
     pub above_bandwidth: bool,
@@ -154,7 +154,7 @@ pub struct NotchAdvice {
 /// Advice for one spectrum.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FilterAdvice {
-    /// Advised low-pass cut-off [Hz]; None when there is nothing to place it by.
+    /// Advised low-pass cut-off \[Hz\]; None when there is nothing to place it by.
     pub lowpass_hz: Option<f64>,
     pub rule: Option<CutoffRule>,
     pub notches: Vec<NotchAdvice>,
@@ -194,13 +194,18 @@ pub fn filter_advice(
     };
     if let (Some(l), Some(fl)) = (lp, floor) {
         if l < fl {
-            notes.push(format!("raised to 5 x bandwidth = {fl:.2} Hz (THESIS eq 5.2); peaks below {:.2} Hz get notches", fl / lowpass_ratio));
+            notes.push(format!(
+                "raised to 5 x bandwidth = {fl:.2} Hz (THESIS eq 5.2); peaks below {:.2} Hz get notches",
+                fl / lowpass_ratio
+            ));
             lp = Some(fl);
         }
     }
     if let Some(l) = lp {
         if l >= nyq {
-            notes.push(format!("cut-off {l:.2} Hz is not below Nyquist {nyq:.2} Hz: no low-pass can satisfy the bandwidth at this sampling rate"));
+            notes.push(format!(
+                "cut-off {l:.2} Hz is not below Nyquist {nyq:.2} Hz: no low-pass can satisfy the bandwidth at this sampling rate"
+            ));
             lp = None;
         }
     }
@@ -221,7 +226,10 @@ pub fn filter_advice(
     notches.sort_by(|a, b| b.peak_value.total_cmp(&a.peak_value));
     notches.truncate(max_notches);
     for n in &notches {
-        notes.push(format!("notch {:.2} Hz, width {:.2} Hz (Q {:.1}): the low-pass attenuates it by less than 12 dB", n.centre_hz, n.width_hz, n.q));
+        notes.push(format!(
+            "notch {:.2} Hz, width {:.2} Hz (Q {:.1}): the low-pass attenuates it by less than 12 dB",
+            n.centre_hz, n.width_hz, n.q
+        ));
     }
     Ok(FilterAdvice { lowpass_hz: lp, rule, notches, notes })
 }

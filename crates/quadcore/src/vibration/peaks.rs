@@ -15,22 +15,22 @@ use crate::{Error, Result};
 #[derive(Debug, Clone, PartialEq)]
 pub struct Peak {
     pub index: usize,
-    /// Frequency of the peak [Hz]: the top bin refined by a parabola through the logarithms of
+    /// Frequency of the peak \[Hz\]: the top bin refined by a parabola through the logarithms of
     /// the three bins around it (exact for a Gaussian-shaped lobe; within a few % of a bin for
     /// Hann-windowed tones).
     pub freq: f64,
-    /// Frequency of the top bin itself [Hz].
+    /// Frequency of the top bin itself \[Hz\].
     pub bin_freq: f64,
     /// Spectrum value at the top [units of pxx].
     pub value: f64,
     /// Height above the higher of the two bases (scipy.signal.peak_prominences definition).
     pub prominence: f64,
     /// Full width where the spectrum falls to half of `value` (-3 dB), linearly interpolated
-    /// and limited by the bases [Hz].
+    /// and limited by the bases \[Hz\].
     pub width_hz: f64,
     /// Power of the peak [units^2] (see the module notes).
     pub power: f64,
-    /// sqrt(2 power): amplitude of the equivalent sinusoid [units].
+    /// sqrt(2 power): amplitude of the equivalent sinusoid \[units\].
     pub amplitude: f64,
     /// Ratio of `value` to the median of the spectrum in the searched band.
     pub snr: f64,
@@ -236,9 +236,9 @@ pub fn find_peaks(f: &[f64], p: &[f64], o: &PeakOptions) -> Result<Vec<Peak>> {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Harmonic {
     pub order: usize,
-    /// order x f0 [Hz].
+    /// order x f0 \[Hz\].
     pub expected_hz: f64,
-    /// Frequency of the largest bin within the tolerance [Hz].
+    /// Frequency of the largest bin within the tolerance \[Hz\].
     pub freq: f64,
     pub value: f64,
     pub power: f64,
@@ -252,7 +252,7 @@ fn tolerance(h: usize, f0: f64, df: f64) -> f64 {
     (2.0 * df).max(0.03 * h as f64 * f0)
 }
 
-/// The first `n` harmonics of `f0` [Hz] that lie below the last frequency.
+/// The first `n` harmonics of `f0` \[Hz\] that lie below the last frequency.
 pub fn harmonics(f: &[f64], p: &[f64], f0: f64, n: usize, scaling: Scaling) -> Result<Vec<Harmonic>> {
     crate::error::check_positive("rotor_hz", f0)?;
     let (df, _, _) = check_spectrum(f, p, None, None)?;
@@ -317,7 +317,7 @@ pub fn estimate_rotor(f: &[f64], p: &[f64], n: usize, o: &PeakOptions) -> Result
     Ok(best.map(|(_, f0)| f0))
 }
 
-/// RMS in the band lo <= f < hi from a density spectrum: sqrt(sum P_k df) [units].
+/// RMS in the band lo <= f < hi from a density spectrum: sqrt(sum P_k df) \[units\].
 pub fn band_rms(f: &[f64], p: &[f64], lo: f64, hi: f64) -> Result<f64> {
     let (df, _, _) = check_spectrum(f, p, None, None)?;
     if !(lo.is_finite() && hi.is_finite() && hi > lo) {
@@ -334,10 +334,8 @@ mod tests {
     fn synthetic() -> (Vec<f64>, Vec<f64>) {
         // flat floor 1e-4 with narrow peaks at 50 Hz (1.0) and 100 Hz (0.25), df = 0.5 Hz
         let f: Vec<f64> = (0..1001).map(|k| k as f64 * 0.5).collect();
-        let p: Vec<f64> = f
-            .iter()
-            .map(|x| 1e-4 + (-(x - 50.0f64).powi(2) / 0.5).exp() + 0.25 * (-(x - 100.0f64).powi(2) / 0.5).exp())
-            .collect();
+        let p: Vec<f64> =
+            f.iter().map(|x| 1e-4 + (-(x - 50.0f64).powi(2) / 0.5).exp() + 0.25 * (-(x - 100.0f64).powi(2) / 0.5).exp()).collect();
         (f, p)
     }
 

@@ -97,7 +97,14 @@ pub struct SegmentOptions {
 
 impl Default for SegmentOptions {
     fn default() -> Self {
-        SegmentOptions { window: Window::Hann, nperseg: None, noverlap: None, nfft: None, detrend: Detrend::Constant, scaling: Scaling::Density }
+        SegmentOptions {
+            window: Window::Hann,
+            nperseg: None,
+            noverlap: None,
+            nfft: None,
+            detrend: Detrend::Constant,
+            scaling: Scaling::Density,
+        }
     }
 }
 
@@ -240,7 +247,7 @@ fn segment(x: &[f64], start: usize, p: &Plan, mode: Mode, ws: &mut Workspace, ou
     match mode {
         Mode::Psd => {
             // one-sided: bins 1..nf-1 (even nfft) or 1..nf (odd nfft) carry the power of -f too
-            let last_doubled = if p.nfft % 2 == 0 { nf.saturating_sub(1) } else { nf };
+            let last_doubled = if p.nfft.is_multiple_of(2) { nf.saturating_sub(1) } else { nf };
             for (k, (o, c)) in out.iter_mut().zip(&ws.output).enumerate() {
                 let f = if k >= 1 && k < last_doubled { 2.0 } else { 1.0 };
                 *o = c.norm_sqr() * p.scale * f;
@@ -260,7 +267,7 @@ fn segment(x: &[f64], start: usize, p: &Plan, mode: Mode, ws: &mut Workspace, ou
 fn all_segments(x: &[&[f64]], p: &Plan, mode: Mode) -> Result<Vec<f64>> {
     let nf = p.n_freqs();
     let rows = x.len() * p.n_segments;
-    let total = rows.checked_mul(nf).unwrap_or(usize::MAX);
+    let total = rows.saturating_mul(nf);
     if total > MAX_STORED {
         return Err(Error::ResourceLimit { what: "stored segment spectra (values)".into(), requested: total, limit: MAX_STORED });
     }
@@ -279,7 +286,7 @@ fn all_segments(x: &[&[f64]], p: &Plan, mode: Mode) -> Result<Vec<f64>> {
 /// Welch estimate.
 #[derive(Debug, Clone)]
 pub struct Psd {
-    /// Frequencies f_k = k fs / nfft [Hz].
+    /// Frequencies f_k = k fs / nfft \[Hz\].
     pub freqs: Vec<f64>,
     /// One spectrum per channel.
     pub pxx: Vec<Vec<f64>>,
@@ -383,7 +390,7 @@ pub fn periodogram(x: &[&[f64]], fs: f64, window: Window, nfft: Option<usize>, d
 #[derive(Debug, Clone)]
 pub struct Spectrogram {
     pub freqs: Vec<f64>,
-    /// Segment centres (start + nperseg / 2) / fs [s].
+    /// Segment centres (start + nperseg / 2) / fs \[s\].
     pub times: Vec<f64>,
     /// Per channel, row-major (n_freqs x n_segments), the layout of `scipy.signal.spectrogram`.
     pub sxx: Vec<Vec<f64>>,
@@ -428,7 +435,7 @@ pub struct BinnedSpectrogram {
 }
 
 /// Each segment's PSD goes to the bin of the segment mean of `by`: bin i holds
-/// edges[i] <= mean < edges[i+1] (the last bin includes its right edge); values outside the
+/// edges\[i\] <= mean < edges[i+1] (the last bin includes its right edge); values outside the
 /// edges are not counted.
 pub fn binned_spectrogram(x: &[&[f64]], by: &[f64], edges: &[f64], fs: f64, opts: &SegmentOptions) -> Result<BinnedSpectrogram> {
     let n = check_channels(x)?;

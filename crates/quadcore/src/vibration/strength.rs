@@ -1,6 +1,6 @@
 //! Vibration strength (THESIS eq 3.33) and windowed time-domain statistics.
 //!
-//! ACC_xyz[n] = sqrt(ax[n]^2 + ay[n]^2 + az[n]^2) [units of the accelerometer, g or m/s^2],
+//! ACC_xyz\[n\] = sqrt(ax\[n\]^2 + ay\[n\]^2 + az\[n\]^2) [units of the accelerometer, g or m/s^2],
 //! evaluated on consecutive, non-overlapping windows of L = round(window fs) samples (5 s in
 //! the thesis). With `remove_mean` each axis has its window mean (gravity and bias) removed
 //! first, so the figure measures vibration only; without it the static 1 g is included.
@@ -16,7 +16,7 @@ use crate::{Error, Result};
 pub struct Strength {
     /// Window length in samples.
     pub window_len: usize,
-    /// Start of each window [s], t = start index / fs.
+    /// Start of each window \[s\], t = start index / fs.
     pub t_start: Vec<f64>,
     /// Mean of ACC_xyz: the thesis' vibration strength.
     pub mean: Vec<f64>,
@@ -197,7 +197,7 @@ pub fn strength_interleaved(data: &[f64], k: usize, fs: f64, window_s: f64, remo
     if k == 0 {
         return Err(Error::shape("axes per sample", "at least 1", 0));
     }
-    if data.len() % k != 0 {
+    if !data.len().is_multiple_of(k) {
         return Err(Error::shape("data length (a multiple of the axes per sample)", k, data.len()));
     }
     let n = data.len() / k;

@@ -14,7 +14,7 @@ use crate::sim::{CascadeGains, Pid};
 use super::sensors::{matvec, Mat3};
 use super::{MIX_PITCH, MIX_ROLL, MIX_YAW};
 
-/// Altitude hold: `thr = hover_pwm + kp e + ki sum(e) ts - kd v_est` [us], `e = z_ref - z_est`.
+/// Altitude hold: `thr = hover_pwm + kp e + ki sum(e) ts - kd v_est` \[us\], `e = z_ref - z_est`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AltitudeHold {
     /// [us/m]
@@ -38,25 +38,25 @@ impl Default for AltitudeHold {
 /// Configuration of the flight software.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FswConfig {
-    /// Loop period [s] (0.004: 250 Hz).
+    /// Loop period \[s\] (0.004: 250 Hz).
     pub ts: f64,
     /// Cascade gains per axis (roll, pitch, yaw), continuous form.
     pub gains: [CascadeGains; 3],
     /// Complementary filter coefficient (eq 5.2; the thesis flew 0.973).
     pub beta: f64,
-    /// Accelerometer / gyro low-pass cut-offs [Hz] (5 and 45 as flown).
+    /// Accelerometer / gyro low-pass cut-offs \[Hz\] (5 and 45 as flown).
     pub acc_lowpass: Option<f64>,
     pub gyro_lowpass: Option<f64>,
-    /// Derivative low-pass of the rate PIDs [Hz].
+    /// Derivative low-pass of the rate PIDs \[Hz\].
     pub d_cutoff_hz: Option<f64>,
     /// Rate set-point limit [deg/s].
     pub rate_limit: f64,
-    /// Rate PID output limit [us] (the thesis' saturation 400).
+    /// Rate PID output limit \[us\] (the thesis' saturation 400).
     pub u_limit: f64,
-    /// PWM limits [us].
+    /// PWM limits \[us\].
     pub pwm_min: f64,
     pub pwm_max: f64,
-    /// Feed-forward hover throttle [us].
+    /// Feed-forward hover throttle \[us\].
     pub hover_pwm: f64,
     /// Accelerometer correction eq 3.1 `(b, s, t)`: `a_f = T S (a - b)`.
     pub acc_correction: Option<([f64; 3], [f64; 3], [f64; 3])>,
@@ -138,17 +138,17 @@ impl FswConfig {
 /// One loop's measurements and commands.
 #[derive(Debug, Clone, Copy)]
 pub struct FswInput {
-    /// Gyro [rad/s], accelerometer [g], magnetometer [uT] as read (raw).
+    /// Gyro [rad/s], accelerometer \[g\], magnetometer \[uT\] as read (raw).
     pub gyro: [f64; 3],
     pub acc: [f64; 3],
     pub mag: Option<[f64; 3]>,
-    /// Barometric altitude [m].
+    /// Barometric altitude \[m\].
     pub baro: Option<f64>,
-    /// Angle references (roll, pitch, yaw) [deg].
+    /// Angle references (roll, pitch, yaw) \[deg\].
     pub reference: [f64; 3],
-    /// Throttle [us] without altitude hold; altitude reference [m] with it.
+    /// Throttle \[us\] without altitude hold; altitude reference \[m\] with it.
     pub throttle_or_z: f64,
-    /// Added to the rate controllers' outputs [us].
+    /// Added to the rate controllers' outputs \[us\].
     pub excitation: [f64; 3],
 }
 
@@ -156,16 +156,16 @@ pub struct FswInput {
 #[derive(Debug, Clone, Copy, Default)]
 pub struct FswOutput {
     pub pwm: [f64; 4],
-    /// Estimated angles [deg].
+    /// Estimated angles \[deg\].
     pub angle: [f64; 3],
     /// Corrected, filtered rates used by the rate loop [deg/s].
     pub rate: [f64; 3],
     /// Corrected, unfiltered gyro rates [deg/s].
     pub rate_raw: [f64; 3],
     pub rate_sp: [f64; 3],
-    /// Rate PID outputs [us].
+    /// Rate PID outputs \[us\].
     pub c2: [f64; 3],
-    /// Plant inputs: PID output + excitation [us].
+    /// Plant inputs: PID output + excitation \[us\].
     pub u: [f64; 3],
     pub throttle: f64,
     pub z_est: f64,
@@ -215,7 +215,8 @@ impl FlightSoftware {
     /// controllers, as the firmware does while it sits disarmed.
     pub fn align(&mut self, gyro: &[f64; 3], acc: &[f64; 3], mag: Option<[f64; 3]>, baro: Option<f64>) -> Result<()> {
         let saved = self.pids.clone();
-        let inp = FswInput { gyro: *gyro, acc: *acc, mag, baro, reference: [0.0; 3], throttle_or_z: baro.unwrap_or(0.0), excitation: [0.0; 3] };
+        let inp =
+            FswInput { gyro: *gyro, acc: *acc, mag, baro, reference: [0.0; 3], throttle_or_z: baro.unwrap_or(0.0), excitation: [0.0; 3] };
         self.step(&inp)?;
         self.pids = saved;
         self.z_int = 0.0;
@@ -266,7 +267,8 @@ impl FlightSoftware {
             };
         }
         let angle = [roll.to_degrees(), pitch.to_degrees(), self.yaw];
-        let mut out = FswOutput { angle, rate, rate_raw: [gyro[0].to_degrees(), gyro[1].to_degrees(), gyro[2].to_degrees()], ..Default::default() };
+        let mut out =
+            FswOutput { angle, rate, rate_raw: [gyro[0].to_degrees(), gyro[1].to_degrees(), gyro[2].to_degrees()], ..Default::default() };
         for k in 0..3 {
             let mut e = inp.reference[k] - angle[k];
             if k == 2 {

@@ -36,7 +36,7 @@ from . import calib, firmware, greybox, tune, vibration
 from . import sim as qsim
 from .data import IdData
 from .errors import QuadidWarning
-from .ident import PolyModel, arx, arx_sweep, compare, prbs, prbs_design, resid
+from .ident import PolyModel, arx_sweep, compare, prbs, prbs_design, resid
 from .io import save, write_json_atomic, write_text_atomic
 
 TS = 0.004  # 250 Hz, the flight software's loop rate
@@ -107,30 +107,47 @@ def run(out_dir: str = "quadid-demo", seed: int = 2024, progress: bool = True) -
     c_true = np.asarray(mag_ex.truth["mag_correction"])
     q_true, q_est = c_true.T @ c_true, mag_cal.matrix.T @ mag_cal.matrix
     summary["calibration"] = {
-        "accelerometer": {"rmse_before_g": acc_cal.rmse_before, "rmse_after_g": acc_cal.rmse_after,
-                          "estimate": est.tolist(), "truth": truth.tolist(), "max_abs_error": float(np.max(np.abs(est - truth))),
-                          "order": ["bx", "by", "bz", "sx", "sy", "sz", "txy", "txz", "tyz"]},
-        "magnetometer": {"offset_uT": mag_cal.offset.tolist(), "offset_truth_uT": np.asarray(mag_ex.truth["mag_offset"]).tolist(),
-                         "offset_error_uT": float(np.linalg.norm(mag_cal.offset - np.asarray(mag_ex.truth["mag_offset"]))),
-                         "ellipsoid_rel_error": float(np.linalg.norm(q_est - q_true) / np.linalg.norm(q_true)),
-                         "coverage": mag_cal.coverage, "residual_rms": mag_cal.residual_rms,
-                         "norm_spread_before": mag_cal.norm_spread_before, "norm_spread_after": mag_cal.norm_spread_after},
+        "accelerometer": {
+            "rmse_before_g": acc_cal.rmse_before,
+            "rmse_after_g": acc_cal.rmse_after,
+            "estimate": est.tolist(),
+            "truth": truth.tolist(),
+            "max_abs_error": float(np.max(np.abs(est - truth))),
+            "order": ["bx", "by", "bz", "sx", "sy", "sz", "txy", "txz", "tyz"],
+        },
+        "magnetometer": {
+            "offset_uT": mag_cal.offset.tolist(),
+            "offset_truth_uT": np.asarray(mag_ex.truth["mag_offset"]).tolist(),
+            "offset_error_uT": float(np.linalg.norm(mag_cal.offset - np.asarray(mag_ex.truth["mag_offset"]))),
+            "ellipsoid_rel_error": float(np.linalg.norm(q_est - q_true) / np.linalg.norm(q_true)),
+            "coverage": mag_cal.coverage,
+            "residual_rms": mag_cal.residual_rms,
+            "norm_spread_before": mag_cal.norm_spread_before,
+            "norm_spread_after": mag_cal.norm_spread_after,
+        },
     }
     save(acc_cal, out / "accel_calibration.json")
     save(mag_cal, out / "mag_calibration.json")
-    prog.step(f"calibrated the accelerometer (RMSE {acc_cal.rmse_before:.4f} g -> {acc_cal.rmse_after:.6f} g) and the magnetometer "
-              f"(offset error {summary['calibration']['magnetometer']['offset_error_uT']:.3f} uT)")
+    prog.step(
+        f"calibrated the accelerometer (RMSE {acc_cal.rmse_before:.4f} g -> {acc_cal.rmse_after:.6f} g) and the magnetometer "
+        f"(offset error {summary['calibration']['magnetometer']['offset_error_uT']:.3f} uT)"
+    )
 
     # 2. Balancing ---------------------------------------------------------------------------
     bal = qsim.balancing_runs(seed=seed + 2)
     fs_bal = float(bal.data["fs"]) if "fs" in bal.data else 1000.0
     runs = {m: {c: bal.data[f"{c}/{m}"] for c in ("before", "after")} for m in ("m1", "m2", "m3", "m4")}
     report = vibration.balance_report(runs, fs_bal)
-    summary["balancing"] = {"table": {m: {c: report.value(m, c) for c in ("before", "after")} for m in ("m1", "m2", "m3", "m4")},
-                            "total_before": report.value("total", "before"),
-                            "total_after": report.value("total", "after"), "change_percent": report.change_percent()}
+    summary["balancing"] = {
+        "table": {m: {c: report.value(m, c) for c in ("before", "after")} for m in ("m1", "m2", "m3", "m4")},
+        "total_before": report.value("total", "before"),
+        "total_after": report.value("total", "after"),
+        "change_percent": report.change_percent(),
+    }
     write_json_atomic(out / "balance_report.json", report.to_dict())
-    prog.step(f"balancing: total vibration strength {summary['balancing']['total_before']:.2f} g -> {summary['balancing']['total_after']:.2f} g")
+    prog.step(
+        f"balancing: total vibration strength {summary['balancing']['total_before']:.2f} g -> {summary['balancing']['total_after']:.2f} g"
+    )
 
     # 3. Grey box ----------------------------------------------------------------------------
     stand = qsim.thrust_stand(seed=seed + 3)
@@ -139,19 +156,38 @@ def run(out_dir: str = "quadid-demo", seed: int = 2024, progress: bool = True) -
     inertia, inertia_std, inertia_truth = [], [], []
     for k, axis in enumerate(("roll", "pitch", "yaw")):
         bf = qsim.bifilar_run(axis, seed=seed + 4 + k)
-        ir = greybox.bifilar_inertia(float(bf.truth["mass"]), float(bf.truth["b"]), float(bf.truth["l_wire"]), signal=bf.angle,
-                                     fs=float(bf.data.get("fs", 100.0)), sigma_b=0.0005, sigma_length=0.001, sigma_mass=0.005)
+        ir = greybox.bifilar_inertia(
+            float(bf.truth["mass"]),
+            float(bf.truth["b"]),
+            float(bf.truth["l_wire"]),
+            signal=bf.angle,
+            fs=float(bf.data.get("fs", 100.0)),
+            sigma_b=0.0005,
+            sigma_length=0.001,
+            sigma_mass=0.005,
+        )
         inertia.append(ir.inertia)
         inertia_std.append(ir.std)
         inertia_truth.append(float(bf.truth["inertia"]))
     mass = float(params.mass) if hasattr(params, "mass") else 1.05
-    hover = greybox.hover_model(mass, inertia, inertia_std=inertia_std)
-    summary["greybox"] = {"kt": bed.kt, "kt_std": bed.kt_std, "kt_truth": float(stand.truth["kt"]), "ktau": bed.ktau,
-                          "ktau_std": bed.ktau_std, "ktau_truth": float(stand.truth["ktau"]), "pwm_slope": pmap.slope,
-                          "pwm_zero": pmap.pwm_zero, "inertia": inertia, "inertia_std": inertia_std, "inertia_truth": inertia_truth}
+    summary["greybox"] = {
+        "kt": bed.kt,
+        "kt_std": bed.kt_std,
+        "kt_truth": float(stand.truth["kt"]),
+        "ktau": bed.ktau,
+        "ktau_std": bed.ktau_std,
+        "ktau_truth": float(stand.truth["ktau"]),
+        "pwm_slope": pmap.slope,
+        "pwm_zero": pmap.pwm_zero,
+        "inertia": inertia,
+        "inertia_std": inertia_std,
+        "inertia_truth": inertia_truth,
+    }
     write_json_atomic(out / "greybox.json", {"schema": "quadid/1", "kind": "demo_greybox", **summary["greybox"]})
-    prog.step(f"grey box: kT {bed.kt:.4e} +- {bed.kt_std:.1e} (true {summary['greybox']['kt_truth']:.4e}), "
-              f"Ix {inertia[0]:.5f} +- {inertia_std[0]:.5f} kg m^2 (true {inertia_truth[0]:.5f})")
+    prog.step(
+        f"grey box: kT {bed.kt:.4e} +- {bed.kt_std:.1e} (true {summary['greybox']['kt_truth']:.4e}), "
+        f"Ix {inertia[0]:.5f} +- {inertia_std[0]:.5f} kg m^2 (true {inertia_truth[0]:.5f})"
+    )
 
     # 4. Identification ------------------------------------------------------------------------
     e_est = qsim.prbs_experiment("roll", seed=seed + 10)
@@ -166,26 +202,46 @@ def run(out_dir: str = "quadid-demo", seed: int = 2024, progress: bool = True) -
     poles_true = np.sort(np.abs(np.asarray(e_est.truth["poles_z"])))[::-1]
     poles_est = np.sort(np.abs(model.poles()))[::-1][: poles_true.size]
     summary["identification"] = {
-        "experiment_samples": int(est_d.n_samples), "sweep_structures": len(sweep.table), "sweep_seconds": t_sweep,
-        "top": sweep.top(5), "best": {"na": model.na, "nb": model.nb, "nk": model.nk, "aic": model.aic},
-        "fit_validation": compare(model, val_d), "fit_estimation": compare(model, est_d), "fit_validation_1step": compare(model, val_d, horizon=1),
-        "residuals": {"white": rr.white, "independent": rr.independent, "p_white": rr.p_white, "p_independent": rr.p_indep[0], "verdict": rr.verdict},
-        "dc_gain": model.dc_gain, "dc_gain_truth": float(e_est.truth["dc_gain"]),
-        "dominant_pole_radii": poles_est.tolist(), "dominant_pole_radii_truth": poles_true.tolist(),
+        "experiment_samples": int(est_d.n_samples),
+        "sweep_structures": len(sweep.table),
+        "sweep_seconds": t_sweep,
+        "top": sweep.top(5),
+        "best": {"na": model.na, "nb": model.nb, "nk": model.nk, "aic": model.aic},
+        "fit_validation": compare(model, val_d),
+        "fit_estimation": compare(model, est_d),
+        "fit_validation_1step": compare(model, val_d, horizon=1),
+        "residuals": {
+            "white": rr.white,
+            "independent": rr.independent,
+            "p_white": rr.p_white,
+            "p_independent": rr.p_indep[0],
+            "verdict": rr.verdict,
+        },
+        "dc_gain": model.dc_gain,
+        "dc_gain_truth": float(e_est.truth["dc_gain"]),
+        "dominant_pole_radii": poles_est.tolist(),
+        "dominant_pole_radii_truth": poles_true.tolist(),
     }
     save(model, out / "model.json")
     write_json_atomic(out / "sweep.json", sweep.to_dict())
     for name, ex in (("identification_estimation", e_est), ("identification_validation", e_val)):
-        _write_csv(out / f"{name}.csv", ["t", "u_us", "p_deg_s", "p_true_deg_s", "angle_deg"],
-                   [np.asarray(ex.t), np.asarray(ex.u), np.asarray(ex.y), np.asarray(ex.rate_true), np.asarray(ex.angle_true)])
-    prog.step(f"identified ARX({model.na},{model.nb},{model.nk}) by AIC over {len(sweep.table)} structures in {t_sweep * 1e3:.0f} ms: "
-              f"validation fit {summary['identification']['fit_validation']:.2f} %")
+        _write_csv(
+            out / f"{name}.csv",
+            ["t", "u_us", "p_deg_s", "p_true_deg_s", "angle_deg"],
+            [np.asarray(ex.t), np.asarray(ex.u), np.asarray(ex.y), np.asarray(ex.rate_true), np.asarray(ex.angle_true)],
+        )
+    prog.step(
+        f"identified ARX({model.na},{model.nb},{model.nk}) by AIC over {len(sweep.table)} structures in {t_sweep * 1e3:.0f} ms: "
+        f"validation fit {summary['identification']['fit_validation']:.2f} %"
+    )
 
     # 5. Control design ----------------------------------------------------------------------
     id_gains = dict(zip(("c1_kp", "c2_kp", "c2_ki", "c2_kd"), qsim.THESIS_AXIS_GAINS[0]))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", QuadidWarning)
-        tuned = tune.pid_cascade(model, population=25, generations=20, seed=seed, amplitude=20.0, period=5.0, t_end=10.0, u_limit=U_LIMIT)
+        tuned = tune.pid_cascade(
+            model, population=25, generations=20, seed=seed, amplitude=20.0, period=5.0, t_end=10.0, u_limit=U_LIMIT
+        )
         base = tune.simulate_cascade(model, id_gains, t_end=10.0, amplitude=20.0, period=5.0, u_limit=U_LIMIT)
     save(tuned, out / "tuned_gains.json")
     # LQR on the grey-box hover model of the roll axis, x = (phi [rad], p [rad/s]), u = U2 [N m].
@@ -199,15 +255,35 @@ def run(out_dir: str = "quadid-demo", seed: int = 2024, progress: bool = True) -
     lqr_res = tune.lqr(A, B, Q, R, ts=TS)
     save(lqr_res, out / "lqr_roll.json")
     summary["control"] = {
-        "ga": {"gains": tuned.gains, "cost_itae": tuned.cost, "seed": seed, "termination": str(tuned.termination),
-               "baseline_gains": id_gains, "baseline_cost_itae": float(base.metrics["itae"])},
-        "lqr": {"Q": np.diag(Q).tolist(), "R": float(R[0, 0]), "u2_max_Nm": u2_max, "K": np.asarray(lqr_res.K).ravel().tolist(),
-                "poles": [complex(p).__abs__() for p in np.asarray(lqr_res.poles).ravel()]},
+        "ga": {
+            "gains": tuned.gains,
+            "cost_itae": tuned.cost,
+            "seed": seed,
+            "termination": str(tuned.termination),
+            "baseline_gains": id_gains,
+            "baseline_cost_itae": float(base.metrics["itae"]),
+        },
+        "lqr": {
+            "Q": np.diag(Q).tolist(),
+            "R": float(R[0, 0]),
+            "u2_max_Nm": u2_max,
+            "K": np.asarray(lqr_res.K).ravel().tolist(),
+            "poles": [complex(p).__abs__() for p in np.asarray(lqr_res.poles).ravel()],
+        },
     }
-    firmware.export_header(out / "quadid_params.h", ts=TS, gains=tuned.gains, complementary_beta=0.973, accel=acc_cal, mag=mag_cal,
-                           aircraft={"kt": bed.kt, "ktau": bed.ktau, "arm": float(params.arm)})
-    prog.step(f"tuned the cascade by GA: ITAE on the model {summary['control']['ga']['baseline_cost_itae']:.1f} -> {tuned.cost:.1f}; "
-              f"LQR by Bryson's rule K = {np.round(np.asarray(lqr_res.K).ravel(), 3).tolist()}")
+    firmware.export_header(
+        out / "quadid_params.h",
+        ts=TS,
+        gains=tuned.gains,
+        complementary_beta=0.973,
+        accel=acc_cal,
+        mag=mag_cal,
+        aircraft={"kt": bed.kt, "ktau": bed.ktau, "arm": float(params.arm)},
+    )
+    prog.step(
+        f"tuned the cascade by GA: ITAE on the model {summary['control']['ga']['baseline_cost_itae']:.1f} -> {tuned.cost:.1f}; "
+        f"LQR by Bryson's rule K = {np.round(np.asarray(lqr_res.K).ravel(), 3).tolist()}"
+    )
 
     # 6. Fly the gains on the simulated rig ---------------------------------------------------
     n = int(round(10.0 / TS))
@@ -217,16 +293,32 @@ def run(out_dir: str = "quadid-demo", seed: int = 2024, progress: bool = True) -
     others = [list(g) for g in qsim.THESIS_AXIS_GAINS[1:]]
     tg = tuned.gains
     flights = {}
-    for name, g in (("identification_gains", [id_gains[k] for k in ("c1_kp", "c2_kp", "c2_ki", "c2_kd")]),
-                    ("tuned_gains", [tg["c1_kp"], tg["c2_kp"], tg["c2_ki"], tg["c2_kd"]])):
+    for name, g in (
+        ("identification_gains", [id_gains[k] for k in ("c1_kp", "c2_kp", "c2_ki", "c2_kd")]),
+        ("tuned_gains", [tg["c1_kp"], tg["c2_kp"], tg["c2_ki"], tg["c2_kd"]]),
+    ):
         flights[name] = qsim.simulate(10.0, mount="single_axis", axis="roll", reference=ref, gains=[g] + others, seed=seed + 20)
     fm = {k: _flight_metrics(v, ref[:, 0]) for k, v in flights.items()}
     improvement = 100.0 * (fm["identification_gains"]["itae"] - fm["tuned_gains"]["itae"]) / fm["identification_gains"]["itae"]
-    summary["flight"] = {"reference": "square +-20 deg, period 5 s, 10 s on the single-axis rig", **fm, "itae_improvement_percent": improvement}
-    _write_csv(out / "flights.csv", ["t", "roll_ref_deg", "roll_id_gains_deg", "roll_tuned_gains_deg"],
-               [tt, ref[:, 0], np.degrees(np.asarray(flights["identification_gains"].euler)[:, 0]), np.degrees(np.asarray(flights["tuned_gains"].euler)[:, 0])])
-    prog.step(f"flew both gain sets on the simulated rig: cost {fm['identification_gains']['itae']:.1f} -> {fm['tuned_gains']['itae']:.1f} "
-              f"({improvement:+.1f} %)")
+    summary["flight"] = {
+        "reference": "square +-20 deg, period 5 s, 10 s on the single-axis rig",
+        **fm,
+        "itae_improvement_percent": improvement,
+    }
+    _write_csv(
+        out / "flights.csv",
+        ["t", "roll_ref_deg", "roll_id_gains_deg", "roll_tuned_gains_deg"],
+        [
+            tt,
+            ref[:, 0],
+            np.degrees(np.asarray(flights["identification_gains"].euler)[:, 0]),
+            np.degrees(np.asarray(flights["tuned_gains"].euler)[:, 0]),
+        ],
+    )
+    prog.step(
+        f"flew both gain sets on the simulated rig: cost {fm['identification_gains']['itae']:.1f} -> {fm['tuned_gains']['itae']:.1f} "
+        f"({improvement:+.1f} %)"
+    )
 
     # 7. The thesis' own model ------------------------------------------------------------------
     a_true, b_true = qsim.thesis_arx10105()
@@ -235,8 +327,9 @@ def run(out_dir: str = "quadid-demo", seed: int = 2024, progress: bool = True) -
     rig_runs = {}
     for name, state, s in (("estimation", 1, seed), ("validation", 0x2AB, seed + 1)):
         exc = prbs(design.nbits, n_samples=m_samples, clock=design.clock, amplitude=20.0, state=state)
-        rig_runs[name] = qsim.rig(a_true, b_true, TS, np.zeros(m_samples), exc, gains=qsim.THESIS_ID_GAINS,
-                                  process_noise=0.02, sensor_noise=0.5, seed=s)
+        rig_runs[name] = qsim.rig(
+            a_true, b_true, TS, np.zeros(m_samples), exc, gains=qsim.THESIS_ID_GAINS, process_noise=0.02, sensor_noise=0.5, seed=s
+        )
     r_est = IdData(rig_runs["estimation"].rate_measured, rig_runs["estimation"].u, TS)
     r_val = IdData(rig_runs["validation"].rate_measured, rig_runs["validation"].u, TS)
     rig_sweep = arx_sweep(r_est, r_val, na=range(1, 11), nb=range(1, 11), nk=range(1, 10))
@@ -244,8 +337,12 @@ def run(out_dir: str = "quadid-demo", seed: int = 2024, progress: bool = True) -
     truth_model = PolyModel(a_true, b_true, TS, na=10, nb=[10], nk=[5])
     summary["thesis_model_check"] = {
         "model": "ARX10105 (THESIS Table 5.16) in the identification cascade (C1 Kp 5; C2 1.3, 0.01, 0.025)",
-        "prbs": dict(design), "best": [rb.na, rb.nb, rb.nk], "fit_validation": compare(rb, r_val),
-        "fit_validation_true_model": compare(truth_model, r_val), "dc_gain": rb.dc_gain, "dc_gain_truth": truth_model.dc_gain,
+        "prbs": dict(design),
+        "best": [rb.na, rb.nb, rb.nk],
+        "fit_validation": compare(rb, r_val),
+        "fit_validation_true_model": compare(truth_model, r_val),
+        "dc_gain": rb.dc_gain,
+        "dc_gain_truth": truth_model.dc_gain,
     }
     save(rb, out / "thesis_rig_model.json")
     prog.step(f"thesis model check: the AIC sweep on the ARX10105 rig picks ARX({rb.na},{rb.nb},{rb.nk})")
@@ -263,7 +360,7 @@ def run(out_dir: str = "quadid-demo", seed: int = 2024, progress: bool = True) -
 
 
 def format_summary(s: Dict[str, Any], sweep: Any, report: Any) -> str:
-    c, b, g, i = s["calibration"], s["balancing"], s["greybox"], s["identification"]
+    c, g, i = s["calibration"], s["greybox"], s["identification"]
     ctl, fl, th = s["control"], s["flight"], s["thesis_model_check"]
     lines = [
         "quadid demo: the thesis workflow on the simulated thesis aircraft",
@@ -283,8 +380,11 @@ def format_summary(s: Dict[str, Any], sweep: Any, report: Any) -> str:
         "3. Grey box",
         f"   kT   {g['kt']:.4e} +- {g['kt_std']:.1e} N/(rad/s)^2 (true {g['kt_truth']:.4e})",
         f"   ktau {g['ktau']:.4e} +- {g['ktau_std']:.1e} N m/(rad/s)^2 (true {g['ktau_truth']:.4e})",
-        "   I    " + ", ".join(f"{v:.5f} +- {sd:.5f}" for v, sd in zip(g["inertia"], g["inertia_std"]))
-        + " kg m^2 (true " + ", ".join(f"{v:.5f}" for v in g["inertia_truth"]) + ")",
+        "   I    "
+        + ", ".join(f"{v:.5f} +- {sd:.5f}" for v, sd in zip(g["inertia"], g["inertia_std"]))
+        + " kg m^2 (true "
+        + ", ".join(f"{v:.5f}" for v in g["inertia_truth"])
+        + ")",
         "",
         "4. Identification (roll rate, closed-loop PRBS on the single-axis rig)",
     ]
@@ -308,8 +408,10 @@ def format_summary(s: Dict[str, Any], sweep: Any, report: Any) -> str:
     ]
     for name in ("identification_gains", "tuned_gains"):
         f = fl[name]
-        lines.append(f"   {name.replace('_', ' '):<21} cost {f['itae']:7.1f} (C1 {f['itae_c1']:.1f} + C2 {f['itae_c2']:.1f}), "
-                     f"overshoot {f['overshoot_percent']:.1f} %, rise {f['rise_time_s']:.3f} s")
+        lines.append(
+            f"   {name.replace('_', ' '):<21} cost {f['itae']:7.1f} (C1 {f['itae_c1']:.1f} + C2 {f['itae_c2']:.1f}), "
+            f"overshoot {f['overshoot_percent']:.1f} %, rise {f['rise_time_s']:.3f} s"
+        )
     lines += [
         f"   improvement {fl['itae_improvement_percent']:+.1f} % (the model predicted {ctl['ga']['baseline_cost_itae']:.1f} -> {ctl['ga']['cost_itae']:.1f})",
         "",

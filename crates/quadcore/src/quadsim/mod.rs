@@ -1,5 +1,9 @@
 //! 6-DOF quadrotor simulator built from the thesis' own model (THESIS §5, eq 4.4-4.10).
 //!
+//! Owns: the 6-DOF rigid-body model, rotors, sensors, flight software and the experiment recipes
+//! (test benches, PRBS flights). Leaves to others: estimation on the data it produces
+//! ([`crate::ident`], [`crate::calib`], [`crate::greybox`]), the PID element ([`crate::sim::Pid`]).
+//!
 //! Frames and signs (the same as `filters::quat`): world z up (x magnetic north), body x
 //! forward, y left, z up along the thrust; unit quaternion `q` rotates body vectors into the world.
 //! Rotor positions follow the rows of the X mixer eq 4.9, which fix the geometry:
@@ -15,12 +19,12 @@
 //! ```
 //!
 //! so that, with `h = (sqrt 2 / 2) l kT` (eq 4.9),
-//! `U1 = kT sum w_i^2` [N], `U2 = h (-w1^2 + w2^2 - w3^2 + w4^2)` (roll torque about +x, N m),
+//! `U1 = kT sum w_i^2` \[N\], `U2 = h (-w1^2 + w2^2 - w3^2 + w4^2)` (roll torque about +x, N m),
 //! `U3 = h (w1^2 - w2^2 - w3^2 + w4^2)` (about +y), `U4 = ktau (w1^2 + w2^2 - w3^2 - w4^2)`
 //! (about +z) and the rotor speed sum of eq 4.10 `Omega = w1 - w3 + w2 - w4` [rad/s].
 //!
 //! Rigid body (Newton-Euler, eq 4.4-4.8 in vector form):
-//! - translation `m v' = R(q) [0, 0, U1] - m g e_z - D (v - v_wind) + F_ext` [N];
+//! - translation `m v' = R(q) [0, 0, U1] - m g e_z - D (v - v_wind) + F_ext` \[N\];
 //! - rotation `I w' = tau - w x (I w) + tau_gyro - C w + tau_ext` [N m], with the eq 4.9 torques
 //!   `tau = [U2, U3, U4 + Jr Omega']` (the yaw row gains the reaction of the rotors' angular
 //!   acceleration) and the gyroscopic torque of the rotors `tau_gyro = -w x [0, 0, -Jr Omega]
@@ -59,9 +63,9 @@ pub const MIX_YAW: [f64; 4] = [1.0, 1.0, -1.0, -1.0];
 /// Physical parameters of the aircraft and its propulsion.
 #[derive(Debug, Clone, PartialEq)]
 pub struct QuadParams {
-    /// Mass m [kg].
+    /// Mass m \[kg\].
     pub mass: f64,
-    /// Arm length l, centre of gravity to rotor axis [m].
+    /// Arm length l, centre of gravity to rotor axis \[m\].
     pub arm: f64,
     /// Thrust coefficient kT [N/(rad/s)^2].
     pub kt: f64,
@@ -71,13 +75,13 @@ pub struct QuadParams {
     pub inertia: [f64; 3],
     /// Rotor + propeller inertia Jr [kg m^2].
     pub rotor_inertia: f64,
-    /// Motor first-order time constant tau_m [s].
+    /// Motor first-order time constant tau_m \[s\].
     pub motor_tau: f64,
     /// Largest rotor speed (full throttle) [rad/s].
     pub w_max: f64,
-    /// PWM pulse at which the ESC starts the motor (speed 0 below) [us].
+    /// PWM pulse at which the ESC starts the motor (speed 0 below) \[us\].
     pub pwm_zero: f64,
-    /// PWM pulse of full throttle (speed `w_max`) [us].
+    /// PWM pulse of full throttle (speed `w_max`) \[us\].
     pub pwm_full: f64,
     /// Gravity g [m/s^2].
     pub g: f64,
@@ -187,7 +191,7 @@ impl QuadParams {
         (self.mass * self.g / (4.0 * self.kt)).sqrt()
     }
 
-    /// PWM pulse that commands the hover speed [us].
+    /// PWM pulse that commands the hover speed \[us\].
     pub fn hover_pwm(&self) -> f64 {
         self.pwm_zero + self.hover_speed() / self.k_pwm()
     }
@@ -214,7 +218,10 @@ impl QuadParams {
                 return Err(Error::invalid("U4", u[3], "needs ktau > 0"));
             }
             if !(w2 >= 0.0) {
-                return Err(Error::Degenerate { reason: format!("rotor {} would need a negative squared speed {w2:.3e}", i + 1), coverage: 0.0 });
+                return Err(Error::Degenerate {
+                    reason: format!("rotor {} would need a negative squared speed {w2:.3e}", i + 1),
+                    coverage: 0.0,
+                });
             }
             w[i] = w2.sqrt();
         }
@@ -298,7 +305,7 @@ pub const NX: usize = 17;
 /// The simulator state.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct State {
-    /// Position (world) [m].
+    /// Position (world) \[m\].
     pub pos: [f64; 3],
     /// Velocity (world) [m/s].
     pub vel: [f64; 3],
@@ -337,12 +344,12 @@ impl State {
         }
     }
 
-    /// ZYX Euler angles `[roll, pitch, yaw]` [rad].
+    /// ZYX Euler angles `[roll, pitch, yaw]` \[rad\].
     pub fn euler(&self) -> [f64; 3] {
         quat::to_euler(&self.q)
     }
 
-    /// Rotational kinetic energy `0.5 w^T I w` [J].
+    /// Rotational kinetic energy `0.5 w^T I w` \[J\].
     pub fn rot_energy(&self, p: &QuadParams) -> f64 {
         0.5 * (0..3).map(|k| p.inertia[k] * self.omega[k] * self.omega[k]).sum::<f64>()
     }
@@ -365,7 +372,7 @@ pub struct StepInput {
     pub w_cmd: [f64; 4],
     /// Wind velocity (world) [m/s].
     pub wind: [f64; 3],
-    /// External force (world) [N].
+    /// External force (world) \[N\].
     pub force: [f64; 3],
     /// External torque (body) [N m].
     pub torque: [f64; 3],
@@ -437,7 +444,7 @@ pub fn derivative(p: &QuadParams, mount: &Mount, x: &[f64; NX], u: &StepInput) -
     dx
 }
 
-/// One classical RK4 step of length `dt` [s]; the quaternion is renormalised afterwards.
+/// One classical RK4 step of length `dt` \[s\]; the quaternion is renormalised afterwards.
 pub fn rk4_step(p: &QuadParams, mount: &Mount, x: &[f64; NX], u: &StepInput, dt: f64) -> [f64; NX] {
     let add = |a: &[f64; NX], b: &[f64; NX], h: f64| {
         let mut o = *a;

@@ -27,12 +27,12 @@
 //! the test then describes its small-signal behaviour, and a run that still diverges is
 //! reported as [`Error::UnstableSimulation`] (values never reach inf/NaN).
 
-use super::metrics::{effort, Cost, Effort, IntegralAcc, LoopMetrics, StepMetrics, step_metrics};
-use super::{dc_gain, CascadeGains, Pid};
+use super::metrics::{effort, step_metrics, Cost, Effort, IntegralAcc, LoopMetrics, StepMetrics};
 use crate::error::{check_finite, check_positive, Error, Result};
 use crate::linalg::poly_roots;
+use crate::sim::{dc_gain, CascadeGains, Pid};
 
-/// Continuous parallel gains of THESIS eq 4.24 (`Kp`, `Ki` [1/s], `Kd` [s]), run as eq 4.25.
+/// Continuous parallel gains of THESIS eq 4.24 (`Kp`, `Ki` [1/s], `Kd` \[s\]), run as eq 4.25.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct PidGains {
     pub kp: f64,
@@ -66,14 +66,9 @@ impl Controller {
 
     fn check(&self) -> Result<()> {
         let vals: Vec<(&str, f64)> = match self {
-            Controller::Cascade { c1, c2 } => vec![
-                ("c1_kp", c1.kp),
-                ("c1_ki", c1.ki),
-                ("c1_kd", c1.kd),
-                ("c2_kp", c2.kp),
-                ("c2_ki", c2.ki),
-                ("c2_kd", c2.kd),
-            ],
+            Controller::Cascade { c1, c2 } => {
+                vec![("c1_kp", c1.kp), ("c1_ki", c1.ki), ("c1_kd", c1.kd), ("c2_kp", c2.kp), ("c2_ki", c2.ki), ("c2_kd", c2.kd)]
+            }
             Controller::StateFeedback { k1, k2 } => vec![("k1", *k1), ("k2", *k2)],
         };
         for (n, v) in vals {
@@ -106,7 +101,7 @@ pub struct Plant {
 
 impl Plant {
     /// `a = [a1..a_na]` (without the leading 1), `b` with its delay zeros (`b[0]` must be 0),
-    /// sample time `ts` [s]. `sign = None` takes the sign of the steady-state gain `B(1)/A(1)`.
+    /// sample time `ts` \[s\]. `sign = None` takes the sign of the steady-state gain `B(1)/A(1)`.
     pub fn new(a: &[f64], b: &[f64], ts: f64, sign: Option<f64>) -> Result<Plant> {
         check_finite("a", a)?;
         check_finite("b", b)?;
@@ -126,7 +121,11 @@ impl Plant {
             None => {
                 let k = dc_gain(a, b);
                 if !(k.is_finite() && k != 0.0) {
-                    return Err(Error::invalid("plant steady-state gain", k, "must be finite and non-zero to take the loop sign from it; give sign"));
+                    return Err(Error::invalid(
+                        "plant steady-state gain",
+                        k,
+                        "must be finite and non-zero to take the loop sign from it; give sign",
+                    ));
                 }
                 k.signum()
             }
@@ -151,7 +150,7 @@ impl Plant {
 /// Options of the loop shared by every run.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct LoopOptions {
-    /// Low-pass cut-off [Hz] of C2's derivative (None: plain difference).
+    /// Low-pass cut-off \[Hz\] of C2's derivative (None: plain difference).
     pub d_cutoff_hz: Option<f64>,
     /// Symmetric limit of the controller output `c` (clamping anti-windup in C2).
     pub u_limit: Option<f64>,
@@ -175,9 +174,9 @@ impl LoopOptions {
 /// Built-in reference shapes.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum ReferenceShape {
-    /// 0 before `t_step` [s], `amplitude` from then on.
+    /// 0 before `t_step` \[s\], `amplitude` from then on.
     Step { amplitude: f64, t_step: f64 },
-    /// `+amplitude` for the first half of each period [s], `-amplitude` for the second.
+    /// `+amplitude` for the first half of each period \[s\], `-amplitude` for the second.
     Square { amplitude: f64, period: f64 },
     /// Maximal-length PRBS of `+-amplitude` (see [`crate::ident::prbs::prbs`]).
     Prbs { amplitude: f64, nbits: u32, clock: usize, state: u32 },
@@ -191,7 +190,7 @@ pub fn reference(shape: ReferenceShape, n: usize, ts: f64) -> Result<Vec<f64>> {
     }
     match shape {
         ReferenceShape::Step { amplitude, t_step } => {
-            if !amplitude.is_finite() || !(t_step.is_finite() && t_step >= 0.0) {
+            if !(amplitude.is_finite() && t_step.is_finite() && t_step >= 0.0) {
                 return Err(Error::invalid("step", format!("amplitude {amplitude}, t_step {t_step}"), "must be finite, t_step >= 0"));
             }
             let k0 = (t_step / ts).round() as usize;
@@ -203,7 +202,7 @@ pub fn reference(shape: ReferenceShape, n: usize, ts: f64) -> Result<Vec<f64>> {
             }
             check_positive("period", period)?;
             let half = ((period / ts) / 2.0).round().max(1.0) as usize;
-            Ok((0..n).map(|k| if (k / half) % 2 == 0 { amplitude } else { -amplitude }).collect())
+            Ok((0..n).map(|k| if (k / half).is_multiple_of(2) { amplitude } else { -amplitude }).collect())
         }
         ReferenceShape::Prbs { amplitude, nbits, clock, state } => crate::ident::prbs::prbs(nbits, clock, amplitude, n, state),
     }
@@ -312,7 +311,8 @@ pub fn closed_loop_radius(plant: &Plant, ctrl: &Controller, opts: &LoopOptions) 
     ctrl.check()?;
     let p = closed_loop_poly(plant, ctrl, opts);
     check_finite("closed-loop polynomial", &p)?;
-    let roots = poly_roots(&p[1..]).ok_or_else(|| Error::NoConvergence { what: "closed-loop poles".into(), reason: "the Schur iteration did not converge".into() })?;
+    let roots = poly_roots(&p[1..])
+        .ok_or_else(|| Error::NoConvergence { what: "closed-loop poles".into(), reason: "the Schur iteration did not converge".into() })?;
     Ok(roots.iter().map(|(re, im)| re.hypot(*im)).fold(0.0, f64::max))
 }
 
@@ -374,10 +374,7 @@ pub fn run_loop(
     }
     let n = reference.len();
     let ts = plant.ts;
-    let scale = reference
-        .iter()
-        .chain(disturbance.unwrap_or(&[]).iter())
-        .fold(1.0f64, |m, v| m.max(v.abs()));
+    let scale = reference.iter().chain(disturbance.unwrap_or(&[]).iter()).fold(1.0f64, |m, v| m.max(v.abs()));
     let limit = 1e8 * scale;
     let (mut c1, mut c2, sf) = match ctrl {
         Controller::Cascade { c1, c2 } => {
@@ -498,7 +495,13 @@ pub fn simulate(plant: &Plant, ctrl: &Controller, opts: &LoopOptions, reference:
         sign: plant.sign,
         max_pole_radius: radius,
         stable: radius < 1.0 - STABILITY_EPS,
-        metrics: CascadeMetrics { loop1: LoopMetrics::default(), loop2: LoopMetrics::default(), total: LoopMetrics::default(), angle_step: None, effort: Effort::default() },
+        metrics: CascadeMetrics {
+            loop1: LoopMetrics::default(),
+            loop2: LoopMetrics::default(),
+            total: LoopMetrics::default(),
+            angle_step: None,
+            effort: Effort::default(),
+        },
     };
     let mut acc1 = IntegralAcc::new(plant.ts);
     let mut acc2 = IntegralAcc::new(plant.ts);
@@ -569,7 +572,14 @@ pub struct ClosedLoopObjective {
 
 impl ClosedLoopObjective {
     /// Checks the inputs once (so that [`Self::evaluate`] can stay allocation-light).
-    pub fn new(plant: Plant, opts: LoopOptions, reference: Vec<f64>, disturbance: Option<Vec<f64>>, cost: Cost, chromosome: Chromosome) -> Result<Self> {
+    pub fn new(
+        plant: Plant,
+        opts: LoopOptions,
+        reference: Vec<f64>,
+        disturbance: Option<Vec<f64>>,
+        cost: Cost,
+        chromosome: Chromosome,
+    ) -> Result<Self> {
         opts.check(plant.ts)?;
         check_finite("reference", &reference)?;
         if reference.len() < 2 {
@@ -686,7 +696,11 @@ mod tests {
                 Err(e) => panic!("{e}"),
             };
             assert_eq!(grows, rho > 1.0, "kp2 {kp2}: radius {rho}");
-            if grows { seen.1 += 1 } else { seen.0 += 1 }
+            if grows {
+                seen.1 += 1
+            } else {
+                seen.0 += 1
+            }
         }
         assert!(seen.0 > 3 && seen.1 > 3, "{seen:?}");
     }
@@ -744,7 +758,10 @@ mod tests {
         let p = arx();
         let bad = Controller::Cascade { c1: PidGains::p(f64::NAN), c2: PidGains::p(1.0) };
         assert!(matches!(simulate(&p, &bad, &LoopOptions::default(), &[1.0; 10], None), Err(Error::InvalidParameter { .. })));
-        assert!(matches!(simulate(&p, &Controller::cascade(ID), &LoopOptions::default(), &[1.0; 10], Some(&[0.0; 9])), Err(Error::Shape { .. })));
+        assert!(matches!(
+            simulate(&p, &Controller::cascade(ID), &LoopOptions::default(), &[1.0; 10], Some(&[0.0; 9])),
+            Err(Error::Shape { .. })
+        ));
         let o = LoopOptions { d_cutoff_hz: Some(500.0), u_limit: None };
         assert!(simulate(&p, &Controller::cascade(ID), &o, &[1.0; 10], None).is_err());
     }

@@ -67,7 +67,7 @@ pub struct PrbsOptions {
     pub nbits: u32,
     /// Samples per PRBS bit (at 250 Hz: 8 -> dt = 0.032 s, the thesis used 0.03 s).
     pub clock: usize,
-    /// PRBS amplitude [us].
+    /// PRBS amplitude \[us\].
     pub amplitude: f64,
     /// Number of PRBS periods recorded.
     pub periods: usize,
@@ -119,7 +119,7 @@ pub fn exact_corrections(s: &SensorSuite, fsw: &mut FswConfig) -> Result<()> {
     Ok(())
 }
 
-/// Linearised rate dynamics of one axis at hover, PWM differential [us] to rate [deg/s]:
+/// Linearised rate dynamics of one axis at hover, PWM differential \[us\] to rate [deg/s]:
 /// `G(s) = K / ((I s + c)(tau_m s + 1))`, `K = (180/pi) dtau/dpwm` (see
 /// [`QuadParams::torque_per_us`]), `c` the damping of the mount (rig bearing or aerodynamic).
 /// Returns `(num, den, poles, dc_gain)` with `den` monic.
@@ -140,11 +140,7 @@ pub fn rate_tf(p: &QuadParams, axis: usize, c: f64) -> (Vec<f64>, Vec<f64>, [f64
 pub fn zoh2(k: f64, a: f64, b: f64, ts: f64) -> ([f64; 2], [f64; 3]) {
     let (p1, p2) = ((-a * ts).exp(), (-b * ts).exp());
     // Step response k/(ab) + B e^-at + C e^-bt: partial fractions of k / (s (s+a)(s+b)).
-    let (aa, bb, cc) = if a > 0.0 {
-        (k / (a * b), k / (a * (a - b)), -k / (b * (a - b)))
-    } else {
-        (f64::NAN, f64::NAN, f64::NAN)
-    };
+    let (aa, bb, cc) = if a > 0.0 { (k / (a * b), k / (a * (a - b)), -k / (b * (a - b))) } else { (f64::NAN, f64::NAN, f64::NAN) };
     let b1 = -aa * (p1 + p2) - bb * (1.0 + p2) - cc * (1.0 + p1);
     let b2 = aa * p1 * p2 + bb * p2 + cc * p1;
     ([-(p1 + p2), p1 * p2], [0.0, b1, b2])
@@ -152,7 +148,7 @@ pub fn zoh2(k: f64, a: f64, b: f64, ts: f64) -> ([f64; 2], [f64; 3]) {
 
 /// Closed-loop PRBS identification of one axis (THESIS §7, Figure 5.47): the cascade holds the
 /// angle at zero, a PRBS is added at the rate controller's output; `data.u` is the plant input
-/// (controller output + PRBS) [us], `data.y` the measured rate (calibrated gyro) [deg/s].
+/// (controller output + PRBS) \[us\], `data.y` the measured rate (calibrated gyro) [deg/s].
 pub fn prbs_identification(o: &PrbsOptions) -> Result<Experiment> {
     let p = &o.params;
     p.validate()?;
@@ -285,12 +281,23 @@ fn log_q(q: &Quat) -> [f64; 3] {
     [q[1] / s * ang, q[2] / s * ang, q[3] / s * ang]
 }
 
+/// Sensor tracks of a playback: gyro [rad/s], accelerometer [g], magnetometer (NaN when absent),
+/// true attitude, true body rate [rad/s].
+type SensorTracks = (Vec<[f64; 3]>, Vec<[f64; 3]>, Vec<[f64; 3]>, Vec<Quat>, Vec<[f64; 3]>);
+
 /// Kinematic playback of an attitude path through the sensors (no dynamics; motors off unless
 /// `w` is given). `path(t) -> (q, omega_body)` is sampled at the sensor rate.
-fn kinematic<F: FnMut(f64) -> (Quat, [f64; 3])>(s: &SensorSuite, n: usize, mut path: F, g_local: f64, rng: &mut ChaCha8Rng) -> (Vec<[f64; 3]>, Vec<[f64; 3]>, Vec<[f64; 3]>, Vec<Quat>, Vec<[f64; 3]>) {
+fn kinematic<F: FnMut(f64) -> (Quat, [f64; 3])>(
+    s: &SensorSuite,
+    n: usize,
+    mut path: F,
+    g_local: f64,
+    rng: &mut ChaCha8Rng,
+) -> SensorTracks {
     let dt = 1.0 / s.fs;
     let mut st = SensorState::new();
-    let (mut gy, mut ac, mut mg, mut qs, mut om) = (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
+    let (mut gy, mut ac, mut mg, mut qs, mut om) =
+        (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
     let _ = g_local;
     for k in 0..n {
         let (q, w) = path(k as f64 * dt);
@@ -436,7 +443,11 @@ pub fn mag_session(duration: f64, fs: f64, sensors: Option<SensorSuite>, seed: u
     let mut comps = [[(0.0, 0.0, 0.0); 3]; 3];
     for ax in comps.iter_mut() {
         for c in ax.iter_mut() {
-            *c = (rng.random_range(0.4..1.0), std::f64::consts::TAU * rng.random_range(0.05..0.4), rng.random_range(0.0..std::f64::consts::TAU));
+            *c = (
+                rng.random_range(0.4..1.0),
+                std::f64::consts::TAU * rng.random_range(0.05..0.4),
+                rng.random_range(0.0..std::f64::consts::TAU),
+            );
         }
     }
     let dt = 1.0 / fs;
@@ -473,7 +484,7 @@ pub fn mag_session(duration: f64, fs: f64, sensors: Option<SensorSuite>, seed: u
 /// Motor/propeller balancing runs (THESIS §4, §5.4): on the bench, each motor alone and then all
 /// four at `pwm` for `duration` s, accelerometer at `fs` Hz without the chip low-pass, once with
 /// the `before` and once with the `after` imbalance amplitudes [g at hover speed].
-/// Keys: `before/m1`..`before/m4`, `before/all`, `after/...` (accelerometer [g], N x 3).
+/// Keys: `before/m1`..`before/m4`, `before/all`, `after/...` (accelerometer \[g\], N x 3).
 pub fn balancing(pwm: Option<f64>, duration: f64, fs: f64, before: [f64; 4], after: [f64; 4], seed: u64) -> Result<Experiment> {
     check_positive("duration", duration)?;
     check_positive("fs", fs)?;
@@ -540,14 +551,24 @@ pub struct HoverOptions {
     pub params: QuadParams,
     pub sensors: Option<SensorSuite>,
     pub calibrated: bool,
-    /// Angle reference per control tick [deg] (None: level).
+    /// Angle reference per control tick \[deg\] (None: level).
     pub reference: Option<Vec<[f64; 3]>>,
     pub seed: u64,
 }
 
 impl Default for HoverOptions {
     fn default() -> Self {
-        HoverOptions { duration: 30.0, z_ref: 1.0, wind: Wind::default(), gains: None, params: QuadParams::thesis(), sensors: None, calibrated: true, reference: None, seed: 0 }
+        HoverOptions {
+            duration: 30.0,
+            z_ref: 1.0,
+            wind: Wind::default(),
+            gains: None,
+            params: QuadParams::thesis(),
+            sensors: None,
+            calibrated: true,
+            reference: None,
+            seed: 0,
+        }
     }
 }
 
@@ -589,8 +610,16 @@ pub fn hover_hold(o: &HoverOptions) -> Result<Experiment> {
 
 /// Thrust-stand sweep (THESIS §5.7.1, Figure 5.42): one motor on the bench stepped through
 /// `pwm_levels`, each settled `settle` s then recorded `hold` s at 1 kHz: tachometer speed
-/// [rad/s], load-cell thrust [N] and reaction torque [N m], each with white noise.
-pub fn thrust_stand(pwm_levels: &[f64], settle: f64, hold: f64, motor: usize, noise: [f64; 3], params: Option<QuadParams>, seed: u64) -> Result<Experiment> {
+/// [rad/s], load-cell thrust \[N\] and reaction torque [N m], each with white noise.
+pub fn thrust_stand(
+    pwm_levels: &[f64],
+    settle: f64,
+    hold: f64,
+    motor: usize,
+    noise: [f64; 3],
+    params: Option<QuadParams>,
+    seed: u64,
+) -> Result<Experiment> {
     let p = params.unwrap_or_else(QuadParams::thesis);
     p.validate()?;
     crate::error::check_finite("pwm_levels", pwm_levels)?;
@@ -655,7 +684,15 @@ pub fn thrust_stand(pwm_levels: &[f64], settle: f64, hold: f64, motor: usize, no
 
 /// Motor step on the bench: PWM from `pwm0` to `pwm1` at `t_step`, tachometer at 1 kHz with
 /// `noise` [rad/s]; truth: the motor time constant.
-pub fn motor_step(pwm0: f64, pwm1: f64, t_step: f64, duration: f64, noise: f64, params: Option<QuadParams>, seed: u64) -> Result<Experiment> {
+pub fn motor_step(
+    pwm0: f64,
+    pwm1: f64,
+    t_step: f64,
+    duration: f64,
+    noise: f64,
+    params: Option<QuadParams>,
+    seed: u64,
+) -> Result<Experiment> {
     let p = params.unwrap_or_else(QuadParams::thesis);
     p.validate()?;
     for (n, v) in [("pwm0", pwm0), ("pwm1", pwm1)] {
@@ -704,13 +741,24 @@ pub fn motor_step(pwm0: f64, pwm1: f64, t_step: f64, duration: f64, noise: f64, 
 }
 
 /// Bifilar pendulum (THESIS eq 5.2-5.4) about body `axis`: wires of length `l_wire` at distance
-/// `b` from the centre of gravity, released from `theta0` [rad], light viscous damping ratio
-/// `zeta`; records the angle [rad] and the rate [rad/s] at `fs` with white noise `noise`
+/// `b` from the centre of gravity, released from `theta0` \[rad\], light viscous damping ratio
+/// `zeta`; records the angle \[rad\] and the rate [rad/s] at `fs` with white noise `noise`
 /// (angle, rate). The exact geometry is integrated (RK4, 10 steps per sample):
 /// `I theta'' = -m g b^2 sin(theta) / sqrt(L^2 - 2 b^2 (1 - cos theta)) - 2 zeta w_n I theta'`,
 /// whose small-angle form is eq 5.2.
 #[allow(clippy::too_many_arguments)]
-pub fn bifilar(axis: usize, b: f64, l_wire: f64, theta0: f64, zeta: f64, duration: f64, fs: f64, noise: [f64; 2], params: Option<QuadParams>, seed: u64) -> Result<Experiment> {
+pub fn bifilar(
+    axis: usize,
+    b: f64,
+    l_wire: f64,
+    theta0: f64,
+    zeta: f64,
+    duration: f64,
+    fs: f64,
+    noise: [f64; 2],
+    params: Option<QuadParams>,
+    seed: u64,
+) -> Result<Experiment> {
     let p = params.unwrap_or_else(QuadParams::thesis);
     p.validate()?;
     if axis > 2 {
@@ -724,7 +772,8 @@ pub fn bifilar(axis: usize, b: f64, l_wire: f64, theta0: f64, zeta: f64, duratio
     let i = p.inertia[axis];
     let k = p.mass * p.g * b * b / l_wire;
     let wn = (k / i).sqrt();
-    let restoring = move |th: f64| -p.mass * p.g * b * b * th.sin() / (l_wire * l_wire - 2.0 * b * b * (1.0 - th.cos())).max(1e-12).sqrt() / i;
+    let restoring =
+        move |th: f64| -p.mass * p.g * b * b * th.sin() / (l_wire * l_wire - 2.0 * b * b * (1.0 - th.cos())).max(1e-12).sqrt() / i;
     let (data, truth) = oscillation(restoring, wn, theta0, zeta, duration, fs, noise, seed)?;
     let mut truth = truth;
     truth.scalar("inertia", i);
@@ -751,7 +800,16 @@ pub fn pendulum(l_wire: f64, theta0: f64, zeta: f64, duration: f64, fs: f64, noi
 }
 
 #[allow(clippy::too_many_arguments)]
-fn oscillation<F: Fn(f64) -> f64>(acc: F, wn: f64, theta0: f64, zeta: f64, duration: f64, fs: f64, noise: [f64; 2], seed: u64) -> Result<(Named, Named)> {
+fn oscillation<F: Fn(f64) -> f64>(
+    acc: F,
+    wn: f64,
+    theta0: f64,
+    zeta: f64,
+    duration: f64,
+    fs: f64,
+    noise: [f64; 2],
+    seed: u64,
+) -> Result<(Named, Named)> {
     if !(theta0.is_finite() && theta0.abs() > 0.0 && theta0.abs() < 1.0) {
         return Err(Error::invalid("theta0", theta0, "must be finite, non-zero and below 1 rad"));
     }
@@ -784,7 +842,10 @@ fn oscillation<F: Fn(f64) -> f64>(acc: F, wn: f64, theta0: f64, zeta: f64, durat
             let k2 = f([x[0] + 0.5 * h * k1[0], x[1] + 0.5 * h * k1[1]]);
             let k3 = f([x[0] + 0.5 * h * k2[0], x[1] + 0.5 * h * k2[1]]);
             let k4 = f([x[0] + h * k3[0], x[1] + h * k3[1]]);
-            x = [x[0] + h / 6.0 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]), x[1] + h / 6.0 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])];
+            x = [
+                x[0] + h / 6.0 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
+                x[1] + h / 6.0 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
+            ];
         }
     }
     let mut data = Named::default();

@@ -122,22 +122,22 @@ pub fn loop_metrics(e: &[f64], ts: f64) -> Result<LoopMetrics> {
 /// Step-response characteristics of `y` after the first step of `r`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StepMetrics {
-    /// Time of the step [s] and its size (target - previous level).
+    /// Time of the step \[s\] and its size (target - previous level).
     pub t_step: f64,
     pub amplitude: f64,
     /// Largest excursion beyond the target in the step's direction, % of |amplitude| (>= 0).
     pub overshoot_pct: f64,
-    /// Peak value and its time after the step [s].
+    /// Peak value and its time after the step \[s\].
     pub peak: f64,
     pub peak_time: f64,
-    /// 10 % to 90 % rise time [s]; None if 90 % is never reached within the segment.
+    /// 10 % to 90 % rise time \[s\]; None if 90 % is never reached within the segment.
     pub rise_time: Option<f64>,
-    /// Time after the step [s] from which |y - target| stays within `band` |amplitude|; None if
+    /// Time after the step \[s\] from which |y - target| stays within `band` |amplitude|; None if
     /// the output is still outside the band at the end of the segment.
     pub settling_time: Option<f64>,
     /// target - y at the end of the segment.
     pub steady_state_error: f64,
-    /// Length of the constant-reference segment analysed [s].
+    /// Length of the constant-reference segment analysed \[s\].
     pub segment: f64,
 }
 

@@ -32,7 +32,7 @@ impl Table {
         Table { cols: C, data: rows.iter().flatten().copied().collect() }
     }
     pub fn rows(&self) -> usize {
-        if self.cols == 0 { 0 } else { self.data.len() / self.cols }
+        self.data.len().checked_div(self.cols).unwrap_or(0)
     }
     pub fn push(&mut self, row: &[f64]) {
         debug_assert_eq!(row.len(), self.cols);
@@ -77,9 +77,9 @@ pub struct Wind {
     pub mean: [f64; 3],
     /// Gust standard deviation per axis [m/s] (first-order Gauss-Markov).
     pub gust_std: [f64; 3],
-    /// Gust correlation time [s].
+    /// Gust correlation time \[s\].
     pub gust_tau: f64,
-    /// Constant external force (world) [N] and torque (body) [N m].
+    /// Constant external force (world) \[N\] and torque (body) [N m].
     pub force: [f64; 3],
     pub torque: [f64; 3],
 }
@@ -103,20 +103,22 @@ impl Wind {
 /// Throttle of the closed loop.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Throttle {
-    /// A fixed pulse [us].
+    /// A fixed pulse \[us\].
     Constant(f64),
-    /// One pulse per control tick [us].
+    /// One pulse per control tick \[us\].
     Series(Vec<f64>),
-    /// Altitude hold to this height [m] (needs `FswConfig::altitude`).
+    /// Altitude hold to this height \[m\] (needs `FswConfig::altitude`).
     Altitude(f64),
 }
 
 /// What drives the motors.
+// One Drive exists per simulation; boxing the larger variant would save nothing.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq)]
 pub enum Drive {
-    /// PWM per motor, one row per control tick [us].
+    /// PWM per motor, one row per control tick \[us\].
     OpenLoop { pwm: Vec<[f64; 4]> },
-    /// The flight software with angle references [deg] and excitation [us] per control tick.
+    /// The flight software with angle references \[deg\] and excitation \[us\] per control tick.
     Closed { fsw: FswConfig, reference: Vec<[f64; 3]>, excitation: Vec<[f64; 3]>, throttle: Throttle },
 }
 
@@ -136,11 +138,11 @@ pub struct SimConfig {
     pub mount: Mount,
     pub sensors: SensorSuite,
     pub wind: Wind,
-    /// RK4 step [s] (default 0.001).
+    /// RK4 step \[s\] (default 0.001).
     pub dt: f64,
-    /// Control period [s] (0.004, 250 Hz).
+    /// Control period \[s\] (0.004, 250 Hz).
     pub control_ts: f64,
-    /// Barometer noise [m] (1-sigma).
+    /// Barometer noise \[m\] (1-sigma).
     pub baro_noise: f64,
     pub init: State,
     pub seed: u64,
@@ -152,7 +154,17 @@ impl SimConfig {
         let params = QuadParams::thesis();
         let w0 = params.hover_speed();
         let init = State { w: [w0; 4], ..State::default() };
-        SimConfig { sensors: SensorSuite::thesis(w0), params, mount, wind: Wind::default(), dt: 0.001, control_ts: 0.004, baro_noise: 0.05, init, seed }
+        SimConfig {
+            sensors: SensorSuite::thesis(w0),
+            params,
+            mount,
+            wind: Wind::default(),
+            dt: 0.001,
+            control_ts: 0.004,
+            baro_noise: 0.05,
+            init,
+            seed,
+        }
     }
 }
 
@@ -171,8 +183,8 @@ fn ratio(what: &str, a: f64, b: f64) -> Result<usize> {
 }
 
 /// Runs the simulation for `drive.ticks()` control periods. The record (one row per sensor
-/// sample) holds `t`, `pos`, `vel`, `quat`, `euler` [rad], `omega` [rad/s], `w` [rad/s], `pwm` [us],
-/// `force` (true specific force [g]), `gyro`, `acc`, `mag` (raw sensor readings), `baro` [m] and,
+/// sample) holds `t`, `pos`, `vel`, `quat`, `euler` \[rad\], `omega` [rad/s], `w` [rad/s], `pwm` \[us\],
+/// `force` (true specific force \[g\]), `gyro`, `acc`, `mag` (raw sensor readings), `baro` \[m\] and,
 /// in closed loop, the flight software's `angle_est`, `rate`, `rate_raw`, `rate_sp`, `c2`, `u`,
 /// `excitation`, `throttle`, `z_est`. Sensors are sampled, and the control computed, at the start
 /// of each period from the state at that instant; the PWM then holds over the period.
@@ -187,9 +199,7 @@ pub fn simulate(cfg: &SimConfig, drive: &Drive) -> Result<Named> {
         return Err(Error::invalid("baro_noise", cfg.baro_noise, "must be finite and >= 0"));
     }
     let x0 = cfg.init.pack();
-    if let Err(e) = crate::error::check_finite("initial state", &x0) {
-        return Err(e);
-    }
+    crate::error::check_finite("initial state", &x0)?;
     let qn = (x0[6] * x0[6] + x0[7] * x0[7] + x0[8] * x0[8] + x0[9] * x0[9]).sqrt();
     if (qn - 1.0).abs() > 1e-6 {
         return Err(Error::invalid("initial quaternion norm", qn, "must be 1"));
@@ -197,7 +207,7 @@ pub fn simulate(cfg: &SimConfig, drive: &Drive) -> Result<Named> {
     let spc = ratio("control_ts / dt", cfg.control_ts, cfg.dt)?;
     let sps = ratio("1 / (fs dt)", 1.0 / cfg.sensors.fs, cfg.dt)?;
     let ticks = drive.ticks();
-    let steps = ticks.checked_mul(spc).unwrap_or(usize::MAX);
+    let steps = ticks.saturating_mul(spc);
     if steps > MAX_STEPS {
         return Err(Error::ResourceLimit { what: "physics steps".into(), requested: steps, limit: MAX_STEPS });
     }
@@ -228,12 +238,20 @@ pub fn simulate(cfg: &SimConfig, drive: &Drive) -> Result<Named> {
             match throttle {
                 Throttle::Series(s) if s.len() != reference.len() => return Err(Error::shape("throttle rows", reference.len(), s.len())),
                 Throttle::Series(s) => crate::error::check_finite("throttle", s)?,
-                Throttle::Constant(v) | Throttle::Altitude(v) if !v.is_finite() => return Err(Error::invalid("throttle", v, "must be finite")),
-                Throttle::Altitude(_) if f.altitude.is_none() => return Err(Error::invalid("throttle", "altitude", "needs FswConfig::altitude")),
+                Throttle::Constant(v) | Throttle::Altitude(v) if !v.is_finite() => {
+                    return Err(Error::invalid("throttle", v, "must be finite"))
+                }
+                Throttle::Altitude(_) if f.altitude.is_none() => {
+                    return Err(Error::invalid("throttle", "altitude", "needs FswConfig::altitude"))
+                }
                 _ => {}
             }
             if spc % sps != 0 {
-                return Err(Error::invalid("sensor rate", cfg.sensors.fs, "closed loop needs the sensor rate to be a multiple of the control rate"));
+                return Err(Error::invalid(
+                    "sensor rate",
+                    cfg.sensors.fs,
+                    "closed loop needs the sensor rate to be a multiple of the control rate",
+                ));
             }
             if (f.ts - cfg.control_ts).abs() > 1e-12 {
                 return Err(Error::invalid("fsw.ts", f.ts, "must equal control_ts"));
@@ -321,9 +339,20 @@ pub fn simulate(cfg: &SimConfig, drive: &Drive) -> Result<Named> {
                             Throttle::Series(s) => s[tick],
                         };
                         exc_now = excitation[tick];
-                        let inp = FswInput { gyro: g, acc: a, mag: m, baro: Some(baro), reference: reference[tick], throttle_or_z: thr, excitation: exc_now };
+                        let inp = FswInput {
+                            gyro: g,
+                            acc: a,
+                            mag: m,
+                            baro: Some(baro),
+                            reference: reference[tick],
+                            throttle_or_z: thr,
+                            excitation: exc_now,
+                        };
                         last = fs.step(&inp).map_err(|e| match e {
-                            Error::Calibration { reason } => Error::UnstableSimulation { reason: format!("flight software at tick {tick}: {reason}"), max_pole_radius: f64::NAN },
+                            Error::Calibration { reason } => Error::UnstableSimulation {
+                                reason: format!("flight software at tick {tick}: {reason}"),
+                                max_pole_radius: f64::NAN,
+                            },
                             o => o,
                         })?;
                         pwm = last.pwm;
@@ -363,7 +392,10 @@ pub fn simulate(cfg: &SimConfig, drive: &Drive) -> Result<Named> {
         let ok = xn.iter().all(|v| v.is_finite()) && xn[10..13].iter().all(|v| v.abs() < 1e4) && xn[0..3].iter().all(|v| v.abs() < 1e7);
         if !ok {
             return Err(Error::UnstableSimulation {
-                reason: format!("the state left its physical range at t = {:.4} s (body rate above 1e4 rad/s or position above 1e7 m)", (step + 1) as f64 * cfg.dt),
+                reason: format!(
+                    "the state left its physical range at t = {:.4} s (body rate above 1e4 rad/s or position above 1e7 m)",
+                    (step + 1) as f64 * cfg.dt
+                ),
                 max_pole_radius: f64::NAN,
             });
         }

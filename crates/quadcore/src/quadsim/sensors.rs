@@ -6,18 +6,18 @@
 //! units) plus an optional bias random walk. `K` and `o` come from the thesis' models:
 //!
 //! - accelerometer, eq 3.1 `a_f = T S (a_n - b)` is the correction, so the raw reading is
-//!   `a_n = (T S)^-1 a + b` [g], with `T = [[1,0,0],[Txy,1,0],[Txz,Tyz,1]]`, `S = diag(s)`; the
+//!   `a_n = (T S)^-1 a + b` \[g\], with `T = [[1,0,0],[Txy,1,0],[Txz,Tyz,1]]`, `S = diag(s)`; the
 //!   defaults are the thesis' fitted values (THESIS §2), so an exact calibration returns them;
 //! - gyro, eq 3.2 `Y_g - B_g = T_g M_g S_g U_g`: `raw = T_g M_g S_g w + B_g` [rad/s] with
 //!   `T_g` unit lower-triangular (non-orthogonality), `M_g` the ZYX rotation of three small
 //!   misalignment angles, `S_g` the scale factors;
-//! - magnetometer, eq 3.6 `H = A h + b + E` [uT] with `A = S M A_s` (scale, non-orthogonality,
+//! - magnetometer, eq 3.6 `H = A h + b + E` \[uT\] with `A = S M A_s` (scale, non-orthogonality,
 //!   soft iron) and `b` (hard iron + offset; the default is the thesis' fitted b).
 //!
 //! Rotor imbalance adds to the accelerometer, per rotor `i`, a vector rotating with the rotor
 //! angle `theta_i` (integrated rotor speed, spin sign included):
 //! `a_vib,i = A_i (w_i / w_ref)^2 sum_k h_k [cos k theta_i, sin k theta_i, a_z [k = 1] cos theta_i]`
-//! [g]: the centrifugal force of an imbalance grows with the square of the speed; `h_1 = 1`,
+//! \[g\]: the centrifugal force of an imbalance grows with the square of the speed; `h_1 = 1`,
 //! higher entries are the harmonics (misalignment, looseness, blade passing). The amplitudes are
 //! accelerations at the IMU (the frame's transmissibility folded in), not rigid-body forces.
 
@@ -76,7 +76,7 @@ pub fn inv3(m: &Mat3) -> Result<Mat3> {
     Ok(inv)
 }
 
-/// ZYX rotation matrix of the angles (roll, pitch, yaw) [rad].
+/// ZYX rotation matrix of the angles (roll, pitch, yaw) \[rad\].
 pub fn rot_zyx(a: &[f64; 3]) -> Mat3 {
     let (sr, cr) = a[0].sin_cos();
     let (sp, cp) = a[1].sin_cos();
@@ -122,7 +122,7 @@ impl Triad {
         Triad { matrix: I3, offset: [0.0; 3], noise: [0.0; 3], bias_walk: 0.0, lsb: 0.0, range: f64::INFINITY, lowpass_hz: None }
     }
 
-    /// Accelerometer from the eq 3.1 correction parameters: `K = (T S)^-1`, `o = b` [g].
+    /// Accelerometer from the eq 3.1 correction parameters: `K = (T S)^-1`, `o = b` \[g\].
     pub fn accel_eq31(b: [f64; 3], s: [f64; 3], t: [f64; 3]) -> Result<Triad> {
         let k = inv3(&matmul(&lower_unit(&t), &diag(&s)))?;
         Ok(Triad { matrix: k, offset: b, ..Triad::ideal() })
@@ -134,7 +134,7 @@ impl Triad {
         Triad { matrix: k, offset: bias, ..Triad::ideal() }
     }
 
-    /// Magnetometer from eq 3.6: `K = A`, `o = b` [uT].
+    /// Magnetometer from eq 3.6: `K = A`, `o = b` \[uT\].
     pub fn mag_eq36(a: Mat3, b: [f64; 3]) -> Triad {
         Triad { matrix: a, offset: b, ..Triad::ideal() }
     }
@@ -180,7 +180,7 @@ impl Triad {
 /// Rotor-imbalance vibration seen by the accelerometer (see the module documentation).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Vibration {
-    /// 1x radial amplitude of each rotor at `w_ref` [g].
+    /// 1x radial amplitude of each rotor at `w_ref` \[g\].
     pub amplitude: [f64; 4],
     /// Reference rotor speed of the amplitudes [rad/s] (default: hover).
     pub w_ref: f64,
@@ -188,7 +188,7 @@ pub struct Vibration {
     pub harmonics: Vec<f64>,
     /// Axial (body z) component of the 1x order, relative to the radial one.
     pub axial: f64,
-    /// Phase of each rotor's imbalance at t = 0 [rad].
+    /// Phase of each rotor's imbalance at t = 0 \[rad\].
     pub phase: [f64; 4],
 }
 
@@ -197,9 +197,9 @@ impl Vibration {
         Vibration { amplitude: [0.0; 4], w_ref: 1.0, harmonics: vec![1.0], axial: 0.0, phase: [0.0; 4] }
     }
 
-    /// Motor + propeller imbalance as balanced in the thesis (Table "after", THESIS §4) [g].
+    /// Motor + propeller imbalance as balanced in the thesis (Table "after", THESIS §4) \[g\].
     pub const AFTER: [f64; 4] = [1.09, 0.89, 1.28, 1.12];
-    /// Motor + propeller imbalance before balancing (Table "before") [g].
+    /// Motor + propeller imbalance before balancing (Table "before") \[g\].
     pub const BEFORE: [f64; 4] = [1.99, 1.89, 1.78, 1.92];
 
     pub fn with_amplitudes(amplitude: [f64; 4], w_ref: f64) -> Vibration {
@@ -221,7 +221,7 @@ impl Vibration {
         Ok(())
     }
 
-    /// Vibration acceleration [g] for rotor speeds `w` and rotor angles `theta`.
+    /// Vibration acceleration \[g\] for rotor speeds `w` and rotor angles `theta`.
     pub fn accel(&self, w: &[f64; 4], theta: &[f64; 4]) -> [f64; 3] {
         let mut a = [0.0; 3];
         for i in 0..4 {
@@ -247,14 +247,14 @@ impl Vibration {
 pub struct SensorSuite {
     /// Gyro [rad/s].
     pub gyro: Triad,
-    /// Accelerometer [g].
+    /// Accelerometer \[g\].
     pub acc: Triad,
-    /// Magnetometer [uT] (None: not fitted).
+    /// Magnetometer \[uT\] (None: not fitted).
     pub mag: Option<Triad>,
-    /// Earth field in the world frame (x north, z up) [uT].
+    /// Earth field in the world frame (x north, z up) \[uT\].
     pub field: [f64; 3],
     pub vibration: Vibration,
-    /// Sample rate of the IMU [Hz]; a multiple of it must be the integration rate.
+    /// Sample rate of the IMU \[Hz\]; a multiple of it must be the integration rate.
     pub fs: f64,
 }
 
@@ -300,7 +300,14 @@ impl SensorSuite {
 
     /// Error-free, noise-free sensors without vibration.
     pub fn ideal() -> SensorSuite {
-        SensorSuite { gyro: Triad::ideal(), acc: Triad::ideal(), mag: Some(Triad::ideal()), field: [28.0, 0.0, -35.0], vibration: Vibration::none(), fs: 250.0 }
+        SensorSuite {
+            gyro: Triad::ideal(),
+            acc: Triad::ideal(),
+            mag: Some(Triad::ideal()),
+            field: [28.0, 0.0, -35.0],
+            vibration: Vibration::none(),
+            fs: 250.0,
+        }
     }
 
     pub fn validate(&self) -> Result<()> {
@@ -327,7 +334,7 @@ pub struct SensorState {
     acc_lp: [f64; 3],
     gyro_walk: [f64; 3],
     acc_walk: [f64; 3],
-    /// Rotor angles [rad].
+    /// Rotor angles \[rad\].
     pub theta: [f64; 4],
     started: bool,
 }
@@ -337,10 +344,21 @@ impl SensorState {
         SensorState { gyro_lp: [0.0; 3], acc_lp: [0.0; 3], gyro_walk: [0.0; 3], acc_walk: [0.0; 3], theta: [0.0; 4], started: false }
     }
 
-    /// Advances the continuous parts by `dt` [s]: rotor angles (trapezoid of the speeds before
+    /// Advances the continuous parts by `dt` \[s\]: rotor angles (trapezoid of the speeds before
     /// and after the step), the low-pass filters on the true rate `omega` [rad/s] and specific
-    /// force + vibration `f` [g], the bias random walks.
-    pub fn advance<R: Rng>(&mut self, s: &SensorSuite, dt: f64, w_before: &[f64; 4], w_after: &[f64; 4], omega: &[f64; 3], f: &[f64; 3], rng: &mut R) {
+    /// force + vibration `f` \[g\], the bias random walks.
+    // One argument per physical input of the sensor model; a struct would only rename them.
+    #[allow(clippy::too_many_arguments)]
+    pub fn advance<R: Rng>(
+        &mut self,
+        s: &SensorSuite,
+        dt: f64,
+        w_before: &[f64; 4],
+        w_after: &[f64; 4],
+        omega: &[f64; 3],
+        f: &[f64; 3],
+        rng: &mut R,
+    ) {
         for i in 0..4 {
             self.theta[i] += super::ROTOR_SPIN[i] * 0.5 * (w_before[i] + w_after[i]) * dt;
             // Keep the angle bounded so the phase keeps its precision over long runs.
@@ -373,7 +391,7 @@ impl SensorState {
         }
     }
 
-    /// Samples the gyro [rad/s], accelerometer [g] and magnetometer [uT]; `q` is the attitude.
+    /// Samples the gyro [rad/s], accelerometer \[g\] and magnetometer \[uT\]; `q` is the attitude.
     pub fn sample<R: Rng>(&self, s: &SensorSuite, q: &crate::filters::quat::Quat, rng: &mut R) -> ([f64; 3], [f64; 3], Option<[f64; 3]>) {
         let g = s.gyro.read(&self.gyro_lp, &self.gyro_walk, rng);
         let a = s.acc.read(&self.acc_lp, &self.acc_walk, rng);

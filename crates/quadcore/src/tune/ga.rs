@@ -196,13 +196,21 @@ fn check_options(o: &GaOptions, bounds: &Bounds) -> Result<()> {
         }
     }
     match o.crossover {
-        Crossover::Sbx { eta } if !(eta.is_finite() && eta > 0.0) => return Err(Error::invalid("crossover eta", eta, "must be finite and > 0")),
-        Crossover::Blend { alpha } if !(alpha.is_finite() && alpha >= 0.0) => return Err(Error::invalid("blend alpha", alpha, "must be finite and >= 0")),
+        Crossover::Sbx { eta } if !(eta.is_finite() && eta > 0.0) => {
+            return Err(Error::invalid("crossover eta", eta, "must be finite and > 0"))
+        }
+        Crossover::Blend { alpha } if !(alpha.is_finite() && alpha >= 0.0) => {
+            return Err(Error::invalid("blend alpha", alpha, "must be finite and >= 0"))
+        }
         _ => {}
     }
     match o.mutation {
-        Mutation::Gaussian { sigma } if !(sigma.is_finite() && sigma > 0.0) => return Err(Error::invalid("mutation sigma", sigma, "must be finite and > 0")),
-        Mutation::Polynomial { eta } if !(eta.is_finite() && eta > 0.0) => return Err(Error::invalid("mutation eta", eta, "must be finite and > 0")),
+        Mutation::Gaussian { sigma } if !(sigma.is_finite() && sigma > 0.0) => {
+            return Err(Error::invalid("mutation sigma", sigma, "must be finite and > 0"))
+        }
+        Mutation::Polynomial { eta } if !(eta.is_finite() && eta > 0.0) => {
+            return Err(Error::invalid("mutation eta", eta, "must be finite and > 0"))
+        }
         _ => {}
     }
     if let Some(t) = o.target {
@@ -347,10 +355,12 @@ where
         pop.push(x);
     }
     while pop.len() < opts.population {
-        let x: Vec<f64> = (0..n).map(|g| {
-            let u: f64 = rng.random();
-            bounds.lower[g] + u * (bounds.upper[g] - bounds.lower[g])
-        }).collect();
+        let x: Vec<f64> = (0..n)
+            .map(|g| {
+                let u: f64 = rng.random();
+                bounds.lower[g] + u * (bounds.upper[g] - bounds.lower[g])
+            })
+            .collect();
         pop.push(x);
     }
     let check_len = |c: &Vec<Option<f64>>, want: usize| -> Result<()> {
@@ -366,7 +376,12 @@ where
             check_len(&c, pop.len())?;
             sanitize(c)
         }
-        None => return Err(Error::NoConvergence { what: "genetic algorithm".into(), reason: "interrupted before the initial population was evaluated".into() }),
+        None => {
+            return Err(Error::NoConvergence {
+                what: "genetic algorithm".into(),
+                reason: "interrupted before the initial population was evaluated".into(),
+            })
+        }
     };
     evaluations += pop.len();
     let mut history = vec![stats(0, &pop, &cost, bounds)];
@@ -490,7 +505,15 @@ mod tests {
     fn rastrigin_finds_the_global_basin() {
         let b = Bounds::new(vec![-5.12; 2], vec![5.12; 2]).unwrap();
         for crossover in [Crossover::Sbx { eta: 10.0 }, Crossover::Blend { alpha: 0.5 }] {
-            let o = GaOptions { population: 80, generations: 150, seed: 3, crossover, mutation: Mutation::Gaussian { sigma: 0.05 }, mutation_rate: Some(0.3), ..Default::default() };
+            let o = GaOptions {
+                population: 80,
+                generations: 150,
+                seed: 3,
+                crossover,
+                mutation: Mutation::Gaussian { sigma: 0.05 },
+                mutation_rate: Some(0.3),
+                ..Default::default()
+            };
             let r = minimize(rastrigin, &b, &o).unwrap();
             assert!(r.best_cost < 0.05, "{crossover:?}: {:?} {}", r.best, r.best_cost);
         }
@@ -533,10 +556,15 @@ mod tests {
         assert_eq!(r.termination, Termination::Stalled);
         assert_eq!(r.history.len(), 4);
         let mut calls = 0;
-        let r = minimize_with(|p: &[Vec<f64>]| {
-            calls += 1;
-            Ok(if calls > 2 { None } else { Some(p.iter().map(|x| sphere(x)).collect()) })
-        }, &b, &GaOptions::default()).unwrap();
+        let r = minimize_with(
+            |p: &[Vec<f64>]| {
+                calls += 1;
+                Ok(if calls > 2 { None } else { Some(p.iter().map(|x| sphere(x)).collect()) })
+            },
+            &b,
+            &GaOptions::default(),
+        )
+        .unwrap();
         assert_eq!(r.termination, Termination::Interrupted);
         assert_eq!(r.history.len(), 2);
     }

@@ -1,14 +1,23 @@
 //! GA tuning of the cascade and of state feedback on an identified plant (THESIS §9).
 //!
+//! Owns: closed-loop simulation of a polynomial plant ([`cascade`]), response metrics ([`metrics`]),
+//! the real-coded GA ([`ga`]) and the tuning that combines them. Leaves to others: the models
+//! ([`crate::ident`]), the PID element ([`crate::sim::Pid`]); LQR and Bryson's rule live in the
+//! Python layer (Riccati equations by scipy).
+//!
 //! The chromosome is (C1 Kp, C2 Kp, C2 Ki, C2 Kd) for the cascade (the thesis' option 2) or
 //! (k1, k2) for state feedback; the fitness is the chosen criterion of the angle error plus
 //! (cascade only) that of the rate error, THESIS §9: `F = ITAE_C1 + ITAE_C2`. Candidates that
 //! do not stabilise the loop are rejected ([`ClosedLoopObjective::evaluate`] returns None).
 //! Fitness is evaluated across the population in parallel.
 
-use super::cascade::{closed_loop_radius, ClosedLoopObjective, Controller};
+pub mod cascade;
+pub mod ga;
+pub mod metrics;
+
 use crate::error::{Error, Result};
-use crate::ga::{minimize, Bounds, GaOptions, GaResult};
+use cascade::{closed_loop_radius, ClosedLoopObjective, Controller};
+use ga::{minimize, Bounds, GaOptions, GaResult};
 
 /// A tuned controller with the GA run that found it.
 #[derive(Debug, Clone)]
@@ -34,7 +43,10 @@ pub fn tune(objective: &ClosedLoopObjective, bounds: &Bounds, opts: &GaOptions) 
                 .controller(&mid)
                 .and_then(|c| closed_loop_radius(&objective.plant, &c, &objective.opts))
                 .unwrap_or(f64::NAN);
-            return Err(Error::UnstableSimulation { reason: format!("no candidate stabilised the closed loop ({reason})"), max_pole_radius: radius });
+            return Err(Error::UnstableSimulation {
+                reason: format!("no candidate stabilised the closed loop ({reason})"),
+                max_pole_radius: radius,
+            });
         }
         Err(e) => return Err(e),
     };
@@ -46,9 +58,9 @@ pub fn tune(objective: &ClosedLoopObjective, bounds: &Bounds, opts: &GaOptions) 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sim::cascade::{reference, Chromosome, LoopOptions, Plant, ReferenceShape};
-    use crate::sim::metrics::Cost;
     use crate::sim::thesis_arx10105;
+    use crate::tune::cascade::{reference, Chromosome, LoopOptions, Plant, ReferenceShape};
+    use crate::tune::metrics::Cost;
 
     fn objective(ch: Chromosome) -> ClosedLoopObjective {
         let (a, b) = thesis_arx10105();
