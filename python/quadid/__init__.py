@@ -120,3 +120,8 @@ __all__ = [
     "InternalError",
     "QuadidWarning",
 ]
+
+
+def __dir__() -> list:
+    """The public surface only (no helper imports such as ``annotations``)."""
+    return sorted(__all__)

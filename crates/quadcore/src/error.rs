@@ -1,6 +1,9 @@
 //! One error type for the whole core. Each variant maps to one Python exception class in the
 //! binding layer (see `quadpy/src/errors.rs`), so the variants carry the numbers a user needs
 //! to act on the failure (which channel, which index, what was needed).
+//!
+//! Owns: the error enum and the constructors and checks (`check_finite`, `check_positive`) every
+//! module uses. Leaves to others: the mapping to Python exception classes (`quadpy/src/errors.rs`).
 
 use std::fmt;
 

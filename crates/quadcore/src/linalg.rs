@@ -3,6 +3,9 @@
 //! nalgebra has documented panicking paths (SVD sorting on NaN, `ColPivQR::solve` on tall
 //! systems, unbounded iteration counts). Public code in quadcore calls only the routines here,
 //! which check finiteness first, bound every iteration and return `Option`/`Result`.
+//!
+//! Owns: the only calls into nalgebra's factorisations and eigen-solvers, wrapped. Leaves to
+//! others: the estimators built on them ([`crate::ident`], [`crate::calib`], [`crate::greybox`]).
 
 use nalgebra::{DMatrix, DVector};
 

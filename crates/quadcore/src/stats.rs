@@ -1,6 +1,9 @@
 //! Distribution functions for the residual tests: log-gamma, regularised incomplete gamma,
 //! chi-square tail and the normal quantile. Implemented here so the whole residual analysis
 //! runs in the core; the Python tests compare them with scipy.stats.
+//!
+//! Owns: the special functions of the residual tests. Leaves to others: the tests themselves
+//! ([`crate::ident::resid`]).
 
 use std::f64::consts::PI;
 
