@@ -3,7 +3,7 @@
 //! runs in the core; the Python tests compare them with scipy.stats.
 //!
 //! Owns: the special functions of the residual tests. Leaves to others: the tests themselves
-//! ([`crate::ident::resid`]).
+//! ([`crate::ident::resid`](mod@crate::ident::resid)).
 
 use std::f64::consts::PI;
 
