@@ -372,6 +372,8 @@ fn quadsim_simulate<'py>(
         Ok(v.rows().into_iter().map(|r| r.iter().copied().collect()).collect())
     };
     let build = || -> quadcore::Result<(SimConfig, Drive)> {
+        // The per-tick inputs below are allocated from `ticks`: refuse it before they are.
+        run::check_count("control ticks (duration x 250 Hz)", ticks, run::MAX_TICKS)?;
         let p = self::params(&params.unwrap_or_default())?;
         let m = self::mount(mount, axis, damping, &p)?;
         let mut cfg = SimConfig::thesis(m, seed);
@@ -681,7 +683,20 @@ fn quadsim_pendulum<'py>(
     experiment(py, &e)
 }
 
+/// The simulator's size limits (see `quadcore::quadsim::run`).
+#[pyfunction]
+fn quadsim_limits<'py>(py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("max_ticks", run::MAX_TICKS)?;
+    d.set_item("max_steps", run::MAX_STEPS)?;
+    d.set_item("max_rows", run::MAX_ROWS)?;
+    d.set_item("max_orientations", run::MAX_ORIENTATIONS)?;
+    d.set_item("max_levels", run::MAX_LEVELS)?;
+    Ok(d)
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(quadsim_limits, m)?)?;
     m.add_function(wrap_pyfunction!(quadsim_params, m)?)?;
     m.add_function(wrap_pyfunction!(quadsim_rate_tf, m)?)?;
     m.add_function(wrap_pyfunction!(quadsim_simulate, m)?)?;

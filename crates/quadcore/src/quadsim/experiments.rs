@@ -8,7 +8,10 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::fsw::{thesis_flown_gains, thesis_id_gains, AltitudeHold, FswConfig};
-use super::run::{simulate, Drive, Named, SimConfig, Table, Throttle, Wind};
+use super::run::{
+    check_count, count_of, product_of, simulate, Drive, Named, SimConfig, Table, Throttle, Wind, MAX_LEVELS, MAX_ORIENTATIONS, MAX_ROWS,
+    MAX_TICKS,
+};
 use super::sensors::{inv3, randn, SensorState, SensorSuite, Vibration};
 use super::{Mount, QuadParams, State};
 use crate::error::{check_positive, Error, Result};
@@ -189,15 +192,22 @@ pub fn prbs_identification(o: &PrbsOptions) -> Result<Experiment> {
         fsw.altitude = Some(AltitudeHold::default());
         throttle = Throttle::Altitude(0.0);
     }
+    if !(2..=20).contains(&o.nbits) {
+        return Err(Error::invalid("nbits", o.nbits, "must be in 2..=20 (PRBS register length)"));
+    }
+    if o.clock == 0 {
+        return Err(Error::invalid("clock", o.clock, "must be >= 1 sample per bit"));
+    }
     let tick_rate = (1.0 / cfg.control_ts).round();
-    let n_settle = (o.settle * tick_rate).round() as usize;
-    let period = ((1usize << o.nbits.min(30)) - 1) * o.clock.max(1);
-    let n_rec = period.checked_mul(o.periods).ok_or_else(|| Error::invalid("periods", o.periods, "too large"))?;
+    // Every size follows from the caller's numbers: check them before allocating anything.
+    let n_settle = count_of("settle ticks (settle x 250 Hz)", o.settle, tick_rate, MAX_TICKS)?;
+    let period = product_of("PRBS period ticks (2^nbits - 1) x clock", (1usize << o.nbits) - 1, o.clock, MAX_TICKS)?;
+    let n_rec = product_of("recorded ticks (PRBS period x periods)", period, o.periods, MAX_TICKS)?;
+    let n = check_count("control ticks (settle + record)", n_settle + n_rec, MAX_TICKS)?;
     let mut rng = ChaCha8Rng::seed_from_u64(o.seed ^ 0x5052_4253);
     let mask = (1u32 << o.nbits.clamp(2, 20)) - 1;
     let state = rng.random_range(1..=mask);
     let seq = crate::ident::prbs(o.nbits, o.clock, o.amplitude, n_rec, state)?;
-    let n = n_settle + n_rec;
     let mut exc = vec![[0.0; 3]; n];
     for (k, v) in seq.iter().enumerate() {
         exc[n_settle + k][o.axis] = *v;
@@ -321,9 +331,7 @@ pub fn accel_session(n_orient: usize, hold: f64, transition: f64, sensors: Optio
     if n_orient < 2 {
         return Err(Error::invalid("n_orient", n_orient, "must be >= 2"));
     }
-    if n_orient > 10_000 {
-        return Err(Error::ResourceLimit { what: "orientations".into(), requested: n_orient, limit: 10_000 });
-    }
+    check_count("orientations (n_orient)", n_orient, MAX_ORIENTATIONS)?;
     check_positive("hold", hold)?;
     check_positive("transition", transition)?;
     let p = QuadParams::thesis();
@@ -340,12 +348,11 @@ pub fn accel_session(n_orient: usize, hold: f64, transition: f64, sensors: Optio
         let d = [r * ph.cos(), r * ph.sin(), z];
         poses.push(attitude_for(&d, rng.random_range(-std::f64::consts::PI..std::f64::consts::PI)));
     }
-    let nh = (hold * s.fs).round().max(1.0) as usize;
-    let nt = (transition * s.fs).round().max(1.0) as usize;
-    let n = n_orient * nh + (n_orient - 1) * nt;
-    if n > super::run::MAX_ROWS {
-        return Err(Error::ResourceLimit { what: "samples".into(), requested: n, limit: super::run::MAX_ROWS });
-    }
+    let nh = count_of("samples per pose (hold x fs)", hold, s.fs, MAX_ROWS)?.max(1);
+    let nt = count_of("samples per transition (transition x fs)", transition, s.fs, MAX_ROWS)?.max(1);
+    let n_hold = product_of("session samples", n_orient, nh, MAX_ROWS)?;
+    let n_tr = product_of("session samples", n_orient - 1, nt, MAX_ROWS)?;
+    let n = check_count("session samples (n_orient x hold + transitions, at fs)", n_hold + n_tr, MAX_ROWS)?;
     let t_tr = nt as f64 / s.fs;
     let rotvecs: Vec<[f64; 3]> = (0..n_orient - 1).map(|i| log_q(&quat::mul(&conj(&poses[i]), &poses[i + 1]))).collect();
     let dt = 1.0 / s.fs;
@@ -431,12 +438,9 @@ pub fn mag_session(duration: f64, fs: f64, sensors: Option<SensorSuite>, seed: u
         return Err(Error::invalid("sensors.mag", "None", "the session needs a magnetometer"));
     }
     s.validate()?;
-    let n = (duration * fs).round() as usize;
+    let n = count_of("mag session samples (duration x fs)", duration, fs, MAX_ROWS)?;
     if n < 10 {
         return Err(Error::TooShort { needed: 10, got: n, reason: "mag session samples".into() });
-    }
-    if n > super::run::MAX_ROWS {
-        return Err(Error::ResourceLimit { what: "samples".into(), requested: n, limit: super::run::MAX_ROWS });
     }
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     // Body rate = sum of three sines per axis with random frequencies (0.05-0.4 Hz) and phases.
@@ -495,7 +499,10 @@ pub fn balancing(pwm: Option<f64>, duration: f64, fs: f64, before: [f64; 4], aft
     }
     let mut data = Named::default();
     let mut truth = Named::default();
-    let ticks = (duration / 0.004).round() as usize;
+    let ticks = count_of("balancing ticks (duration x 250 Hz)", duration, 250.0, MAX_TICKS)?;
+    // Ten runs of `duration` s recorded at `fs`: refuse the total before the first run.
+    let rows = count_of("balancing samples (duration x fs)", duration, fs, MAX_ROWS)?;
+    product_of("balancing samples of the ten runs", rows, 10, MAX_ROWS)?;
     let w_bench = p.speed_command(pwm);
     for (ci, (cond, amps)) in [("before", before), ("after", after)].into_iter().enumerate() {
         for which in 0..5 {
@@ -591,7 +598,7 @@ pub fn hover_hold(o: &HoverOptions) -> Result<Experiment> {
     if o.calibrated {
         exact_corrections(&cfg.sensors, &mut fsw)?;
     }
-    let n = (o.duration / cfg.control_ts).round() as usize;
+    let n = count_of("hover ticks (duration x 250 Hz)", o.duration, 1.0 / cfg.control_ts, MAX_TICKS)?;
     let reference = match &o.reference {
         Some(r) if r.len() != n => return Err(Error::shape("reference rows", n, r.len())),
         Some(r) => r.clone(),
@@ -626,6 +633,7 @@ pub fn thrust_stand(
     if pwm_levels.is_empty() {
         return Err(Error::TooShort { needed: 1, got: 0, reason: "pwm levels".into() });
     }
+    check_count("thrust-stand levels", pwm_levels.len(), MAX_LEVELS)?;
     if motor > 3 {
         return Err(Error::invalid("motor", motor, "must be 0..3"));
     }
@@ -642,9 +650,13 @@ pub fn thrust_stand(
     cfg.sensors.mag = None;
     cfg.sensors.fs = 1000.0;
     cfg.init = State::default();
-    let ns = (settle / 0.004).round() as usize;
-    let nh = (hold / 0.004).round().max(1.0) as usize;
-    let mut pwm = Vec::with_capacity(pwm_levels.len() * (ns + nh));
+    let ns = count_of("settle ticks (settle x 250 Hz)", settle, 250.0, MAX_TICKS)?;
+    let nh = count_of("hold ticks (hold x 250 Hz)", hold, 250.0, MAX_TICKS)?.max(1);
+    let per_level = check_count("ticks per level (settle + hold)", ns + nh, MAX_TICKS)?;
+    let total = product_of("thrust-stand ticks (levels x (settle + hold))", pwm_levels.len(), per_level, MAX_TICKS)?;
+    // The record is at 1 kHz: four rows per tick.
+    product_of("thrust-stand samples (ticks x 4 at 1 kHz)", total, 4, MAX_ROWS)?;
+    let mut pwm = Vec::with_capacity(total);
     for &l in pwm_levels {
         let mut row = [p.pwm_zero - 50.0; 4];
         row[motor] = l;
@@ -717,8 +729,9 @@ pub fn motor_step(
     cfg.sensors.fs = 1000.0;
     let w0 = p.speed_command(pwm0);
     cfg.init = State { w: [w0, 0.0, 0.0, 0.0], ..State::default() };
-    let n = (duration / 0.004).round() as usize;
-    let k_step = (t_step / 0.004).round() as usize;
+    let n = count_of("motor-step ticks (duration x 250 Hz)", duration, 250.0, MAX_TICKS)?;
+    product_of("motor-step samples (ticks x 4 at 1 kHz)", n, 4, MAX_ROWS)?;
+    let k_step = count_of("step tick (t_step x 250 Hz)", t_step, 250.0, MAX_TICKS)?;
     let pwm: Vec<[f64; 4]> = (0..n).map(|k| [if k < k_step { pwm0 } else { pwm1 }, 0.0, 0.0, 0.0]).collect();
     let rec = simulate(&cfg, &Drive::OpenLoop { pwm })?;
     let w = rec.get("w").map(|t| t.col(0)).unwrap_or_default();
@@ -821,12 +834,19 @@ fn oscillation<F: Fn(f64) -> f64>(
     if !noise.iter().all(|v| v.is_finite() && *v >= 0.0) {
         return Err(Error::invalid("noise", "negative or non-finite", "must be finite and >= 0"));
     }
-    let n = (duration * fs).round() as usize;
-    if n > super::run::MAX_ROWS {
-        return Err(Error::ResourceLimit { what: "samples".into(), requested: n, limit: super::run::MAX_ROWS });
-    }
+    let n = count_of("pendulum samples (duration x fs)", duration, fs, MAX_ROWS)?;
     let sub = 10usize;
     let h = 1.0 / (fs * sub as f64);
+    // RK4 on theta'' = -wn^2 sin(theta) is accurate (and stable) only for wn h well below 1;
+    // extreme parameters (a 1e300 kg airframe, a 1e-300 s sample rate) are refused, not
+    // integrated into NaN.
+    if !(wn.is_finite() && wn > 0.0 && wn * h <= 0.1) {
+        return Err(Error::invalid(
+            "fs",
+            fs,
+            &format!("too low for the natural frequency {wn:.3e} rad/s: needs fs >= {:.3e} Hz (10 RK4 steps per sample, wn h <= 0.1)", wn),
+        ));
+    }
     let f = |x: [f64; 2]| [x[1], acc(x[0]) - 2.0 * zeta * wn * x[1]];
     let mut x = [theta0, 0.0];
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -847,6 +867,12 @@ fn oscillation<F: Fn(f64) -> f64>(
                 x[1] + h / 6.0 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
             ];
         }
+    }
+    if !th.iter().chain(om.iter()).all(|v| v.is_finite()) {
+        return Err(Error::UnstableSimulation {
+            reason: "the pendulum integration left the finite range".into(),
+            max_pole_radius: f64::NAN,
+        });
     }
     let mut data = Named::default();
     data.vec("t", &tt);

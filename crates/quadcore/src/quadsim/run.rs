@@ -168,10 +168,50 @@ impl SimConfig {
     }
 }
 
-/// Largest number of physics steps one run may take.
-pub const MAX_STEPS: usize = 200_000_000;
-/// Largest number of recorded rows.
-pub const MAX_ROWS: usize = 20_000_000;
+/// Largest number of physics steps one run may take (20 000 s of flight at the default 1 ms
+/// step; a few minutes of computing).
+pub const MAX_STEPS: usize = 20_000_000;
+/// Largest number of recorded rows (sensor samples) of one run or recipe. A closed-loop record
+/// holds about 60 columns, so this caps a record near 1 GB of `f64`.
+pub const MAX_ROWS: usize = 2_000_000;
+/// Largest number of control ticks (250 Hz) of one run: the per-tick inputs (PWM, references,
+/// excitation, throttle) are allocated from it, so it is checked before they are.
+pub const MAX_TICKS: usize = 5_000_000;
+/// Largest number of orientations of a calibration session.
+pub const MAX_ORIENTATIONS: usize = 10_000;
+/// Largest number of thrust-stand levels.
+pub const MAX_LEVELS: usize = 100_000;
+
+/// `round(seconds * rate)` as a count, refused with [`Error::ResourceLimit`] above `limit`
+/// before anything is allocated. `seconds` and `rate` are finite and >= 0 (callers validate
+/// them by name first); a product that overflows `f64` is refused the same way.
+pub fn count_of(what: &str, seconds: f64, rate: f64, limit: usize) -> Result<usize> {
+    let x = (seconds * rate).round();
+    if !(x >= 0.0) {
+        return Err(Error::invalid(what, x, "must be a finite, non-negative number of samples"));
+    }
+    if x > limit as f64 {
+        let requested = if x >= usize::MAX as f64 { usize::MAX } else { x as usize };
+        return Err(Error::ResourceLimit { what: what.to_string(), requested, limit });
+    }
+    Ok(x as usize)
+}
+
+/// Refuses a count above `limit` with [`Error::ResourceLimit`] (`what` names it).
+pub fn check_count(what: &str, n: usize, limit: usize) -> Result<usize> {
+    if n > limit {
+        return Err(Error::ResourceLimit { what: what.to_string(), requested: n, limit });
+    }
+    Ok(n)
+}
+
+/// `a * b` for sizes, refused with [`Error::ResourceLimit`] above `limit` (overflow included).
+pub fn product_of(what: &str, a: usize, b: usize, limit: usize) -> Result<usize> {
+    match a.checked_mul(b) {
+        Some(n) => check_count(what, n, limit),
+        None => Err(Error::ResourceLimit { what: what.to_string(), requested: usize::MAX, limit }),
+    }
+}
 
 fn ratio(what: &str, a: f64, b: f64) -> Result<usize> {
     let r = a / b;
@@ -206,7 +246,7 @@ pub fn simulate(cfg: &SimConfig, drive: &Drive) -> Result<Named> {
     }
     let spc = ratio("control_ts / dt", cfg.control_ts, cfg.dt)?;
     let sps = ratio("1 / (fs dt)", 1.0 / cfg.sensors.fs, cfg.dt)?;
-    let ticks = drive.ticks();
+    let ticks = check_count("control ticks", drive.ticks(), MAX_TICKS)?;
     let steps = ticks.saturating_mul(spc);
     if steps > MAX_STEPS {
         return Err(Error::ResourceLimit { what: "physics steps".into(), requested: steps, limit: MAX_STEPS });
@@ -303,7 +343,7 @@ pub fn simulate(cfg: &SimConfig, drive: &Drive) -> Result<Named> {
         let st0 = State::unpack(&x);
         let f0 = crate::filters::quat::rotate_inv(&st0.q, &[0.0, 0.0, 1.0]);
         let mut ss = SensorState::new();
-        let n_align = (1.0 / cfg.control_ts).round() as usize;
+        let n_align = count_of("alignment ticks", 1.0, 1.0 / cfg.control_ts, MAX_TICKS)?;
         for _ in 0..n_align {
             ss.advance(&quiet, cfg.control_ts, &[0.0; 4], &[0.0; 4], &[0.0; 3], &f0, &mut rng);
             let (g, a, m) = ss.sample(&quiet, &st0.q, &mut rng);

@@ -181,3 +181,140 @@ fn closed_loop_hover_holds_level_and_altitude() {
         assert!(eul.data[3 * k].abs().to_degrees() < 3.0 && eul.data[3 * k + 1].abs().to_degrees() < 3.0);
     }
 }
+
+/// Every recipe and the driver fed extreme values: a typed error (or a finite result), never a
+/// panic (index out of bounds, capacity overflow, arithmetic overflow in debug builds) and never
+/// an allocation attempted before its size was checked.
+mod extreme_inputs {
+    use super::super::experiments::{self as ex, HoverOptions, PrbsOptions};
+    use super::super::fsw::{thesis_flown_gains, FswConfig};
+    use super::super::run::{simulate, Drive, Named, SimConfig, Throttle, MAX_TICKS};
+    use super::super::sensors::Vibration;
+    use super::super::{Mount, QuadParams};
+    use proptest::prelude::*;
+
+    fn x() -> impl Strategy<Value = f64> {
+        prop::sample::select(vec![1e300, -1e300, f64::NAN, f64::INFINITY, f64::NEG_INFINITY, 0.0, -1.0, 1e12, 1e-300])
+    }
+
+    fn n() -> impl Strategy<Value = usize> {
+        prop::sample::select(vec![0usize, usize::MAX, usize::MAX / 2, 1 << 40, 10_000_001, 1 << 31])
+    }
+
+    fn finite(nm: &Named) -> bool {
+        nm.tables.values().all(|t| t.data.iter().all(|v| v.is_finite())) && nm.scalars.values().all(|v| v.is_finite())
+    }
+
+    fn ok_or_err(r: crate::error::Result<ex::Experiment>) {
+        if let Ok(e) = r {
+            assert!(finite(&e.data), "non-finite data from {}", e.kind);
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+
+        #[test]
+        fn prbs(settle in x(), amplitude in x(), clock in n(), periods in n(), nbits in prop::sample::select(vec![0u32, 1, 21, 64, u32::MAX]), mass in x()) {
+            ok_or_err(ex::prbs_identification(&PrbsOptions { settle, ..Default::default() }));
+            ok_or_err(ex::prbs_identification(&PrbsOptions { amplitude, clock, periods, nbits, ..Default::default() }));
+            ok_or_err(ex::prbs_identification(&PrbsOptions { clock, periods, ..Default::default() }));
+            let params = QuadParams { mass, ..QuadParams::thesis() };
+            ok_or_err(ex::prbs_identification(&PrbsOptions { params, settle, ..Default::default() }));
+        }
+
+        #[test]
+        fn accel_session(n_orient in n(), hold in x(), transition in x()) {
+            ok_or_err(ex::accel_session(24, hold, 1.0, None, 0));
+            ok_or_err(ex::accel_session(24, 0.1, transition, None, 0));
+            ok_or_err(ex::accel_session(n_orient, 0.1, 0.1, None, 0));
+            ok_or_err(ex::accel_session(n_orient, hold, transition, None, 0));
+        }
+
+        #[test]
+        fn mag_session(duration in x(), fs in x()) {
+            ok_or_err(ex::mag_session(duration, 50.0, None, 0));
+            ok_or_err(ex::mag_session(1.0, fs, None, 0));
+        }
+
+        #[test]
+        fn balancing(duration in x(), fs in x(), pwm in x(), amp in x()) {
+            ok_or_err(ex::balancing(None, duration, 1000.0, Vibration::BEFORE, Vibration::AFTER, 0));
+            ok_or_err(ex::balancing(None, 0.01, fs, Vibration::BEFORE, Vibration::AFTER, 0));
+            ok_or_err(ex::balancing(Some(pwm), duration, fs, [amp; 4], Vibration::AFTER, 0));
+        }
+
+        #[test]
+        fn hover(duration in x(), z_ref in x(), mass in x()) {
+            ok_or_err(ex::hover_hold(&HoverOptions { duration, ..Default::default() }));
+            ok_or_err(ex::hover_hold(&HoverOptions { duration: 0.02, z_ref, ..Default::default() }));
+            let params = QuadParams { mass, ..QuadParams::thesis() };
+            ok_or_err(ex::hover_hold(&HoverOptions { duration: 0.02, params, ..Default::default() }));
+        }
+
+        #[test]
+        fn thrust_stand(level in x(), settle in x(), hold in x(), motor in n(), nlev in prop::sample::select(vec![0usize, 1, 100_001])) {
+            ok_or_err(ex::thrust_stand(&[1500.0], settle, 0.01, 0, [0.0; 3], None, 0));
+            ok_or_err(ex::thrust_stand(&[1500.0], 0.0, hold, 0, [0.0; 3], None, 0));
+            ok_or_err(ex::thrust_stand(&[level], 0.0, 0.01, motor, [level; 3], None, 0));
+            ok_or_err(ex::thrust_stand(&vec![1500.0; nlev], 1e6, 1e6, 0, [0.0; 3], None, 0));
+        }
+
+        #[test]
+        fn motor_step(pwm in x(), t_step in x(), duration in x(), noise in x()) {
+            ok_or_err(ex::motor_step(1300.0, 1700.0, 0.01, duration, 0.0, None, 0));
+            ok_or_err(ex::motor_step(1300.0, 1700.0, t_step, 0.02, 0.0, None, 0));
+            ok_or_err(ex::motor_step(pwm, 1700.0, 0.01, 0.02, noise, None, 0));
+        }
+
+        #[test]
+        fn pendulums(v in x(), mass in x()) {
+            ok_or_err(ex::pendulum(v, 0.1, 0.003, 1.0, 100.0, [0.0; 2], 9.81, 0));
+            ok_or_err(ex::pendulum(0.6, 0.1, 0.003, v, 100.0, [0.0; 2], 9.81, 0));
+            ok_or_err(ex::pendulum(0.6, 0.1, 0.003, 1.0, v, [0.0; 2], 9.81, 0));
+            ok_or_err(ex::pendulum(0.6, 0.1, 0.003, 1.0, 100.0, [0.0; 2], v, 0));
+            let params = Some(QuadParams { mass, ..QuadParams::thesis() });
+            ok_or_err(ex::bifilar(0, 0.15, 0.6, 0.1, 0.003, 1.0, 100.0, [0.0; 2], params, 0));
+            ok_or_err(ex::bifilar(0, v, 0.6, 0.1, 0.003, 1.0, 100.0, [0.0; 2], None, 0));
+            ok_or_err(ex::bifilar(0, 0.15, 0.6, 0.1, 0.003, v, v, [0.0; 2], None, 0));
+        }
+
+        #[test]
+        fn driver(dt in x(), fs in x(), mass in x(), ticks in prop::sample::select(vec![0usize, MAX_TICKS + 1, 1 << 30])) {
+            let mut cfg = SimConfig::thesis(Mount::Free, 0);
+            cfg.dt = dt;
+            let short = Drive::OpenLoop { pwm: vec![[1500.0; 4]; 5] };
+            if let Ok(r) = simulate(&cfg, &short) { prop_assert!(finite(&r)); }
+            let mut cfg = SimConfig::thesis(Mount::Free, 0);
+            cfg.sensors.fs = fs;
+            if let Ok(r) = simulate(&cfg, &short) { prop_assert!(finite(&r)); }
+            let mut cfg = SimConfig::thesis(Mount::Free, 0);
+            cfg.params.mass = mass;
+            if let Ok(r) = simulate(&cfg, &short) { prop_assert!(finite(&r)); }
+            // A drive longer than the tick limit is refused before the run (the caller's
+            // vectors exist already; simulate allocates nothing for them).
+            if ticks > MAX_TICKS && ticks < (1 << 24) {
+                let cfg = SimConfig::thesis(Mount::Free, 0);
+                let fsw = FswConfig::thesis(thesis_flown_gains(), QuadParams::thesis().hover_pwm());
+                let d = Drive::Closed { fsw, reference: vec![[0.0; 3]; ticks], excitation: vec![[0.0; 3]; ticks], throttle: Throttle::Constant(1400.0) };
+                let refused = matches!(simulate(&cfg, &d), Err(crate::error::Error::ResourceLimit { .. }));
+                prop_assert!(refused);
+            }
+        }
+    }
+
+    #[test]
+    fn reported_sizes_are_resource_limits() {
+        use crate::error::Error;
+        let rl = |r: crate::error::Result<ex::Experiment>| matches!(r, Err(Error::ResourceLimit { .. }));
+        assert!(rl(ex::balancing(None, 1e12, 1000.0, Vibration::BEFORE, Vibration::AFTER, 0)));
+        assert!(rl(ex::balancing(None, 1e300, 1000.0, Vibration::BEFORE, Vibration::AFTER, 0)));
+        assert!(rl(ex::thrust_stand(&[1500.0], 1.0, 1e12, 0, [0.0; 3], None, 0)));
+        assert!(rl(ex::motor_step(1300.0, 1700.0, 0.5, 1e12, 0.0, None, 0)));
+        assert!(rl(ex::motor_step(1300.0, 1700.0, 0.5, 1e300, 0.0, None, 0)));
+        assert!(rl(ex::prbs_identification(&PrbsOptions { settle: 1e300, ..Default::default() })));
+        assert!(rl(ex::accel_session(24, 1e300, 1.0, None, 0)));
+        assert!(rl(ex::accel_session(10_001, 0.1, 0.1, None, 0)));
+        assert!(rl(ex::hover_hold(&HoverOptions { duration: 1e12, ..Default::default() })));
+    }
+}
