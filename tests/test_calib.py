@@ -7,6 +7,7 @@ import pytest
 
 import quadid.calib as qc
 from quadid import errors as qe
+from quadid.errors import IllConditionedWarning
 
 
 def unit_dirs(n, seed):
@@ -40,9 +41,16 @@ def test_accelerometer_recovers_thesis_model_24_orientations():
 
 
 def test_accelerometer_noise_std_covers_truth_and_apply_matches_model():
-    b, s, t = np.array([-711.5, 358.5, 1840.1]), np.array([6.02e-4, 5.97e-4, 5.86e-4]), np.array([0.004, -0.01, 0.002])
-    means = acc_fixture(30, b, s, t, g=9.81, sigma=2.0, seed=3)
-    r = qc.accelerometer(means, g=9.81)
+    # Raw counts of an MPU-6050 at +-2 g (16384 LSB/g nominal); the calibrated output is in g.
+    b, s, t = np.array([-711.5, 358.5, 1840.1]), np.array([6.02e-4, 5.97e-4, 5.86e-4]) / 9.81, np.array([0.004, -0.01, 0.002])
+    means = acc_fixture(30, b, s, t, g=1.0, sigma=2.0, seed=3)
+    r = qc.accelerometer(means, unit="counts", lsb_per_g=16384.0)
+    assert r.unit == "g" and r.input_unit == "counts"
+    # Before and after in the same unit (g): before is the raw norms at 16384 LSB/g.
+    before = np.sqrt(np.mean((np.linalg.norm(means, axis=1) / 16384.0 - 1.0) ** 2))
+    np.testing.assert_allclose(r.rmse_before, before, rtol=1e-12)
+    np.testing.assert_allclose(r.rmse_after, np.sqrt(np.mean((np.linalg.norm(r.apply(means), axis=1) - 1.0) ** 2)), rtol=1e-9)
+    assert " g -> " in r.summary()
     truth = np.r_[b, s, t]
     std = np.array([r.std[n] for n in r.param_names])
     assert np.all(np.abs(r.params - truth) < 5 * std)
@@ -54,8 +62,10 @@ def test_accelerometer_noise_std_covers_truth_and_apply_matches_model():
 
 
 def test_accelerometer_six_parameter_model():
-    means = acc_fixture(12, [0.1, -0.2, 0.05], [1.02, 0.97, 1.01], [0, 0, 0], g=9.80665)
-    r = qc.accelerometer(means, g=9.80665, model="6")
+    means = acc_fixture(14, [0.1, -0.2, 0.05], [1.02, 0.97, 1.01], [0, 0, 0], g=9.80665)
+    r = qc.accelerometer(means, unit="m/s^2", model="6")
+    assert r.unit == "m/s^2" and r.g == 9.80665
+    np.testing.assert_allclose(r.rmse_before_g, r.rmse_before / 9.80665, rtol=1e-15)
     np.testing.assert_allclose(r.offset, [0.1, -0.2, 0.05], atol=1e-9)
     np.testing.assert_allclose(r.scale, [1.02, 0.97, 1.01], atol=1e-9)
     np.testing.assert_array_equal(r.misalignment, np.eye(3))
@@ -99,7 +109,9 @@ def test_static_intervals_recover_blocks_and_feed_the_fit():
     for (s0, s1), a0, a1 in zip(truth, si.start, si.stop):
         assert s0 <= a0 <= s0 + 30 and s1 - 30 <= a1 <= s1 + 30
     np.testing.assert_allclose(si.mean, raw_dirs, atol=3e-4)
-    r = qc.accelerometer(si, model="6")
+    # 12 poses: below the 14 the 6-parameter model asks for a well-conditioned fit.
+    with pytest.warns(IllConditionedWarning, match="at least 14"):
+        r = qc.accelerometer(si, model="6")
     np.testing.assert_allclose(r.offset, b, atol=2e-3)
     np.testing.assert_allclose(r.scale, s, atol=2e-3)
 
@@ -316,3 +328,98 @@ def test_magnetometer_any_layout_gives_the_same_fit():
     r32 = qc.magnetometer(pts.astype(np.float32))
     np.testing.assert_allclose(r32.offset, ref.offset, atol=1e-3 * 600)
     np.testing.assert_array_equal(pts, before)
+
+
+def test_accelerometer_pose_rules_warn():
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", IllConditionedWarning)
+        qc.accelerometer(acc_fixture(24, **THESIS))  # 24 spread poses: no warning
+    with pytest.warns(IllConditionedWarning, match="at least 21"):
+        qc.accelerometer(acc_fixture(15, **THESIS))
+    # 30 poses all in the upper hemisphere (z > 0.3): mean direction length > 0.5.
+    d = unit_dirs(400, 2)
+    d = d[d[:, 2] > 0.3][:30]
+    T = np.array([[1, 0, 0], [THESIS["t"][0], 1, 0], [THESIS["t"][1], THESIS["t"][2], 1]])
+    means = np.linalg.solve(T @ np.diag(THESIS["s"]), d.T).T + THESIS["b"]
+    with pytest.warns(IllConditionedWarning, match="do not span the sphere"):
+        qc.accelerometer(means)
+
+
+def test_accelerometer_units_are_explicit():
+    means = acc_fixture(24, **THESIS)
+    with pytest.raises(qe.InvalidParameterError, match="lsb_per_g"):
+        qc.accelerometer(means * 16384, unit="counts")
+    with pytest.raises(qe.InvalidParameterError, match="far from g"):
+        qc.accelerometer(means * 16384)  # counts taken for g
+    with pytest.raises(qe.InvalidParameterError, match="unit"):
+        qc.accelerometer(means, unit="furlongs")
+    with pytest.raises(qe.InvalidParameterError, match="within 10 %"):
+        qc.accelerometer(means, g=9.81)  # m/s^2 reference with unit g
+    # The same poses in counts give the same calibrated vectors (in g).
+    rg = qc.accelerometer(means)
+    rc = qc.accelerometer(means * 4096.0, unit="counts", lsb_per_g=4096.0)
+    np.testing.assert_allclose(rc.apply(means * 4096.0), rg.apply(means), atol=1e-9)
+    np.testing.assert_allclose(rc.offset, rg.offset * 4096.0, rtol=1e-8)
+    np.testing.assert_allclose([rc.rmse_before, rc.rmse_after], [rg.rmse_before, rg.rmse_after], rtol=1e-6, atol=1e-12)
+
+
+def test_too_few_static_intervals_name_the_arguments():
+    fs = 100.0
+    rng = np.random.default_rng(1)
+    blocks = []
+    for d in unit_dirs(5, 3):
+        blocks.append(np.tile(d, (300, 1)) + 1e-3 * rng.normal(size=(300, 3)))
+        blocks.append(d + 0.5 * np.sin(np.arange(100)[:, None] * 0.5 + np.arange(3)))
+    si = qc.static_intervals(np.vstack(blocks), fs, window=0.5)
+    assert len(si) == 5
+    with pytest.raises(qe.TooShortError) as e:
+        qc.accelerometer(si)
+    for word in ("threshold", "factor", "window", "min_duration"):
+        assert word in str(e.value)
+
+
+def _upper_truth():
+    # A Tedaldi-form truth: a = T_u K (raw + b_u), T_u = [[1, -ayz, azy], [0, 1, -azx], [0, 0, 1]].
+    ayz, azy, azx = 0.012, -0.008, 0.02
+    Tu = np.array([[1.0, -ayz, azy], [0.0, 1.0, -azx], [0.0, 0.0, 1.0]])
+    K = np.array([1.0 / 16000.0, 1.0 / 16500.0, 1.0 / 16200.0])
+    bu = np.array([700.0, -350.0, -1800.0])
+    return Tu, K, bu, np.array([ayz, azy, azx])
+
+
+def test_upper_triangular_conversion_recovers_a_known_tedaldi_model():
+    Tu, K, bu, mis = _upper_truth()
+    a = unit_dirs(30, 5)
+    raw = np.linalg.solve(Tu @ np.diag(K), a.T).T - bu
+    r = qc.accelerometer(raw, unit="counts", lsb_per_g=16384.0)
+    u = r.to_upper_triangular()
+    # The upper-triangular factor with a positive diagonal is unique: the truth comes back.
+    np.testing.assert_allclose(u["T"], Tu, atol=1e-8)
+    np.testing.assert_allclose(u["scale"], K, rtol=1e-8)
+    np.testing.assert_allclose(u["bias"], bu, atol=1e-4)
+    np.testing.assert_allclose(u["misalignment"], mis, atol=1e-8)
+    # Same vectors up to the stated rotation: a_u = Q^T a_f, Q a proper rotation.
+    Q = u["rotation"]
+    np.testing.assert_allclose(Q.T @ Q, np.eye(3), atol=1e-12)
+    assert np.linalg.det(Q) > 0
+    test = raw + np.random.default_rng(0).normal(scale=50.0, size=raw.shape)
+    a_u = (test + u["bias"]) @ (u["T"] @ np.diag(u["scale"])).T
+    np.testing.assert_allclose(a_u, r.apply(test) @ Q, atol=1e-9)
+    np.testing.assert_allclose(a_u, (test + bu) @ (Tu @ np.diag(K)).T, atol=1e-7)
+
+
+def test_calibration_save_refuses_a_device_node(tmp_path):
+    import os
+    import stat
+
+    r = qc.accelerometer(acc_fixture(24, **THESIS))
+    node = tmp_path / "null"
+    try:
+        os.mknod(node, stat.S_IFCHR | 0o666, os.makedev(1, 3))
+    except (PermissionError, OSError):
+        pytest.skip("cannot create a character device here")
+    with pytest.raises(qe.QuadidError):
+        r.save(node)
+    assert stat.S_ISCHR(os.stat(node).st_mode)

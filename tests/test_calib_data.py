@@ -22,6 +22,7 @@ import numpy as np
 import pytest
 
 import quadid.calib as qc
+from quadid.errors import IllConditionedWarning
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 pytestmark = pytest.mark.data
@@ -48,24 +49,29 @@ def test_tedaldi_mpu6050_accelerometer():
     # (ours start after the window's half-length, the reference's first one skips 150 samples).
     for s0, s1 in ref_iv.T:
         assert np.any((si.start <= s0 + 200) & (si.stop >= s1 - 200))
-    r9 = qc.accelerometer(si, g=9.81)
-    r6 = qc.accelerometer(si, g=9.81, model="6")
+    # Raw counts at the datasheet 16384 LSB/g; reference norm 9.81 m/s^2 in g; 10 poses warn.
+    kw = dict(unit="counts", lsb_per_g=16384.0, g=9.81 / qc.STANDARD_GRAVITY)
+    with pytest.warns(IllConditionedWarning):
+        r9 = qc.accelerometer(si, **kw)
+    with pytest.warns(IllConditionedWarning):
+        r6 = qc.accelerometer(si, model="6", **kw)
     # The thesis criterion: RMSE of |a| - g drops at least tenfold. "Before" is the datasheet
     # conversion (16384 LSB/g, +-2 g range), in g units like the thesis' 0.0155 -> 0.0004 g.
     before = np.sqrt(np.mean((np.linalg.norm(si.mean, axis=1) / 16384.0 - 1.0) ** 2))
-    assert r9.rmse_after / 9.81 < before / 10 and r6.rmse_after / 9.81 < before / 10
-    assert r9.rmse_after / 9.81 < 4.26e-4  # at least as good as the thesis' 0.000426 g
+    np.testing.assert_allclose(r9.rmse_before, np.sqrt(np.mean((np.linalg.norm(si.mean, axis=1) / 16384.0 - kw["g"]) ** 2)))
+    assert r9.rmse_after_g < before / 10 and r6.rmse_after_g < before / 10
+    assert r9.rmse_after_g < 4.26e-4  # at least as good as the thesis' 0.000426 g
     # Parameters against the repository's, within 3 std of our fit plus 2 LSB for the
     # difference in interval selection; scale factors within 0.2 % (their g is not stated:
     # their calibrated pose norms average 9.805 m/s^2, ours are 9.81 by construction).
     std = np.array([r6.std[n] for n in ("bx", "by", "bz")])
     assert np.all(np.abs(r6.offset - b_ref) < 3 * std + 2.0), (r6.offset, b_ref, std)
-    np.testing.assert_allclose(r6.scale, k_ref, rtol=2e-3)
+    np.testing.assert_allclose(r6.scale * qc.STANDARD_GRAVITY, k_ref, rtol=2e-3)
     # Calibrated pose norms of the reference parameters agree with ours within 0.2 % (their own
     # spread on these means is 0.3 %), and ours are tighter about their own mean.
     T = np.array([[1, -ref[0], ref[1]], [0, 1, -ref[2]], [0, 0, 1]])
     ref_norms = np.linalg.norm((si.mean - b_ref) @ (T @ np.diag(k_ref)).T, axis=1)
-    ours = np.linalg.norm(r6.apply(si.mean), axis=1)
+    ours = np.linalg.norm(r6.apply(si.mean), axis=1) * qc.STANDARD_GRAVITY
     np.testing.assert_allclose(ours, ref_norms, rtol=2e-3)
     assert np.std(ours) < np.std(ref_norms)
 
@@ -79,7 +85,8 @@ def test_ferraris_imucal_accelerometer_and_gyro():
     ref = json.loads((d / "reference_cal_example_ferraris_session_imucal-2.6.0.json").read_text())
     poses = ["x_p", "x_a", "y_p", "y_a", "z_p", "z_a"]
     means = np.array([acc[sec[p]["start"] : sec[p]["end"]].mean(axis=0) for p in poses])
-    r = qc.accelerometer(means, g=9.81, model="6")
+    with pytest.warns(IllConditionedWarning):  # six poses, fewer than 14
+        r = qc.accelerometer(means, g=9.81, model="6", unit="m/s^2")
     m_ref = np.linalg.inv(np.array(ref["R_a"])) @ np.linalg.inv(np.array(ref["K_a"]))
     # Offsets within 1e-3 m/s^2 (0.01 % of g), scales within 2e-4 of the diagonal of R^-1 K^-1.
     np.testing.assert_allclose(r.offset, ref["b_a"], atol=1e-3)
@@ -134,3 +141,24 @@ def test_dorveaux_qmc5883l_magnetometer():
             assert ours <= theirs * (1 + 1e-6), (name, key, ours, theirs)
         # SOURCE.md: hard-iron offset about (6200, 240, 3500) counts.
         np.testing.assert_allclose(r.offset, [6200, 240, 3500], rtol=0, atol=80)
+
+
+def test_tedaldi_upper_triangular_conversion_on_the_real_file():
+    d = need("imu-mpu6050-tedaldi-calib")
+    x = np.loadtxt(d / "example_data_calibration.csv", delimiter=",", skiprows=5)
+    acc = x[:, :3]
+    si = qc.static_intervals(acc, 100.0, init_time=36.5)
+    with pytest.warns(IllConditionedWarning):
+        r = qc.accelerometer(si, unit="counts", lsb_per_g=16384.0, g=9.81 / qc.STANDARD_GRAVITY)
+    u = r.to_upper_triangular()
+    assert np.allclose(np.tril(u["T"], -1), 0) and np.allclose(np.diag(u["T"]), 1)
+    # Every raw sample of the recording maps to the same calibrated vector up to Q.
+    a_u = (acc + u["bias"]) @ u["matrix"].T
+    np.testing.assert_allclose(a_u, r.apply(acc) @ u["rotation"], rtol=0, atol=1e-12)
+    # Against the repository's own upper-triangular parameters (m/s^2 per LSB, added bias):
+    # scale factors within 0.5 %, biases within 20 LSB (10 poses, 9 parameters), misalignments
+    # within 0.01 rad of theirs (~1e-5).
+    ref = np.loadtxt(d / "reference_results" / "params_acc.csv")
+    np.testing.assert_allclose(u["scale"] * qc.STANDARD_GRAVITY, ref[3:6], rtol=5e-3)
+    np.testing.assert_allclose(u["bias"], ref[6:], atol=20.0)
+    np.testing.assert_allclose(u["misalignment"], ref[:3], atol=1e-2)

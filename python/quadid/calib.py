@@ -8,8 +8,17 @@ saved as versioned JSON (``"schema": "quadid/1"``).
 Models
 ------
 - accelerometer (eq 3.1): ``a_f = T S (a - b)``, ``S = diag(scale)``,
-  ``T = [[1,0,0],[Txy,1,0],[Txz,Tyz,1]]``, fitted by Levenberg-Marquardt to ``|a_f| = g`` over
-  the static orientations (eq 3.3-3.5);
+  ``T = [[1,0,0],[Txy,1,0],[Txz,Tyz,1]]`` (lower triangular, unit diagonal: the calibrated x
+  axis is the sensor's x axis, the calibrated y axis lies in the sensor's x-y plane), fitted by
+  Levenberg-Marquardt to ``|a_f| = g`` over the static orientations (eq 3.3-3.5). The means are
+  in ``unit`` = ``"g"``, ``"m/s^2"`` or ``"counts"`` (with ``lsb_per_g``); the calibrated output
+  and both RMSE figures are in g (``"g"``, ``"counts"``) or m/s^2 (``"m/s^2"``), and
+  ``rmse_before_g`` / ``rmse_after_g`` give them in g. Fewer than 21 poses for the 9-parameter
+  model (THESIS §2; 14 for the 6-parameter one), or pose directions that do not span the
+  sphere, raise :class:`~quadid.errors.IllConditionedWarning`.
+  :meth:`AccelCalibration.to_upper_triangular` converts to the upper-triangular form
+  ``a = T_u K (raw + b_u)`` of Tedaldi et al. (ICRA 2014), the form of the MPU-6050 calibration
+  tools: the same vectors up to the rotation ``Q`` it returns (``a_upper = Q^T a_f``);
 - gyro (eq 3.2): ``omega = K (raw - bias)``, ``K = T diag(scale)`` with unit-diagonal ``T``;
 - magnetometer (eq 3.6-3.14): ``h = M (raw - b)`` with symmetric ``M`` so that
   ``|h| = field_norm``.
@@ -20,14 +29,15 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
-from typing import Any, Optional, Sequence, Union
+import warnings
+from typing import Any, Dict, List, Optional, Sequence, Union
 
 import numpy as np
 
 from . import _core
 from ._arrays import as_float_array, in_kernel_layout, positive
-from .errors import InvalidParameterError, ShapeError
+from .errors import CalibrationError, IllConditionedWarning, InvalidParameterError, LogFormatError, ShapeError, TooShortError
+from .io import write_json_atomic
 
 __all__ = [
     "StaticIntervals",
@@ -42,7 +52,22 @@ __all__ = [
     "THESIS_SCALE_HEIGHT",
     "from_dict",
     "load",
+    "STANDARD_GRAVITY",
+    "MIN_POSES",
 ]
+
+
+def __dir__() -> List[str]:
+    return sorted(__all__)
+
+
+#: Standard gravity (m/s^2): the g of ``unit="m/s^2"`` and of the ``*_g`` figures.
+STANDARD_GRAVITY = 9.80665
+#: Poses below which a fit is flagged as poorly conditioned: at least 21 orientations for the
+#: 9-parameter model (THESIS §2; the thesis used 24), 14 for the 6-parameter one (the same
+#: ratio of poses to parameters).
+MIN_POSES = {"9": 21, "6": 14}
+_UNITS = ("g", "m/s^2", "counts")
 
 SCHEMA = "quadid/1"
 #: Scale height of the thesis' short barometric form, eq 3.16 (m).
@@ -64,18 +89,13 @@ def _vec3(x: Any, name: str) -> np.ndarray:
 
 
 def _save(obj: dict, path: "os.PathLike[str] | str") -> None:
-    """Atomic JSON write (temporary file in the same folder, then rename)."""
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".quadid-", suffix=".json", dir=folder)
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(obj, f, indent=2)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    """JSON through the package's atomic writer (:func:`quadid.io.write_json_atomic`)."""
+    write_json_atomic(path, obj)
+
+
+def _f(x: Any) -> float:
+    # Saved files store NaN as null (JSON has no NaN).
+    return float("nan") if x is None else float(x)
 
 
 class _Affine:
@@ -129,9 +149,14 @@ class StaticIntervals:
         self.threshold = float(d["threshold"])
         self.gyro_threshold = None if d.get("gyro_threshold") is None else float(d["gyro_threshold"])
         self.fs = fs
+        #: The detector's arguments (for the messages that say which one to change).
+        self.settings: Dict[str, Any] = dict(d.get("settings") or {})
 
     def __len__(self) -> int:
         return int(self.start.size)
+
+    def __iter__(self) -> Any:
+        return iter(zip(self.start.tolist(), self.stop.tolist()))
 
     @property
     def duration(self) -> np.ndarray:
@@ -204,18 +229,33 @@ def static_intervals(
     gthr = None if gyro_threshold is None else positive(gyro_threshold, "gyro_threshold")
     w = max(2, int(round(window * fs)))
     ml = max(1, int(round(min_duration * fs)))
-    d = _core.calib_static_intervals(a, g, w, thr, gthr, positive(factor, "factor"), init, ml)
+    factor = positive(factor, "factor")
+    d = _core.calib_static_intervals(a, g, w, thr, gthr, factor, init, ml)
+    d["settings"] = {
+        "window": window,
+        "threshold": threshold,
+        "gyro_threshold": gyro_threshold,
+        "factor": factor,
+        "init_time": init_time,
+        "min_duration": min_duration,
+        "threshold_used": float(d["threshold"]),
+    }
     return StaticIntervals(d, fs)
 
 
 class AccelCalibration(_Affine):
     """Accelerometer error model ``a_f = T S (a - b)`` (THESIS eq 3.1).
 
-    Attributes: ``offset`` (b, raw units), ``scale`` (diagonal of S), ``misalignment`` (T, 3x3
-    lower triangular, unit diagonal), ``params`` and ``param_names`` (bx..bz, sx..sz,
-    txy, txz, tyz), ``std`` (dict name -> standard deviation from ``sigma^2 (J^T J)^-1``, or
-    None without spare orientations), ``rmse_before``/``rmse_after`` (RMSE of ``|a| - g``,
-    eq 3.5), ``residuals`` (per orientation), ``g``, ``model``, ``termination``.
+    Attributes: ``offset`` (b, in the unit of the raw samples: ``input_unit``), ``scale``
+    (diagonal of S: output unit per input unit), ``misalignment`` (T, 3x3 lower triangular, unit
+    diagonal, ``[[1,0,0],[txy,1,0],[txz,tyz,1]]``), ``params`` and ``param_names`` (bx..bz,
+    sx..sz, txy, txz, tyz), ``std`` (dict name -> standard deviation from
+    ``sigma^2 (J^T J)^-1``, or None without spare orientations), ``rmse_before`` /
+    ``rmse_after`` (RMSE of ``|a| - g`` over the poses, eq 3.5, both in ``unit``: "before" takes
+    the raw means at their nominal scale, counts divided by ``lsb_per_g``), ``rmse_before_g`` /
+    ``rmse_after_g`` (the same in g), ``residuals`` (per orientation, in ``unit``), ``g`` (the
+    reference norm in ``unit``), ``unit`` (output unit, "g" or "m/s^2"), ``input_unit``,
+    ``lsb_per_g``, ``model``, ``termination``.
     """
 
     kind = "accelerometer_calibration"
@@ -223,19 +263,36 @@ class AccelCalibration(_Affine):
     def __init__(self, d: dict):
         self.model = str(d["model"])
         self.g = float(d["g"])
+        self.unit = str(d.get("unit", "g"))
+        self.input_unit = str(d.get("input_unit", self.unit))
+        self.lsb_per_g = None if d.get("lsb_per_g") is None else float(d["lsb_per_g"])
         self.offset = np.asarray(d["offset"], dtype=float)
         self.scale = np.asarray(d["scale"], dtype=float)
         self.misalignment = np.asarray(d["misalignment"], dtype=float).reshape(3, 3)
         self.params = np.asarray(d["params"], dtype=float)
         self.param_names = list(d["param_names"])
         std = d.get("std")
-        self.std = None if std is None else {n: float(s) for n, s in zip(self.param_names, std)}
+        self.std = None if std is None else {n: _f(s) for n, s in zip(self.param_names, std)}
         self.rmse_before = float(d["rmse_before"])
         self.rmse_after = float(d["rmse_after"])
         self.residuals = np.asarray(d["residuals"], dtype=float)
         self.iterations = int(d.get("iterations", 0))
         self.termination = str(d.get("termination", ""))
         self.converged = bool(d.get("converged", True))
+
+    @property
+    def _to_g(self) -> float:
+        return 1.0 / STANDARD_GRAVITY if self.unit == "m/s^2" else 1.0
+
+    @property
+    def rmse_before_g(self) -> float:
+        """``rmse_before`` in g (m/s^2 divided by standard gravity)."""
+        return self.rmse_before * self._to_g
+
+    @property
+    def rmse_after_g(self) -> float:
+        """``rmse_after`` in g."""
+        return self.rmse_after * self._to_g
 
     @property
     def matrix(self) -> np.ndarray:
@@ -245,12 +302,48 @@ class AccelCalibration(_Affine):
     def _matrix(self) -> np.ndarray:
         return self.matrix
 
+    def to_upper_triangular(self) -> Dict[str, Any]:
+        """The same calibration in the upper-triangular convention of Tedaldi et al. (ICRA
+        2014), the form of the MPU-6050 multi-position tools: ``a_u = T_u K (raw + b_u)`` with
+        ``T_u = [[1, -a_yz, a_zy], [0, 1, -a_zx], [0, 0, 1]]``, ``K = diag(scale)`` and the bias
+        added (``b_u = -offset``).
+
+        A lower-triangular ``T S`` is not an upper-triangular matrix, so the calibrated frames
+        differ by a rotation: ``T S = Q T_u K`` (a QR factorisation with a positive diagonal,
+        ``det Q = +1``), hence ``a_u = Q^T a_f`` for every raw sample; both give the same norms.
+        Returns ``T`` (T_u), ``scale`` (diagonal of K), ``bias`` (b_u), ``misalignment``
+        (``[a_yz, a_zy, a_zx]``, the order of those tools' parameter files), ``rotation`` (Q,
+        3x3), ``matrix`` (``T_u K``) and ``unit``."""
+        m = self.matrix
+        if not np.all(np.isfinite(m)):
+            raise CalibrationError("the calibration matrix is not finite; nothing to convert")
+        q, r = np.linalg.qr(m)
+        # Positive diagonal of R (scale factors are positive): flip the matching columns of Q.
+        sgn = np.where(np.diag(r) < 0.0, -1.0, 1.0)
+        q, r = q * sgn, (r.T * sgn).T
+        if np.linalg.det(q) < 0.0:  # pragma: no cover - det(T S) > 0 makes Q a rotation
+            raise CalibrationError("the calibration matrix has a negative determinant (a mirrored axis)")
+        k = np.diag(r).copy()
+        tu = r / k  # column j divided by k_j: unit diagonal
+        return {
+            "T": tu,
+            "scale": k,
+            "bias": -self.offset.copy(),
+            "misalignment": np.array([-tu[0, 1], tu[0, 2], -tu[1, 2]]),
+            "rotation": q,
+            "matrix": r,
+            "unit": self.unit,
+        }
+
     def to_dict(self) -> dict:
         return {
             "schema": SCHEMA,
             "kind": self.kind,
             "model": self.model,
             "g": self.g,
+            "unit": self.unit,
+            "input_unit": self.input_unit,
+            "lsb_per_g": self.lsb_per_g,
             "offset": self.offset.tolist(),
             "scale": self.scale.tolist(),
             "misalignment": self.misalignment.tolist(),
@@ -266,38 +359,133 @@ class AccelCalibration(_Affine):
         }
 
     def summary(self) -> str:
+        u = self.unit
+        g_part = "" if u == "g" else f" ({self.rmse_before_g:.6g} g -> {self.rmse_after_g:.6g} g)"
         lines = [
-            f"accelerometer model {self.model}: RMSE |a|-g {self.rmse_before:.6g} -> {self.rmse_after:.6g} ({self.residuals.size} orientations, {self.termination})"
+            f"accelerometer model {self.model}: RMSE |a|-g {self.rmse_before:.6g} {u} -> {self.rmse_after:.6g} {u}{g_part} "
+            f"({self.residuals.size} orientations, {self.termination})"
         ]
         for n, v in zip(self.param_names, self.params):
-            s = "" if self.std is None else f" +- {self.std[n]:.3g}"
-            lines.append(f"  {n:4s} = {v: .6g}{s}")
+            sd = "" if self.std is None else f" +- {self.std[n]:.3g}"
+            lines.append(f"  {n:4s} = {v: .6g}{sd}")
         return "\n".join(lines)
 
 
+def _pose_geometry_warnings(m: np.ndarray, model: str, offset_guess: np.ndarray) -> None:
+    """Warns when the poses cannot give a well-conditioned fit: too few for the model, or
+    directions that do not span the sphere (crowded near a plane or in one hemisphere)."""
+    need = MIN_POSES[model]
+    if m.shape[0] < need:
+        warnings.warn(
+            f"accelerometer: {m.shape[0]} poses for the {model}-parameter model; at least {need} well-spread "
+            f"orientations are needed for a well-conditioned fit (THESIS §2; the thesis used 24)",
+            IllConditionedWarning,
+            stacklevel=3,
+        )
+    d = m - offset_guess
+    nrm = np.linalg.norm(d, axis=1, keepdims=True)
+    d = d / np.where(nrm > 0, nrm, 1.0)
+    # Uniform directions over the sphere: scatter eigenvalues 1/3 each and a mean of 0. A
+    # great circle has a zero eigenvalue, one hemisphere a mean of length 1/2.
+    lam = np.linalg.eigvalsh(d.T @ d / d.shape[0])
+    mean = float(np.linalg.norm(d.mean(axis=0)))
+    if lam[0] < 0.05 or mean > 0.5:
+        warnings.warn(
+            f"accelerometer: the pose directions do not span the sphere (smallest scatter eigenvalue {lam[0]:.3f}, "
+            f"uniform 1/3, warning below 0.05; mean direction length {mean:.2f}, warning above 0.5); "
+            f"offsets and scales along the missing directions are poorly determined",
+            IllConditionedWarning,
+            stacklevel=3,
+        )
+
+
 def accelerometer(
-    means: Any, g: float = 1.0, model: str = "9", saturation: Optional[float] = None, max_iter: int = 200
+    means: Any,
+    g: Optional[float] = None,
+    model: str = "9",
+    saturation: Optional[float] = None,
+    max_iter: int = 200,
+    *,
+    unit: str = "g",
+    lsb_per_g: Optional[float] = None,
 ) -> AccelCalibration:
     """Fits the accelerometer error model to static orientation means.
 
-    ``means`` is an (M, 3) array of per-orientation mean accelerometer readings (raw units) or a
-    :class:`StaticIntervals`; ``g`` is the reference norm in the output unit (1 for g, 9.80665 for
-    m/s^2); ``model`` is ``"9"`` (offsets, scales, non-orthogonality) or ``"6"`` (offsets and
-    scales). At least 9 (or 6) orientations are needed, 21+ are recommended (the thesis used 24).
-    ``saturation`` (raw units) refuses orientations with a component at or beyond it.
+    ``means`` is an (M, 3) array of per-orientation mean accelerometer readings or a
+    :class:`StaticIntervals`, in ``unit``: ``"g"``, ``"m/s^2"`` or ``"counts"`` (raw ADC
+    counts; then ``lsb_per_g``, the nominal counts per g of the range, e.g. 16384 for an
+    MPU-6050 at +-2 g, is required). The calibrated output (``apply``), the residuals and both
+    RMSE figures are in g for ``"g"`` and ``"counts"`` and in m/s^2 for ``"m/s^2"``; "before"
+    is the RMSE of the raw means taken at their nominal scale. ``g`` is the reference norm in
+    that output unit (default 1 g or 9.80665 m/s^2; give the local gravity if known).
+    ``model`` is ``"9"`` (offsets, scales, non-orthogonality) or ``"6"`` (offsets and scales).
+    At least 9 (or 6) orientations are needed; fewer than 21 (or 14) or directions that do not
+    span the sphere warn with :class:`~quadid.errors.IllConditionedWarning`. ``saturation``
+    (in ``unit``) refuses orientations with a component at or beyond it.
     """
-    if isinstance(means, StaticIntervals):
-        means = means.mean
-    m = _rows3(means, "means")
+    si = means if isinstance(means, StaticIntervals) else None
+    if si is not None:
+        means = si.mean
+    if not isinstance(unit, str) or unit not in _UNITS:
+        raise InvalidParameterError(f"unit = {unit!r}: must be one of {_UNITS}")
     if model not in ("9", "6"):
         raise InvalidParameterError(f"model = {model!r}: must be '9' or '6'")
-    g = positive(g, "g")
-    sat = None if saturation is None else positive(saturation, "saturation")
+    m = _rows3(means, "means")
+    if unit == "counts":
+        if lsb_per_g is None:
+            raise InvalidParameterError("lsb_per_g: required with unit='counts' (nominal counts per g, e.g. 16384 for +-2 g)")
+        lsb = positive(lsb_per_g, "lsb_per_g")
+    elif lsb_per_g is not None:
+        raise InvalidParameterError(f"lsb_per_g = {lsb_per_g!r}: only with unit='counts' (unit is {unit!r})")
+    else:
+        lsb = 1.0
+    out_unit = "m/s^2" if unit == "m/s^2" else "g"
+    g_nom = STANDARD_GRAVITY if out_unit == "m/s^2" else 1.0
+    g = g_nom if g is None else positive(g, "g")
+    if not (0.9 * g_nom <= g <= 1.1 * g_nom):
+        raise InvalidParameterError(
+            f"g = {g!r}: the reference norm in {out_unit} must be within 10 % of {g_nom} (for unit={unit!r}); "
+            f"pass unit='m/s^2' for m/s^2 means, unit='counts' with lsb_per_g for raw counts"
+        )
+    x = m / lsb  # in the output unit at the nominal scale
+    need = 9 if model == "9" else 6
+    if si is not None and x.shape[0] < need:
+        st = si.settings
+        raise TooShortError(
+            f"accelerometer: {x.shape[0]} static intervals for the {model}-parameter model, needs at least {need} "
+            f"(21+ recommended). Detect more with static_intervals(...): raise threshold (used {st.get('threshold_used', si.threshold):.4g}) "
+            f"or factor (now {st.get('factor')}), shorten window (now {st.get('window')} s) or min_duration "
+            f"(now {st.get('min_duration')} s)"
+        )
+    med = float(np.median(np.linalg.norm(x, axis=1))) if x.shape[0] else g
+    if x.shape[0] and not (0.5 * g <= med <= 2.0 * g):
+        hint = {"g": "m/s^2 or counts?", "m/s^2": "g or counts?", "counts": "is lsb_per_g right?"}[unit]
+        raise InvalidParameterError(
+            f"means: median norm {med:.6g} {out_unit} at unit={unit!r} is far from g = {g} ({hint}); "
+            f"give unit='g', 'm/s^2' or 'counts' with lsb_per_g"
+        )
+    sat = None if saturation is None else positive(saturation, "saturation") / lsb
     if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 1:
         raise InvalidParameterError(f"max_iter = {max_iter!r}: must be an integer >= 1")
-    d = _core.calib_accelerometer(m, g, model, sat, int(max_iter))
+    if x.shape[0] >= need:
+        _pose_geometry_warnings(x, model, np.zeros(3))
+    d = _core.calib_accelerometer(x, g, model, sat, min(int(max_iter), 100_000))
     d["model"], d["g"] = model, g
     d["std"] = None if d["std"] is None else list(d["std"])
+    d["unit"], d["input_unit"], d["lsb_per_g"] = out_unit, unit, (lsb if unit == "counts" else None)
+    if lsb != 1.0:
+        # Fit in g on means / lsb; raw counts c map as T S (c / L - b) = T (S / L) (c - L b).
+        d["offset"] = [v * lsb for v in d["offset"]]
+        d["scale"] = [v / lsb for v in d["scale"]]
+        p = list(d["params"])
+        p[0:3] = [v * lsb for v in p[0:3]]
+        p[3:6] = [v / lsb for v in p[3:6]]
+        d["params"] = p
+        if d["std"] is not None:
+            sd = list(d["std"])
+            sd[0:3] = [v * lsb for v in sd[0:3]]
+            sd[3:6] = [v / lsb for v in sd[3:6]]
+            d["std"] = sd
     return AccelCalibration(d)
 
 
@@ -319,7 +507,7 @@ class GyroCalibration(_Affine):
         self.misalignment = np.asarray(d["misalignment"], dtype=float).reshape(3, 3)
         self.matrix = np.asarray(d["matrix"], dtype=float).reshape(3, 3)
         self.residuals = np.asarray(d.get("residuals", []), dtype=float)
-        self.spread = float(d.get("spread", float("nan")))
+        self.spread = _f(d.get("spread"))
 
     def _matrix(self) -> np.ndarray:
         return self.matrix
@@ -498,14 +686,31 @@ def barometric_altitude(p: Any, p0: float, temperature: Optional[float] = None, 
 _KINDS = {c.kind: c for c in (AccelCalibration, GyroCalibration, MagCalibration)}
 
 
-def from_dict(d: dict):
+def from_dict(d: dict) -> Union[AccelCalibration, GyroCalibration, MagCalibration]:
     """Rebuilds a calibration result from ``to_dict()`` output."""
     if not isinstance(d, dict) or d.get("schema") != SCHEMA or d.get("kind") not in _KINDS:
         raise InvalidParameterError(f"not a quadid calibration document (schema {SCHEMA!r} with kind in {sorted(_KINDS)})")
     return _KINDS[d["kind"]](d)
 
 
-def load(path: "os.PathLike[str] | str"):
+def load(path: "os.PathLike[str] | str") -> Union[AccelCalibration, GyroCalibration, MagCalibration]:
     """Loads a calibration saved with ``save(path)``."""
-    with open(os.fspath(path)) as f:
-        return from_dict(json.load(f))
+    try:
+        p = os.fspath(path)
+    except TypeError:
+        raise InvalidParameterError(f"path = {path!r}: must be a path") from None
+    try:
+        with open(p, encoding="utf-8") as f:
+            text = f.read(64 << 20)
+    except (OSError, ValueError) as exc:
+        raise InvalidParameterError(f"path = {p!r}: cannot be read ({exc})") from None
+    try:
+        d = json.loads(text)
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise LogFormatError(f"{p}: not a quadid JSON file ({exc})") from None
+    try:
+        return from_dict(d)
+    except (KeyError, TypeError, ValueError) as exc:
+        if isinstance(exc, InvalidParameterError):
+            raise
+        raise LogFormatError(f"{p}: malformed calibration document ({type(exc).__name__}: {exc})") from None

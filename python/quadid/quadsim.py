@@ -20,20 +20,29 @@ module validates inputs and wraps the results. Conventions (see the core's docum
   (3-D, no translation), ``"fixed"`` (bench).
 
 Every recipe returns an :class:`Experiment` with ``data``, ``truth`` and the ``seed``.
+
+Size limits (:data:`LIMITS`, checked before anything is allocated; a request beyond them raises
+:class:`~quadid.errors.ResourceLimitError`): at most ``max_ticks`` = 5 000 000 control ticks
+(20 000 s at 250 Hz) per run, ``max_steps`` = 20 000 000 physics steps, ``max_rows`` =
+2 000 000 recorded samples per run or recipe (durations times sample rates), ``max_orientations``
+= 10 000 poses and ``max_levels`` = 100 000 thrust-stand levels. Integer arguments (seeds,
+register lengths, counts) must fit in 64 bits.
 """
 
 from __future__ import annotations
 
 import csv
+import io as _stringio
 import math
 import os
-from typing import Any, Dict, Mapping, Optional, Sequence, Tuple, Union
+from typing import Any, Dict, KeysView, List, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
 from . import _core
 from ._arrays import as_float_array, nonneg_int, positive
-from .errors import InvalidParameterError, ShapeError
+from .errors import InvalidParameterError, ResourceLimitError, ShapeError
+from .io import write_text_atomic
 
 __all__ = [
     "QuadParams",
@@ -55,7 +64,49 @@ __all__ = [
     "pendulum_run",
     "VIBRATION_BEFORE",
     "VIBRATION_AFTER",
+    "LIMITS",
 ]
+
+
+def __dir__() -> List[str]:
+    return sorted(__all__)
+
+
+#: The simulator's size limits (see the module documentation).
+LIMITS: Dict[str, int] = dict(_core.quadsim_limits())
+_U64 = 2**64 - 1
+
+
+def _uint(value: Any, name: str, hi: int = _U64) -> int:
+    """A non-negative integer no larger than ``hi`` (``InvalidParameterError`` otherwise)."""
+    v = nonneg_int(value, name)
+    if v > hi:
+        raise InvalidParameterError(f"{name} = {value!r}: must be <= {hi}")
+    return v
+
+
+def _count(value: Any, name: str, limit: int) -> int:
+    """A non-negative integer count; above ``limit`` it is refused with ``ResourceLimitError``."""
+    v = nonneg_int(value, name)
+    if v > limit:
+        err = ResourceLimitError(f"{name} = {v}: above the limit of {limit}")
+        err.what, err.requested, err.limit = name, v, limit
+        raise err
+    return v
+
+
+def _num(value: Any, name: str) -> float:
+    """A finite float (the core checks the domain and names it)."""
+    if isinstance(value, (bool, np.bool_)):
+        raise InvalidParameterError(f"{name} = {value!r}: must be a number")
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InvalidParameterError(f"{name} = {value!r}: must be a number") from None
+    if not math.isfinite(v):
+        raise InvalidParameterError(f"{name} = {value!r}: must be finite")
+    return v
+
 
 SCHEMA = "quadid/1"
 AXES = {"roll": 0, "pitch": 1, "yaw": 2, "x": 0, "y": 1, "z": 2}
@@ -246,7 +297,7 @@ class Experiment:
         except KeyError:
             raise AttributeError(k) from None
 
-    def keys(self):
+    def keys(self) -> KeysView[str]:
         return self.data.keys()
 
     def to_dict(self) -> Dict[str, Any]:
@@ -287,15 +338,14 @@ class Experiment:
                     names.append(f"{k}_{j}")
         if len({len(c) for c in cols}) > 1:
             raise ShapeError("to_csv: the selected series have different lengths")
-        path = os.fspath(path)
-        tmp = f"{path}.tmp{os.getpid()}"
-        with open(tmp, "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(names)
-            for row in zip(*cols):
-                w.writerow([repr(float(x)) for x in row])
-        os.replace(tmp, path)
-        return path
+        buf = _stringio.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(names)
+        for row in zip(*cols):
+            w.writerow([repr(float(x)) for x in row])
+        # Through the package's atomic writer: a temporary file beside the target, then a
+        # rename; device nodes, directories and the like are refused by it, never replaced.
+        return str(write_text_atomic(path, buf.getvalue()))
 
     def summary(self) -> str:
         lines = [f"{self.kind} (seed {self.seed})", "  data:"]
@@ -350,7 +400,8 @@ def simulate(
     ``fsw`` (beta, acc_lowpass, gyro_lowpass, d_cutoff_hz, rate_limit, u_limit, pwm_min, pwm_max,
     hover_pwm, calibrated, altitude_gains)."""
     duration = positive(duration, "duration")
-    ticks = int(round(duration / 0.004))
+    ticks = round(duration / 0.004)
+    _count(ticks, "control ticks (duration x 250 Hz)", LIMITS["max_ticks"])
     if ticks < 1:
         raise InvalidParameterError(f"duration = {duration}: shorter than one control period (0.004 s)")
 
@@ -377,9 +428,7 @@ def simulate(
         else:
             raise ShapeError(f"throttle: expected a scalar or ({ticks},), got {t.shape}")
     if altitude is not None:
-        altitude = float(altitude)
-        if not math.isfinite(altitude):
-            raise InvalidParameterError(f"altitude = {altitude}: must be finite")
+        altitude = _num(altitude, "altitude")
     p = params if isinstance(params, QuadParams) else QuadParams(**(params or {}))
     raw = _core.quadsim_simulate(
         ticks,
@@ -398,7 +447,7 @@ def simulate(
         gains=_gains(gains),
         fsw=_opts(fsw, "fsw"),
         dt=positive(dt, "dt"),
-        seed=nonneg_int(seed, "seed"),
+        seed=_uint(seed, "seed"),
     )
     return SimRun(
         {"kind": "simulation", "data": raw, "truth": p.to_dict(), "seed": seed}, {"duration": duration, "mount": mount, "dt": dt}
@@ -412,7 +461,7 @@ def rate_model(axis: Any = "roll", damping: Optional[float] = None, params: Any 
     ``damping`` defaults to the single-axis rig's ``rig_damping``."""
     p = params if isinstance(params, QuadParams) else QuadParams(**(params or {}))
     a = _axis(axis)
-    c = p.rig_damping[a] if damping is None else float(damping)
+    c = p.rig_damping[a] if damping is None else _num(damping, "damping")
     d = _core.quadsim_rate_tf(a, c, _opts(p, "params"), positive(ts, "ts"))
     return {k: (np.asarray(v) if isinstance(v, list) else v) for k, v in d.items()}
 
@@ -448,17 +497,17 @@ def prbs_experiment(
     raw = _core.quadsim_prbs(
         axis=_axis(axis),
         mount=str(mount),
-        damping=None if damping is None else float(damping),
+        damping=None if damping is None else _num(damping, "damping"),
         gains=_gains(gains),
-        nbits=nonneg_int(nbits, "nbits"),
-        clock=nonneg_int(clock, "clock"),
+        nbits=_uint(nbits, "nbits", 2**32 - 1),
+        clock=_count(clock, "clock", LIMITS["max_ticks"]),
         amplitude=positive(amplitude, "amplitude"),
-        periods=nonneg_int(periods, "periods"),
-        settle=float(settle),
+        periods=_count(periods, "periods", LIMITS["max_ticks"]),
+        settle=_num(settle, "settle"),
         params=_opts(p, "params"),
         sensors=_sens(sensors),
         calibrated=bool(calibrated),
-        seed=nonneg_int(seed, "seed"),
+        seed=_uint(seed, "seed"),
     )
     return Experiment(
         raw, {"axis": _axis(axis), "mount": mount, "nbits": nbits, "clock": clock, "amplitude": amplitude, "periods": periods}
@@ -475,11 +524,11 @@ def accel_session(
     (body frame, rad: gyro calibration data); ``truth['acc_params']`` are the eq 3.1 parameters
     in the order (bx, by, bz, sx, sy, sz, txy, txz, tyz)."""
     raw = _core.quadsim_accel_session(
-        nonneg_int(n_orient, "n_orient"),
+        _count(n_orient, "n_orient", LIMITS["max_orientations"]),
         positive(hold, "hold"),
         positive(transition, "transition"),
         _sens(sensors),
-        nonneg_int(seed, "seed"),
+        _uint(seed, "seed"),
     )
     return Experiment(raw, {"n_orient": n_orient, "hold": hold, "transition": transition})
 
@@ -490,7 +539,7 @@ def mag_session(
     """Magnetometer rotation session (THESIS eq 3.6-3.14): the aircraft is turned through all
     orientations; ``data['mag']`` raw [uT]; ``truth``: ``mag_matrix`` (A), ``mag_offset`` (b),
     ``mag_correction`` (A^-1), ``field``, ``field_norm``."""
-    raw = _core.quadsim_mag_session(positive(duration, "duration"), positive(fs, "fs"), _sens(sensors), nonneg_int(seed, "seed"))
+    raw = _core.quadsim_mag_session(positive(duration, "duration"), positive(fs, "fs"), _sens(sensors), _uint(seed, "seed"))
     return Experiment(raw, {"duration": duration, "fs": fs})
 
 
@@ -512,12 +561,12 @@ def balancing_runs(
     if b.shape != (4,) or a.shape != (4,):
         raise ShapeError("before and after: four amplitudes (g), one per motor")
     raw = _core.quadsim_balancing(
-        None if pwm is None else float(pwm),
+        None if pwm is None else _num(pwm, "pwm"),
         positive(duration, "duration"),
         positive(fs, "fs"),
         b.tolist(),
         a.tolist(),
-        nonneg_int(seed, "seed"),
+        _uint(seed, "seed"),
     )
     return Experiment(raw, {"duration": duration, "fs": fs})
 
@@ -540,14 +589,14 @@ def hover_hold(
     ref = None if reference is None else as_float_array(reference, "reference", ndim=2)
     raw = _core.quadsim_hover(
         positive(duration, "duration"),
-        float(z_ref),
+        _num(z_ref, "z_ref"),
         _opts(wind, "wind"),
         _gains(gains),
         _opts(p, "params"),
         _sens(sensors),
         bool(calibrated),
         ref,
-        nonneg_int(seed, "seed"),
+        _uint(seed, "seed"),
     )
     return Experiment(raw, {"duration": duration, "z_ref": z_ref})
 
@@ -566,18 +615,19 @@ def thrust_stand(
     per level ``hold`` s at 1 kHz after ``settle`` s; ``data``: ``pwm``, ``speed`` (tachometer,
     rad/s), ``thrust`` [N], ``torque`` [N m], ``level``; ``noise`` = (speed, thrust, torque) 1-sigma."""
     lv = np.arange(1100.0, 2001.0, 50.0) if levels is None else as_float_array(levels, "levels", ndim=1, min_len=1)
+    _count(lv.size, "levels", LIMITS["max_levels"])
     nz = as_float_array(noise, "noise", ndim=1)
     if nz.shape != (3,):
         raise ShapeError("noise: (speed, thrust, torque)")
     p = params if isinstance(params, QuadParams) else QuadParams(**(params or {}))
     raw = _core.quadsim_thrust_stand(
         lv.tolist(),
-        float(settle),
+        _num(settle, "settle"),
         positive(hold, "hold"),
-        nonneg_int(motor, "motor"),
+        _uint(motor, "motor", 3),
         nz.tolist(),
         _opts(p, "params"),
-        nonneg_int(seed, "seed"),
+        _uint(seed, "seed"),
     )
     return Experiment(raw, {"settle": settle, "hold": hold, "motor": motor})
 
@@ -596,7 +646,13 @@ def motor_step(
     time constant."""
     p = params if isinstance(params, QuadParams) else QuadParams(**(params or {}))
     raw = _core.quadsim_motor_step(
-        float(pwm0), float(pwm1), float(t_step), float(duration), float(noise), _opts(p, "params"), nonneg_int(seed, "seed")
+        _num(pwm0, "pwm0"),
+        _num(pwm1, "pwm1"),
+        _num(t_step, "t_step"),
+        _num(duration, "duration"),
+        _num(noise, "noise"),
+        _opts(p, "params"),
+        _uint(seed, "seed"),
     )
     return Experiment(raw, {"pwm0": pwm0, "pwm1": pwm1})
 
@@ -621,15 +677,15 @@ def bifilar_run(
     p = params if isinstance(params, QuadParams) else QuadParams(**(params or {}))
     raw = _core.quadsim_bifilar(
         _axis(axis),
-        float(b),
-        float(length),
-        float(theta0),
-        float(zeta),
-        float(duration),
-        float(fs),
+        _num(b, "b"),
+        _num(length, "length"),
+        _num(theta0, "theta0"),
+        _num(zeta, "zeta"),
+        _num(duration, "duration"),
+        _num(fs, "fs"),
         nz.tolist(),
         _opts(p, "params"),
-        nonneg_int(seed, "seed"),
+        _uint(seed, "seed"),
     )
     return Experiment(raw, {"axis": _axis(axis), "b": b, "length": length})
 
@@ -648,7 +704,14 @@ def pendulum_run(
     """The rig self-check as a simple pendulum (THESIS eq 5.5)."""
     nz = as_float_array(noise, "noise", ndim=1)
     raw = _core.quadsim_pendulum(
-        float(length), float(theta0), float(zeta), float(duration), float(fs), nz.tolist(), float(g), nonneg_int(seed, "seed")
+        _num(length, "length"),
+        _num(theta0, "theta0"),
+        _num(zeta, "zeta"),
+        _num(duration, "duration"),
+        _num(fs, "fs"),
+        nz.tolist(),
+        _num(g, "g"),
+        _uint(seed, "seed"),
     )
     return Experiment(raw, {"length": length})
 
