@@ -54,7 +54,8 @@ def test_accelerometer_noise_std_covers_truth_and_apply_matches_model():
     truth = np.r_[b, s, t]
     std = np.array([r.std[n] for n in r.param_names])
     assert np.all(np.abs(r.params - truth) < 5 * std)
-    assert r.rmse_after < r.rmse_before / 1000
+    # After: the 2-count noise seen through the scale (one axis of noise on each norm).
+    assert r.rmse_after < 3 * 2.0 * s.max() and r.rmse_after < r.rmse_before / 300
     raw = means[:5]
     T = r.misalignment
     np.testing.assert_allclose(r.apply(raw), (raw - r.offset) @ (T @ np.diag(r.scale)).T, rtol=1e-13, atol=1e-12)

@@ -222,13 +222,33 @@ def static_intervals(
     g = None if gyro is None else _rows3(gyro, "gyro")
     if g is not None and g.shape[0] != a.shape[0]:
         raise ShapeError(f"gyro has {g.shape[0]} samples, acc has {a.shape[0]}")
+    for name, arr in (("acc", a), ("gyro", g)):
+        # Window variances square the samples: beyond 1e150 they overflow to inf.
+        if arr is not None and arr.size and float(np.abs(arr).max()) > 1e150:
+            raise InvalidParameterError(
+                f"{name}: values up to {float(np.abs(arr).max()):.3g}; the window variance needs |x| <= 1e150"
+            )
+    n = a.shape[0]
+
+    def samples(seconds: float, name: str) -> int:
+        k = seconds * fs
+        if not k <= n:
+            # A window or interval longer than the record means too few samples; an initial
+            # rest longer than the record is an option outside its domain.
+            cls = InvalidParameterError if name == "init_time" else TooShortError
+            raise cls(
+                f"{name} = {seconds} s at fs = {fs} Hz is {k:.6g} samples, longer than the {n} samples of acc; "
+                f"shorten {name} or record longer"
+            )
+        return int(round(k))
+
     init = None
     if init_time is not None:
-        init = int(round(positive(init_time, "init_time") * fs))
+        init = samples(positive(init_time, "init_time"), "init_time")
     thr = None if threshold is None else positive(threshold, "threshold")
     gthr = None if gyro_threshold is None else positive(gyro_threshold, "gyro_threshold")
-    w = max(2, int(round(window * fs)))
-    ml = max(1, int(round(min_duration * fs)))
+    w = max(2, samples(window, "window"))
+    ml = max(1, samples(min_duration, "min_duration"))
     factor = positive(factor, "factor")
     d = _core.calib_static_intervals(a, g, w, thr, gthr, factor, init, ml)
     d["settings"] = {
@@ -447,7 +467,16 @@ def accelerometer(
             f"g = {g!r}: the reference norm in {out_unit} must be within 10 % of {g_nom} (for unit={unit!r}); "
             f"pass unit='m/s^2' for m/s^2 means, unit='counts' with lsb_per_g for raw counts"
         )
-    x = m / lsb  # in the output unit at the nominal scale
+    with np.errstate(all="ignore"):
+        x = m / lsb  # in the output unit at the nominal scale
+    # Static means of an accelerometer are within a few times g at their nominal scale; values
+    # beyond 1e6 g (or an overflow of the conversion) are a unit mistake, refused by name below
+    # before any norm is formed.
+    if x.size and not (np.all(np.isfinite(x)) and float(np.abs(x).max()) <= 1e6 * g):
+        raise InvalidParameterError(
+            f"means: values up to {float(np.abs(m).max()):.3g} at unit={unit!r} are far from g = {g} {out_unit}; "
+            f"give unit='g', 'm/s^2' or 'counts' with the right lsb_per_g"
+        )
     need = 9 if model == "9" else 6
     if si is not None and x.shape[0] < need:
         st = si.settings
@@ -465,6 +494,8 @@ def accelerometer(
             f"give unit='g', 'm/s^2' or 'counts' with lsb_per_g"
         )
     sat = None if saturation is None else positive(saturation, "saturation") / lsb
+    if sat is not None and not math.isfinite(sat):
+        raise InvalidParameterError(f"saturation = {saturation!r}: too large for lsb_per_g = {lsb}")
     if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 1:
         raise InvalidParameterError(f"max_iter = {max_iter!r}: must be an integer >= 1")
     if x.shape[0] >= need:
@@ -559,7 +590,11 @@ def gyro(rotations: Sequence[Any], angles: Any, fs: float, bias: Any = None, sta
         b = _rows3(static, "static", min_len=1).mean(axis=0)
     else:
         b = np.zeros(3)
-    return GyroCalibration(_core.calib_gyro(rots, ang, 1.0 / fs, b))
+    d = _core.calib_gyro(rots, ang, 1.0 / fs, b)
+    vals = np.concatenate([np.ravel(d[k]) for k in ("bias", "scale", "matrix", "residuals")]).astype(float)
+    if not np.all(np.isfinite(vals)):
+        raise CalibrationError("gyro: the fit overflowed (rotations or angles of extreme magnitude); check the units of both")
+    return GyroCalibration(d)
 
 
 class MagCalibration(_Affine):
@@ -659,7 +694,7 @@ def magnetometer(
         positive(max_rel_residual, "max_rel_residual"),
         positive(max_axis_ratio, "max_axis_ratio"),
         bool(refine),
-        int(max_iter),
+        min(int(max_iter), 100_000),
         caller_owned=owned,
     )
     return MagCalibration(d)
@@ -690,7 +725,10 @@ def from_dict(d: dict) -> Union[AccelCalibration, GyroCalibration, MagCalibratio
     """Rebuilds a calibration result from ``to_dict()`` output."""
     if not isinstance(d, dict) or d.get("schema") != SCHEMA or d.get("kind") not in _KINDS:
         raise InvalidParameterError(f"not a quadid calibration document (schema {SCHEMA!r} with kind in {sorted(_KINDS)})")
-    return _KINDS[d["kind"]](d)
+    try:
+        return _KINDS[d["kind"]](d)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InvalidParameterError(f"malformed {d['kind']} document ({type(exc).__name__}: {exc})") from None
 
 
 def load(path: "os.PathLike[str] | str") -> Union[AccelCalibration, GyroCalibration, MagCalibration]:

@@ -244,6 +244,8 @@ class QuadParams:
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> "QuadParams":
+        if not isinstance(d, Mapping):
+            raise InvalidParameterError(f"QuadParams.from_dict: expected a dict, got {type(d).__name__}")
         return cls(**{k: d[k] for k in _PARAM_KEYS if k in d})
 
     def summary(self) -> str:
@@ -313,10 +315,17 @@ class Experiment:
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> "Experiment":
-        conv = lambda m: {k: (np.asarray(v, dtype=float) if isinstance(v, list) else v) for k, v in m.items()}
-        return cls(
-            {"kind": d["experiment"], "data": conv(d["data"]), "truth": conv(d["truth"]), "seed": d["seed"]}, d.get("options")
-        )
+        def conv(m: Any) -> Dict[str, Any]:
+            return {k: (np.asarray(v, dtype=float) if isinstance(v, list) else v) for k, v in m.items()}
+
+        if not isinstance(d, Mapping):
+            raise InvalidParameterError(f"Experiment.from_dict: expected a dict, got {type(d).__name__}")
+        try:
+            return cls(
+                {"kind": d["experiment"], "data": conv(d["data"]), "truth": conv(d["truth"]), "seed": d["seed"]}, d.get("options")
+            )
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
+            raise InvalidParameterError(f"Experiment.from_dict: malformed document ({type(exc).__name__}: {exc})") from None
 
     def to_csv(self, path: Union[str, "os.PathLike[str]"], keys: Optional[Sequence[str]] = None) -> str:
         """Writes the time series that have as many rows as ``data['t']`` (or the given keys) to
