@@ -56,6 +56,7 @@ __all__ = [
     "quadsim_hover",
     "quadsim_mag_session",
     "quadsim_motor_step",
+    "quadsim_limits",
     "quadsim_params",
     "quadsim_pendulum",
     "quadsim_prbs",
