@@ -10,11 +10,21 @@ from __future__ import annotations
 import math
 import os
 from pathlib import Path
-from typing import Any, Dict, Mapping, Optional, Union
+from typing import Any, Dict, List, Mapping, Optional, Tuple, Union
+
+import numpy as np
 
 from ._arrays import as_float_array, positive
 from .errors import InvalidParameterError
 from .io import write_text_atomic
+from .tune import MAX_GAIN, check_d_cutoff
+
+__all__ = ["export_header", "header_text"]
+
+
+def __dir__() -> List[str]:
+    return sorted(__all__)
+
 
 _GAIN_KEYS = ("c1_kp", "c2_kp", "c2_ki", "c2_kd")
 
@@ -26,6 +36,8 @@ def _num(x: Any, name: str) -> float:
         raise InvalidParameterError(f"{name} = {x!r}: must be a number") from None
     if not math.isfinite(v):
         raise InvalidParameterError(f"{name} = {x!r}: must be finite")
+    if abs(v) > MAX_GAIN:
+        raise InvalidParameterError(f"{name} = {x!r}: |{name}| must be <= {MAX_GAIN:g}")
     return v
 
 
@@ -38,7 +50,7 @@ def _lit(v: float) -> str:
     return f"QUADID_F({t})"
 
 
-def _affine(cal: Any, name: str):
+def _affine(cal: Any, name: str) -> Tuple[np.ndarray, np.ndarray]:
     """(matrix, offset) of a calibration result or a (matrix, offset) pair."""
     if isinstance(cal, (tuple, list)) and len(cal) == 2:
         m, b = cal
@@ -68,7 +80,7 @@ def header_text(
 ) -> str:
     """The header as text (see :func:`export_header`)."""
     ts = positive(ts, "ts")
-    if not axis.isidentifier():
+    if not isinstance(axis, str) or not axis.isidentifier():
         raise InvalidParameterError(f"axis = {axis!r}: must be a C identifier fragment such as ROLL")
     ax = axis.upper()
     lines = [
@@ -82,6 +94,8 @@ def header_text(
         f"#define QUADID_TS {_lit(ts)} /* control period [s] */",
     ]
     if gains is not None:
+        if not isinstance(gains, Mapping):
+            raise InvalidParameterError(f"gains: expected a dict with {list(_GAIN_KEYS)}, got {type(gains).__name__}")
         g: Dict[str, float] = {}
         for k in _GAIN_KEYS:
             if k not in gains:
@@ -93,7 +107,7 @@ def header_text(
             f"#define QUADID_{ax}_C2_KP {_lit(g['c2_kp'])}",
             f"#define QUADID_{ax}_C2_KI {_lit(g['c2_ki'])} /* [1/s] */",
             f"#define QUADID_{ax}_C2_KD {_lit(g['c2_kd'])} /* [s] */",
-            f"#define QUADID_{ax}_C2_D_CUTOFF_HZ {_lit(0.0 if d_cutoff_hz is None else positive(d_cutoff_hz, 'd_cutoff_hz'))}",
+            f"#define QUADID_{ax}_C2_D_CUTOFF_HZ {_lit(0.0 if d_cutoff_hz is None else check_d_cutoff(d_cutoff_hz, ts))}",
             f"#define QUADID_{ax}_C2_U_LIMIT {_lit(0.0 if u_limit is None else positive(u_limit, 'u_limit'))}",
         ]
     if complementary_beta is not None:
@@ -109,6 +123,8 @@ def header_text(
         lines.append(f"#define QUADID_{name}_M {{ {', '.join(_lit(v) for v in m.ravel())} }}")
         lines.append(f"#define QUADID_{name}_B {{ {', '.join(_lit(v) for v in b)} }}")
     if aircraft is not None:
+        if not isinstance(aircraft, Mapping):
+            raise InvalidParameterError(f"aircraft: expected a dict with kt, ktau, arm, got {type(aircraft).__name__}")
         for k in ("kt", "ktau", "arm"):
             if k not in aircraft:
                 raise InvalidParameterError(f"aircraft: missing {k!r} (need kt, ktau, arm)")
@@ -129,6 +145,26 @@ def export_header(path: Union[str, os.PathLike], **kwargs: Any) -> Path:
     ``c2_ki``, ``c2_kd``, as ``qi.tune`` returns them), ``axis`` (name fragment, default
     ``"ROLL"``), ``complementary_beta``, ``accel`` / ``mag`` (calibration results or
     ``(matrix, offset)`` pairs), ``aircraft`` (``kt``, ``ktau``, ``arm``), ``d_cutoff_hz``,
-    ``u_limit``. Every value is validated before anything is written.
+    ``u_limit``. Every value is validated before anything is written. The file is written by
+    :func:`quadid.io.write_text_atomic` (a temporary file in the same folder, then a rename);
+    a path that names something other than a regular file (a device node such as /dev/null, a
+    directory, a symlink to either) is refused with :class:`InvalidParameterError` and left
+    as it is.
     """
-    return write_text_atomic(path, header_text(**kwargs))
+    p = _target(path)
+    return write_text_atomic(p, header_text(**kwargs))
+
+
+def _target(path: Any) -> Path:
+    if not isinstance(path, (str, os.PathLike)):
+        raise InvalidParameterError(f"path = {path!r}: must be a file path (str or os.PathLike)")
+    text = os.fspath(path)
+    if not isinstance(text, str) or not text.strip():
+        raise InvalidParameterError(f"path = {path!r}: must be a non-empty file path")
+    p = Path(text)
+    # A rename over a device node or a directory would replace it: refused before writing.
+    if os.path.lexists(p) and not (p.is_file() and (not p.is_symlink() or Path(os.path.realpath(p)).is_file())):
+        raise InvalidParameterError(
+            f"path = {text!r}: exists and is not a regular file (a device, a directory or a link to one); refusing to replace it"
+        )
+    return p

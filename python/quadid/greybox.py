@@ -16,7 +16,7 @@ The numbers come from the Rust core (``quadcore::greybox``).
 from __future__ import annotations
 
 import math
-from typing import Any, Dict, Mapping, Optional, Tuple
+from typing import Any, Dict, List, Mapping, Optional, Tuple
 
 import numpy as np
 
@@ -43,7 +43,34 @@ __all__ = [
     "hover_model",
 ]
 
+
+def __dir__() -> List[str]:
+    return sorted(__all__)
+
+
 SCHEMA = "quadid/1"
+
+
+def _checked(raw: Mapping[str, Any], what: str) -> Mapping[str, Any]:
+    """Finite inputs near the float range (1e300) can overflow inside a fit (squares, sums of
+    squares, variances): that is refused naming the inputs, never returned as inf or NaN."""
+    for k, v in raw.items():
+        arr = np.asarray(v)
+        if arr.dtype.kind in "fc" and arr.size and not np.all(np.isfinite(arr)):
+            raise InvalidParameterError(
+                f"{what}: the fit overflows the float range ({k} is not finite); rescale the data to a realistic size"
+            )
+    return raw
+
+
+def _real(v: Any, name: str) -> float:
+    try:
+        x = float(v)
+    except (TypeError, ValueError):
+        raise InvalidParameterError(f"{name} = {v!r}: must be a number") from None
+    if isinstance(v, bool) or not math.isfinite(x):
+        raise InvalidParameterError(f"{name} = {v!r}: must be a finite number")
+    return x
 
 
 def _nonneg(v: Any, name: str) -> float:
@@ -66,7 +93,7 @@ def _pair(x: Any, y: Any, nx: str, ny: str, min_len: int = 2) -> Tuple[np.ndarra
 
 class CoefficientFit:
     """``y = coef x`` through the origin: ``coef``, ``std`` (``sqrt(s^2 / sum x^2)``,
-    ``s^2 = RSS/(n-1)``), ``rel_std``, ``residuals``, ``rss``, ``r2`` (uncentred), ``n`` and the
+    ``s^2 = RSS/(n-1)``), ``rel_std`` (``std / |coef|``; inf when ``coef`` is 0), ``residuals``, ``rss``, ``r2`` (uncentred), ``n`` and the
     data ``x``, ``y`` for a residual plot."""
 
     def __init__(self, raw: Mapping[str, Any], x: np.ndarray, y: np.ndarray, name: str = "coef") -> None:
@@ -102,11 +129,12 @@ class CoefficientFit:
 def fit_through_origin(x: Any, y: Any, name: str = "coef") -> CoefficientFit:
     """Least squares ``y = k x`` (no intercept)."""
     a, b = _pair(x, y, "x", "y")
-    return CoefficientFit(_core.greybox_origin_fit(a, b), a, b, name)
+    return CoefficientFit(_checked(_core.greybox_origin_fit(a, b), "x and y"), a, b, str(name))
 
 
 class TestBedResult:
-    """``kt`` and ``ktau`` fits (:class:`CoefficientFit`, ``x = w^2``) of a test-bed sweep."""
+    """``kt`` and ``ktau`` fits (:class:`CoefficientFit`, ``x = w^2``) of a test-bed sweep;
+    ``ktau`` and ``ktau_std`` are NaN when no torque was given."""
 
     __test__ = False  # not a pytest class
 
@@ -160,11 +188,14 @@ def test_bed(speed: Any, thrust: Any, torque: Any = None, groups: Any = None) ->
         w, f = _group_means(g, w, f)
         if q is not None:
             (q,) = _group_means(g, q)
-    w2 = w * w
-    kt = CoefficientFit(_core.greybox_origin_fit(w2, f), w2, f, "kT")
+    with np.errstate(over="ignore"):
+        w2 = w * w
+    if not np.all(np.isfinite(w2)):
+        raise InvalidParameterError("speed: w^2 overflows the float range; give speeds in rad/s of a realistic size")
+    kt = CoefficientFit(_checked(_core.greybox_origin_fit(w2, f), "speed and thrust"), w2, f, "kT")
     kq = None
     if q is not None:
-        kq = CoefficientFit(_core.greybox_origin_fit(w2, q), w2, q, "ktau")
+        kq = CoefficientFit(_checked(_core.greybox_origin_fit(w2, q), "speed and torque"), w2, q, "ktau")
     return TestBedResult(kt, kq)
 
 
@@ -214,14 +245,14 @@ def pwm_speed_map(pwm: Any, speed: Any, min_speed: Optional[float] = None, satur
     p, w = _pair(pwm, speed, "pwm", "speed", min_len=3)
     wmax = float(np.max(w))
     lo = 0.02 * wmax if min_speed is None else _nonneg(min_speed, "min_speed")
-    hi = saturation
+    hi = None if saturation is None else _real(saturation, "saturation")
     if hi is None:
         top = w >= 0.995 * wmax
         hi = 0.995 * wmax if len(np.unique(np.round(p[top], 6))) > 1 else math.inf
     used = (w > lo) & (w < float(hi))
     if used.sum() < 3:
         raise InvalidParameterError("pwm_speed_map: fewer than three points between the start and the saturation")
-    return PwmMap(_core.greybox_affine(p[used], w[used]), used)
+    return PwmMap(_checked(_core.greybox_affine(p[used], w[used]), "pwm and speed"), used)
 
 
 class StepResult:
@@ -259,7 +290,8 @@ def motor_time_constant(t: Any, speed: Any, t_step: Optional[float] = None, tail
     """Motor time constant from a recorded step ``speed(t)`` (see ``quadcore::greybox::
     step_time_constant``: weighted log-linear fit between 10 % and 90 % of the step)."""
     tt, w = _pair(t, speed, "t", "speed", min_len=10)
-    return StepResult(_core.greybox_step(tt, w, None if t_step is None else float(t_step), float(tail)))
+    ts_ = None if t_step is None else _real(t_step, "t_step")
+    return StepResult(_checked(_core.greybox_step(tt, w, ts_, _real(tail, "tail")), "t and speed"))
 
 
 class PeriodResult:
@@ -301,7 +333,7 @@ def estimate_period(signal: Any, fs: float) -> PeriodResult:
     """Period of a recorded oscillation sampled at ``fs`` Hz: hysteresis zero crossings with
     linear interpolation, outlier rejection, least-squares slope; log decrement for damping."""
     x = as_float_array(signal, "signal", ndim=1, min_len=16)
-    return PeriodResult(_core.greybox_period(x, positive(fs, "fs")))
+    return PeriodResult(_checked(_core.greybox_period(x, positive(fs, "fs")), "signal and fs"))
 
 
 def _periods(
@@ -389,13 +421,16 @@ def bifilar_inertia(
     ]
     t, st, est = _periods(periods, signal, fs, sig[3], undamped)
     sig[3] = st
-    raw = _core.greybox_bifilar(positive(mass, "mass"), positive(b, "b"), positive(length, "length"), t, positive(g, "g"), sig)
+    raw = _checked(
+        _core.greybox_bifilar(positive(mass, "mass"), positive(b, "b"), positive(length, "length"), t, positive(g, "g"), sig),
+        "mass, b, length, periods and g",
+    )
     return InertiaResult(raw, est, {"mass": float(mass), "b": float(b), "length": float(length), "g": float(g)})
 
 
 class GravityCheck:
     """Rig self-check: ``g`` +- ``std`` [m/s^2] from eq 5.5, ``period_mean``, ``period_std``,
-    ``deviation`` from ``g_ref`` in standard deviations."""
+    ``deviation`` from ``g_ref`` in standard deviations (inf when ``std`` is 0: no spread to compare with)."""
 
     def __init__(self, raw: Mapping[str, Any], g_ref: float, est: Optional[PeriodResult]) -> None:
         self.g, self.std = float(raw["g"]), float(raw["std"])
@@ -439,8 +474,8 @@ def pendulum_check(
     9.7, 9.8, 9.6, 9.9); ``(sg/g)^2 = (sL/L)^2 + (2 sT/T)^2``."""
     sl = _nonneg(sigma_length, "sigma_length")
     t, st, est = _periods(periods, signal, fs, _nonneg(sigma_period, "sigma_period"), undamped)
-    raw = _core.greybox_pendulum_g(positive(length, "length"), t, [0.0, 0.0, sl, st, 0.0])
-    return GravityCheck(raw, float(g_ref), est)
+    raw = _checked(_core.greybox_pendulum_g(positive(length, "length"), t, [0.0, 0.0, sl, st, 0.0]), "length and periods")
+    return GravityCheck(raw, positive(g_ref, "g_ref"), est)
 
 
 class HoverModel:
@@ -498,7 +533,10 @@ def hover_model(
     s = as_float_array(inertia_std, "inertia_std", ndim=1)
     if i.shape != (3,) or s.shape != (3,):
         raise ShapeError("inertia and inertia_std: three values (Ix, Iy, Iz)")
-    raw = _core.greybox_hover_ss(positive(mass, "mass"), i.tolist(), positive(g, "g"), _nonneg(mass_std, "mass_std"), s.tolist())
+    raw = _checked(
+        _core.greybox_hover_ss(positive(mass, "mass"), i.tolist(), positive(g, "g"), _nonneg(mass_std, "mass_std"), s.tolist()),
+        "mass, inertia and g",
+    )
     return HoverModel(raw, {"mass": float(mass), "inertia": i.tolist(), "g": float(g)})
 
 

@@ -8,18 +8,30 @@ excitation (PRBS) added at the plant input. The plant is a polynomial model
 
 from __future__ import annotations
 
-from typing import Any, Dict, Optional
+from typing import Any, Dict, List, Mapping, Optional, Tuple
 
 import numpy as np
 
 from . import _core
-from ._arrays import as_float_array, positive
+from ._arrays import as_float_array
+from .errors import InvalidParameterError, ShapeError
+from .tune import (
+    MAX_LOOP_SAMPLES,
+    _bounded_signal,
+    _check_sign,
+    _check_u_limit,
+    _finite,
+    _limit,
+    _real,
+    _sample_time,
+    _seed,
+)
 
 #: The thesis' identification-phase gains (C1 Kp; C2 Kp, Ki, Kd), THESIS §7.
 THESIS_ID_GAINS = {"c1_kp": 5.0, "c2_kp": 1.3, "c2_ki": 0.01, "c2_kd": 0.025}
 
 
-def thesis_arx10105():
+def thesis_arx10105() -> Tuple[np.ndarray, np.ndarray]:
     """``(a, b)`` of ARX10105 (THESIS Table 5.16): ``a = [1, a1..a10]``, ``b`` with 5 delay zeros."""
     a, b = _core.thesis_arx10105()
     return np.concatenate([[1.0], a]), b
@@ -35,6 +47,10 @@ class RigRun(dict):
             return self[k]
         except KeyError:
             raise AttributeError(k) from None
+
+    def __repr__(self) -> str:
+        n = len(self["reference"]) if "reference" in self else 0
+        return f"RigRun(n={n}, ts={self.get('ts')}, sign={self.get('sign')}, seed={self.get('seed')})"
 
 
 def rig(
@@ -55,34 +71,61 @@ def rig(
     added at the plant input, both of length N. ``sign`` (+1/-1) multiplies the controller
     output; by default the sign of the plant's steady-state gain, so positive gains close a
     negative-feedback loop. Noise levels are standard deviations; ``seed`` makes them
-    reproducible."""
+    reproducible. Limits: at most ``MAX_LOOP_SAMPLES`` samples, signals and noise levels within
+    ``|x| <= MAX_SIGNAL`` (quadid.tune), ``u_limit`` None or > 0."""
     a = as_float_array(a, "a", ndim=1)
     b = as_float_array(b, "b", ndim=1)
     if a.size == 0 or a[0] != 1.0:
-        from .errors import InvalidParameterError
-
-        raise InvalidParameterError("a must be monic: [1, a1, ..., a_na]")
-    g = dict(THESIS_ID_GAINS if gains is None else gains)
+        raise InvalidParameterError(f"a: must be monic [1, a1, ..., a_na], got a[0] = {a[0] if a.size else 'nothing'}")
+    if b.size == 0:
+        raise ShapeError("b: needs at least one coefficient (b[0] = 0, then the delayed ones)")
+    if a.size > 512 or b.size > 512:
+        _limit("plant polynomial length", max(a.size, b.size), 512)
+    ts_f = _sample_time(ts, "ts")
+    g = _rig_gains(THESIS_ID_GAINS if gains is None else gains)
     ref = as_float_array(reference, "reference", ndim=1)
     exc = as_float_array(excitation, "excitation", ndim=1)
+    _limit("reference samples", ref.size, MAX_LOOP_SAMPLES)
+    if exc.size != ref.size:
+        raise ShapeError(f"excitation: expected {ref.size} samples (one per reference sample), got {exc.size}")
+    _bounded_signal(ref, "reference")
+    _bounded_signal(exc, "excitation")
+    noise = []
+    for v, n in ((process_noise, "process_noise"), (sensor_noise, "sensor_noise")):
+        x = _real(v, n)
+        if x < 0.0:
+            raise InvalidParameterError(f"{n} = {v!r}: a standard deviation must be >= 0")
+        noise.append(x)
+    seed_i = _seed(seed)
     out = _core.rig_run(
         a[1:].copy(),
         b,
-        positive(ts, "ts"),
-        float(g["c1_kp"]),
-        float(g["c2_kp"]),
-        float(g["c2_ki"]),
-        float(g["c2_kd"]),
+        ts_f,
+        g["c1_kp"],
+        g["c2_kp"],
+        g["c2_ki"],
+        g["c2_kd"],
         ref,
         exc,
-        None if sign is None else float(sign),
-        None if u_limit is None else float(u_limit),
-        float(process_noise),
-        float(sensor_noise),
-        int(seed),
+        _check_sign(sign),
+        _check_u_limit(u_limit),
+        noise[0],
+        noise[1],
+        seed_i,
     )
-    out["ts"] = float(ts)
+    out["ts"] = ts_f
     return RigRun(out)
+
+
+def _rig_gains(gains: Any) -> Dict[str, float]:
+    if not isinstance(gains, Mapping):
+        raise InvalidParameterError(f"gains: expected a dict with c1_kp, c2_kp, c2_ki, c2_kd, got {type(gains).__name__}")
+    keys = ("c1_kp", "c2_kp", "c2_ki", "c2_kd")
+    missing = [k for k in keys if k not in gains]
+    unknown = sorted(set(gains) - set(keys))
+    if missing or unknown:
+        raise InvalidParameterError(f"gains: expected exactly {list(keys)}; missing {missing}, unknown {unknown}")
+    return {k: _finite(k, gains[k]) for k in keys}
 
 
 # The 6-DOF aircraft, its flight software and its test benches (see quadid.quadsim).
@@ -108,6 +151,11 @@ from .quadsim import (  # noqa: E402
     thrust_stand,
 )
 from .quadsim import THESIS_ID_GAINS as THESIS_AXIS_GAINS  # noqa: E402  per-axis lists [c1_kp, c2_kp, c2_ki, c2_kd]
+
+
+def __dir__() -> List[str]:
+    return sorted(__all__)
+
 
 __all__ = [
     "THESIS_ID_GAINS",

@@ -28,6 +28,7 @@ import argparse
 import json
 import math
 import sys
+import warnings
 from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
@@ -39,11 +40,132 @@ from .errors import (
     InvalidParameterError,
     NonFiniteError,
     QuadidError,
+    QuadidWarning,
+    ResourceLimitError,
     ShapeError,
     UnstableSimulationError,
 )
 
+__all__ = [
+    "BOUND_TOLERANCE",
+    "CASCADE_GENES",
+    "CascadeResponse",
+    "DEFAULT_CASCADE_BOUNDS",
+    "DEFAULT_STATE_FEEDBACK_BOUNDS",
+    "GAIN_MARGIN_MIN_DB",
+    "LowMarginWarning",
+    "LqrResult",
+    "MAX_GENERATIONS",
+    "MAX_LOOP_SAMPLES",
+    "MAX_POPULATION",
+    "MAX_SIGNAL",
+    "MAX_WORK",
+    "PHASE_MARGIN_MIN_DEG",
+    "STATE_FEEDBACK_GENES",
+    "THESIS_FLOWN_GAINS",
+    "THESIS_GA_GAINS",
+    "THESIS_ID_GAINS",
+    "THESIS_STATE_FEEDBACK",
+    "TuneResult",
+    "bryson",
+    "check_d_cutoff",
+    "check_margins",
+    "cli_main",
+    "closed_loop_poles",
+    "controllable_canonical",
+    "discrete_gains",
+    "ga_minimize",
+    "hover_axis",
+    "hover_state_space",
+    "loop_metrics",
+    "loop_transfer_functions",
+    "lqr",
+    "make_reference",
+    "margins",
+    "pid_cascade",
+    "plant_polynomials",
+    "simulate_cascade",
+    "state_feedback",
+    "step_metrics",
+]
+
+
+def __dir__() -> List[str]:
+    return sorted(__all__)
+
+
 SCHEMA = "quadid/1"
+
+#: Size guards, checked before anything is allocated (:class:`ResourceLimitError`): samples of one
+#: closed-loop run, GA population and generations, and the work of one tuning run counted in
+#: loop samples (population x (generations + 1) x samples per run).
+MAX_LOOP_SAMPLES = 10_000_000
+MAX_POPULATION = 10_000
+MAX_GENERATIONS = 100_000
+MAX_WORK = 20_000_000_000
+
+#: Common robustness limits of a loop (CONVENTIONS.md): a phase margin below 30 deg or a gain
+#: margin below 6 dB raises :class:`LowMarginWarning`.
+PHASE_MARGIN_MIN_DEG = 30.0
+GAIN_MARGIN_MIN_DB = 6.0
+
+#: A tuned gain within ``BOUND_TOLERANCE x (high - low)`` of a bound of its search box is reported
+#: as sitting on that bound (``TuneResult.at_bounds``).
+BOUND_TOLERANCE = 1e-3
+
+
+class LowMarginWarning(QuadidWarning):
+    """A tuned loop whose phase margin is below :data:`PHASE_MARGIN_MIN_DEG` or whose gain margin
+    is below :data:`GAIN_MARGIN_MIN_DB`."""
+
+
+def _limit(what: str, requested: int, limit: int) -> None:
+    if requested > limit:
+        err = ResourceLimitError(f"{what} = {requested} exceeds the limit of {limit}")
+        err.what, err.requested, err.limit = what, requested, limit
+        raise err
+
+
+def _opt_positive(value: Any, name: str) -> Optional[float]:
+    return None if value is None else positive(value, name)
+
+
+def _check_sign(sign: Any) -> Optional[float]:
+    """The loop sign: None (the sign of the plant's steady-state gain) or +1 / -1."""
+    if sign is None:
+        return None
+    if isinstance(sign, bool):
+        raise InvalidParameterError(f"sign = {sign!r}: must be +1, -1 or None (the sign of the plant's steady-state gain)")
+    try:
+        s = float(sign)
+    except (TypeError, ValueError):
+        raise InvalidParameterError(
+            f"sign = {sign!r}: must be +1, -1 or None (the sign of the plant's steady-state gain)"
+        ) from None
+    if s not in (1.0, -1.0):
+        raise InvalidParameterError(f"sign = {sign!r}: must be +1, -1 or None (the sign of the plant's steady-state gain)")
+    return s
+
+
+def check_d_cutoff(d_cutoff_hz: Any, ts: float) -> Optional[float]:
+    """The derivative low-pass cut-off of C2: None (unfiltered difference) or a frequency [Hz],
+    finite, > 0 and below the Nyquist frequency ``1 / (2 ts)``. Every function that takes
+    ``d_cutoff_hz`` (simulation, poles, margins, tuning, firmware export) validates it here."""
+    if d_cutoff_hz is None:
+        return None
+    fc = positive(d_cutoff_hz, "d_cutoff_hz")
+    nyq = 0.5 / ts
+    if fc >= nyq:
+        raise InvalidParameterError(
+            f"d_cutoff_hz = {d_cutoff_hz!r}: must be below the Nyquist frequency 1 / (2 ts) = {nyq:.6g} Hz"
+        )
+    return fc
+
+
+def _check_u_limit(u_limit: Any) -> Optional[float]:
+    """The symmetric controller output limit: None (no limit) or a finite value > 0."""
+    return _opt_positive(u_limit, "u_limit")
+
 
 #: The thesis' identification-phase gains (THESIS §7): C1 Kp 5; C2 1.3, 0.01, 0.025.
 THESIS_ID_GAINS = {"c1_kp": 5.0, "c2_kp": 1.3, "c2_ki": 0.01, "c2_kd": 0.025}
@@ -116,10 +238,12 @@ def plant_polynomials(model: Any, ts: Optional[float] = None, input: int = 0) ->
     elif isinstance(model, (tuple, list)):
         if len(model) != 3:
             raise ShapeError("a plant tuple must be (a, b, ts)")
-        a, b, ts_f = model[0], model[1], positive(model[2], "ts")
+        a, b, ts_f = model[0], model[1], _sample_time(model[2], "ts (the third item of the plant tuple)")
+        if ts is not None and not math.isclose(_sample_time(ts, "ts"), ts_f, rel_tol=1e-9):
+            raise InvalidParameterError(f"ts = {ts!r} differs from the plant tuple's sample time {ts_f}")
     elif hasattr(model, "a") and hasattr(model, "b") and hasattr(model, "ts"):
         a, b = model.a, model.b
-        ts_f = positive(model.ts if ts is None else ts, "ts")
+        ts_f = _sample_time(model.ts if ts is None else ts, "ts")
     else:
         raise InvalidParameterError(
             f"cannot use {type(model).__name__} as a plant: give a PolyModel, (a, b, ts) or a control.TransferFunction"
@@ -145,6 +269,31 @@ def plant_polynomials(model: Any, ts: Optional[float] = None, input: int = 0) ->
     return a, b, ts_f
 
 
+#: Largest magnitude accepted for a signal level (reference amplitude, disturbance, loop
+#: signals): squares and time-weighted integrals of such signals stay finite.
+MAX_SIGNAL = 1e150
+
+
+def _real(value: Any, name: str, max_abs: float = MAX_SIGNAL) -> float:
+    """A finite real number with ``|value| <= max_abs``."""
+    if isinstance(value, (bool, np.bool_)):
+        raise InvalidParameterError(f"{name} = {value!r}: must be a number, not a bool")
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InvalidParameterError(f"{name} = {value!r}: must be a finite number") from None
+    if not (math.isfinite(v) and abs(v) <= max_abs):
+        raise InvalidParameterError(f"{name} = {value!r}: must be finite with |{name}| <= {max_abs:g}")
+    return v
+
+
+def _sample_time(value: Any, name: str) -> float:
+    """A sample time [s]: a real number (not a bool), finite and > 0."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise InvalidParameterError(f"{name} = {value!r}: must be a sample time in seconds (a finite number > 0)")
+    return positive(value, name)
+
+
 def _model_dict(model: Any, a: np.ndarray, b: np.ndarray, ts: float) -> Dict[str, Any]:
     d: Dict[str, Any] = {"a": a.tolist(), "b": b.tolist(), "ts": ts}
     if hasattr(model, "to_dict"):
@@ -158,6 +307,11 @@ def _model_dict(model: Any, a: np.ndarray, b: np.ndarray, ts: float) -> Dict[str
 # -- gains and references -------------------------------------------------------------------
 
 
+#: Largest gain magnitude (and search-box bound) accepted: the closed-loop polynomial of larger
+#: gains loses all precision long before it overflows.
+MAX_GAIN = 1e12
+
+
 def _finite(name: str, v: Any) -> float:
     try:
         f = float(v)
@@ -167,6 +321,8 @@ def _finite(name: str, v: Any) -> float:
         err = NonFiniteError(f"gain {name} = {f} is not finite")
         err.channel, err.index, err.count = name, 0, 1
         raise err
+    if abs(f) > MAX_GAIN:
+        raise InvalidParameterError(f"gain {name} = {f:g}: |gain| must be <= {MAX_GAIN:g}")
     return f
 
 
@@ -229,24 +385,33 @@ def make_reference(
         if t_end is None:
             raise InvalidParameterError("t_end is needed for a built-in reference")
         t_end = positive(t_end, "t_end")
-        n = int(round(t_end / ts)) + 1
-        if n > 50_000_000:
-            from .errors import ResourceLimitError
-
-            raise ResourceLimitError(f"t_end / ts = {n} samples exceeds the limit of 50000000")
-        return _core.cascade_reference(
-            kind,
-            n,
-            ts,
-            amplitude=float(amplitude),
-            period=float(period),
-            t_step=float(t_step),
-            nbits=int(prbs_bits),
-            clock=int(prbs_clock),
-            state=int(prbs_state),
-        )
+        n = t_end / ts + 1.0
+        _limit("t_end / ts (samples)", int(min(n, 2.0**62)), MAX_LOOP_SAMPLES)
+        n = int(round(n - 1.0)) + 1
+        amp = _real(amplitude, "amplitude")
+        per = positive(period, "period")
+        t0 = _real(t_step, "t_step")
+        if t0 < 0.0:
+            raise InvalidParameterError(f"t_step = {t_step!r}: must be >= 0 s")
+        bits = nonneg_int(prbs_bits, "prbs_bits")
+        if not 2 <= bits <= 31:
+            raise InvalidParameterError(f"prbs_bits = {prbs_bits!r}: must be in 2..31")
+        clock = nonneg_int(prbs_clock, "prbs_clock")
+        if not 1 <= clock <= MAX_LOOP_SAMPLES:
+            raise InvalidParameterError(f"prbs_clock = {prbs_clock!r}: must be in 1..{MAX_LOOP_SAMPLES} samples")
+        state = nonneg_int(prbs_state, "prbs_state")
+        if not 1 <= state < 2**bits:
+            raise InvalidParameterError(f"prbs_state = {prbs_state!r}: must be a non-zero {bits}-bit register state")
+        return _core.cascade_reference(kind, n, ts, amplitude=amp, period=per, t_step=t0, nbits=bits, clock=clock, state=state)
     r = as_float_array(kind, "reference", ndim=1, min_len=2)
+    _limit("reference samples", r.size, MAX_LOOP_SAMPLES)
+    _bounded_signal(r, "reference")
     return r
+
+
+def _bounded_signal(x: np.ndarray, name: str) -> None:
+    if x.size and float(np.max(np.abs(x))) > MAX_SIGNAL:
+        raise InvalidParameterError(f"{name}: values up to {float(np.max(np.abs(x))):.3g}; |{name}| must be <= {MAX_SIGNAL:g}")
 
 
 def _disturbance(d: Any, n: int) -> Optional[np.ndarray]:
@@ -255,7 +420,14 @@ def _disturbance(d: Any, n: int) -> Optional[np.ndarray]:
     arr = as_float_array(d, "disturbance", ndim=1)
     if arr.size != n:
         raise ShapeError(f"disturbance: expected {n} samples (one per reference sample), got {arr.size}")
+    _bounded_signal(arr, "disturbance")
     return arr
+
+
+def _flag(value: Any, name: str) -> bool:
+    if not isinstance(value, (bool, np.bool_)):
+        raise InvalidParameterError(f"{name} = {value!r}: must be True or False")
+    return bool(value)
 
 
 # -- simulation -----------------------------------------------------------------------------
@@ -380,6 +552,10 @@ def simulate_cascade(
     that diverges always raises it (no inf/NaN is ever returned)."""
     a, b, ts_f = plant_polynomials(model, ts)
     kind, vec, g = _controller(gains)
+    sign = _check_sign(sign)
+    d_cutoff_hz = check_d_cutoff(d_cutoff_hz, ts_f)
+    u_limit = _check_u_limit(u_limit)
+    allow_unstable = _flag(allow_unstable, "allow_unstable")
     r = make_reference(reference, t_end, ts_f, amplitude=amplitude, period=period, t_step=t_step)
     d = _disturbance(disturbance, r.size)
     raw = _core.cascade_simulate(a[1:], b, ts_f, kind, vec, r, disturbance=d, sign=sign, d_cutoff_hz=d_cutoff_hz, u_limit=u_limit)
@@ -399,17 +575,41 @@ def closed_loop_poles(
     """Closed-loop characteristic polynomial ``[1, c1..cn]`` in ``q^-1`` and its largest root modulus."""
     a, b, ts_f = plant_polynomials(model, ts)
     kind, vec, _ = _controller(gains)
-    return _core.cascade_poles(a[1:], b, ts_f, kind, vec, sign=sign, d_cutoff_hz=d_cutoff_hz)
+    return _core.cascade_poles(a[1:], b, ts_f, kind, vec, sign=_check_sign(sign), d_cutoff_hz=check_d_cutoff(d_cutoff_hz, ts_f))
+
+
+def _finite_metrics(out: Optional[Dict[str, Any]], what: str) -> Optional[Dict[str, Any]]:
+    if out is None:
+        return None
+    bad = [k for k, v in out.items() if isinstance(v, float) and not math.isfinite(v)]
+    if bad:
+        raise InvalidParameterError(f"{what}: {', '.join(bad)} overflow the float range; rescale the signal or the sample time")
+    return out
 
 
 def loop_metrics(e: Any, ts: float) -> Dict[str, float]:
-    """ITAE, IAE, ISE, ITSE of a sampled error (trapezoid rule, t = k ts)."""
-    return _core.loop_metrics(as_float_array(e, "e", ndim=1), positive(ts, "ts"))
+    """ITAE, IAE, ISE, ITSE of a sampled error (trapezoid rule, t = k ts [s]). Signals beyond
+    ``|e| <= MAX_SIGNAL`` or sums that would overflow are refused (InvalidParameterError)."""
+    err = as_float_array(e, "e", ndim=1)
+    _limit("e (samples)", err.size, MAX_LOOP_SAMPLES)
+    _bounded_signal(err, "e")
+    out = _finite_metrics(_core.loop_metrics(err, _sample_time(ts, "ts")), "e and ts")
+    assert out is not None
+    return out
 
 
 def step_metrics(r: Any, y: Any, ts: float, band: float = 0.02) -> Optional[Dict[str, Any]]:
-    """Overshoot, rise time, settling time and steady-state error of ``y`` on the first step of ``r``."""
-    return _core.step_metrics(as_float_array(r, "r", ndim=1), as_float_array(y, "y", ndim=1), positive(ts, "ts"), float(band))
+    """Overshoot (%), rise time (10-90 %, s), settling time (``band`` around the final value, s)
+    and steady-state error of ``y`` on the first step of ``r`` (None if ``r`` never steps)."""
+    rr = as_float_array(r, "r", ndim=1)
+    yy = as_float_array(y, "y", ndim=1)
+    _limit("r (samples)", rr.size, MAX_LOOP_SAMPLES)
+    _bounded_signal(rr, "r")
+    _bounded_signal(yy, "y")
+    bd = _real(band, "band")
+    if not 0.0 < bd < 1.0:
+        raise InvalidParameterError(f"band = {band!r}: must be a fraction in (0, 1)")
+    return _finite_metrics(_core.step_metrics(rr, yy, _sample_time(ts, "ts"), bd), "r, y and ts")
 
 
 # -- stability margins ----------------------------------------------------------------------
@@ -447,8 +647,11 @@ def loop_transfer_functions(
 
     a, b, ts_f = plant_polynomials(model, ts)
     kind, vec, _ = _controller(gains)
+    sign = _check_sign(sign)
+    d_cutoff_hz = check_d_cutoff(d_cutoff_hz, ts_f)
     if sign is None:
-        k = b.sum() / a.sum()
+        with np.errstate(all="ignore"):
+            k = b.sum() / a.sum()
         if not (np.isfinite(k) and k != 0):
             raise InvalidParameterError("the plant's steady-state gain is zero or infinite; give sign")
         sign = float(np.sign(k))
@@ -488,9 +691,19 @@ def margins(
     """Gain margin (ratio and dB), phase margin (deg), stability margin and crossover frequencies
     (rad/s) of each loop, from python-control's ``stability_margins`` on the discrete loop transfer
     functions of :func:`loop_transfer_functions`. Infinite margins are None."""
-    return {
-        k: _margin_dict(L) for k, L in loop_transfer_functions(model, gains, sign=sign, d_cutoff_hz=d_cutoff_hz, ts=ts).items()
-    }
+    loops = loop_transfer_functions(model, gains, sign=sign, d_cutoff_hz=d_cutoff_hz, ts=ts)
+    out = {}
+    for k, L in loops.items():
+        try:
+            out[k] = _margin_dict(L)
+        except (np.linalg.LinAlgError, ValueError, ZeroDivisionError, FloatingPointError) as exc:
+            err = ConvergenceError(
+                f"margins of the {k} loop: the frequency response of the loop transfer function cannot be evaluated ({exc}); "
+                "check that the gains are of a realistic size"
+            )
+            err.what, err.reason = f"{k} loop margins", str(exc)
+            raise err from None
+    return out
 
 
 # -- GA tuning ------------------------------------------------------------------------------
@@ -519,6 +732,8 @@ def _bounds(bounds: Any, names: Sequence[str], default: Mapping[str, Tuple[float
     for n, (lo, hi) in zip(names, arr):
         if lo > hi:
             raise InvalidParameterError(f"bounds[{n}] = ({lo}, {hi}): low must be <= high")
+        if max(abs(lo), abs(hi)) > MAX_GAIN:
+            raise InvalidParameterError(f"bounds[{n}] = ({lo:g}, {hi:g}): bounds must lie within +-{MAX_GAIN:g}")
     return arr[:, 0].tolist(), arr[:, 1].tolist()
 
 
@@ -527,7 +742,99 @@ def _population(population: Any, generations: Any) -> Tuple[int, int]:
     g = nonneg_int(generations, "generations")
     if p < 2:
         raise InvalidParameterError(f"population = {p}: must be >= 2")
+    _limit("population", p, MAX_POPULATION)
+    _limit("generations", g, MAX_GENERATIONS)
     return p, g
+
+
+def _ga_options(ga: Mapping[str, Any], population: int) -> Dict[str, Any]:
+    """GA options checked and converted here, so that a wrong type is a typed refusal that
+    names the option rather than a conversion error of the binding."""
+    out: Dict[str, Any] = {}
+    for k, v in ga.items():
+        if k in ("elitism", "tournament"):
+            n = nonneg_int(v, k)
+            if n > population:
+                raise InvalidParameterError(f"{k} = {v!r}: must be <= population ({population})")
+            out[k] = n
+        elif k == "stall_generations":
+            out[k] = None if v is None else min(nonneg_int(v, k), MAX_GENERATIONS + 1)
+        elif k in ("crossover", "mutation"):
+            choices = ("sbx", "blend") if k == "crossover" else ("polynomial", "gaussian")
+            if not isinstance(v, str) or v not in choices:
+                raise InvalidParameterError(f"{k} = {v!r}: must be one of {list(choices)}")
+            out[k] = v
+        elif k in ("crossover_rate", "mutation_rate"):
+            if v is None and k == "mutation_rate":
+                out[k] = None
+                continue
+            f = _real(v, k)
+            if not 0.0 <= f <= 1.0:
+                raise InvalidParameterError(f"{k} = {v!r}: must be a probability in [0, 1]")
+            out[k] = f
+        elif k in ("crossover_param", "mutation_param"):
+            out[k] = None if v is None else positive(v, k)
+        elif k == "target":
+            out[k] = None if v is None else _real(v, k, max_abs=1e300)
+        else:
+            out[k] = v
+    return out
+
+
+def _seed(seed: Any) -> int:
+    s = nonneg_int(seed, "seed")
+    if s >= 2**64:
+        raise InvalidParameterError(f"seed = {seed!r}: must be < 2**64")
+    return s
+
+
+def _at_bounds(
+    names: Sequence[str], best: Sequence[float], lower: Sequence[float], upper: Sequence[float], tol: float = BOUND_TOLERANCE
+) -> List[Dict[str, Any]]:
+    """The genes within ``tol x (high - low)`` of a bound, each with the bound it sits on and a
+    wider box to search next: the violated side moved out by the box's width (a lower bound
+    that is >= 0 stays >= 0: gains keep the sign convention of the loop, so a gain on a lower
+    bound of 0 is switched off by the optimum and no wider box exists on that side)."""
+    out: List[Dict[str, Any]] = []
+    for n, x, lo, hi in zip(names, best, lower, upper):
+        width = hi - lo
+        if width <= 0.0:
+            continue  # a fixed gene is on both bounds by construction
+        side = None
+        if x - lo <= tol * width:
+            side, limit = "lower", lo
+        elif hi - x <= tol * width:
+            side, limit = "upper", hi
+        if side is None:
+            continue
+        if side == "upper":
+            suggested: Optional[List[float]] = [lo, hi + width]
+        else:
+            new_lo = lo - width
+            if lo >= 0.0:
+                new_lo = max(0.0, new_lo)
+            suggested = None if new_lo == lo else [new_lo, hi]
+        out.append({"gene": n, "value": float(x), "bound": side, "limit": float(limit), "suggested_bounds": suggested})
+    return out
+
+
+def check_margins(margins: Mapping[str, Mapping[str, Any]]) -> List[str]:
+    """Readable warnings for the loops whose phase margin is below :data:`PHASE_MARGIN_MIN_DEG`
+    or whose gain margin is below :data:`GAIN_MARGIN_MIN_DB` (a margin that is None, i.e.
+    infinite, passes). ``margins`` is the dict :func:`margins` returns."""
+    out: List[str] = []
+    for loop, m in margins.items():
+        pm = m.get("phase_margin_deg")
+        if pm is not None and pm < PHASE_MARGIN_MIN_DEG:
+            w = m.get("gain_crossover_rad_s")
+            at = f" at {w:.3g} rad/s" if w is not None else ""
+            out.append(f"{loop} loop: phase margin {pm:.1f} deg{at} is below {PHASE_MARGIN_MIN_DEG:g} deg")
+        gm = m.get("gain_margin_db")
+        if gm is not None and gm < GAIN_MARGIN_MIN_DB:
+            w = m.get("phase_crossover_rad_s")
+            at = f" at {w:.3g} rad/s" if w is not None else ""
+            out.append(f"{loop} loop: gain margin {gm:.1f} dB{at} is below {GAIN_MARGIN_MIN_DB:g} dB")
+    return out
 
 
 class TuneResult:
@@ -539,7 +846,12 @@ class TuneResult:
     ``generation``, ``best``, ``mean``, ``diversity``, ``feasible``), ``termination``,
     ``evaluations``, ``seed``, ``response`` (:class:`CascadeResponse` of the tuned loop; None after
     loading), ``metrics``, ``margins`` (per loop), ``max_pole_radius``, ``plant`` (``a``, ``b``,
-    ``ts`` and the model's own dict), ``bounds``, ``options``.
+    ``ts`` and the model's own dict), ``bounds``, ``options``, ``at_bounds`` (one dict per gene
+    within :data:`BOUND_TOLERANCE` of the box's width of a bound: ``gene``, ``value``, ``bound``
+    ("lower" | "upper"), ``limit`` and ``suggested_bounds``, the wider ``[low, high]`` to search
+    next, None when no wider box exists on that side) and ``margin_warnings`` (readable text
+    for each margin below the limits of :func:`check_margins`; also raised as
+    :class:`LowMarginWarning`).
     """
 
     controller: str
@@ -558,9 +870,25 @@ class TuneResult:
     plant: Dict[str, Any]
     bounds: Dict[str, Any]
     options: Dict[str, Any]
+    at_bounds: List[Dict[str, Any]]
+    margin_warnings: List[str]
 
     def __init__(self, **kw: Any) -> None:
+        self.at_bounds = []
+        self.margin_warnings = []
         self.__dict__.update(kw)
+
+    def suggested_bounds(self) -> Optional[Dict[str, List[float]]]:
+        """The search box widened on every side a gain sits on (None if no gain does)."""
+        if not self.at_bounds:
+            return None
+        box = {k: list(v) for k, v in self.bounds.items()}
+        for hit in self.at_bounds:
+            if hit.get("suggested_bounds"):
+                lo, hi = box[hit["gene"]]
+                slo, shi = hit["suggested_bounds"]
+                box[hit["gene"]] = [min(lo, slo), max(hi, shi)]
+        return box
 
     def to_dict(self) -> Dict[str, Any]:
         keys = (
@@ -579,6 +907,8 @@ class TuneResult:
             "plant",
             "bounds",
             "options",
+            "at_bounds",
+            "margin_warnings",
         )
         d = {"schema": SCHEMA, "kind": "tune_result"}
         d.update({k: getattr(self, k) for k in keys})
@@ -593,28 +923,69 @@ class TuneResult:
         return cls(**kw)
 
     def summary(self) -> str:
-        g = ", ".join(f"{k} = {v:.5g}" for k, v in self.gains.items())
+        """Gains, criterion, stability, step figures, margins (rounded, with units), then every
+        gain that sits on a bound of its search box with the wider box to try, and every margin
+        below the common limits."""
+        g = "   ".join(f"{k} = {_fmt(v)}{_GAIN_UNITS.get(k, '')}" for k, v in self.gains.items())
         lines = [
-            f"{self.controller} gains by GA ({self.cost_name.upper()} = {self.cost:.6g}; seed {self.seed}; "
-            f"{self.evaluations} evaluations; {self.termination})",
+            f"{self.controller.replace('_', ' ')} gains by GA: {self.cost_name.upper()} {_fmt(self.cost)} "
+            f"(seed {self.seed}, {self.evaluations} evaluations, {self.termination.replace('_', ' ')})",
             f"  {g}",
-            f"  max closed-loop pole radius {self.max_pole_radius:.6f}",
+            f"  closed loop {'stable' if self.max_pole_radius < 1.0 else 'UNSTABLE'}: max pole radius {self.max_pole_radius:.4f}",
         ]
         m = self.metrics
         if m:
             lines.append(
-                f"  ITAE {m['itae']:.5g}  IAE {m['iae']:.5g}  ISE {m['ise']:.5g}  overshoot {m['overshoot']}  "
-                f"rise {m['rise_time']}  settling {m['settling_time']}"
+                f"  step: overshoot {_fmt(m.get('overshoot'), ' %', 3)}, rise {_fmt(m.get('rise_time'), ' s', 3)}, "
+                f"settling {_fmt(m.get('settling_time'), ' s', 3)}; ITAE {_fmt(m['itae'])}, IAE {_fmt(m['iae'])}, ISE {_fmt(m['ise'])}"
             )
         for loop, mm in (self.margins or {}).items():
-            lines.append(
-                f"  {loop}: gain margin {mm['gain_margin_db']} dB, phase margin {mm['phase_margin_deg']} deg, "
-                f"crossover {mm['gain_crossover_rad_s']} rad/s"
-            )
+            gm = "infinite" if mm.get("gain_margin_db") is None else f"{mm['gain_margin_db']:.1f} dB"
+            if mm.get("gain_margin_db") is not None and mm.get("phase_crossover_rad_s") is not None:
+                gm += f" at {_fmt(mm['phase_crossover_rad_s'])} rad/s"
+            pm = "infinite" if mm.get("phase_margin_deg") is None else f"{mm['phase_margin_deg']:.1f} deg"
+            if mm.get("phase_margin_deg") is not None and mm.get("gain_crossover_rad_s") is not None:
+                pm += f" at {_fmt(mm['gain_crossover_rad_s'])} rad/s"
+            lines.append(f"  {loop} loop: gain margin {gm}, phase margin {pm}")
+        for hit in self.at_bounds or []:
+            unit = _GAIN_UNITS.get(hit["gene"], "")
+            text = f"  ON BOUND: {hit['gene']} = {_fmt(hit['value'])}{unit} sits on its {hit['bound']} bound {_fmt(hit['limit'])}"
+            if hit.get("suggested_bounds"):
+                lo, hi = hit["suggested_bounds"]
+                text += f"; the optimum may lie outside the box: search {_fmt(lo)}:{_fmt(hi)}"
+            else:
+                text += " (the gain is switched off; gains keep the loop's sign, so the box cannot widen below 0)"
+            lines.append(text)
+        box = self.suggested_bounds()
+        if box is not None and box != self.bounds:
+            lines.append("  wider search box: --bounds " + ",".join(f"{_fmt(lo)}:{_fmt(hi)}" for lo, hi in box.values()))
+        for w in self.margin_warnings or []:
+            lines.append(f"  WARNING: {w}")
         return "\n".join(lines)
 
     def __repr__(self) -> str:
-        return f"TuneResult({self.controller}, gains={self.gains}, cost={self.cost:.6g})"
+        g = ", ".join(f"{k}={_fmt(v)}" for k, v in self.gains.items())
+        extra = f", at_bounds={[h['gene'] for h in self.at_bounds]}" if self.at_bounds else ""
+        return f"TuneResult({self.controller}: {g}; {self.cost_name}={_fmt(self.cost)}{extra})"
+
+
+#: Units of the gains in the continuous parallel form of THESIS eq 4.24,
+#: ``C(s) = Kp + Ki / s + Kd s`` with the angle in rad and the rate in rad/s: C1 maps an angle
+#: error to a rate reference (Kp in 1/s); C2 maps a rate error to the plant input (Ki in 1/s
+#: and Kd in s relative to Kp's unit, the plant input per rad/s).
+_GAIN_UNITS = {"c1_kp": " 1/s", "c1_ki": " 1/s^2", "c2_ki": " 1/s", "c2_kd": " s"}
+
+
+def _fmt(v: Any, unit: str = "", digits: int = 4) -> str:
+    if v is None:
+        return "-"
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        return str(v)
+    if f == 0.0:
+        return "0" + unit
+    return f"{f:.{digits}g}{unit}"
 
 
 def _json_default(o: Any) -> Any:
@@ -654,16 +1025,32 @@ def _tune(
         raise InvalidParameterError(f"cost = {cost!r}: must be one of {list(_COSTS)}")
     cost = cost.lower()
     population, generations = _population(population, generations)
-    seed = nonneg_int(seed, "seed")
+    seed = _seed(seed)
+    ga = _ga_options(ga, population)
+    with_margins = _flag(with_margins, "margins")
     a, b, ts_f = plant_polynomials(model, ts)
+    sign = _check_sign(sign)
+    d_cutoff_hz = check_d_cutoff(d_cutoff_hz, ts_f)
+    u_limit = _check_u_limit(u_limit)
     lower, upper = _bounds(bounds, names, default)
     r = make_reference(reference, t_end, ts_f, amplitude=amplitude, period=period)
+    _limit(
+        "population x (generations + 1) x samples (loop samples of the run)", population * (generations + 1) * r.size, MAX_WORK
+    )
     d = _disturbance(disturbance, r.size)
     init: List[List[float]] = []
     if initial is not None:
-        items = [initial] if isinstance(initial, Mapping) else list(initial)
+        try:
+            items = [initial] if isinstance(initial, Mapping) else list(initial)
+        except TypeError:
+            raise InvalidParameterError("initial must be a gain dict or a list of gain dicts / gene vectors") from None
+        if len(items) > population:
+            raise InvalidParameterError(f"initial: {len(items)} individuals for a population of {population}")
         for it in items:
             if isinstance(it, Mapping):
+                missing = [n for n in names if n not in it]
+                if missing:
+                    raise InvalidParameterError(f"initial individual: missing gene(s) {missing}")
                 init.append([_finite(n, it[n]) for n in names])
             else:
                 v = as_float_array(it, "initial", ndim=1)
@@ -707,6 +1094,10 @@ def _tune(
     gains = dict(zip(names, (float(v) for v in out["best"])))
     response = simulate_cascade((a, b, ts_f), gains, t_end, r, disturbance=d, sign=sign, d_cutoff_hz=d_cutoff_hz, u_limit=u_limit)
     marg = margins((a, b, ts_f), gains, sign=sign, d_cutoff_hz=d_cutoff_hz) if with_margins else {}
+    at_bounds = _at_bounds(names, [gains[n] for n in names], lower, upper)
+    margin_warnings = check_margins(marg)
+    for w in margin_warnings:
+        warnings.warn(w, LowMarginWarning, stacklevel=3)
     return TuneResult(
         controller=kind,
         gains=gains,
@@ -723,6 +1114,8 @@ def _tune(
         max_pole_radius=response.max_pole_radius,
         plant=_model_dict(model, a, b, ts_f),
         bounds={n: [lo, hi] for n, lo, hi in zip(names, lower, upper)},
+        at_bounds=at_bounds,
+        margin_warnings=margin_warnings,
         options={
             "reference": reference if isinstance(reference, str) else "array",
             "t_end": t_end,
@@ -908,11 +1301,23 @@ def ga_minimize(
     bad = set(options) - allowed
     if bad:
         raise InvalidParameterError(f"unknown option(s) {sorted(bad)}")
+    options = _ga_options(options, population)
+    _limit("population x (generations + 1) (evaluations)", population * (generations + 1), MAX_WORK // 1000)
     if "initial" in options:
-        options["initial"] = [as_float_array(x, "initial", ndim=1).tolist() for x in options["initial"]]
-    return _core.ga_minimize(
-        f, lower, upper, population=population, generations=generations, seed=nonneg_int(seed, "seed"), **options
-    )
+        try:
+            items = list(options["initial"])
+        except TypeError:
+            raise InvalidParameterError("initial must be a list of gene vectors") from None
+        if len(items) > population:
+            raise InvalidParameterError(f"initial: {len(items)} individuals for a population of {population}")
+        init = []
+        for x in items:
+            v = as_float_array(x, "initial", ndim=1)
+            if v.size != len(lower):
+                raise ShapeError(f"initial individual: expected {len(lower)} genes, got {v.size}")
+            init.append(v.tolist())
+        options["initial"] = init
+    return _core.ga_minimize(f, lower, upper, population=population, generations=generations, seed=_seed(seed), **options)
 
 
 # -- LQR, Bryson's rule and state-space forms ------------------------------------------------
@@ -1065,7 +1470,17 @@ def bryson(x_max: Any, u_max: Any, alpha: Any = None, beta: Any = None, rho: flo
     if a.shape != x.shape or bt.shape != u.shape:
         raise ShapeError("alpha must match x_max and beta must match u_max")
     rho = positive(rho, "rho")
-    return np.diag(a**2 / x**2), rho * np.diag(bt**2 / u**2)
+    with np.errstate(over="ignore", under="ignore"):
+        Q = np.diag(a**2 / x**2)
+        R = rho * np.diag(bt**2 / u**2)
+    for name, M in (("Q = diag(alpha^2 / x_max^2)", Q), ("R = rho diag(beta^2 / u_max^2)", R)):
+        if not np.all(np.isfinite(M)):
+            raise InvalidParameterError(
+                f"bryson: {name} overflows the float range; x_max, u_max must be >= about 1e-150 and alpha, beta, rho <= about 1e150"
+            )
+    if np.any((np.diag(R) == 0.0) & (bt != 0.0)) or np.any((np.diag(Q) == 0.0) & (a != 0.0)):
+        raise InvalidParameterError("bryson: Q or R underflows to zero; x_max or u_max is too large next to alpha, beta and rho")
+    return Q, R
 
 
 def controllable_canonical(num: Any, den: Any = None) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -1167,53 +1582,108 @@ def _parse_bounds(text: str) -> List[Tuple[float, float]]:
         ) from None
 
 
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="quadid tune",
+        description=(
+            "Tune the attitude cascade (C1 angle P, C2 rate PID) or angle/rate state feedback on an identified "
+            "model by GA. Prints the gains (continuous parallel form, THESIS eq 4.24), the step figures, the "
+            f"stability margins, every gain that sits on a bound of its search box (within {BOUND_TOLERANCE:g} of "
+            f"the box's width) with a wider box to try, and a warning for a phase margin below {PHASE_MARGIN_MIN_DEG:g} deg "
+            f"or a gain margin below {GAIN_MARGIN_MIN_DB:g} dB."
+        ),
+    )
+    p.add_argument(
+        "model", help="model JSON saved by quadid (qi.save), or a JSON object with keys a, b (q^-1 polynomials) and ts [s]"
+    )
+    mode = p.add_mutually_exclusive_group()
+    mode.add_argument("--cascade", action="store_true", help="tune C1 Kp and C2 Kp, Ki, Kd (the default)")
+    mode.add_argument("--state-feedback", action="store_true", help="tune state feedback c = k1 (r - angle) - k2 rate instead")
+    p.add_argument(
+        "--cost", default="itae", choices=list(_COSTS), help="criterion to minimise (default: itae, summed over C1 and C2)"
+    )
+    p.add_argument(
+        "--population",
+        type=int,
+        default=None,
+        help=f"GA population, 2..{MAX_POPULATION} (default 25 for the cascade, 30 for state feedback)",
+    )
+    p.add_argument(
+        "--generations",
+        type=int,
+        default=None,
+        help=f"GA generations after the first, 0..{MAX_GENERATIONS} (default 20 for the cascade, 25 for state feedback)",
+    )
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        help="seed of the GA's random numbers, 0..2^64-1 (default 0); the same seed gives the same gains",
+    )
+    p.add_argument("--t-end", type=float, default=10.0, help="simulated seconds per evaluation, > 0 (default 10)")
+    p.add_argument("--reference", default="square", choices=["square", "step", "prbs"], help="angle reference (default: square)")
+    p.add_argument("--amplitude", type=float, default=1.0, help="reference amplitude in the model's angle unit (default 1)")
+    p.add_argument("--period", type=float, default=5.0, help="square-wave period [s], > 0 (default 5)")
+    p.add_argument(
+        "--bounds",
+        type=_parse_bounds,
+        default=None,
+        help=(
+            "search box, one LOW:HIGH range per gene in gene order, comma separated, LOW <= HIGH "
+            "(cascade: c1_kp,c2_kp,c2_ki,c2_kd, default 0.1:10,0.01:3,0:1,0:0.1; "
+            "state feedback: k1,k2, default 0:20,0:5)"
+        ),
+    )
+    p.add_argument("--u-limit", type=float, default=None, help="symmetric limit of the controller output, > 0 (default: none)")
+    p.add_argument(
+        "--d-cutoff",
+        type=float,
+        default=None,
+        help="low-pass cut-off of C2's derivative [Hz], > 0 and below the Nyquist frequency 1/(2 ts) (default: none)",
+    )
+    p.add_argument(
+        "--sign",
+        type=float,
+        default=None,
+        choices=[1.0, -1.0],
+        help="loop sign, 1 or -1 (default: the sign of the plant's steady-state gain)",
+    )
+    p.add_argument("--out", help="save the gains, the model and the metrics as JSON to this path")
+    p.add_argument("--json", action="store_true", help="print the result as JSON instead of the summary")
+    return p
+
+
 def cli_main(argv: List[str]) -> int:
     """``quadid tune MODEL.json [--cascade | --state-feedback] ... [--json] [--out GAINS.json]``."""
-    p = argparse.ArgumentParser(
-        prog="quadid tune", description="Tune the attitude cascade (or state feedback) on an identified model by GA."
-    )
-    p.add_argument("model", help="model JSON saved by quadid (or a JSON object with a, b, ts)")
-    mode = p.add_mutually_exclusive_group()
-    mode.add_argument("--cascade", action="store_true", help="C1 P + C2 PID (default)")
-    mode.add_argument("--state-feedback", action="store_true", help="angle/rate state feedback k1, k2")
-    p.add_argument("--cost", default="itae", choices=list(_COSTS))
-    p.add_argument("--population", type=int, default=None, help="default 25 (cascade) / 30 (state feedback)")
-    p.add_argument("--generations", type=int, default=None, help="default 20 (cascade) / 25 (state feedback)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--t-end", type=float, default=10.0, help="simulated seconds per evaluation")
-    p.add_argument("--reference", default="square", choices=["square", "step", "prbs"])
-    p.add_argument("--amplitude", type=float, default=1.0)
-    p.add_argument("--period", type=float, default=5.0, help="square-wave period [s]")
-    p.add_argument("--bounds", type=_parse_bounds, default=None, help="low:high per gene, comma separated")
-    p.add_argument("--u-limit", type=float, default=None, help="controller output limit")
-    p.add_argument("--d-cutoff", type=float, default=None, help="C2 derivative low-pass [Hz]")
-    p.add_argument("--sign", type=float, default=None, choices=[1.0, -1.0], help="loop sign (default: sign of the DC gain)")
-    p.add_argument("--out", help="save the gains, the model and the metrics as JSON")
-    p.add_argument("--json", action="store_true", help="print the result as JSON")
-    args = p.parse_args(argv)
+    args = _parser().parse_args(argv)
     try:
         model = _load_model(args.model)
+        if args.state_feedback and args.d_cutoff is not None:
+            raise InvalidParameterError("--d-cutoff applies to the cascade's C2 only, not to state feedback")
         fn = state_feedback if args.state_feedback else pid_cascade
         kw: Dict[str, Any] = {}
         if args.population is not None:
             kw["population"] = args.population
         if args.generations is not None:
             kw["generations"] = args.generations
-        if args.d_cutoff is not None and not args.state_feedback:
+        if args.d_cutoff is not None:
             kw["d_cutoff_hz"] = args.d_cutoff
-        res = fn(
-            model,
-            bounds=args.bounds,
-            cost=args.cost,
-            seed=args.seed,
-            t_end=args.t_end,
-            reference=args.reference,
-            amplitude=args.amplitude,
-            period=args.period,
-            u_limit=args.u_limit,
-            sign=args.sign,
-            **kw,
-        )
+        with warnings.catch_warnings():
+            # The summary (or the JSON) carries the margin warnings; they are not printed twice.
+            warnings.simplefilter("ignore", LowMarginWarning)
+            res = fn(
+                model,
+                bounds=args.bounds,
+                cost=args.cost,
+                seed=args.seed,
+                t_end=args.t_end,
+                reference=args.reference,
+                amplitude=args.amplitude,
+                period=args.period,
+                u_limit=args.u_limit,
+                sign=args.sign,
+                **kw,
+            )
     except QuadidError as exc:
         print(f"quadid tune: {type(exc).__name__}: {exc}", file=sys.stderr)
         return 2
@@ -1223,7 +1693,14 @@ def cli_main(argv: List[str]) -> int:
     if args.out:
         from .io import save
 
-        save(res, args.out)
+        try:
+            save(res, args.out)
+        except QuadidError as exc:
+            print(f"quadid tune: {type(exc).__name__}: {exc}", file=sys.stderr)
+            return 2
+        except OSError as exc:
+            print(f"quadid tune: cannot write {args.out}: {exc}", file=sys.stderr)
+            return 2
     if args.json:
         d = res.to_dict()
         print(
@@ -1244,6 +1721,9 @@ def cli_main(argv: List[str]) -> int:
                         "termination",
                         "evaluations",
                         "seed",
+                        "bounds",
+                        "at_bounds",
+                        "margin_warnings",
                     )
                 },
                 indent=1,
@@ -1254,4 +1734,7 @@ def cli_main(argv: List[str]) -> int:
         print(res.summary())
         if args.out:
             print(f"gains saved to {args.out}")
+    if args.json:  # the summary carries them otherwise
+        for w in res.margin_warnings:
+            print(f"quadid tune: warning: {w}", file=sys.stderr)
     return 0

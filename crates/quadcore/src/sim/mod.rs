@@ -75,7 +75,9 @@ impl Pid {
         let mut u = self.kp * e + kid * integral_next + kdd * d;
         match self.u_limit {
             Some(lim) if u.abs() > lim => {
-                u = u.clamp(-lim, lim);
+                // max/min rather than clamp: a limit that is not > 0 (refused by every entry
+                // point) must not panic here.
+                u = u.max(-lim).min(lim);
                 // Clamping anti-windup: keep the integral only if it pulls the output back.
                 if (e > 0.0) != (u > 0.0) {
                     self.integral = integral_next;
@@ -147,6 +149,16 @@ pub fn run_rig(rig: &Rig, reference: &[f64], excitation: &[f64]) -> Result<RigRu
     if reference.len() != excitation.len() {
         return Err(Error::shape("excitation", reference.len(), excitation.len()));
     }
+    if reference.len() > crate::tune::cascade::MAX_LOOP_SAMPLES {
+        return Err(Error::ResourceLimit {
+            what: "rig samples".into(),
+            requested: reference.len(),
+            limit: crate::tune::cascade::MAX_LOOP_SAMPLES,
+        });
+    }
+    if let Some(l) = rig.u_limit {
+        check_positive("u_limit", l)?;
+    }
     if rig.b.first().copied().unwrap_or(0.0) != 0.0 {
         return Err(Error::invalid("b[0]", rig.b[0], "a plant inside a loop needs at least one sample of delay (nk >= 1)"));
     }
@@ -215,6 +227,13 @@ pub fn run_rig(rig: &Rig, reference: &[f64], excitation: &[f64]) -> Result<RigRu
         let c = c2.step(rate_ref - meas);
         run.controller[t] = c;
         run.u[t] = sign * c + excitation[t];
+        if !(run.u[t].is_finite() && angle.is_finite() && meas.is_finite()) {
+            // Finite inputs near the float range (a reference of 1e300) overflow here.
+            return Err(Error::UnstableSimulation {
+                reason: format!("the loop's signals overflow the float range at sample {t}; rescale the reference and excitation"),
+                max_pole_radius: max_root_radius(&rig.a),
+            });
+        }
     }
     Ok(run)
 }
@@ -270,5 +289,82 @@ mod tests {
         // The wrong sign destabilises it.
         let bad = Rig { sign: Some(1.0), ..rig };
         assert!(matches!(run_rig(&bad, &vec![10.0; 20_000], &vec![0.0; 20_000]), Err(Error::UnstableSimulation { .. })));
+    }
+
+    #[test]
+    fn oversized_run_is_refused_before_allocating_outputs() {
+        let (a, b) = thesis_arx10105();
+        let rig = Rig {
+            a,
+            b,
+            ts: 0.004,
+            gains: CascadeGains { c1_kp: 5.0, c2_kp: 1.3, c2_ki: 0.01, c2_kd: 0.025 },
+            sign: None,
+            u_limit: None,
+            process_noise: 0.0,
+            sensor_noise: 0.0,
+            seed: 1,
+        };
+        let n = crate::tune::cascade::MAX_LOOP_SAMPLES + 1;
+        let z = vec![0.0; n];
+        assert!(matches!(run_rig(&rig, &z, &z), Err(Error::ResourceLimit { .. })));
+    }
+
+    mod fuzz {
+        use super::*;
+        use proptest::prelude::*;
+
+        fn extreme() -> impl Strategy<Value = f64> {
+            prop_oneof![
+                6 => -10.0f64..10.0,
+                1 => Just(0.0),
+                1 => Just(f64::NAN),
+                1 => Just(f64::INFINITY),
+                1 => Just(1e300),
+                1 => Just(-1e300),
+                1 => Just(1e-300),
+            ]
+        }
+
+        fn all_finite(r: &RigRun) -> bool {
+            [&r.angle, &r.rate, &r.rate_measured, &r.u, &r.controller].iter().all(|v| v.iter().all(|x| x.is_finite()))
+        }
+
+        proptest! {
+            #![proptest_config(ProptestConfig::with_cases(300))]
+            /// Extreme options are refused with an error; extreme signals give an error or a
+            /// finite run; nothing panics.
+            #[test]
+            fn rig_never_panics(ts in extreme(), u_limit in proptest::option::of(extreme()), sign in proptest::option::of(extreme()),
+                                c1 in extreme(), c2 in extreme(), ki in extreme(), kd in extreme(),
+                                noise in extreme(), reference in proptest::collection::vec(extreme(), 0..60)) {
+                let (a, b) = thesis_arx10105();
+                let rig = Rig {
+                    a,
+                    b,
+                    ts,
+                    gains: CascadeGains { c1_kp: c1, c2_kp: c2, c2_ki: ki, c2_kd: kd },
+                    sign,
+                    u_limit,
+                    process_noise: noise,
+                    sensor_noise: 0.0,
+                    seed: 3,
+                };
+                let exc = vec![0.0; reference.len()];
+                let out = run_rig(&rig, &reference, &exc);
+                let bad_option = !(ts.is_finite() && ts > 0.0)
+                    || u_limit.is_some_and(|l| !(l.is_finite() && l > 0.0))
+                    || sign.is_some_and(|s| s != 1.0 && s != -1.0)
+                    || !(noise.is_finite() && noise >= 0.0)
+                    || [c1, c2, ki, kd].iter().any(|g| !g.is_finite())
+                    || reference.iter().any(|r| !r.is_finite());
+                if bad_option {
+                    prop_assert!(out.is_err());
+                }
+                if let Ok(run) = out {
+                    prop_assert!(all_finite(&run));
+                }
+            }
+        }
     }
 }

@@ -349,6 +349,10 @@ pub fn schur_cohn_stable(p: &[f64]) -> Option<bool> {
     }
 }
 
+/// Largest number of samples of one recorded run ([`simulate`], and the rig of
+/// [`crate::sim::run_rig`]): eight signals of 8 bytes each, 640 MB at the limit.
+pub const MAX_LOOP_SAMPLES: usize = 10_000_000;
+
 /// Margin of the stability test: radius must be below `1 - STABILITY_EPS`.
 pub const STABILITY_EPS: f64 = 1e-9;
 
@@ -480,6 +484,9 @@ pub fn simulate(plant: &Plant, ctrl: &Controller, opts: &LoopOptions, reference:
     if reference.len() < 2 {
         return Err(Error::TooShort { needed: 2, got: reference.len(), reason: "reference samples".into() });
     }
+    if reference.len() > MAX_LOOP_SAMPLES {
+        return Err(Error::ResourceLimit { what: "closed-loop samples".into(), requested: reference.len(), limit: MAX_LOOP_SAMPLES });
+    }
     let radius = closed_loop_radius(plant, ctrl, opts)?;
     let n = reference.len();
     let mut r = Response {
@@ -520,6 +527,8 @@ pub fn simulate(plant: &Plant, ctrl: &Controller, opts: &LoopOptions, reference:
     let (w1, w2) = ctrl.loop_weights();
     let l1 = acc1.finish();
     let l2 = acc2.finish();
+    super::metrics::check_criteria("rate error (loop C2)", &l2)?;
+    super::metrics::check_criteria("angle error (loop C1)", &l1)?;
     let sc = |m: &LoopMetrics, w: f64| LoopMetrics { itae: w * m.itae, iae: w * m.iae, ise: w * m.ise, itse: w * m.itse };
     r.metrics = CascadeMetrics {
         loop1: l1,
@@ -764,5 +773,64 @@ mod tests {
         ));
         let o = LoopOptions { d_cutoff_hz: Some(500.0), u_limit: None };
         assert!(simulate(&p, &Controller::cascade(ID), &o, &[1.0; 10], None).is_err());
+    }
+
+    mod fuzz {
+        use super::*;
+        use crate::sim::thesis_arx10105;
+        use proptest::prelude::*;
+
+        fn extreme() -> impl Strategy<Value = f64> {
+            prop_oneof![
+                6 => -10.0f64..10.0,
+                1 => Just(0.0),
+                1 => Just(f64::NAN),
+                1 => Just(f64::NEG_INFINITY),
+                1 => Just(1e300),
+                1 => Just(-1e300),
+                1 => Just(1e-300),
+            ]
+        }
+
+        fn finite(r: &Response) -> bool {
+            let m = &r.metrics;
+            let sig = [&r.angle, &r.rate, &r.rate_ref, &r.e1, &r.e2, &r.controller, &r.u].iter().all(|v| v.iter().all(|x| x.is_finite()));
+            let crit = [m.loop1, m.loop2, m.total].iter().all(|l| [l.itae, l.iae, l.ise, l.itse].iter().all(|x| x.is_finite()));
+            sig && crit && m.effort.energy.is_finite() && m.effort.total_variation.is_finite() && r.max_pole_radius.is_finite()
+        }
+
+        proptest! {
+            #![proptest_config(ProptestConfig::with_cases(300))]
+            /// Extreme options give an error, extreme signals an error or a finite run; no panic.
+            #[test]
+            fn simulate_never_panics(ts in extreme(), sign in proptest::option::of(extreme()),
+                                     fc in proptest::option::of(extreme()), u_limit in proptest::option::of(extreme()),
+                                     g in proptest::collection::vec(extreme(), 6), a_scale in extreme(),
+                                     reference in proptest::collection::vec(extreme(), 0..50), sf in any::<bool>()) {
+                let (mut a, b) = thesis_arx10105();
+                a[0] *= a_scale;
+                let ctrl = if sf {
+                    Controller::StateFeedback { k1: g[0], k2: g[1] }
+                } else {
+                    Controller::Cascade { c1: PidGains::new(g[0], g[1], g[2]), c2: PidGains::new(g[3], g[4], g[5]) }
+                };
+                let opts = LoopOptions { d_cutoff_hz: fc, u_limit };
+                let out = Plant::new(&a, &b, ts, sign).and_then(|p| simulate(&p, &ctrl, &opts, &reference, None));
+                let bad = !(ts.is_finite() && ts > 0.0)
+                    || !a_scale.is_finite()
+                    || sign.is_some_and(|s| s != 1.0 && s != -1.0)
+                    || fc.is_some_and(|f| !(f.is_finite() && f > 0.0))
+                    || u_limit.is_some_and(|l| !(l.is_finite() && l > 0.0))
+                    || g.iter().any(|v| !v.is_finite())
+                    || reference.iter().any(|v| !v.is_finite())
+                    || reference.len() < 2;
+                if bad {
+                    prop_assert!(out.is_err());
+                }
+                if let Ok(r) = out {
+                    prop_assert!(finite(&r));
+                }
+            }
+        }
     }
 }

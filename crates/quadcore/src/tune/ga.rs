@@ -127,6 +127,13 @@ pub struct GaResult {
     pub seed: u64,
 }
 
+/// Largest population of a run.
+pub const MAX_POPULATION: usize = 100_000;
+/// Largest number of generations of a run.
+pub const MAX_GENERATIONS: usize = 1_000_000;
+/// Largest number of objective evaluations of a run, `population x (generations + 1)`.
+pub const MAX_EVALUATIONS: usize = 100_000_000;
+
 /// Box bounds of the genes.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Bounds {
@@ -152,6 +159,10 @@ impl Bounds {
             if l > u {
                 return Err(Error::invalid(&format!("bounds[{i}]"), format!("({l}, {u})"), "lower must be <= upper"));
             }
+            // Mutation and crossover scale with the width: it must be a finite number.
+            if !(u - l).is_finite() {
+                return Err(Error::invalid(&format!("bounds[{i}]"), format!("({l}, {u})"), "the width upper - lower overflows"));
+            }
         }
         Ok(Bounds { lower, upper })
     }
@@ -166,7 +177,13 @@ impl Bounds {
 
     fn clip(&self, x: &mut [f64]) {
         for (i, v) in x.iter_mut().enumerate() {
-            *v = v.clamp(self.lower[i], self.upper[i]);
+            // A child of parents near the float range can come out as inf - inf = NaN; it is
+            // put at the centre of the box (clamp passes NaN through).
+            *v = if v.is_nan() {
+                self.lower[i] + 0.5 * (self.upper[i] - self.lower[i])
+            } else {
+                v.clamp(self.lower[i], self.upper[i])
+            };
         }
     }
 }
@@ -175,12 +192,17 @@ fn check_options(o: &GaOptions, bounds: &Bounds) -> Result<()> {
     if o.population < 2 {
         return Err(Error::invalid("population", o.population, "must be >= 2"));
     }
-    if o.population > 1_000_000 {
-        return Err(Error::ResourceLimit { what: "population".into(), requested: o.population, limit: 1_000_000 });
+    if o.population > MAX_POPULATION {
+        return Err(Error::ResourceLimit { what: "population".into(), requested: o.population, limit: MAX_POPULATION });
     }
-    if o.generations > 1_000_000 {
-        return Err(Error::ResourceLimit { what: "generations".into(), requested: o.generations, limit: 1_000_000 });
+    if o.generations > MAX_GENERATIONS {
+        return Err(Error::ResourceLimit { what: "generations".into(), requested: o.generations, limit: MAX_GENERATIONS });
     }
+    let evaluations = o.population.saturating_mul(o.generations.saturating_add(1));
+    if evaluations > MAX_EVALUATIONS {
+        return Err(Error::ResourceLimit { what: "evaluations (population x (generations + 1))".into(), requested: evaluations, limit: MAX_EVALUATIONS });
+    }
+
     if o.elitism >= o.population {
         return Err(Error::invalid("elitism", o.elitism, "must be < population"));
     }
@@ -253,7 +275,8 @@ fn order(cost: &[Option<f64>]) -> Vec<usize> {
 fn stats(generation: usize, pop: &[Vec<f64>], cost: &[Option<f64>], bounds: &Bounds) -> Generation {
     let feas: Vec<f64> = cost.iter().flatten().copied().collect();
     let best = feas.iter().copied().fold(None, |m: Option<f64>, v| Some(m.map_or(v, |m| m.min(v))));
-    let mean = (!feas.is_empty()).then(|| feas.iter().sum::<f64>() / feas.len() as f64);
+    // Summed as v / n so that costs near the float range do not overflow the mean.
+    let mean = (!feas.is_empty()).then(|| feas.iter().map(|v| v / feas.len() as f64).sum::<f64>());
     let n = pop.len() as f64;
     let mut div = 0.0;
     let mut free = 0usize;
@@ -263,9 +286,10 @@ fn stats(generation: usize, pop: &[Vec<f64>], cost: &[Option<f64>], bounds: &Bou
             continue;
         }
         free += 1;
-        let m = pop.iter().map(|x| x[g]).sum::<f64>() / n;
-        let v = pop.iter().map(|x| (x[g] - m).powi(2)).sum::<f64>() / n;
-        div += v.sqrt() / range;
+        // Scaled by the range before squaring: genes near the float range stay finite.
+        let m = pop.iter().map(|x| x[g] / n).sum::<f64>();
+        let v = pop.iter().map(|x| ((x[g] - m) / range).powi(2)).sum::<f64>() / n;
+        div += v.sqrt();
     }
     Generation { generation, best, mean, diversity: if free > 0 { div / free as f64 } else { 0.0 }, feasible: feas.len() }
 }
@@ -588,5 +612,57 @@ mod tests {
         assert!(matches!(minimize(|_| None, &b, &GaOptions::default()), Err(Error::NoConvergence { .. })));
         let o = GaOptions { initial: vec![vec![0.0, 1.0]], ..Default::default() };
         assert!(matches!(minimize(sphere, &b, &o), Err(Error::Shape { .. })));
+    }
+
+    mod fuzz {
+        use super::*;
+        use proptest::prelude::*;
+
+        fn extreme() -> impl Strategy<Value = f64> {
+            prop_oneof![
+                6 => -10.0f64..10.0,
+                1 => Just(f64::NAN),
+                1 => Just(f64::INFINITY),
+                1 => Just(1e300),
+                1 => Just(-1e300),
+            ]
+        }
+
+        fn size() -> impl Strategy<Value = usize> {
+            prop_oneof![6 => 0usize..12, 1 => Just(MAX_POPULATION + 1), 1 => Just(usize::MAX), 1 => Just(10_000_000)]
+        }
+
+        proptest! {
+            #![proptest_config(ProptestConfig::with_cases(300))]
+            /// Inverted or non-finite bounds and oversized runs are refused; a run that returns
+            /// has a finite best inside the box; no panic.
+            #[test]
+            fn minimize_never_panics(lower in proptest::collection::vec(extreme(), 1..4), width in proptest::collection::vec(extreme(), 4),
+                                     population in size(), generations in size(), scale in extreme(), seed in any::<u64>()) {
+                let upper: Vec<f64> = lower.iter().zip(&width).map(|(l, w)| l + w).collect();
+                let o = GaOptions { population, generations, seed, ..Default::default() };
+                let f = |x: &[f64]| {
+                    let c = scale * x.iter().map(|v| v * v).sum::<f64>();
+                    c.is_finite().then_some(c)
+                };
+                let out = Bounds::new(lower.clone(), upper.clone()).and_then(|b| minimize(f, &b, &o));
+                let bad_bounds = lower.iter().zip(&upper).any(|(l, u)| !(l.is_finite() && u.is_finite() && l <= u && (u - l).is_finite()));
+                let bad_size = population < 2 || population > MAX_POPULATION || generations > MAX_GENERATIONS
+                    || population.saturating_mul(generations.saturating_add(1)) > MAX_EVALUATIONS;
+                if bad_bounds || bad_size {
+                    prop_assert!(out.is_err());
+                }
+                if let Ok(r) = out {
+                    prop_assert!(r.best_cost.is_finite());
+                    for (i, x) in r.best.iter().enumerate() {
+                        prop_assert!(x.is_finite() && *x >= lower[i] && *x <= upper[i]);
+                    }
+                    for g in &r.history {
+                        prop_assert!(g.diversity.is_finite());
+                        prop_assert!(g.mean.is_none_or(|m| m.is_finite()) && g.best.is_none_or(|m| m.is_finite()));
+                    }
+                }
+            }
+        }
     }
 }

@@ -116,7 +116,24 @@ pub fn loop_metrics(e: &[f64], ts: f64) -> Result<LoopMetrics> {
     for &v in e {
         acc.push(v);
     }
-    Ok(acc.finish())
+    let m = acc.finish();
+    check_criteria("error", &m)?;
+    Ok(m)
+}
+
+/// Finite input can still give criteria beyond the float range (`ISE = int e^2 dt` of a signal
+/// of 1e200, or `ITAE = int t |e| dt` with a huge `ts`): that is refused, never returned as inf.
+pub fn check_criteria(what: &str, m: &LoopMetrics) -> Result<()> {
+    for (n, v) in [("ITAE", m.itae), ("IAE", m.iae), ("ISE", m.ise), ("ITSE", m.itse)] {
+        if !v.is_finite() {
+            return Err(Error::invalid(
+                what,
+                format!("{n} = {v}"),
+                "the integral criteria overflow the float range; rescale the signal or the sample time",
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// Step-response characteristics of `y` after the first step of `r`.
@@ -215,7 +232,7 @@ pub fn step_metrics(r: &[f64], y: &[f64], ts: f64, band: f64) -> Result<Option<S
         Some(i) if i + 1 < seg.len() => Some((i + 1) as f64 * ts),
         Some(_) => None,
     };
-    Ok(Some(StepMetrics {
+    let out = StepMetrics {
         t_step: k0 as f64 * ts,
         amplitude: amp,
         overshoot_pct,
@@ -225,7 +242,18 @@ pub fn step_metrics(r: &[f64], y: &[f64], ts: f64, band: f64) -> Result<Option<S
         settling_time,
         steady_state_error: target - seg[seg.len() - 1],
         segment: seg.len() as f64 * ts,
-    }))
+    };
+    // Differences of finite values near the float range overflow (y - target, % of the step):
+    // refused rather than returned as inf.
+    let vals = [out.t_step, out.amplitude, out.overshoot_pct, out.peak, out.peak_time, out.steady_state_error, out.segment];
+    if vals.iter().chain(out.rise_time.iter()).chain(out.settling_time.iter()).any(|v| !v.is_finite()) {
+        return Err(Error::invalid(
+            "reference and output",
+            "values near the float range",
+            "the step figures overflow; rescale the signals or the sample time",
+        ));
+    }
+    Ok(Some(out))
 }
 
 /// Control effort of the controller output.
@@ -244,7 +272,10 @@ pub fn effort(u: &[f64], ts: f64) -> Result<Effort> {
     check_positive("ts", ts)?;
     let m = loop_metrics(u, ts)?;
     let peak = u.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-    let total_variation = u.windows(2).map(|w| (w[1] - w[0]).abs()).sum();
+    let total_variation: f64 = u.windows(2).map(|w| (w[1] - w[0]).abs()).sum();
+    if !total_variation.is_finite() {
+        return Err(Error::invalid("u", "values near the float range", "the total variation overflows; rescale the signal"));
+    }
     Ok(Effort { energy: m.ise, peak, total_variation })
 }
 
