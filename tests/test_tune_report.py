@@ -7,7 +7,6 @@ from __future__ import annotations
 import json
 import os
 import stat
-import warnings
 
 import control
 import numpy as np
@@ -91,28 +90,28 @@ def test_bound_flags_match_the_box_by_construction():
 
 
 def test_narrow_box_on_the_closed_loop_flags_the_active_bounds():
-    # The built-in ITAE criterion with c1_kp and c2_kd boxed far below the thesis' GA optimum
-    # (2.82 and 0.0254, Table 5.18): they end on their upper bounds, and the criterion of the
-    # loop (simulated here) improves just outside each flagged bound.
-    box = {"c1_kp": (0.1, 0.8), "c2_kp": (0.01, 3.0), "c2_ki": (0.0, 1.0), "c2_kd": (0.0, 0.002)}
+    # The built-in ITAE criterion with c1_kp boxed far below the thesis' GA optimum (2.82,
+    # Table 5.18): it ends on its upper bound. Every flagged gene is within the tolerance of
+    # its bound and the criterion of the loop (simulated here) improves just outside it; every
+    # other gene is further than the tolerance from both bounds.
+    box = {"c1_kp": (0.1, 0.8), "c2_kp": (0.01, 3.0), "c2_ki": (0.0, 1.0), "c2_kd": (0.0, 0.1)}
     kw = dict(t_end=5.0, reference="square", period=5.0, amplitude=1.0)
     res = tune.pid_cascade(PLANT, bounds=box, population=20, generations=15, seed=2, margins=False, **kw)
     hits = {h["gene"]: h for h in res.at_bounds}
-    assert {"c1_kp", "c2_kd"} <= set(hits)
-    assert hits["c1_kp"]["bound"] == "upper" and hits["c2_kd"]["bound"] == "upper"
+    assert "c1_kp" in hits and hits["c1_kp"]["bound"] == "upper"
 
     def cost(g):
         return tune.simulate_cascade(PLANT, g, **kw).metrics["itae"]
 
     for gene, h in hits.items():
-        width = box[gene][1] - box[gene][0]
-        out = 1.0 if h["bound"] == "upper" else -1.0
-        moved = dict(res.gains, **{gene: h["limit"] + out * 0.02 * width})
-        if h["bound"] == "lower" and box[gene][0] == 0.0:
+        lo, hi = box[gene]
+        assert abs(res.gains[gene] - h["limit"]) <= tune.BOUND_TOLERANCE * (hi - lo)
+        if h["bound"] == "lower" and lo == 0.0:
             assert h["suggested_bounds"] is None  # gains keep their sign: no wider box below 0
             continue
+        out = 1.0 if h["bound"] == "upper" else -1.0
+        moved = dict(res.gains, **{gene: h["limit"] + out * 0.02 * (hi - lo)})
         assert cost(moved) < cost(res.gains), gene
-    # Genes not flagged are further than the tolerance from both bounds.
     for gene in set(GENES) - set(hits):
         lo, hi = box[gene]
         x = res.gains[gene]
@@ -122,56 +121,72 @@ def test_narrow_box_on_the_closed_loop_flags_the_active_bounds():
 # -- margins --------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize(
-    "g, fc",
-    [
-        (dict(tune.THESIS_GA_GAINS), None),
-        (dict(tune.THESIS_FLOWN_GAINS), 40.0),
-        ({"c1_kp": 5.0, "c2_kp": 1.3, "c2_ki": 0.01, "c2_kd": 0.025}, None),
-    ],
-)
+GAIN_SETS = [
+    (dict(tune.THESIS_GA_GAINS), None),
+    (dict(tune.THESIS_FLOWN_GAINS), 40.0),
+    (dict(tune.THESIS_ID_GAINS), None),
+    ({"c1_kp": 3.0, "c2_kp": 2.4, "c2_ki": 0.0, "c2_kd": 0.0}, None),
+]
+
+
+def _pc_margins(L):
+    """Margins from python-control's own evaluation of the loop built here, on a dense grid
+    over (0, Nyquist): linear interpolation of |L| = 1 and of Im L = 0 (Re L < 0) crossings;
+    the smallest margin over all crossings. (control.stability_margins is not used as the
+    reference: on these 17th-order loops its polynomial method reports a spurious crossover
+    near 450 rad/s where |L| is 0.02.)"""
+    w = np.linspace(1e-3, np.pi / TS, 400_000)
+    resp = control.frequency_response(L, w)
+    h = resp.magnitude.ravel() * np.exp(1j * resp.phase.ravel())
+    mag = np.abs(h)
+    pms, gms = [], []
+    for k in np.flatnonzero(np.diff(np.sign(np.log(mag))) != 0):
+        f = (0 - np.log(mag[k])) / (np.log(mag[k + 1]) - np.log(mag[k]))
+        ph = np.angle(h[k] + f * (h[k + 1] - h[k]), deg=True)
+        pms.append((ph + 180.0, w[k] + f * (w[k + 1] - w[k])))
+    for k in np.flatnonzero(np.diff(np.sign(h.imag)) != 0):
+        if h[k].real < 0:
+            f = -h[k].imag / (h[k + 1].imag - h[k].imag)
+            gms.append((1.0 / abs(h[k].real + f * (h[k + 1].real - h[k].real)), w[k] + f * (w[k + 1] - w[k])))
+    return min(pms) if pms else (None, None), min(gms) if gms else (None, None)
+
+
+@pytest.mark.parametrize("g, fc", GAIN_SETS)
 def test_margins_agree_with_python_control_on_the_same_loop(g, fc):
     ours = tune.margins(PLANT, g, sign=-1.0, d_cutoff_hz=fc)
     for loop, L in _loops(g, fc=fc).items():
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            gm, pm, _, wpc, wgc, _ = control.stability_margins(L)
+        (pm, wgc), (gm, wpc) = _pc_margins(L)
         m = ours[loop]
-        if np.isfinite(gm):
-            assert m["gain_margin_db"] == pytest.approx(20 * np.log10(gm), rel=1e-6, abs=1e-6)
-            assert m["phase_crossover_rad_s"] == pytest.approx(wpc, rel=1e-6)
-        else:
-            assert m["gain_margin_db"] is None
-        if np.isfinite(pm):
-            assert m["phase_margin_deg"] == pytest.approx(pm, rel=1e-6, abs=1e-6)
-            assert m["gain_crossover_rad_s"] == pytest.approx(wgc, rel=1e-6)
-        else:
+        if pm is None:
             assert m["phase_margin_deg"] is None
+        else:
+            assert m["phase_margin_deg"] == pytest.approx(pm, abs=1e-3)
+            assert m["gain_crossover_rad_s"] == pytest.approx(wgc, rel=1e-5)
+            # python-control's response at our crossover has magnitude 1.
+            r = control.frequency_response(L, [m["gain_crossover_rad_s"]])
+            assert float(r.magnitude.ravel()[0]) == pytest.approx(1.0, abs=1e-8)
+        if gm is None:
+            assert m["gain_margin_db"] is None
+        else:
+            assert m["gain_margin_db"] == pytest.approx(20 * np.log10(gm), abs=1e-4)
+            assert m["phase_crossover_rad_s"] == pytest.approx(wpc, rel=1e-5)
 
 
-def test_margin_limits_are_checked_against_the_independent_margins():
-    # C2 Kp of 2.5 with no derivative leaves the inner loop with little phase margin.
-    g = {"c1_kp": 3.0, "c2_kp": 2.5, "c2_ki": 0.0, "c2_kd": 0.0}
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        gm, pm, *_ = control.stability_margins(_loops(g)["inner"])
-    low = pm < tune.PHASE_MARGIN_MIN_DEG or 20 * np.log10(gm) < tune.GAIN_MARGIN_MIN_DB
-    assert low, (gm, pm)  # the case is what the test needs
-    msgs = tune.check_margins(tune.margins(PLANT, g, sign=-1.0))
-    inner = [m for m in msgs if m.startswith("inner loop")]
-    assert inner
-    if pm < tune.PHASE_MARGIN_MIN_DEG:
-        assert any(f"phase margin {pm:.1f} deg" in m for m in inner)
-    if 20 * np.log10(gm) < tune.GAIN_MARGIN_MIN_DB:
-        assert any(f"gain margin {20 * np.log10(gm):.1f} dB" in m for m in inner)
-    # The thesis' GA gains pass both limits on both loops (margins computed here).
-    ok = tune.THESIS_GA_GAINS
-    for L in _loops(ok).values():
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            gm, pm, *_ = control.stability_margins(L)
-        assert (not np.isfinite(pm) or pm >= 30) and (not np.isfinite(gm) or 20 * np.log10(gm) >= 6)
-    assert tune.check_margins(tune.margins(PLANT, ok, sign=-1.0)) == []
+@pytest.mark.parametrize("g, fc", GAIN_SETS)
+def test_margin_warnings_follow_the_independent_margins(g, fc):
+    msgs = tune.check_margins(tune.margins(PLANT, g, sign=-1.0, d_cutoff_hz=fc))
+    expected = 0
+    for loop, L in _loops(g, fc=fc).items():
+        (pm, _), (gm, _) = _pc_margins(L)
+        if pm is not None and pm < 30.0:
+            expected += 1
+            assert any(m.startswith(f"{loop} loop: phase margin {pm:.1f} deg") for m in msgs)
+        if gm is not None and 20 * np.log10(gm) < 6.0:
+            expected += 1
+            assert any(m.startswith(f"{loop} loop: gain margin {20 * np.log10(gm):.1f} dB") for m in msgs)
+    assert len(msgs) == expected
+    if g["c2_kp"] == 2.4:
+        assert expected >= 1  # the aggressive set is the case that must warn
 
 
 def test_tuning_into_low_margins_warns_and_records_it():
@@ -182,11 +197,8 @@ def test_tuning_into_low_margins_warns_and_records_it():
     assert res.margin_warnings
     assert issubclass(tune.LowMarginWarning, qi.QuadidWarning)
     assert all(f"WARNING: {w}" in res.summary() for w in res.margin_warnings)
-    # The recorded text quotes the margin computed independently on the tuned gains.
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        gm, pm, *_ = control.stability_margins(_loops(res.gains)["inner"])
-    assert any(f"{pm:.1f} deg" in w or f"{20 * np.log10(gm):.1f} dB" in w for w in res.margin_warnings)
+    (pm, _), (gm, _) = _pc_margins(_loops(res.gains)["inner"])
+    assert pm < 30.0 or 20 * np.log10(gm) < 6.0
 
 
 def test_sign_nan_in_margins_is_a_typed_refusal_naming_sign():
@@ -210,14 +222,22 @@ def test_every_tune_option_has_help_and_bounds_syntax_is_described():
 def test_cli_prints_bounds_margins_and_warnings(tmp_path, capsys):
     model = tmp_path / "arx.json"
     model.write_text(json.dumps({"a": A.tolist(), "b": B.tolist(), "ts": TS}))
-    rc = tune.cli_main(
-        [str(model), "--bounds", "0.1:0.8,0.01:3,0:1,0:0.002", "--population", "12", "--generations", "6", "--t-end", "3"]
-    )
+    args = [str(model), "--bounds", "0.1:0.8,0.01:3,0:1,0:0.002", "--population", "12", "--generations", "6", "--t-end", "3"]
+    assert tune.cli_main(args) == 0
     out = capsys.readouterr().out
-    assert rc == 0
-    assert "ON BOUND: c1_kp" in out and "ON BOUND: c2_kd" in out
-    assert "wider search box: --bounds " in out
-    assert " dB" in out and " deg" in out and " rad/s" in out
+    assert tune.cli_main(args + ["--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    flagged = {h["gene"] for h in d["at_bounds"]}
+    assert "c2_kd" in flagged  # Kd boxed at 0.002, a tenth of the thesis' optimum
+    for gene in GENES:
+        assert (f"ON BOUND: {gene} = " in out) == (gene in flagged)
+    widened = ",".join(
+        f"{tune._fmt(lo)}:{tune._fmt(hi)}"
+        for lo, hi in tune.TuneResult(bounds=d["bounds"], at_bounds=d["at_bounds"]).suggested_bounds().values()
+    )
+    assert f"wider search box: --bounds {widened}" in out
+    assert " dB at " in out and " deg at " in out and " rad/s" in out
+    # A box that forces thin margins: the warning is in the JSON and on stderr.
     rc = tune.cli_main(
         [str(model), "--bounds", "2.9:3,2.4:2.5,0:0.001,0:0", "--population", "4", "--generations", "1", "--t-end", "1", "--json"]
     )
@@ -225,7 +245,18 @@ def test_cli_prints_bounds_margins_and_warnings(tmp_path, capsys):
     assert rc == 0
     d = json.loads(cap.out)
     assert d["margin_warnings"] and "quadid tune: warning: inner loop" in cap.err
-    assert {h["gene"] for h in d["at_bounds"]} >= {"c2_kd"}
+
+
+def test_cli_refuses_bad_ranges_with_a_readable_line(tmp_path, capsys):
+    model = tmp_path / "arx.json"
+    model.write_text(json.dumps({"a": A.tolist(), "b": B.tolist(), "ts": TS}))
+    with pytest.raises(SystemExit):
+        tune.cli_main([str(model), "--bounds", "1-2"])
+    assert "low:high pairs separated by commas" in capsys.readouterr().err
+    assert tune.cli_main([str(model), "--bounds", "3:1,0.01:3,0:1,0:0.1"]) == 2
+    assert "low must be <= high" in capsys.readouterr().err
+    assert tune.cli_main([str(model), "--d-cutoff", "-1"]) == 2
+    assert "d_cutoff_hz" in capsys.readouterr().err
 
 
 # -- firmware export ------------------------------------------------------------------------

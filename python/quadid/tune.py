@@ -271,7 +271,7 @@ def plant_polynomials(model: Any, ts: Optional[float] = None, input: int = 0) ->
 
 #: Largest magnitude accepted for a signal level (reference amplitude, disturbance, loop
 #: signals): squares and time-weighted integrals of such signals stay finite.
-MAX_SIGNAL = 1e150
+MAX_SIGNAL = 1e100
 
 
 def _real(value: Any, name: str, max_abs: float = MAX_SIGNAL) -> float:
@@ -354,13 +354,18 @@ def _controller(gains: Any) -> Tuple[str, List[float], Dict[str, float]]:
 
 def discrete_gains(gains: Mapping[str, float], ts: float) -> Dict[str, float]:
     """THESIS eq 4.25 gains ``Kpd = Kp``, ``Kid = Ki ts``, ``Kdd = Kd / ts`` of each PID."""
-    ts = positive(ts, "ts")
+    ts = _sample_time(ts, "ts")
+    if not isinstance(gains, Mapping):
+        raise InvalidParameterError(f"gains: expected a dict such as {{'c1_kp': ..., 'c2_kp': ...}}, got {type(gains).__name__}")
     out: Dict[str, float] = {}
     for loop in ("c1", "c2"):
         if f"{loop}_kp" in gains:
-            out[f"{loop}_kpd"] = float(gains[f"{loop}_kp"])
-            out[f"{loop}_kid"] = float(gains.get(f"{loop}_ki", 0.0)) * ts
-            out[f"{loop}_kdd"] = float(gains.get(f"{loop}_kd", 0.0)) / ts
+            out[f"{loop}_kpd"] = _finite(f"{loop}_kp", gains[f"{loop}_kp"])
+            out[f"{loop}_kid"] = _finite(f"{loop}_ki", gains.get(f"{loop}_ki", 0.0)) * ts
+            out[f"{loop}_kdd"] = _finite(f"{loop}_kd", gains.get(f"{loop}_kd", 0.0)) / ts
+    bad = [k for k, v in out.items() if not math.isfinite(v)]
+    if bad:
+        raise InvalidParameterError(f"discrete_gains: {bad} overflow the float range for ts = {ts:g} s")
     return out
 
 
@@ -433,6 +438,13 @@ def _flag(value: Any, name: str) -> bool:
 # -- simulation -----------------------------------------------------------------------------
 
 
+def _expect_kind(d: Any, kind: str) -> None:
+    if not isinstance(d, Mapping):
+        raise InvalidParameterError(f"d: expected the dict of a saved {kind}, got {type(d).__name__}")
+    if d.get("kind") != kind:
+        raise InvalidParameterError(f"d: not a {kind} (kind {d.get('kind')!r})")
+
+
 def _flat_metrics(raw: Dict[str, Any]) -> Dict[str, Any]:
     step = raw["step"] or {}
     m: Dict[str, Any] = {k: raw["total"][k] for k in _COSTS}
@@ -497,6 +509,14 @@ class CascadeResponse:
 
     @classmethod
     def from_dict(cls, d: Dict[str, Any]) -> "CascadeResponse":
+        _expect_kind(d, "cascade_response")
+        try:
+            return cls._from_dict(d)
+        except (KeyError, TypeError, ValueError) as exc:
+            raise InvalidParameterError(f"d: not a readable cascade_response ({type(exc).__name__}: {exc})") from None
+
+    @classmethod
+    def _from_dict(cls, d: Dict[str, Any]) -> "CascadeResponse":
         raw = {
             k: np.asarray(d["signal_" + k], dtype=float)
             for k in ("reference", "angle", "rate", "rate_ref", "e1", "e2", "controller", "u")
@@ -615,25 +635,58 @@ def step_metrics(r: Any, y: Any, ts: float, band: float = 0.02) -> Optional[Dict
 # -- stability margins ----------------------------------------------------------------------
 
 
-def _margin_dict(L: Any) -> Dict[str, Any]:
-    import warnings
+def _margin_dict(resp: Callable[[Any], Any], ts: float) -> Dict[str, Any]:
+    """Margins of a discrete SISO loop ``L(z)`` from its frequency response on the unit circle.
 
-    import control
+    ``L(e^{j w ts})`` is evaluated on a grid of 20 000 frequencies over (0, pi / ts] (half
+    geometric from 1e-4 of Nyquist, half linear), every crossing is refined by bisection
+    (Brent): gain crossovers where ``|L| = 1``, phase crossovers where ``Im L = 0`` with
+    ``Re L < 0`` (and Nyquist itself when ``L(-1) < 0``). The phase margin is the smallest
+    ``180 deg + arg L`` over the gain crossovers, the gain margin the smallest ``1 / |L|`` over
+    the phase crossovers (in dB ``20 log10``), the stability margin ``min |1 + L|``. None where
+    there is no crossover (an infinite margin). Every crossover is found, including a second
+    one near Nyquist that a derivative term without a low-pass gives the inner loop."""
+    from scipy.optimize import brentq
 
-    with warnings.catch_warnings():
-        # python-control notes when it switches from its polynomial to its frequency-response
-        # method on high-order discrete loops; the margins are computed either way.
-        warnings.filterwarnings("ignore", message=".*stability_margins.*", category=UserWarning)
-        gm, pm, sm, wpc, wgc, wms = control.stability_margins(L)
-    clean = lambda v: float(v) if v is not None and np.isfinite(v) else None  # noqa: E731
-    gm_c = clean(gm)
+    nyq = math.pi / ts
+    w = np.unique(np.concatenate([np.geomspace(1e-4 * nyq, nyq, 10_000), np.linspace(1e-4 * nyq, nyq, 10_000)]))
+    h = resp(w)
+    ok = np.isfinite(h)
+    mag = np.abs(h)
+
+    def crossings(f: Callable[[float], float], vals: np.ndarray) -> List[float]:
+        out = []
+        idx = np.flatnonzero(ok[:-1] & ok[1:] & (np.sign(vals[:-1]) * np.sign(vals[1:]) < 0))
+        for k in idx:
+            try:
+                out.append(float(brentq(f, w[k], w[k + 1], xtol=1e-12 * nyq, rtol=1e-13)))
+            except (ValueError, RuntimeError):  # pragma: no cover - the bracket holds a sign change
+                out.append(float(0.5 * (w[k] + w[k + 1])))
+        return out
+
+    with np.errstate(all="ignore"):
+        logmag = np.log(mag)
+    gain_x = crossings(lambda x: float(np.log(abs(resp(x)))), logmag)
+    pms = [(float(np.degrees(np.angle(resp(x)))) + 180.0, x) for x in gain_x]
+    pms = [((p + 180.0) % 360.0 - 180.0, x) for p, x in pms]
+    im = h.imag
+    phase_x = [x for x in crossings(lambda x: float(resp(x).imag), im) if resp(x).real < 0]
+    h_nyq = resp(nyq)
+    if np.isfinite(h_nyq) and h_nyq.real < 0 and abs(h_nyq.imag) <= 1e-9 * max(1.0, abs(h_nyq)):
+        phase_x.append(nyq)
+    gms = [(1.0 / abs(resp(x)), x) for x in phase_x if abs(resp(x)) > 0]
+    pm, wgc = min(pms) if pms else (None, None)
+    gm, wpc = min(gms) if gms else (None, None)
+    sm = float(np.min(np.abs(1.0 + h[ok]))) if np.any(ok) else None
+    fin = lambda v: float(v) if v is not None and math.isfinite(v) else None  # noqa: E731
+    gm = fin(gm)
     return {
-        "gain_margin": gm_c,
-        "gain_margin_db": 20.0 * math.log10(gm_c) if gm_c and gm_c > 0 else None,
-        "phase_margin_deg": clean(pm),
-        "stability_margin": clean(sm),
-        "phase_crossover_rad_s": clean(wpc),
-        "gain_crossover_rad_s": clean(wgc),
+        "gain_margin": gm,
+        "gain_margin_db": 20.0 * math.log10(gm) if gm else None,
+        "phase_margin_deg": fin(pm),
+        "stability_margin": fin(sm),
+        "phase_crossover_rad_s": fin(wpc) if gm else None,
+        "gain_crossover_rad_s": fin(wgc),
     }
 
 
@@ -643,6 +696,59 @@ def loop_transfer_functions(
     """Discrete python-control loop transfer functions: ``inner`` = sign C2 G2 (broken at the plant
     input), ``outer`` = C1 G1 T2 with T2 the closed inner loop (cascade); for state feedback
     ``loop`` = sign G2 (k1 G1 + k2)."""
+    import control
+
+    parts = _loop_parts(model, gains, sign=sign, d_cutoff_hz=d_cutoff_hz, ts=ts)
+    P, G1, one, s_ = parts["P"], parts["G1"], parts["one"], parts["sign"]
+    if parts["kind"] == "state_feedback":
+        k1, k2 = parts["k"]
+        return {"loop": control.minreal(s_ * P * (k1 * G1 + k2 * one), verbose=False)}
+    L2 = control.minreal(s_ * parts["C2"] * P, verbose=False)
+    T2 = control.feedback(L2, 1)
+    L1 = control.minreal(parts["C1"] * G1 * T2, verbose=False)
+    return {"inner": L2, "outer": L1}
+
+
+def _loop_responses(
+    model: Any, gains: Any, *, sign: Optional[float], d_cutoff_hz: Optional[float], ts: Optional[float]
+) -> Tuple[float, Dict[str, Callable[[Any], Any]]]:
+    """Frequency responses ``w [rad/s] -> L(e^{j w ts})`` of the loops of
+    :func:`loop_transfer_functions`, evaluated factor by factor (``outer = C1 G1 L2 / (1 + L2)``
+    pointwise), which keeps the accuracy that multiplying out a 40th-order polynomial loses."""
+    parts = _loop_parts(model, gains, sign=sign, d_cutoff_hz=d_cutoff_hz, ts=ts)
+    ts_f = parts["ts"]
+
+    def ev(tf: Any) -> Callable[[Any], Any]:
+        num = np.asarray(tf.num[0][0], dtype=float)
+        den = np.asarray(tf.den[0][0], dtype=float)
+
+        def f(w: Any) -> Any:
+            z = np.exp(1j * np.asarray(w, dtype=float) * ts_f)
+            with np.errstate(all="ignore"):
+                return np.polyval(num, z) / np.polyval(den, z)
+
+        return f
+
+    P, G1, s_ = ev(parts["P"]), ev(parts["G1"]), parts["sign"]
+    if parts["kind"] == "state_feedback":
+        k1, k2 = parts["k"]
+        return ts_f, {"loop": lambda w: s_ * P(w) * (k1 * G1(w) + k2)}
+    C1, C2 = ev(parts["C1"]), ev(parts["C2"])
+
+    def inner(w: Any) -> Any:
+        return s_ * C2(w) * P(w)
+
+    def outer(w: Any) -> Any:
+        h2 = inner(w)
+        with np.errstate(all="ignore"):
+            return C1(w) * G1(w) * h2 / (1.0 + h2)
+
+    return ts_f, {"inner": inner, "outer": outer}
+
+
+def _loop_parts(
+    model: Any, gains: Any, *, sign: Optional[float], d_cutoff_hz: Optional[float], ts: Optional[float]
+) -> Dict[str, Any]:
     import control
 
     a, b, ts_f = plant_polynomials(model, ts)
@@ -675,27 +781,29 @@ def loop_transfer_functions(
             c = c + d
         return c
 
+    out: Dict[str, Any] = {"kind": kind, "ts": ts_f, "P": P, "G1": G1, "one": one, "sign": sign}
     if kind == "state_feedback":
-        return {"loop": control.minreal(sign * P * (vec[0] * G1 + vec[1] * one), verbose=False)}
-    C1 = pid(vec[0], vec[1], vec[2], None)
-    C2 = pid(vec[3], vec[4], vec[5], d_cutoff_hz)
-    L2 = control.minreal(sign * C2 * P, verbose=False)
-    T2 = control.feedback(L2, 1)
-    L1 = control.minreal(C1 * G1 * T2, verbose=False)
-    return {"inner": L2, "outer": L1}
+        out["k"] = (vec[0], vec[1])
+    else:
+        out["C1"] = pid(vec[0], vec[1], vec[2], None)
+        out["C2"] = pid(vec[3], vec[4], vec[5], d_cutoff_hz)
+    return out
 
 
 def margins(
     model: Any, gains: Any, *, sign: Optional[float] = None, d_cutoff_hz: Optional[float] = None, ts: Optional[float] = None
 ) -> Dict[str, Dict[str, Any]]:
     """Gain margin (ratio and dB), phase margin (deg), stability margin and crossover frequencies
-    (rad/s) of each loop, from python-control's ``stability_margins`` on the discrete loop transfer
-    functions of :func:`loop_transfer_functions`. Infinite margins are None."""
-    loops = loop_transfer_functions(model, gains, sign=sign, d_cutoff_hz=d_cutoff_hz, ts=ts)
+    (rad/s) of each loop, from the frequency response of the discrete loop transfer functions of
+    :func:`loop_transfer_functions` on the unit circle (every crossover, the smallest margin;
+    see CONVENTIONS.md). Infinite margins are None. Common limits: phase margin >=
+    :data:`PHASE_MARGIN_MIN_DEG` deg, gain margin >= :data:`GAIN_MARGIN_MIN_DB` dB
+    (:func:`check_margins`)."""
+    ts_f, loops = _loop_responses(model, gains, sign=sign, d_cutoff_hz=d_cutoff_hz, ts=ts)
     out = {}
     for k, L in loops.items():
         try:
-            out[k] = _margin_dict(L)
+            out[k] = _margin_dict(L, ts_f)
         except (np.linalg.LinAlgError, ValueError, ZeroDivisionError, FloatingPointError) as exc:
             err = ConvergenceError(
                 f"margins of the {k} loop: the frequency response of the loop transfer function cannot be evaluated ({exc}); "
@@ -916,8 +1024,12 @@ class TuneResult:
 
     @classmethod
     def from_dict(cls, d: Dict[str, Any]) -> "TuneResult":
-        if d.get("kind") != "tune_result":
-            raise InvalidParameterError(f"not a tune_result: kind {d.get('kind')!r}")
+        _expect_kind(d, "tune_result")
+        missing = [k for k in ("controller", "gains", "cost", "cost_name", "seed", "bounds") if k not in d]
+        if missing:
+            raise InvalidParameterError(f"d: a tune_result needs {missing}")
+        if not isinstance(d["gains"], Mapping) or not isinstance(d["bounds"], Mapping):
+            raise InvalidParameterError("d: gains and bounds of a tune_result must be objects")
         kw = {k: v for k, v in d.items() if k not in ("schema", "kind")}
         kw["response"] = None
         return cls(**kw)
@@ -1352,6 +1464,14 @@ class LqrResult:
 
     @classmethod
     def from_dict(cls, d: Dict[str, Any]) -> "LqrResult":
+        _expect_kind(d, "lqr_result")
+        try:
+            return cls._from_dict(d)
+        except (KeyError, TypeError, ValueError) as exc:
+            raise InvalidParameterError(f"d: not a readable lqr_result ({type(exc).__name__}: {exc})") from None
+
+    @classmethod
+    def _from_dict(cls, d: Dict[str, Any]) -> "LqrResult":
         kw = {
             k: (None if d.get(k) is None else np.asarray(d[k], dtype=float))
             for k in ("K", "S", "A", "B", "Q", "R", "Ad", "Bd", "N")
@@ -1507,15 +1627,19 @@ def controllable_canonical(num: Any, den: Any = None) -> Tuple[np.ndarray, np.nd
     if nu.size == 0:
         nu = np.zeros(1)
     n = de.size - 1
-    a = de / de[0]
-    bfull = np.concatenate([np.zeros(de.size - nu.size), nu / de[0]])
+    with np.errstate(all="ignore"):
+        a = de / de[0]
+        bfull = np.concatenate([np.zeros(de.size - nu.size), nu / de[0]])
     A = np.zeros((n, n))
     A[0, :] = -a[1:]
     A[1:, :-1] = np.eye(n - 1)
     B = np.zeros((n, 1))
     B[0, 0] = 1.0
     D = np.array([[bfull[0]]])
-    C = (bfull[1:] - bfull[0] * a[1:]).reshape(1, n)
+    with np.errstate(all="ignore"):
+        C = (bfull[1:] - bfull[0] * a[1:]).reshape(1, n)
+    if not (np.all(np.isfinite(A)) and np.all(np.isfinite(C)) and np.all(np.isfinite(D))):
+        raise InvalidParameterError("num, den: the coefficients overflow the float range once den is made monic; rescale them")
     return A, B, C, D
 
 
