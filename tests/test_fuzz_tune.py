@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 
+import control
 import numpy as np
 import pytest
 
@@ -30,6 +31,15 @@ def _plant_extra(key: str = "arg0"):
     return [(key, p) for p in BAD_TUPLE_TS]
 
 
+def _polymodel():
+    rng = np.random.default_rng(5)
+    u = rng.standard_normal(600)
+    y = np.zeros(600)
+    for k in range(2, 600):
+        y[k] = 0.7 * y[k - 1] + 0.5 * u[k - 1] + 0.01 * rng.standard_normal()
+    return qi.arx(qi.IdData(y, u, TS), 1, 1, 1)
+
+
 def _tune_entries():
     n = 200
     r = np.where(np.arange(n) * TS % 0.4 < 0.2, 1.0, -1.0)
@@ -41,7 +51,14 @@ def _tune_entries():
     y = 1.0 - np.exp(-np.arange(n) * TS / 0.05)
     y[:10] = 0.0
     return [
-        Entry("plant_polynomials", tune.plant_polynomials, (PLANT,), extra=_plant_extra()),
+        Entry("plant_polynomials", tune.plant_polynomials, (PLANT,), {"ts": TS}, extra=_plant_extra()),
+        Entry(
+            "plant_polynomials(control.tf)",
+            tune.plant_polynomials,
+            (control.tf([7.685, -189.6], [1.0, 19.91, 75.0]),),
+            {"ts": TS},
+        ),
+        Entry("plant_polynomials(PolyModel)", tune.plant_polynomials, (_polymodel(),), {"input": 0}),
         Entry("discrete_gains", tune.discrete_gains, (GAINS, TS)),
         Entry("make_reference", tune.make_reference, ("square", 0.5, TS), {"amplitude": 1.0, "period": 0.2, "t_step": 0.1}),
         Entry(
@@ -221,7 +238,8 @@ def _firmware_entries(tmp):
 
 
 def test_fuzz_tune(tmp_path):
-    assert_clean(_tune_entries(), str(tmp_path), min_cases=500)
+    n = assert_clean(_tune_entries(), str(tmp_path), min_cases=900)
+    print(f"tune: {n} hostile cases")
 
 
 def test_fuzz_sim_rig(tmp_path):

@@ -257,6 +257,19 @@ def test_cli_refuses_bad_ranges_with_a_readable_line(tmp_path, capsys):
     assert "low must be <= high" in capsys.readouterr().err
     assert tune.cli_main([str(model), "--d-cutoff", "-1"]) == 2
     assert "d_cutoff_hz" in capsys.readouterr().err
+    for extra, word in (
+        (["--population", "1000000000"], "population"),
+        (["--generations", "1000000000"], "generations"),
+        (["--seed", "-1"], "seed"),
+        (["--t-end", "nan"], "t_end"),
+        (["--u-limit", "-1"], "u_limit"),
+        (["--period", "0"], "period"),
+        (["--state-feedback", "--d-cutoff", "10"], "d-cutoff"),
+    ):
+        assert tune.cli_main([str(model)] + extra) == 2, extra
+        err = capsys.readouterr().err
+        assert err.startswith("quadid tune: ") and word in err and "Traceback" not in err
+    assert tune.cli_main([str(tmp_path / "missing.json")]) == 2
 
 
 # -- firmware export ------------------------------------------------------------------------

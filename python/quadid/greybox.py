@@ -425,6 +425,11 @@ def bifilar_inertia(
         _core.greybox_bifilar(positive(mass, "mass"), positive(b, "b"), positive(length, "length"), t, positive(g, "g"), sig),
         "mass, b, length, periods and g",
     )
+    if not float(raw["inertia"]) > 0.0:
+        raise InvalidParameterError(
+            f"bifilar_inertia: I = m g b^2 T^2 / (4 pi^2 L) = {float(raw['inertia']):g} underflows; "
+            "mass, b, length and the periods must be of a realistic size"
+        )
     return InertiaResult(raw, est, {"mass": float(mass), "b": float(b), "length": float(length), "g": float(g)})
 
 
@@ -475,6 +480,8 @@ def pendulum_check(
     sl = _nonneg(sigma_length, "sigma_length")
     t, st, est = _periods(periods, signal, fs, _nonneg(sigma_period, "sigma_period"), undamped)
     raw = _checked(_core.greybox_pendulum_g(positive(length, "length"), t, [0.0, 0.0, sl, st, 0.0]), "length and periods")
+    if not float(raw["g"]) > 0.0:
+        raise InvalidParameterError("pendulum_check: g = 4 pi^2 L / T^2 underflows; length and periods must be of a realistic size")
     return GravityCheck(raw, positive(g_ref, "g_ref"), est)
 
 

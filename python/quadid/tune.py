@@ -215,8 +215,15 @@ def plant_polynomials(model: Any, ts: Optional[float] = None, input: int = 0) ->
         if dt is None or dt == 0:
             if ts is None:
                 raise InvalidParameterError("a continuous model needs ts to be discretised (zero-order hold)")
-            ts = positive(ts, "ts")
-            sys_ = control.sample_system(sys_, ts, method="zoh")
+            ts = _sample_time(ts, "ts")
+            try:
+                with warnings.catch_warnings(), np.errstate(all="ignore"):
+                    warnings.simplefilter("ignore", RuntimeWarning)
+                    sys_ = control.sample_system(sys_, ts, method="zoh")
+            except (np.linalg.LinAlgError, ValueError, OverflowError) as exc:
+                raise InvalidParameterError(
+                    f"ts = {ts!r}: the zero-order-hold discretisation of the model fails ({exc}); give a realistic sample time"
+                ) from None
         elif dt is True:
             if ts is None:
                 raise InvalidParameterError("a discrete model without a sample time needs ts")
@@ -225,6 +232,8 @@ def plant_polynomials(model: Any, ts: Optional[float] = None, input: int = 0) ->
             if ts is not None and not math.isclose(float(ts), float(dt), rel_tol=1e-9):
                 raise InvalidParameterError(f"ts = {ts} differs from the model's sample time {dt}")
             ts = float(dt)
+        if not all(np.all(np.isfinite(np.asarray(c, dtype=float))) for c in (sys_.num[0][0], sys_.den[0][0])):
+            raise InvalidParameterError(f"ts = {ts!r}: the discretised model is not finite; give a realistic sample time")
         num = np.trim_zeros(np.atleast_1d(np.asarray(sys_.num[0][0], dtype=float)), "f")
         den = np.trim_zeros(np.atleast_1d(np.asarray(sys_.den[0][0], dtype=float)), "f")
         if den.size == 0 or num.size == 0:
@@ -926,6 +935,10 @@ def _at_bounds(
     return out
 
 
+def _loop_name(loop: str) -> str:
+    return "state-feedback loop" if loop == "loop" else f"{loop} loop"
+
+
 def check_margins(margins: Mapping[str, Mapping[str, Any]]) -> List[str]:
     """Readable warnings for the loops whose phase margin is below :data:`PHASE_MARGIN_MIN_DEG`
     or whose gain margin is below :data:`GAIN_MARGIN_MIN_DB` (a margin that is None, i.e.
@@ -936,12 +949,12 @@ def check_margins(margins: Mapping[str, Mapping[str, Any]]) -> List[str]:
         if pm is not None and pm < PHASE_MARGIN_MIN_DEG:
             w = m.get("gain_crossover_rad_s")
             at = f" at {w:.3g} rad/s" if w is not None else ""
-            out.append(f"{loop} loop: phase margin {pm:.1f} deg{at} is below {PHASE_MARGIN_MIN_DEG:g} deg")
+            out.append(f"{_loop_name(loop)}: phase margin {pm:.1f} deg{at} is below {PHASE_MARGIN_MIN_DEG:g} deg")
         gm = m.get("gain_margin_db")
         if gm is not None and gm < GAIN_MARGIN_MIN_DB:
             w = m.get("phase_crossover_rad_s")
             at = f" at {w:.3g} rad/s" if w is not None else ""
-            out.append(f"{loop} loop: gain margin {gm:.1f} dB{at} is below {GAIN_MARGIN_MIN_DB:g} dB")
+            out.append(f"{_loop_name(loop)}: gain margin {gm:.1f} dB{at} is below {GAIN_MARGIN_MIN_DB:g} dB")
     return out
 
 
@@ -1058,7 +1071,7 @@ class TuneResult:
             pm = "infinite" if mm.get("phase_margin_deg") is None else f"{mm['phase_margin_deg']:.1f} deg"
             if mm.get("phase_margin_deg") is not None and mm.get("gain_crossover_rad_s") is not None:
                 pm += f" at {_fmt(mm['gain_crossover_rad_s'])} rad/s"
-            lines.append(f"  {loop} loop: gain margin {gm}, phase margin {pm}")
+            lines.append(f"  {_loop_name(loop)}: gain margin {gm}, phase margin {pm}")
         for hit in self.at_bounds or []:
             unit = _GAIN_UNITS.get(hit["gene"], "")
             text = f"  ON BOUND: {hit['gene']} = {_fmt(hit['value'])}{unit} sits on its {hit['bound']} bound {_fmt(hit['limit'])}"
@@ -1510,8 +1523,6 @@ def lqr(A: Any, B: Any, Q: Any, R: Any, ts: Optional[float] = None, method: str 
     interval as well (Van Loan's exponential; the design MATLAB's ``lqrd`` performs), which gives
     the weights ``Qd, Rd`` and the cross term ``N`` and tends to the continuous design as ts -> 0.
     A 1-D Q or R is read as a diagonal."""
-    import scipy.linalg as sla
-    from scipy.signal import cont2discrete
 
     A = _mat(A, "A")
     B = _mat(B, "B")
@@ -1537,9 +1548,24 @@ def lqr(A: Any, B: Any, Q: Any, R: Any, ts: Optional[float] = None, method: str 
         raise InvalidParameterError("R must be positive definite")
     if method not in ("zoh", "lqrd"):
         raise InvalidParameterError(f"method = {method!r}: must be 'zoh' or 'lqrd'")
-    Ad = Bd = N = None
     if ts is not None:
-        ts = positive(ts, "ts")
+        ts = _sample_time(ts, "ts")
+    for name, M in (("A", A), ("B", B), ("Q", Q), ("R", R)):
+        if M.size and float(np.max(np.abs(M))) > 1e150:
+            raise InvalidParameterError(f"{name}: entries up to {float(np.max(np.abs(M))):.3g}; |{name}| must be <= 1e150")
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        # Badly scaled problems make scipy's solvers warn; the result is checked below instead.
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return _lqr_solve(A, B, Q, R, ts, method, n, m)
+
+
+def _lqr_solve(
+    A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, ts: Optional[float], method: str, n: int, m: int
+) -> "LqrResult":
+    import scipy.linalg as sla
+    from scipy.signal import cont2discrete
+
+    Ad = Bd = N = None
     try:
         if ts is None:
             S = sla.solve_continuous_are(A, B, Q, R)
@@ -1569,8 +1595,8 @@ def lqr(A: Any, B: Any, Q: Any, R: Any, ts: Optional[float] = None, method: str 
         raise ConvergenceError(
             f"the Riccati equation has no stabilising solution ({exc}); check that (A, B) is stabilisable and (A, Q) detectable"
         ) from None
-    if not (np.all(np.isfinite(K)) and np.all(np.isfinite(S))):
-        raise ConvergenceError("the Riccati solution is not finite")
+    if not (np.all(np.isfinite(K)) and np.all(np.isfinite(S)) and np.all(np.isfinite(poles))):
+        raise ConvergenceError("the Riccati solution is not finite; rescale A, B, Q, R (or ts) to a realistic size")
     return LqrResult(
         K=K, S=S, poles=poles, ts=ts, method=method if ts is not None else "continuous", A=A, B=B, Q=Q, R=R, Ad=Ad, Bd=Bd, N=N
     )
@@ -1590,7 +1616,7 @@ def bryson(x_max: Any, u_max: Any, alpha: Any = None, beta: Any = None, rho: flo
     if a.shape != x.shape or bt.shape != u.shape:
         raise ShapeError("alpha must match x_max and beta must match u_max")
     rho = positive(rho, "rho")
-    with np.errstate(over="ignore", under="ignore"):
+    with np.errstate(all="ignore"):
         Q = np.diag(a**2 / x**2)
         R = rho * np.diag(bt**2 / u**2)
     for name, M in (("Q = diag(alpha^2 / x_max^2)", Q), ("R = rho diag(beta^2 / u_max^2)", R)):
