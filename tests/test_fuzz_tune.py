@@ -243,18 +243,21 @@ def test_fuzz_tune(tmp_path):
 
 
 def test_fuzz_sim_rig(tmp_path):
-    assert_clean(_sim_entries(), str(tmp_path), min_cases=60)
+    n = assert_clean(_sim_entries(), str(tmp_path), min_cases=60)
+    print(f"sim: {n} hostile cases")
 
 
 def test_fuzz_greybox(tmp_path):
-    assert_clean(_greybox_entries(), str(tmp_path), min_cases=300)
+    n = assert_clean(_greybox_entries(), str(tmp_path), min_cases=300)
+    print(f"greybox: {n} hostile cases")
 
 
 def test_fuzz_firmware(tmp_path):
     import os
     import stat
 
-    assert_clean(_firmware_entries(tmp_path), str(tmp_path), min_cases=60)
+    n = assert_clean(_firmware_entries(tmp_path), str(tmp_path), min_cases=60)
+    print(f"firmware: {n} hostile cases")
     assert stat.S_ISCHR(os.stat("/dev/null").st_mode)
 
 

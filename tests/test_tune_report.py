@@ -286,3 +286,26 @@ def test_export_header_refuses_a_directory(tmp_path):
     with pytest.raises(qi.QuadidError):
         firmware.export_header(tmp_path, ts=TS, gains=tune.THESIS_GA_GAINS)
     assert tmp_path.is_dir()
+
+
+# -- module surface ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("mod", [tune, qi.sim, qi.greybox, firmware])
+def test_modules_declare_their_api_and_hide_the_rest(mod):
+    assert dir(mod) == sorted(mod.__all__)
+    for name in mod.__all__:
+        assert hasattr(mod, name), name
+    assert not any(n.startswith("_") for n in dir(mod))
+
+
+def test_result_reprs_are_readable():
+    res = tune.pid_cascade(PLANT, population=4, generations=1, t_end=0.5, seed=1, margins=False)
+    r = repr(res)
+    assert r.startswith("TuneResult(cascade: c1_kp=") and "array" not in r and len(r) < 300
+    sim = tune.simulate_cascade(PLANT, tune.THESIS_GA_GAINS, 0.5)
+    assert repr(sim).startswith("CascadeResponse(n=126, stable=True")
+    run = qi.sim.rig(A, B, TS, np.zeros(50), np.zeros(50))
+    assert repr(run) == "RigRun(n=50, ts=0.004, sign=-1.0, seed=0)"
+    lq = tune.lqr(*tune.hover_axis(0.01)[:2], np.diag([8.16, 0.416]), np.array([[0.0025]]))
+    assert repr(lq).startswith("LqrResult(K=[[")

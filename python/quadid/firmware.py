@@ -107,7 +107,7 @@ def header_text(
             f"#define QUADID_{ax}_C2_KP {_lit(g['c2_kp'])}",
             f"#define QUADID_{ax}_C2_KI {_lit(g['c2_ki'])} /* [1/s] */",
             f"#define QUADID_{ax}_C2_KD {_lit(g['c2_kd'])} /* [s] */",
-            f"#define QUADID_{ax}_C2_D_CUTOFF_HZ {_lit(0.0 if d_cutoff_hz is None else check_d_cutoff(d_cutoff_hz, ts))}",
+            f"#define QUADID_{ax}_C2_D_CUTOFF_HZ {_lit(check_d_cutoff(d_cutoff_hz, ts) or 0.0)}",
             f"#define QUADID_{ax}_C2_U_LIMIT {_lit(0.0 if u_limit is None else positive(u_limit, 'u_limit'))}",
         ]
     if complementary_beta is not None:

@@ -481,7 +481,9 @@ def pendulum_check(
     t, st, est = _periods(periods, signal, fs, _nonneg(sigma_period, "sigma_period"), undamped)
     raw = _checked(_core.greybox_pendulum_g(positive(length, "length"), t, [0.0, 0.0, sl, st, 0.0]), "length and periods")
     if not float(raw["g"]) > 0.0:
-        raise InvalidParameterError("pendulum_check: g = 4 pi^2 L / T^2 underflows; length and periods must be of a realistic size")
+        raise InvalidParameterError(
+            "pendulum_check: g = 4 pi^2 L / T^2 underflows; length and periods must be of a realistic size"
+        )
     return GravityCheck(raw, positive(g_ref, "g_ref"), est)
 
 

@@ -17,6 +17,13 @@ outer loop), or ``{"k1", "k2"}`` for state feedback ``c = k1 (r - angle) - k2 ra
 closes negative feedback on the plant's sign (the sign of its steady-state gain unless given),
 so the thesis' positive gains stabilise the published ARX10105 whose gain is negative.
 
+Units (CONVENTIONS.md): angle in rad, rate in rad/s, t in s; C1 Kp in 1/s, C2 Ki in 1/s and Kd
+in s relative to C2 Kp (plant input per rad/s); margins in dB and deg at crossovers in rad/s.
+A tuning result flags every gain within :data:`BOUND_TOLERANCE` of the search box's width of
+a bound (``TuneResult.at_bounds``, with a wider box to search) and warns
+(:class:`LowMarginWarning`) when a loop's phase margin is below :data:`PHASE_MARGIN_MIN_DEG`
+(30 deg) or its gain margin below :data:`GAIN_MARGIN_MIN_DB` (6 dB).
+
 >>> import quadid as qi
 >>> res = qi.tune.pid_cascade(model, seed=1)            # doctest: +SKIP
 >>> res.gains, res.cost, res.margins["inner"]           # doctest: +SKIP
