@@ -309,3 +309,51 @@ def test_result_reprs_are_readable():
     assert repr(run) == "RigRun(n=50, ts=0.004, sign=-1.0, seed=0)"
     lq = tune.lqr(*tune.hover_axis(0.01)[:2], np.diag([8.16, 0.416]), np.array([[0.0025]]))
     assert repr(lq).startswith("LqrResult(K=[[")
+
+
+# -- the fuzzing reports, one by one ----------------------------------------------------------
+
+
+def test_rig_with_a_negative_u_limit_is_a_typed_refusal():
+    with pytest.raises(qi.InvalidParameterError, match="u_limit"):
+        qi.sim.rig(A, B, TS, np.ones(20), np.zeros(20), u_limit=-1.0)
+
+
+@pytest.mark.parametrize("bad", [True, float("nan"), -0.004, 0.0, "0.004", None, float("inf")])
+def test_a_plant_tuple_with_a_bad_ts_is_refused(bad):
+    with pytest.raises(qi.InvalidParameterError, match="ts"):
+        tune.plant_polynomials((A, B, bad))
+    with pytest.raises(qi.InvalidParameterError, match="ts"):
+        tune.simulate_cascade((A, B, bad), tune.THESIS_GA_GAINS, 0.5)
+
+
+def test_a_plant_tuple_and_a_different_ts_are_refused():
+    with pytest.raises(qi.InvalidParameterError, match="differs"):
+        tune.plant_polynomials(PLANT, ts=0.002)
+
+
+def test_overflowing_metrics_bryson_and_fits_are_refused_not_inf():
+    with pytest.raises(qi.QuadidError):
+        tune.loop_metrics(np.full(100, 1e300), TS)
+    # Inside the signal limit but with a sample time that makes ITAE = sum t |e| ts overflow.
+    with pytest.raises(qi.InvalidParameterError, match="overflow"):
+        tune.loop_metrics(np.full(100, 1e90), 1e150)
+    with pytest.raises(qi.QuadidError):
+        tune.step_metrics(np.ones(50), np.full(50, 1e300), TS)
+    with pytest.raises(qi.InvalidParameterError, match="overflow"):
+        tune.bryson([1e-300, 1.0], [20.0])
+    with pytest.raises(qi.InvalidParameterError, match="overflow"):
+        qi.greybox.fit_through_origin(np.full(10, 1e300), np.full(10, 1e300))
+    # Finite figures near the limit stay finite (ISE of a constant e over N samples: e^2 (N-1) ts).
+    m = tune.loop_metrics(np.full(101, 1e100), 1.0)
+    assert m["ise"] == pytest.approx(1e200 * 100, rel=1e-12)
+
+
+def test_sizes_are_checked_before_allocating():
+    for kw in ({"population": 10**6}, {"generations": 10**7}, {"t_end": 1e9}):
+        with pytest.raises(qi.ResourceLimitError):
+            tune.pid_cascade(PLANT, **kw)
+    with pytest.raises(qi.ResourceLimitError):
+        tune.ga_minimize(lambda x: 0.0, [(0.0, 1.0)], population=10**5, generations=10**5)
+    with pytest.raises(qi.ResourceLimitError):
+        tune.simulate_cascade(PLANT, tune.THESIS_GA_GAINS, 1e12)
