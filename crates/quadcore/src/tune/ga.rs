@@ -179,11 +179,7 @@ impl Bounds {
         for (i, v) in x.iter_mut().enumerate() {
             // A child of parents near the float range can come out as inf - inf = NaN; it is
             // put at the centre of the box (clamp passes NaN through).
-            *v = if v.is_nan() {
-                self.lower[i] + 0.5 * (self.upper[i] - self.lower[i])
-            } else {
-                v.clamp(self.lower[i], self.upper[i])
-            };
+            *v = if v.is_nan() { self.lower[i] + 0.5 * (self.upper[i] - self.lower[i]) } else { v.clamp(self.lower[i], self.upper[i]) };
         }
     }
 }
@@ -200,7 +196,11 @@ fn check_options(o: &GaOptions, bounds: &Bounds) -> Result<()> {
     }
     let evaluations = o.population.saturating_mul(o.generations.saturating_add(1));
     if evaluations > MAX_EVALUATIONS {
-        return Err(Error::ResourceLimit { what: "evaluations (population x (generations + 1))".into(), requested: evaluations, limit: MAX_EVALUATIONS });
+        return Err(Error::ResourceLimit {
+            what: "evaluations (population x (generations + 1))".into(),
+            requested: evaluations,
+            limit: MAX_EVALUATIONS,
+        });
     }
 
     if o.elitism >= o.population {
