@@ -816,8 +816,7 @@ mod tests {
                 };
                 let opts = LoopOptions { d_cutoff_hz: fc, u_limit };
                 let out = Plant::new(&a, &b, ts, sign).and_then(|p| simulate(&p, &ctrl, &opts, &reference, None));
-                let bad = !(ts.is_finite() && ts > 0.0)
-                    || !a_scale.is_finite()
+                let bad = !(ts.is_finite() && ts > 0.0 && a_scale.is_finite())
                     || sign.is_some_and(|s| s != 1.0 && s != -1.0)
                     || fc.is_some_and(|f| !(f.is_finite() && f > 0.0))
                     || u_limit.is_some_and(|l| !(l.is_finite() && l > 0.0))

@@ -647,7 +647,7 @@ mod tests {
                 };
                 let out = Bounds::new(lower.clone(), upper.clone()).and_then(|b| minimize(f, &b, &o));
                 let bad_bounds = lower.iter().zip(&upper).any(|(l, u)| !(l.is_finite() && u.is_finite() && l <= u && (u - l).is_finite()));
-                let bad_size = population < 2 || population > MAX_POPULATION || generations > MAX_GENERATIONS
+                let bad_size = !(2..=MAX_POPULATION).contains(&population) || generations > MAX_GENERATIONS
                     || population.saturating_mul(generations.saturating_add(1)) > MAX_EVALUATIONS;
                 if bad_bounds || bad_size {
                     prop_assert!(out.is_err());
