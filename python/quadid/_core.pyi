@@ -585,7 +585,13 @@ def vib_peaks(
     scaling: str = "density",
 ) -> list[Any]: ...
 def vib_harmonics(
-    f: NDArray[np.float64], pxx: NDArray[np.float64], f0: float, n: int = 5, scaling: str = "density"
+    f: NDArray[np.float64],
+    pxx: NDArray[np.float64],
+    f0: float,
+    n: int = 5,
+    scaling: str = "density",
+    fmin: float | None = None,
+    fmax: float | None = None,
 ) -> list[Any]: ...
 def vib_estimate_rotor(
     f: NDArray[np.float64],

@@ -12,6 +12,25 @@ The spectral estimators follow ``scipy.signal`` in signature and numbers:
   :class:`~quadid.errors.TooShortError` (scipy returns empty arrays).
 - ``detrend`` is ``"constant"``, ``"linear"`` or ``False``; callables are not accepted.
 
+Units: ``welch`` / ``periodogram`` / ``spectrogram`` with ``scaling="density"`` are in
+units^2/Hz (the units of ``x`` squared per hertz), ``scaling="spectrum"`` in units^2;
+``amplitude_spectrum`` and ``spectrogram(mode="magnitude")`` in units of ``x``; frequencies in Hz.
+
+Limits (checked before anything is allocated, :class:`~quadid.errors.ResourceLimitError`):
+``nperseg``, ``nfft`` and window lengths at most :data:`MAX_FFT_LEN` (2**26); numbers of peaks,
+harmonics and notches at most :data:`MAX_LINES` (10 000); ``bins`` at most :data:`MAX_BINS`
+(100 000). Finite input gives finite output: sums and squares are formed on data scaled by a
+power of two (exact), and a figure that itself exceeds the float64 range is refused with an
+error naming the argument.
+
+Vibration band and advice floor (see ``CONVENTIONS.md``): rotor lines and the peaks that drive
+filter advice are sought at or above ``fmin`` = :data:`VIBRATION_FMIN_HZ` (20 Hz) unless the
+caller lowers it, so slow manoeuvres, drift and the control loop's own motion are never taken
+for vibration; every line a function reports (peaks, rotor estimate, harmonics) lies inside
+its ``[fmin, fmax]``. An advised low-pass cut-off is never below ``5 f_max`` (THESIS eq 5.2),
+``f_max`` the flight-control bandwidth, :data:`DEFAULT_BANDWIDTH_HZ` = 7 Hz (the thesis'
+attitude loop) unless given, i.e. a default floor of 35 Hz.
+
 Vibration strength (THESIS eq 3.33) is ``ACC_xyz = sqrt(ax^2 + ay^2 + az^2)``, evaluated on
 consecutive 5 s windows (:func:`strength`). Peaks, harmonics of the rotor frequency and band
 RMS come from :func:`peaks`; :func:`filter_advice` proposes a low-pass cut-off and notches
@@ -20,9 +39,11 @@ RMS come from :func:`peaks`; :func:`filter_advice` proposes a low-pass cut-off a
 saturated accelerometer samples; :func:`balance_report` builds the before/after table of
 THESIS section 5.4.
 
-CSV input of the command line (``quadid vibration FILE...``): a header row naming the columns;
-``ax, ay, az`` (accelerometer, any unit; ``acc_x``/``accel_x`` and ``x, y, z`` are accepted
-too) and either ``time`` (seconds; ``t``, ``timestamp`` also) or ``--fs``. A FILE written as
+CSV input of the command line (``quadid vibration FILE...``): UTF-8 text, comma-separated, a
+header row naming the columns; ``ax, ay, az`` (accelerometer, any unit; ``acc_x``/``accel_x``
+and ``x, y, z`` are accepted too) and either ``time`` (seconds; ``t``, ``timestamp``, ``time_s``
+also) or ``--fs``. Binary logs (PX4 ULog, Betaflight blackbox, ...) are recognised and refused
+with exit code 2 and one line saying what was found. A FILE written as
 ``MOTOR:CONDITION=PATH`` (for example ``M1:before=m1_before.csv``) takes part in a balancing
 report.
 """
@@ -35,13 +56,21 @@ import json
 import math
 import sys
 import warnings
-from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
 from . import _core
 from ._arrays import as_float_array, in_kernel_layout, nonneg_int, positive
-from .errors import InvalidParameterError, QuadidError, QuadidWarning, ShapeError, TooShortError
+from .errors import (
+    InvalidParameterError,
+    LogFormatError,
+    QuadidError,
+    QuadidWarning,
+    ResourceLimitError,
+    ShapeError,
+    TooShortError,
+)
 
 __all__ = [
     "welch",
@@ -68,7 +97,30 @@ __all__ = [
     "ClippingResult",
     "BalanceReport",
     "BinnedSpectrogram",
+    "VIBRATION_FMIN_HZ",
+    "DEFAULT_BANDWIDTH_HZ",
+    "MAX_FFT_LEN",
+    "MAX_LINES",
+    "MAX_BINS",
 ]
+
+
+def __dir__() -> List[str]:
+    return sorted(__all__)
+
+
+#: Lower edge of the vibration band [Hz]: rotor lines and the peaks behind filter advice are
+#: sought at or above it unless the caller lowers ``fmin``.
+VIBRATION_FMIN_HZ = 20.0
+#: Flight-control bandwidth f_max [Hz] assumed when none is given (THESIS: about 7 Hz); the
+#: advised cut-off is never below 5 f_max (eq 5.2), 35 Hz by default.
+DEFAULT_BANDWIDTH_HZ = 7.0
+#: Largest nperseg / nfft / window length (as the native core's MAX_FFT_LEN).
+MAX_FFT_LEN = 2**26
+#: Largest number of peaks, harmonics or notches asked for.
+MAX_LINES = 10_000
+#: Largest number of bins of :func:`binned_spectrogram`.
+MAX_BINS = 100_000
 
 SCHEMA = "quadid/1"
 _NATIVE_WINDOWS = {
@@ -95,20 +147,64 @@ _NATIVE_WINDOWS = {
 # helpers
 
 
-def _opt_int(v: Any, name: str, minimum: int = 0) -> Optional[int]:
+def _limit_error(name: str, value: int, limit: int) -> ResourceLimitError:
+    err = ResourceLimitError(f"{name} = {value}: exceeds the limit {limit}")
+    err.what, err.requested, err.limit = name, value, limit
+    return err
+
+
+def _opt_int(v: Any, name: str, minimum: int = 0, limit: int = MAX_FFT_LEN) -> Optional[int]:
     if v is None:
         return None
+    return _req_int(v, name, minimum, limit)
+
+
+def _req_int(v: Any, name: str, minimum: int = 0, limit: int = MAX_LINES) -> int:
+    """An integer size in [minimum, limit]; above the limit a ResourceLimitError."""
     iv = nonneg_int(v, name)
     if iv < minimum:
         raise InvalidParameterError(f"{name} = {v!r}: must be >= {minimum}")
+    if iv > limit:
+        raise _limit_error(name, iv, limit)
     return iv
 
 
-def _req_int(v: Any, name: str, minimum: int = 0) -> int:
-    iv = nonneg_int(v, name)
-    if iv < minimum:
-        raise InvalidParameterError(f"{name} = {v!r}: must be >= {minimum}")
-    return iv
+def _float(v: Any, name: str) -> float:
+    """A real number (finiteness and domain are checked by the callee)."""
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+        raise InvalidParameterError(f"{name} = {v!r}: must be a real number")
+    return float(v)
+
+
+def _opt_float(v: Any, name: str) -> Optional[float]:
+    if v is None:
+        return None
+    x = _float(v, name)
+    if not math.isfinite(x):
+        raise InvalidParameterError(f"{name} = {v!r}: must be finite")
+    return x
+
+
+def _mapping(d: Any, keys: Sequence[str], name: str) -> Mapping[str, Any]:
+    """A result's raw mapping (as the native core returns it) with the keys it needs."""
+    if not isinstance(d, Mapping):
+        raise InvalidParameterError(f"{name}: expected a mapping with keys {list(keys)}, got {type(d).__name__}")
+    missing = [k for k in keys if k not in d]
+    if missing:
+        raise InvalidParameterError(f"{name}: missing key(s) {missing}")
+    return d
+
+
+def _dict_list(v: Any, name: str) -> List[Dict[str, Any]]:
+    if not isinstance(v, (list, tuple)) or not all(isinstance(x, Mapping) for x in v):
+        raise InvalidParameterError(f"{name}: expected a list of dicts, got {type(v).__name__}")
+    return [dict(x) for x in v]
+
+
+def _str(v: Any, name: str) -> str:
+    if not isinstance(v, str):
+        raise InvalidParameterError(f"{name} = {v!r}: must be a string")
+    return v
 
 
 def _detrend_name(detrend: Any) -> str:
@@ -155,7 +251,7 @@ def _window_args(window: Any, nperseg: Optional[int], n: int, default_len: int =
         base = base[: -len("_periodic")] if base.endswith("_periodic") else base
         if base in _NATIVE_WINDOWS and (isinstance(window, str) or len(window) <= 2):
             if param is not None:
-                param = float(param)
+                param = _opt_float(param, "window parameter")
             return {"window": base, "window_param": param}
         # any other scipy window, built by scipy at the length the core will use
         m = nperseg if nperseg is not None else default_len
@@ -187,18 +283,18 @@ def _restore(values: np.ndarray, outer: Tuple[int, ...], ax: int) -> np.ndarray:
 
 
 def welch(
-    x,
-    fs=1.0,
-    window="hann",
-    nperseg=None,
-    noverlap=None,
-    nfft=None,
-    detrend="constant",
-    return_onesided=True,
-    scaling="density",
-    axis=-1,
-    average="mean",
-):
+    x: Any,
+    fs: float = 1.0,
+    window: Any = "hann",
+    nperseg: Optional[int] = None,
+    noverlap: Optional[int] = None,
+    nfft: Optional[int] = None,
+    detrend: Any = "constant",
+    return_onesided: bool = True,
+    scaling: str = "density",
+    axis: int = -1,
+    average: str = "mean",
+) -> Tuple[np.ndarray, np.ndarray]:
     """Welch power spectral density, as ``scipy.signal.welch``; returns ``(f, Pxx)``.
 
     ``Pxx`` has the shape of ``x`` with ``axis`` replaced by the ``nfft // 2 + 1`` frequencies.
@@ -218,15 +314,24 @@ def welch(
         noverlap=_opt_int(noverlap, "noverlap"),
         nfft=_opt_int(nfft, "nfft", 1),
         detrend=_detrend_name(detrend),
-        scaling=str(scaling),
-        average=str(average),
+        scaling=_str(scaling, "scaling"),
+        average=_str(average, "average"),
         **kw,
     )
     _warn_clipped(res, n)
     return res["freqs"], _restore(res["pxx"], outer, ax)
 
 
-def periodogram(x, fs=1.0, window="boxcar", nfft=None, detrend="constant", return_onesided=True, scaling="density", axis=-1):
+def periodogram(
+    x: Any,
+    fs: float = 1.0,
+    window: Any = "boxcar",
+    nfft: Optional[int] = None,
+    detrend: Any = "constant",
+    return_onesided: bool = True,
+    scaling: str = "density",
+    axis: int = -1,
+) -> Tuple[np.ndarray, np.ndarray]:
     """Periodogram, as ``scipy.signal.periodogram``; returns ``(f, Pxx)``."""
     fs = positive(fs, "fs")
     _onesided(return_onesided)
@@ -235,23 +340,23 @@ def periodogram(x, fs=1.0, window="boxcar", nfft=None, detrend="constant", retur
     nfft = _opt_int(nfft, "nfft", 1)
     seg = n if nfft is None else min(nfft, n)
     kw = _window_args("boxcar" if window is None else window, seg, n)
-    res = _core.vib_periodogram(rows, fs, nfft=nfft, detrend=_detrend_name(detrend), scaling=str(scaling), **kw)
+    res = _core.vib_periodogram(rows, fs, nfft=nfft, detrend=_detrend_name(detrend), scaling=_str(scaling, "scaling"), **kw)
     return res["freqs"], _restore(res["pxx"], outer, ax)
 
 
 def spectrogram(
-    x,
-    fs=1.0,
-    window=("tukey", 0.25),
-    nperseg=None,
-    noverlap=None,
-    nfft=None,
-    detrend="constant",
-    return_onesided=True,
-    scaling="density",
-    axis=-1,
-    mode="psd",
-):
+    x: Any,
+    fs: float = 1.0,
+    window: Any = ("tukey", 0.25),
+    nperseg: Optional[int] = None,
+    noverlap: Optional[int] = None,
+    nfft: Optional[int] = None,
+    detrend: Any = "constant",
+    return_onesided: bool = True,
+    scaling: str = "density",
+    axis: int = -1,
+    mode: str = "psd",
+) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Spectrogram, as ``scipy.signal.spectrogram`` (modes ``psd`` and ``magnitude``).
 
     Returns ``(f, t, Sxx)``; for ``axis=-1`` ``Sxx`` has shape ``x.shape[:-1] + (len(f), len(t))``;
@@ -270,8 +375,8 @@ def spectrogram(
         noverlap=_opt_int(noverlap, "noverlap"),
         nfft=_opt_int(nfft, "nfft", 1),
         detrend=_detrend_name(detrend),
-        scaling=str(scaling),
-        mode=str(mode),
+        scaling=_str(scaling, "scaling"),
+        mode=_str(mode, "mode"),
         **kw,
     )
     _warn_clipped(res, n)
@@ -291,12 +396,20 @@ class BinnedSpectrogram:
     """
 
     def __init__(self, res: Mapping[str, Any], fs: float, by_name: str, outer: Tuple[int, ...]):
-        self.freqs = res["freqs"]
-        self.edges = res["edges"]
+        res = _mapping(res, ("freqs", "edges", "counts", "pxx", "segment_by", "nperseg", "noverlap"), "res")
+        fs = positive(fs, "fs")
+        if not isinstance(outer, tuple) or not all(isinstance(k, (int, np.integer)) and k >= 0 for k in outer):
+            raise InvalidParameterError(f"outer = {outer!r}: expected a tuple of dimensions")
+        self.freqs = as_float_array(res["freqs"], "res['freqs']", ndim=1)
+        self.edges = as_float_array(res["edges"], "res['edges']", ndim=1, min_len=2)
         self.centers = 0.5 * (self.edges[1:] + self.edges[:-1])
         self.counts: np.ndarray = np.asarray(res["counts"], dtype=int)
         nb, nf = len(self.centers), len(self.freqs)
-        self.pxx = res["pxx"].reshape(outer + (nb, nf))
+        pxx = as_float_array(res["pxx"], "res['pxx']", finite=False)
+        if pxx.size != int(np.prod(outer + (nb, nf))) or self.counts.shape != (nb,):
+            raise ShapeError(f"res['pxx']: expected {outer + (nb, nf)} values and {nb} counts")
+        #: NaN where a bin has no segment (counts 0), as documented
+        self.pxx = pxx.reshape(outer + (nb, nf))
         self.segment_by = res["segment_by"]
         self.nperseg = res["nperseg"]
         self.noverlap = res["noverlap"]
@@ -328,21 +441,27 @@ class BinnedSpectrogram:
             lines.append(f"  {self.by_name} {c:10.4g}: {self.counts[i]:4d} segments, strongest {self.freqs[k]:8.2f} Hz")
         return "\n".join(lines)
 
+    def __repr__(self) -> str:
+        return (
+            f"BinnedSpectrogram(by={self.by_name!r}, n_bins={len(self.centers)}, n_freqs={len(self.freqs)}, "
+            f"nperseg={self.nperseg}, segments={int(self.counts.sum())})"
+        )
+
 
 def binned_spectrogram(
-    x,
-    by,
-    fs=1.0,
-    bins=10,
-    range=None,
-    window="hann",
-    nperseg=None,
-    noverlap=None,
-    nfft=None,
-    detrend="constant",
-    scaling="density",
-    by_name="by",
-):
+    x: Any,
+    by: Any,
+    fs: float = 1.0,
+    bins: Any = 10,
+    range: Optional[Tuple[float, float]] = None,
+    window: Any = "hann",
+    nperseg: Optional[int] = None,
+    noverlap: Optional[int] = None,
+    nfft: Optional[int] = None,
+    detrend: Any = "constant",
+    scaling: str = "density",
+    by_name: str = "by",
+) -> BinnedSpectrogram:
     """PSD per bin of ``by`` (same length as ``x``, sampled with it), e.g. throttle or motor RPM.
 
     Every Welch segment of ``x`` (last axis) is assigned to the bin of the mean of ``by`` over that
@@ -356,8 +475,15 @@ def binned_spectrogram(
     if b.shape[0] != n:
         raise ShapeError(f"by: expected {n} samples (the length of x), got {b.shape[0]}")
     if isinstance(bins, (int, np.integer)) and not isinstance(bins, bool):
-        nb = _req_int(bins, "bins", 1)
-        lo, hi = (float(b.min()), float(b.max())) if range is None else (float(range[0]), float(range[1]))
+        nb = _req_int(bins, "bins", 1, MAX_BINS)
+        if range is None:
+            lo, hi = float(b.min()), float(b.max())
+        else:
+            try:
+                r0, r1 = range
+            except (TypeError, ValueError):
+                raise InvalidParameterError(f"range = {range!r}: expected a (lo, hi) pair") from None
+            lo, hi = _float(r0, "range[0]"), _float(r1, "range[1]")
         if not (math.isfinite(lo) and math.isfinite(hi)):
             raise InvalidParameterError(f"range = {range!r}: must be finite")
         if hi <= lo:
@@ -367,6 +493,8 @@ def binned_spectrogram(
         edges = np.linspace(lo, hi, nb + 1)
     else:
         edges = as_float_array(bins, "bins", ndim=1, min_len=2)
+        if edges.shape[0] > MAX_BINS + 1:
+            raise _limit_error("bins (number of edges - 1)", edges.shape[0] - 1, MAX_BINS)
     nperseg = _opt_int(nperseg, "nperseg", 1)
     kw = _window_args(window, nperseg, n)
     res = _core.vib_binned_spectrogram(
@@ -378,14 +506,16 @@ def binned_spectrogram(
         noverlap=_opt_int(noverlap, "noverlap"),
         nfft=_opt_int(nfft, "nfft", 1),
         detrend=_detrend_name(detrend),
-        scaling=str(scaling),
+        scaling=_str(scaling, "scaling"),
         **kw,
     )
     _warn_clipped(res, n)
     return BinnedSpectrogram(res, fs, str(by_name), outer)
 
 
-def amplitude_spectrum(x, fs=1.0, window="hann", detrend="constant", axis=-1):
+def amplitude_spectrum(
+    x: Any, fs: float = 1.0, window: Any = "hann", detrend: Any = "constant", axis: int = -1
+) -> Tuple[np.ndarray, np.ndarray]:
     """Single-sided amplitude spectrum of the whole record (THESIS eq 3.32): returns ``(f, A)``.
 
     ``A_k = 2 |X_k| / sum(w)`` (DC and Nyquist not doubled), so a sinusoid of amplitude ``a``
@@ -393,6 +523,8 @@ def amplitude_spectrum(x, fs=1.0, window="hann", detrend="constant", axis=-1):
     """
     fs = positive(fs, "fs")
     rows, outer, ax = _signal(x, axis)
+    if rows.shape[1] > MAX_FFT_LEN:
+        raise _limit_error("x (length: the FFT length of the amplitude spectrum)", rows.shape[1], MAX_FFT_LEN)
     kw = _window_args(window, rows.shape[1], rows.shape[1])
     res = _core.vib_amplitude_spectrum(rows, fs, detrend=_detrend_name(detrend), **kw)
     return res["freqs"], _restore(res["amplitude"], outer, ax)
@@ -436,11 +568,16 @@ class StrengthResult:
     _ARRAYS = ("t_start", "mean", "rms", "std", "peak", "min", "p2p", "crest", "kurtosis")
 
     def __init__(self, res: Mapping[str, Any], fs: float, window: float, remove_mean: bool, n_axes: int):
-        self.fs, self.window, self.remove_mean, self.n_axes = fs, window, remove_mean, n_axes
-        self.window_len = int(res["window_len"])
-        self.n_unused = int(res["n_unused"])
+        res = _mapping(res, ("window_len", "n_unused", "overall_mean", "overall_rms") + self._ARRAYS, "res")
+        self.fs, self.window = positive(fs, "fs"), positive(window, "window")
+        self.remove_mean, self.n_axes = bool(remove_mean), _req_int(n_axes, "n_axes", 1, 2**31)
+        self.window_len = nonneg_int(res["window_len"], "res['window_len']")
+        self.n_unused = nonneg_int(res["n_unused"], "res['n_unused']")
         for k in self._ARRAYS:
-            setattr(self, k, res[k])
+            setattr(self, k, as_float_array(res[k], f"res[{k!r}]", ndim=1))
+        for k in ("overall_mean", "overall_rms"):
+            if not math.isfinite(_float(res[k], f"res[{k!r}]")):
+                raise InvalidParameterError(f"res[{k!r}] = {res[k]!r}: must be finite")
         #: the thesis' figure: mean of ACC_xyz over all windows
         self.strength = float(res["overall_mean"])
         self.overall_rms = float(res["overall_rms"])
@@ -484,7 +621,7 @@ class StrengthResult:
         return f"StrengthResult(strength={self.strength:.4g}, n_windows={self.n_windows})"
 
 
-def strength(acc, fs, window=5.0, remove_mean=True):
+def strength(acc: Any, fs: float, window: float = 5.0, remove_mean: bool = True) -> StrengthResult:
     """Vibration strength ACC_xyz = sqrt(ax^2 + ay^2 + az^2) per window (THESIS eq 3.33).
 
     ``acc`` is ``(N, 3)`` (one row per sample; any number of axes works) or a sequence of axis
@@ -496,6 +633,8 @@ def strength(acc, fs, window=5.0, remove_mean=True):
     """
     fs = positive(fs, "fs")
     window = positive(window, "window")
+    if not isinstance(remove_mean, (bool, np.bool_)):
+        raise InvalidParameterError(f"remove_mean = {remove_mean!r}: must be True or False")
     # NaN/Inf are found by the kernel in its single pass (NonFiniteError with the flat index)
     if in_kernel_layout(acc):
         # Already in the kernel's layout: read in place (no copy of a possibly huge array); the
@@ -507,7 +646,7 @@ def strength(acc, fs, window=5.0, remove_mean=True):
     return StrengthResult(res, fs, window, bool(remove_mean), a.shape[1])
 
 
-def magnitude(acc):
+def magnitude(acc: Any) -> np.ndarray:
     """ACC_xyz sample by sample: sqrt of the sum of squares of the axes (no mean removal)."""
     a = _acc(acc)
     return _core.vib_magnitude(np.ascontiguousarray(a.T))
@@ -528,25 +667,54 @@ def _spectrum(f: Any, pxx: Any) -> Tuple[np.ndarray, np.ndarray]:
 
 
 class PeaksResult:
-    """Dominant peaks, rotor harmonics and band RMS of one spectrum."""
+    """Dominant peaks, rotor harmonics and band RMS of one spectrum, all inside ``[fmin, fmax]``."""
 
-    def __init__(self, peaks, rotor_hz, rotor_source, harmonics, bands, scaling):
-        self.peaks: List[Dict[str, Any]] = peaks
-        self.rotor_hz: Optional[float] = rotor_hz
+    def __init__(
+        self,
+        peaks: List[Dict[str, Any]],
+        rotor_hz: Optional[float],
+        rotor_source: Optional[str],
+        harmonics: List[Dict[str, Any]],
+        bands: List[Dict[str, Any]],
+        scaling: str,
+        fmin: Optional[float] = None,
+        fmax: Optional[float] = None,
+        min_snr: float = 10.0,
+        rotor_searched: bool = False,
+    ):
+        self.peaks: List[Dict[str, Any]] = _dict_list(peaks, "peaks")
+        self.rotor_hz: Optional[float] = None if rotor_hz is None else positive(rotor_hz, "rotor_hz")
+        if rotor_source is not None and not isinstance(rotor_source, str):
+            raise InvalidParameterError(f"rotor_source = {rotor_source!r}: must be a string or None")
         self.rotor_source: Optional[str] = rotor_source
-        self.harmonics: List[Dict[str, Any]] = harmonics
-        self.bands: List[Dict[str, Any]] = bands
-        self.scaling = scaling
+        self.harmonics: List[Dict[str, Any]] = _dict_list(harmonics, "harmonics")
+        self.bands: List[Dict[str, Any]] = _dict_list(bands, "bands")
+        self.scaling = _str(scaling, "scaling")
+        #: the searched band [Hz] (None: open end)
+        self.fmin, self.fmax = _opt_float(fmin, "fmin"), _opt_float(fmax, "fmax")
+        self.min_snr = _float(min_snr, "min_snr")
+        if not (math.isfinite(self.min_snr) and self.min_snr >= 0):
+            raise InvalidParameterError(f"min_snr = {min_snr!r}: must be finite and >= 0")
+        #: True when the rotor frequency was sought in the spectrum (and possibly not found)
+        self.rotor_searched = bool(rotor_searched)
 
     @property
     def freqs(self) -> np.ndarray:
         return np.array([p["freq"] for p in self.peaks])
+
+    def _band(self) -> str:
+        lo = "0" if self.fmin is None else f"{self.fmin:g}"
+        hi = "Nyquist" if self.fmax is None else f"{self.fmax:g}"
+        return f"{lo}-{hi} Hz"
 
     def to_dict(self) -> Dict[str, Any]:
         return {
             "schema": SCHEMA,
             "kind": "vibration.peaks",
             "scaling": self.scaling,
+            "fmin_hz": self.fmin,
+            "fmax_hz": self.fmax,
+            "min_snr": self.min_snr,
             "peaks": self.peaks,
             "rotor_hz": self.rotor_hz,
             "rotor_source": self.rotor_source,
@@ -555,61 +723,106 @@ class PeaksResult:
         }
 
     def summary(self) -> str:
-        lines = [f"{'freq [Hz]':>10} {'value':>11} {'width [Hz]':>10} {'amplitude':>10} {'snr':>8}"]
+        band = self._band()
+        lines = [f"peaks in {band} (min snr {self.min_snr:g}):"]
+        lines.append(f"{'freq [Hz]':>10} {'value':>11} {'width [Hz]':>10} {'amplitude':>10} {'snr':>9}")
         for p in self.peaks:
-            lines.append(f"{p['freq']:10.2f} {p['value']:11.4g} {p['width_hz']:10.2f} {p['amplitude']:10.4g} {p['snr']:8.1f}")
+            lines.append(f"{p['freq']:10.2f} {p['value']:11.4g} {p['width_hz']:10.2f} {p['amplitude']:10.4g} {p['snr']:9.3g}")
         if not self.peaks:
-            lines.append("  (no peak above the threshold)")
+            lines.append("  (no peak above the threshold in the band)")
         if self.rotor_hz is not None:
-            lines.append(f"rotor frequency {self.rotor_hz:.2f} Hz ({self.rotor_source}); harmonics:")
-            for h in self.harmonics:
-                lines.append(
-                    f"  {h['order']}x {h['expected_hz']:8.2f} Hz -> {h['freq']:8.2f} Hz, amplitude {h['amplitude']:.4g}, snr {h['snr']:.1f}"
-                )
+            lines.append(f"rotor frequency {self.rotor_hz:.2f} Hz ({self.rotor_source}); harmonics in the band:")
+            if self.harmonics:
+                lines.append(f"  {'order':>5} {'expected [Hz]':>13} {'found [Hz]':>10} {'amplitude':>10} {'snr':>9}  line")
+                for h in self.harmonics:
+                    seen = "yes" if h["snr"] >= self.min_snr else "no (below min snr)"
+                    lines.append(
+                        f"  {h['order']:>4}x {h['expected_hz']:13.2f} {h['freq']:10.2f} {h['amplitude']:10.4g} {h['snr']:9.3g}  {seen}"
+                    )
+            else:
+                lines.append("  (none: no harmonic falls inside the band)")
+        elif self.rotor_searched:
+            lines.append(f"no rotor line found in {band}")
         for b in self.bands:
             lines.append(f"band {b['lo']:g}-{b['hi']:g} Hz: RMS {b['rms']:.4g}")
         return "\n".join(lines)
 
     def __repr__(self) -> str:
-        return f"PeaksResult(freqs={[round(p['freq'], 3) for p in self.peaks]}, rotor_hz={self.rotor_hz})"
+        return (
+            f"PeaksResult(freqs={[round(p['freq'], 3) for p in self.peaks]}, rotor_hz={self.rotor_hz}, "
+            f"rotor_source={self.rotor_source!r}, harmonics={len(self.harmonics)}, fmin={self.fmin}, fmax={self.fmax})"
+        )
 
 
-def band_rms(f, pxx, lo, hi):
+def band_rms(f: Any, pxx: Any, lo: float, hi: float) -> float:
     """RMS in the band ``lo <= f < hi`` from a density spectrum: ``sqrt(sum P_k df)``."""
     fa, pa = _spectrum(f, pxx)
-    return float(_core.vib_band_rms(fa, pa, float(lo), float(hi)))
+    return float(_core.vib_band_rms(fa, pa, _float(lo, "lo"), _float(hi, "hi")))
+
+
+def _check_band(fa: np.ndarray, fmin: Optional[float], fmax: Optional[float]) -> None:
+    """At least 3 bins in [fmin, fmax], with a message that says how to lower the band."""
+    if fmin is not None and fmin < 0:
+        raise InvalidParameterError(f"fmin = {fmin}: must be >= 0 Hz")
+    if fmin is not None and fmax is not None and fmax <= fmin:
+        raise InvalidParameterError(f"fmax = {fmax}: must be above fmin = {fmin} Hz")
+    sel = np.ones(fa.shape, bool)
+    if fmin is not None:
+        sel &= fa >= fmin
+    if fmax is not None:
+        sel &= fa <= fmax
+    k = int(sel.sum())
+    if k < 3:
+        raise InvalidParameterError(
+            f"fmin = {fmin}, fmax = {fmax}: the band holds {k} bin(s) of the spectrum ({fa[0]:g}-{fa[-1]:g} Hz), "
+            f"at least 3 are needed (the vibration band starts at fmin = {VIBRATION_FMIN_HZ:g} Hz by default; "
+            "lower fmin for slowly sampled data)"
+        )
 
 
 def peaks(
-    f,
-    pxx,
-    n=5,
-    min_snr=10.0,
-    fmin=None,
-    fmax=None,
-    rotor_hz=None,
-    rpm=None,
-    n_harmonics=5,
-    estimate_rotor=True,
-    bands=None,
-    scaling="density",
-):
+    f: Any,
+    pxx: Any,
+    n: int = 5,
+    min_snr: float = 10.0,
+    fmin: Optional[float] = VIBRATION_FMIN_HZ,
+    fmax: Optional[float] = None,
+    rotor_hz: Optional[float] = None,
+    rpm: Optional[float] = None,
+    n_harmonics: int = 5,
+    estimate_rotor: bool = True,
+    bands: Optional[Sequence[Tuple[float, float]]] = None,
+    scaling: str = "density",
+) -> PeaksResult:
     """Dominant peaks of a one-sided spectrum (from :func:`welch`), rotor harmonics, band RMS.
 
-    A peak must stand ``min_snr`` times above the median of the spectrum in ``[fmin, fmax]``;
-    the ``n`` most prominent are returned by decreasing value, each with frequency, value,
-    prominence, -3 dB width, power (integral over the main lobe for density scaling) and the
-    amplitude ``sqrt(2 power)`` of the equivalent sinusoid. The rotor frequency comes from
-    ``rotor_hz``, else ``rpm / 60``, else (``estimate_rotor``) from the harmonic structure of
-    the spectrum; its first ``n_harmonics`` harmonics are reported. ``bands`` is a list of
-    ``(lo, hi)`` pairs in Hz for band RMS (density scaling only).
+    Only the band ``[fmin, fmax]`` Hz is searched; ``fmin`` defaults to
+    :data:`VIBRATION_FMIN_HZ` (20 Hz: rotor lines lie above it, slow manoeuvres and drift
+    below), ``fmin=None`` or ``0`` searches from 0 Hz, ``fmax=None`` up to the last frequency.
+    Every line reported lies in the band: the peaks, the estimated rotor frequency and the
+    harmonics (expected frequency and the bin found for it).
+
+    A peak must stand ``min_snr`` times above the median of the spectrum in the band; the ``n``
+    (at most :data:`MAX_LINES`) most prominent are returned by decreasing value, each with
+    frequency, value, prominence, -3 dB width, power (integral over the main lobe for density
+    scaling) and the amplitude ``sqrt(2 power)`` of the equivalent sinusoid. The rotor
+    frequency comes from ``rotor_hz``, else ``rpm / 60``, else (``estimate_rotor``) from the
+    harmonic structure of the spectrum in the band (``rotor_hz is None`` and the summary says
+    "no rotor line found" when the band holds none, e.g. motors off). Its harmonics of order
+    1..``n_harmonics`` that fall in the band are reported. ``bands`` is a list of ``(lo, hi)``
+    pairs in Hz for band RMS (density scaling only).
     """
     fa, pa = _spectrum(f, pxx)
-    n = _opt_int(n, "n", 0)
+    n = _req_int(n, "n", 0)
     nh = _req_int(n_harmonics, "n_harmonics", 0)
-    fmin = None if fmin is None else float(fmin)
-    fmax = None if fmax is None else float(fmax)
-    pk = _core.vib_peaks(fa, pa, max_peaks=n, min_snr=float(min_snr), fmin=fmin, fmax=fmax, scaling=str(scaling))
+    fmin = _opt_float(fmin, "fmin")
+    fmax = _opt_float(fmax, "fmax")
+    if fmin == 0.0:
+        fmin = None
+    _check_band(fa, fmin, fmax)
+    snr = _float(min_snr, "min_snr")
+    scaling = _str(scaling, "scaling")
+    pk = _core.vib_peaks(fa, pa, max_peaks=n, min_snr=snr, fmin=fmin, fmax=fmax, scaling=scaling)
     source = None
     f0 = None
     if rotor_hz is not None:
@@ -617,9 +830,11 @@ def peaks(
     elif rpm is not None:
         f0, source = positive(rpm, "rpm") / 60.0, "rpm"
     elif estimate_rotor:
-        f0 = _core.vib_estimate_rotor(fa, pa, n=max(nh, 1), min_snr=float(min_snr), fmin=fmin, fmax=fmax, scaling=str(scaling))
+        f0 = _core.vib_estimate_rotor(fa, pa, n=max(nh, 1), min_snr=snr, fmin=fmin, fmax=fmax, scaling=scaling)
         source = "estimated" if f0 is not None else None
-    harm = _core.vib_harmonics(fa, pa, f0, n=nh, scaling=str(scaling)) if f0 is not None and nh > 0 else []
+    harm = (
+        _core.vib_harmonics(fa, pa, f0, n=nh, scaling=scaling, fmin=fmin, fmax=fmax) if f0 is not None and nh > 0 else []
+    )
     out_bands = []
     for band in bands or []:
         try:
@@ -628,8 +843,10 @@ def peaks(
             raise InvalidParameterError(f"bands: {band!r} is not a (lo, hi) pair") from None
         if scaling != "density":
             raise InvalidParameterError("bands: band RMS needs a density spectrum (scaling='density')")
-        out_bands.append({"lo": float(lo), "hi": float(hi), "rms": float(_core.vib_band_rms(fa, pa, float(lo), float(hi)))})
-    return PeaksResult(list(pk), f0, source, list(harm), out_bands, str(scaling))
+        lo, hi = _float(lo, "bands lo"), _float(hi, "bands hi")
+        out_bands.append({"lo": lo, "hi": hi, "rms": float(_core.vib_band_rms(fa, pa, lo, hi))})
+    searched = rotor_hz is None and rpm is None and bool(estimate_rotor)
+    return PeaksResult(list(pk), f0, source, list(harm), out_bands, scaling, fmin, fmax, snr, searched)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -637,17 +854,30 @@ def peaks(
 
 
 class FilterAdvice:
-    """Advised low-pass cut-off and notches for one spectrum."""
+    """Advised low-pass cut-off and notches for one spectrum.
 
-    def __init__(self, d: Mapping[str, Any], fs: float, bandwidth: Optional[float]):
-        self.lowpass_hz: Optional[float] = d["lowpass_hz"]
-        self.rule: Optional[Dict[str, Any]] = d["rule"]
-        self.notches: List[Dict[str, Any]] = list(d["notches"])
-        self.notes: List[str] = list(d["notes"])
-        self.fs = fs
-        self.bandwidth = bandwidth
+    ``lowpass_hz`` is never below ``floor_hz`` = 5 x ``bandwidth`` (THESIS eq 5.2); it is None
+    when the spectrum has no vibration line in the band (nothing to place it by) or when no
+    cut-off between the floor and Nyquist exists.
+    """
 
-    def apply(self, x, axis=-1):
+    def __init__(self, d: Mapping[str, Any], fs: float, bandwidth: float, fmin: Optional[float] = None, fmax: Optional[float] = None):
+        d = _mapping(d, ("lowpass_hz", "rule", "notches", "notes"), "d")
+        self.fs = positive(fs, "fs")
+        self.bandwidth = positive(bandwidth, "bandwidth")
+        self.lowpass_hz: Optional[float] = None if d["lowpass_hz"] is None else positive(d["lowpass_hz"], "d['lowpass_hz']")
+        self.rule: Optional[Dict[str, Any]] = None if d["rule"] is None else dict(_mapping(d["rule"], ("ok",), "d['rule']"))
+        self.notches: List[Dict[str, Any]] = _dict_list(d["notches"], "d['notches']")
+        if not isinstance(d["notes"], (list, tuple)):
+            raise InvalidParameterError("d['notes']: expected a list of strings")
+        self.notes: List[str] = [str(x) for x in d["notes"]]
+        #: the lowest cut-off advice may propose: 5 f_max [Hz]
+        self.floor_hz = 5.0 * self.bandwidth
+        if not math.isfinite(self.floor_hz):
+            raise InvalidParameterError(f"bandwidth = {bandwidth!r}: 5 x bandwidth exceeds the float64 range")
+        self.fmin, self.fmax = _opt_float(fmin, "fmin"), _opt_float(fmax, "fmax")
+
+    def apply(self, x: Any, axis: int = -1) -> np.ndarray:
         """Runs the advised notches and the 2nd-order Butterworth low-pass over ``x``."""
         y = x
         for nt in self.notches:
@@ -662,6 +892,9 @@ class FilterAdvice:
             "kind": "vibration.filter_advice",
             "fs": self.fs,
             "bandwidth_hz": self.bandwidth,
+            "floor_hz": self.floor_hz,
+            "fmin_hz": self.fmin,
+            "fmax_hz": self.fmax,
             "lowpass_hz": self.lowpass_hz,
             "rule": self.rule,
             "notches": self.notches,
@@ -669,88 +902,142 @@ class FilterAdvice:
         }
 
     def summary(self) -> str:
-        lp = "none" if self.lowpass_hz is None else f"{self.lowpass_hz:.2f} Hz (2nd-order Butterworth)"
+        lp = "none advised" if self.lowpass_hz is None else f"{self.lowpass_hz:.2f} Hz (2nd-order Butterworth)"
         lines = [f"low-pass: {lp}"]
+        lines.append(
+            f"control bandwidth f_max {self.bandwidth:g} Hz: cut-off floor 5 x f_max = {self.floor_hz:.2f} Hz (THESIS eq 5.2)"
+        )
         if self.rule is not None:
             r = self.rule
+            ok = "yes" if r["ok"] else "NO"
             lines.append(
-                f"THESIS eq 5.2: cut-off > 5 f_max = {r['min_cutoff_hz']:.2f} Hz: {r['above_bandwidth']}; "
-                f"fs > cut-off: {r['below_sampling']}; fs / f_max = {r['sampling_ratio']:.1f}"
+                f"check: cut-off {self.lowpass_hz:.2f} Hz >= {r['min_cutoff_hz']:.2f} Hz and below fs/2 = {self.fs / 2:.2f} Hz: "
+                f"{ok}; fs / f_max = {r['sampling_ratio']:.1f}"
             )
         for nt in self.notches:
             lines.append(f"notch: centre {nt['centre_hz']:.2f} Hz, width {nt['width_hz']:.2f} Hz, Q {nt['q']:.2f}")
         lines += [f"  - {s}" for s in self.notes]
         return "\n".join(lines)
 
+    def __repr__(self) -> str:
+        lp = None if self.lowpass_hz is None else round(self.lowpass_hz, 3)
+        return (
+            f"FilterAdvice(lowpass_hz={lp}, floor_hz={self.floor_hz:g}, "
+            f"notches_hz={[round(nt['centre_hz'], 3) for nt in self.notches]}, fs={self.fs:g})"
+        )
+
+
+_PEAKS_FORM = "a PeaksResult or a list of dicts with 'freq' and 'value' [and 'width_hz'] (as PeaksResult.peaks)"
+
+
+def _peak_list(peaks: Any) -> List[Mapping[str, Any]]:
+    if isinstance(peaks, PeaksResult):
+        return list(peaks.peaks)
+    if isinstance(peaks, (str, bytes, Mapping, np.ndarray)) or not isinstance(peaks, (list, tuple)):
+        what = f"an array of shape {peaks.shape}" if isinstance(peaks, np.ndarray) else f"{type(peaks).__name__}"
+        raise InvalidParameterError(f"peaks: expected {_PEAKS_FORM}, got {what}")
+    for i, p in enumerate(peaks):
+        if not isinstance(p, Mapping) or "freq" not in p or "value" not in p:
+            raise InvalidParameterError(f"peaks[{i}] = {p!r}: expected {_PEAKS_FORM}")
+    return list(peaks)
+
 
 def filter_advice(
-    f=None,
-    pxx=None,
-    fs=None,
-    peaks=None,
-    bandwidth=None,
-    lowpass_ratio=0.5,
-    min_notch_width=None,
-    max_notches=3,
-    n=5,
-    min_snr=10.0,
-):
-    """Low-pass cut-off and notch advice (see :mod:`quadcore::vibration::filter` notes).
+    f: Any = None,
+    pxx: Any = None,
+    fs: Optional[float] = None,
+    peaks: Any = None,
+    bandwidth: Optional[float] = DEFAULT_BANDWIDTH_HZ,
+    lowpass_ratio: float = 0.5,
+    min_notch_width: Optional[float] = None,
+    max_notches: int = 3,
+    n: int = 5,
+    min_snr: float = 10.0,
+    fmin: Optional[float] = VIBRATION_FMIN_HZ,
+    fmax: Optional[float] = None,
+) -> FilterAdvice:
+    """Low-pass cut-off and notch advice from the vibration lines of a spectrum.
 
-    The low-pass goes to ``lowpass_ratio`` (1/2) times the lowest dominant peak, where a
-    2nd-order Butterworth attenuates it by 12.3 dB, but never below ``5 * bandwidth``
-    (THESIS eq 5.2, ``bandwidth`` = wanted control bandwidth f_max in Hz). Peaks the low-pass
-    leaves within 12 dB get notches (centre = interpolated peak frequency, width = its -3 dB
-    width, at least ``min_notch_width``; by default at least two frequency bins and a tenth of
-    the centre frequency, i.e. Q <= 10, so that small speed changes stay inside the notch). ``peaks`` may be a :class:`PeaksResult`;
-    otherwise they are found in ``(f, pxx)``.
+    Lines: ``peaks`` (a :class:`PeaksResult` or a list of its peak dicts), else the peaks of
+    ``(f, pxx)`` found by :func:`peaks`; lines outside the vibration band ``[fmin, fmax]``
+    (default from :data:`VIBRATION_FMIN_HZ` = 20 Hz) are ignored, so a manoeuvre or drift
+    never places a filter.
+
+    The low-pass goes to ``lowpass_ratio`` (1/2) times the lowest line, where a 2nd-order
+    Butterworth attenuates it by 12.3 dB, but never below the floor ``5 * bandwidth``
+    (THESIS eq 5.2: cut-off > 5 f_max; ``bandwidth`` = flight-control bandwidth f_max in Hz,
+    :data:`DEFAULT_BANDWIDTH_HZ` = 7 Hz when None or not given, a floor of 35 Hz). The floor
+    itself is accepted by the check (``cut-off >= 5 f_max``), so the advice always passes the
+    check it prints. No line in the band: no low-pass is advised. Lines the low-pass leaves
+    within 12 dB get notches (centre = interpolated peak frequency, width = its -3 dB width, at
+    least ``min_notch_width``; by default at least two frequency bins and a tenth of the centre
+    frequency, i.e. Q <= 10, so that small speed changes stay inside the notch).
     """
     if fs is None:
         raise InvalidParameterError("fs: the sampling frequency is required")
     fs = positive(fs, "fs")
-    bw = None if bandwidth is None else positive(bandwidth, "bandwidth")
+    bw = DEFAULT_BANDWIDTH_HZ if bandwidth is None else positive(bandwidth, "bandwidth")
+    lo = _opt_float(fmin, "fmin")
+    hi = _opt_float(fmax, "fmax")
+    if lo == 0.0:
+        lo = None
+    if lo is not None and lo < 0:
+        raise InvalidParameterError(f"fmin = {fmin}: must be >= 0 Hz")
     df = None
     if peaks is None:
         if f is None or pxx is None:
             raise InvalidParameterError("filter_advice needs (f, pxx) or peaks")
         fa, pa = _spectrum(f, pxx)
         df = float(fa[1] - fa[0])
-        pk = globals()["peaks"](fa, pa, n=n, min_snr=min_snr, estimate_rotor=False).peaks
-    elif isinstance(peaks, PeaksResult):
-        pk = peaks.peaks
+        pk: List[Mapping[str, Any]] = list(
+            globals()["peaks"](fa, pa, n=n, min_snr=min_snr, fmin=lo, fmax=hi, estimate_rotor=False).peaks
+        )
     else:
-        pk = list(peaks)
+        pk = _peak_list(peaks)
     if f is not None and df is None:
         fa = as_float_array(f, "f", ndim=1, min_len=2)
         df = float(fa[1] - fa[0])
-    mnw = (2.0 * df if df is not None else 0.0) if min_notch_width is None else float(min_notch_width)
+    mnw = (2.0 * df if df is not None else 0.0) if min_notch_width is None else _float(min_notch_width, "min_notch_width")
     relw = 0.1 if min_notch_width is None else 0.0
     try:
         freqs = [float(p["freq"]) for p in pk]
         values = [float(p["value"]) for p in pk]
         # default notch width: at least two bins and a tenth of the centre (Q <= 10)
         widths = [max(float(p.get("width_hz", 0.0)), relw * float(p["freq"])) for p in pk]
-    except (TypeError, KeyError):
-        raise InvalidParameterError("peaks: expected dicts with 'freq', 'value' and 'width_hz'") from None
-    d = _core.vib_filter_advice(
-        freqs,
-        values,
-        widths,
-        fs,
-        bandwidth=bw,
-        lowpass_ratio=float(lowpass_ratio),
-        min_notch_width=mnw,
-        max_notches=_req_int(max_notches, "max_notches"),
+    except (TypeError, KeyError, ValueError):
+        raise InvalidParameterError(f"peaks: expected {_PEAKS_FORM}") from None
+    keep = [i for i, fr in enumerate(freqs) if (lo is None or fr >= lo) and (hi is None or fr <= hi)]
+    dropped = len(freqs) - len(keep)
+    freqs, values, widths = [freqs[i] for i in keep], [values[i] for i in keep], [widths[i] for i in keep]
+    d = dict(
+        _core.vib_filter_advice(
+            freqs,
+            values,
+            widths,
+            fs,
+            bandwidth=bw,
+            lowpass_ratio=_float(lowpass_ratio, "lowpass_ratio"),
+            min_notch_width=mnw,
+            max_notches=_req_int(max_notches, "max_notches"),
+        )
     )
-    return FilterAdvice(d, fs, bw)
+    if dropped:
+        band = f"{0 if lo is None else lo:g}-{'Nyquist' if hi is None else f'{hi:g}'} Hz"
+        d["notes"] = [f"{dropped} line(s) outside the vibration band {band} ignored"] + list(d["notes"])
+    return FilterAdvice(d, fs, bw, lo, hi)
 
 
-def cutoff_rule(cutoff, bandwidth, fs):
-    """THESIS eq 5.2: ``f_cutoff > 5 f_max`` and ``f_sampling > f_cutoff`` (dict of the checks)."""
+def cutoff_rule(cutoff: float, bandwidth: float, fs: float) -> Dict[str, Any]:
+    """THESIS eq 5.2: cut-off at least ``5 f_max`` and below ``f_sampling`` (dict of the checks).
+
+    ``above_bandwidth`` is ``cutoff >= 5 * bandwidth`` (the floor itself passes, so advice
+    raised to the floor satisfies the check it prints); ``below_sampling`` is ``fs > cutoff``,
+    ``below_nyquist`` ``cutoff < fs / 2``; ``ok`` all three.
+    """
     return dict(_core.vib_cutoff_rule(positive(cutoff, "cutoff"), positive(bandwidth, "bandwidth"), positive(fs, "fs")))
 
 
-def notch_coeffs(f0, q, fs):
+def notch_coeffs(f0: float, q: float, fs: float) -> Tuple[np.ndarray, np.ndarray]:
     """``(b, a)`` of the notch at ``f0`` Hz, Q = f0 / -3 dB bandwidth (``scipy.signal.iirnotch``)."""
     b, a = _core.vib_notch_coeffs(positive(f0, "f0"), positive(q, "q"), positive(fs, "fs"))
     return np.array(b), np.array(a)
@@ -760,25 +1047,25 @@ def notch_coeffs(f0, q, fs):
 _BUTTERWORTH_Q = 1.0 / math.sqrt(2.0)
 
 
-def lowpass_coeffs(cutoff, fs, q=_BUTTERWORTH_Q):
+def lowpass_coeffs(cutoff: float, fs: float, q: float = _BUTTERWORTH_Q) -> Tuple[np.ndarray, np.ndarray]:
     """``(b, a)`` of the 2nd-order low-pass; the default Q is ``scipy.signal.butter(2, cutoff, fs=fs)``."""
     b, a = _core.vib_lowpass_coeffs(positive(cutoff, "cutoff"), positive(fs, "fs"), positive(q, "q"))
     return np.array(b), np.array(a)
 
 
-def _sos_filter(x, sos, axis):
+def _sos_filter(x: Any, sos: Sequence[Any], axis: int) -> np.ndarray:
     rows, outer, ax = _signal(x, axis)
     y = _core.vib_apply_sos(rows, [list(map(float, s)) for s in sos])
     return _restore(y, outer, ax)
 
 
-def notch(x, f0, q, fs, axis=-1):
+def notch(x: Any, f0: float, q: float, fs: float, axis: int = -1) -> np.ndarray:
     """Applies the biquad notch (zero initial state; equals ``lfilter(*iirnotch(f0, q, fs), x)``)."""
     b, a = notch_coeffs(f0, q, fs)
     return _sos_filter(x, [np.concatenate([b, a])], axis)
 
 
-def lowpass(x, cutoff, fs, q=_BUTTERWORTH_Q, axis=-1):
+def lowpass(x: Any, cutoff: float, fs: float, q: float = _BUTTERWORTH_Q, axis: int = -1) -> np.ndarray:
     """Applies the 2nd-order low-pass (zero initial state; Butterworth for the default Q)."""
     b, a = lowpass_coeffs(cutoff, fs, q)
     return _sos_filter(x, [np.concatenate([b, a])], axis)
@@ -792,8 +1079,11 @@ class ClippingResult:
     """Clipped samples per channel."""
 
     def __init__(self, channels: List[Dict[str, Any]], limit: Optional[float]):
+        channels = _dict_list(channels, "channels")
+        for i, c in enumerate(channels):
+            _mapping(c, ("clipped", "n_clipped"), f"channels[{i}]")
         self.channels = channels
-        self.limit = limit
+        self.limit = None if limit is None else positive(limit, "limit")
         self.clipped = any(c["clipped"] for c in channels)
         self.n_clipped = int(sum(c["n_clipped"] for c in channels))
 
@@ -816,8 +1106,11 @@ class ClippingResult:
             )
         return "\n".join(lines)
 
+    def __repr__(self) -> str:
+        return f"ClippingResult(clipped={self.clipped}, n_clipped={self.n_clipped}, channels={len(self.channels)}, limit={self.limit})"
 
-def detect_clipping(acc, limit=None, rel_tol=1e-9, min_run=3):
+
+def detect_clipping(acc: Any, limit: Optional[float] = None, rel_tol: float = 1e-9, min_run: int = 3) -> ClippingResult:
     """Accelerometer clipping per axis of ``acc`` (``(N, k)`` or ``(N,)``).
 
     With ``limit`` (full-scale range in the units of ``acc``) every sample with
@@ -826,8 +1119,8 @@ def detect_clipping(acc, limit=None, rel_tol=1e-9, min_run=3):
     """
     a = _acc(acc)
     lim = None if limit is None else positive(limit, "limit")
-    mr = _req_int(min_run, "min_run", 1)
-    rep = _core.vib_detect_clipping(np.ascontiguousarray(a.T), limit=lim, rel_tol=float(rel_tol), min_run=mr)
+    mr = _req_int(min_run, "min_run", 1, max(a.shape[0], 1))
+    rep = _core.vib_detect_clipping(np.ascontiguousarray(a.T), limit=lim, rel_tol=_float(rel_tol, "rel_tol"), min_run=mr)
     return ClippingResult([dict(c) for c in rep], lim)
 
 
@@ -838,7 +1131,28 @@ def detect_clipping(acc, limit=None, rel_tol=1e-9, min_run=3):
 class BalanceReport:
     """Vibration strength per motor and condition (THESIS tables 5.9 / 5.10) and changed peaks."""
 
-    def __init__(self, motors, conditions, table, strengths, peak_changes, window, fs):
+    def __init__(
+        self,
+        motors: List[str],
+        conditions: List[str],
+        table: List[Dict[str, Any]],
+        strengths: Dict[Tuple[str, str], StrengthResult],
+        peak_changes: Dict[str, List[Dict[str, Any]]],
+        window: float,
+        fs: float,
+    ):
+        if not isinstance(motors, (list, tuple)) or not isinstance(conditions, (list, tuple)) or len(conditions) < 1:
+            raise InvalidParameterError("motors, conditions: expected lists of names")
+        table = _dict_list(table, "table")
+        for row in table:
+            _mapping(row, ["condition", "total"] + [str(m) for m in motors], "table row")
+            for m in list(motors) + ["total"]:
+                if not math.isfinite(_float(row[m], f"table[{m!r}]")):
+                    raise InvalidParameterError(f"table: the value of {m!r} must be finite")
+        if not isinstance(strengths, Mapping) or not isinstance(peak_changes, Mapping):
+            raise InvalidParameterError("strengths, peak_changes: expected mappings")
+        window, fs = positive(window, "window"), positive(fs, "fs")
+        motors, conditions = [str(m) for m in motors], [str(c) for c in conditions]
         self.motors: List[str] = motors
         self.conditions: List[str] = conditions
         #: one row per condition: {"condition", motor: strength..., "total"}
@@ -848,6 +1162,10 @@ class BalanceReport:
         self.peak_changes: Dict[str, List[Dict[str, Any]]] = peak_changes
         self.window = window
         self.fs = fs
+
+    def __repr__(self) -> str:
+        total = [round(float(r["total"]), 4) for r in self.table]
+        return f"BalanceReport(motors={self.motors}, conditions={self.conditions}, total={total})"
 
     def value(self, motor: str, condition: str) -> float:
         for row in self.table:
@@ -900,6 +1218,10 @@ class BalanceReport:
 
 
 def _runs(runs: Any) -> List[Tuple[str, str, Any]]:
+    if isinstance(runs, (str, bytes, np.ndarray)) or not isinstance(runs, (Mapping, list, tuple)):
+        raise InvalidParameterError(
+            "runs: expected a list of (motor, condition, acc), {motor: {condition: acc}} or {(motor, condition): acc}"
+        )
     if isinstance(runs, Mapping):
         out = []
         for k, v in runs.items():
@@ -964,8 +1286,17 @@ def _match_peaks(pa: List[Dict[str, Any]], pb: List[Dict[str, Any]], tol: float)
 
 
 def balance_report(
-    runs, fs, motors=None, conditions=("before", "after"), window=5.0, remove_mean=True, nperseg=1024, n_peaks=5, min_snr=10.0
-):
+    runs: Any,
+    fs: float,
+    motors: Optional[Sequence[str]] = None,
+    conditions: Sequence[str] = ("before", "after"),
+    window: float = 5.0,
+    remove_mean: bool = True,
+    nperseg: int = 1024,
+    n_peaks: int = 5,
+    min_snr: float = 10.0,
+    fmin: Optional[float] = VIBRATION_FMIN_HZ,
+) -> BalanceReport:
     """Before/after balancing table of THESIS section 5.4 (tables 5.9 and 5.10).
 
     ``runs`` is a list of ``(motor, condition, acc)``, or ``{motor: {condition: acc}}``, or
@@ -973,11 +1304,16 @@ def balance_report(
     Each cell is the mean vibration strength ACC_xyz over ``window``-second windows; "total" is
     the mean over the motors (as in the thesis tables). For every motor the dominant peaks of the
     Welch PSD of ACC_xyz (mean removed) are matched between the first and last condition and
-    their change in dB reported. A motor missing from a condition (or from ``motors``) raises
+    their change in dB reported (peaks sought in the vibration band from ``fmin``, see
+    :func:`peaks`). A motor missing from a condition (or from ``motors``) raises
     :class:`~quadid.errors.ShapeError`.
     """
     fs = positive(fs, "fs")
+    nperseg = _req_int(nperseg, "nperseg", 1, MAX_FFT_LEN)
+    n_peaks = _req_int(n_peaks, "n_peaks", 0)
     rl = _runs(runs)
+    if isinstance(conditions, str) or not isinstance(conditions, (list, tuple)):
+        raise InvalidParameterError(f"conditions = {conditions!r}: expected a list of condition names such as ('before', 'after')")
     conds = [str(c) for c in conditions]
     if len(conds) < 2:
         raise InvalidParameterError("conditions: need at least two (e.g. 'before', 'after')")
@@ -1013,7 +1349,7 @@ def balance_report(
                 warnings.simplefilter("ignore", QuadidWarning)
                 f, p = welch(mag, fs, nperseg=nperseg)
             dfs.append(f[1] - f[0])
-            spectra[(m, c)] = peaks(f, p, n=n_peaks, min_snr=min_snr, estimate_rotor=False).peaks
+            spectra[(m, c)] = peaks(f, p, n=n_peaks, min_snr=min_snr, fmin=fmin, estimate_rotor=False).peaks
     table = []
     for c in conds:
         row: Dict[str, Any] = {"condition": c}
@@ -1031,22 +1367,52 @@ def balance_report(
 
 _TIME = ("time", "t", "timestamp", "time_s")
 _AXES = (("ax", "ay", "az"), ("acc_x", "acc_y", "acc_z"), ("accel_x", "accel_y", "accel_z"), ("x", "y", "z"))
+_CSV_LAYOUT = "CSV (UTF-8 text, header row) with columns ax, ay, az and time [s] (or --fs)"
+
+
+def _sniff(path: str, head: bytes) -> None:
+    """Refuses a file that is not text, naming what it looks like (LogFormatError)."""
+    what = None
+    if head.startswith(b"ULog\x01\x12\x35"):
+        what = "a PX4 ULog (magic ULog header)"
+    elif head.startswith(b"H Product:Blackbox") or b"H Product:Blackbox flight data recorder" in head[:256]:
+        what = "a Betaflight / INAV blackbox log (header 'H Product:Blackbox')"
+    elif head[:1] == b"\xa3" and head[1:2] == b"\x95":
+        what = "an ArduPilot DataFlash binary log (0xA3 0x95 message header)"
+    elif b"\x00" in head:
+        what = "binary data (NUL bytes), not text"
+    else:
+        try:
+            head.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            # a multi-byte character cut at the end of the sample is still text
+            if exc.start < len(head) - 4:
+                what = f"binary data (not UTF-8 text at byte {exc.start})"
+    if what is not None:
+        raise LogFormatError(f"{path}: looks like {what}; quadid vibration reads {_CSV_LAYOUT}")
 
 
 def _read_csv(path: str, fs: Optional[float]) -> Tuple[np.ndarray, float]:
     try:
-        with open(path, newline="") as fh:
+        with open(path, "rb") as bh:
+            _sniff(path, bh.read(4096))
+        with open(path, newline="", encoding="utf-8") as fh:
             reader = csv.reader(fh)
             header = next(reader, None)
             if header is None:
-                raise TooShortError(f"{path}: empty file")
+                raise TooShortError(f"{path}: empty file; quadid vibration reads {_CSV_LAYOUT}")
             names = [h.strip().lower() for h in header]
             rows = [r for r in reader if r and any(v.strip() for v in r)]
     except OSError as exc:
-        raise InvalidParameterError(f"{path}: cannot read ({exc.strerror})") from None
+        raise InvalidParameterError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    except UnicodeDecodeError as exc:
+        raise LogFormatError(f"{path}: not UTF-8 text (byte {exc.start} of a line); quadid vibration reads {_CSV_LAYOUT}") from None
+    except csv.Error as exc:
+        raise LogFormatError(f"{path}: not a readable CSV ({exc}); quadid vibration reads {_CSV_LAYOUT}") from None
     cols = next((ax for ax in _AXES if all(a in names for a in ax)), None)
     if cols is None:
-        raise ShapeError(f"{path}: needs accelerometer columns ax, ay, az (header has {header})")
+        shown = ", ".join(header[:8]) + (", ..." if len(header) > 8 else "")
+        raise ShapeError(f"{path}: found columns [{shown}]; quadid vibration reads {_CSV_LAYOUT}")
     try:
         data = np.array([[float(r[names.index(c)]) for c in cols] for r in rows], dtype=float)
         tcol = next((t for t in _TIME if t in names), None)
@@ -1057,7 +1423,7 @@ def _read_csv(path: str, fs: Optional[float]) -> Tuple[np.ndarray, float]:
         raise TooShortError(f"{path}: needs at least 2 samples, got {data.shape[0]}")
     if fs is None:
         if t is None:
-            raise InvalidParameterError(f"{path}: no time column; give --fs")
+            raise InvalidParameterError(f"{path}: no time column ({', '.join(_TIME)}); give --fs")
         dt = np.diff(t)
         if not np.all(np.isfinite(dt)) or np.any(dt <= 0):
             raise ShapeError(f"{path}: time stamps must be finite and increasing")
@@ -1065,43 +1431,80 @@ def _read_csv(path: str, fs: Optional[float]) -> Tuple[np.ndarray, float]:
     return data, fs
 
 
-def _file_report(data: np.ndarray, fs: float, args) -> Dict[str, Any]:
+def _file_report(data: np.ndarray, fs: float, args: argparse.Namespace) -> Dict[str, Any]:
     s = strength(data, fs, window=min(args.window, data.shape[0] / fs))
     mag = magnitude(data - data.mean(axis=0))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", QuadidWarning)
         f, p = welch(mag, fs, nperseg=args.nperseg)
-    pk = peaks(f, p, n=args.peaks, min_snr=args.min_snr, rotor_hz=args.rotor_hz, rpm=args.rpm)
-    adv = filter_advice(f, p, fs=fs, peaks=pk, bandwidth=args.bandwidth)
+    pk = peaks(f, p, n=args.peaks, min_snr=args.min_snr, fmin=args.fmin, fmax=args.fmax, rotor_hz=args.rotor_hz, rpm=args.rpm)
+    adv = filter_advice(f, p, fs=fs, peaks=pk, bandwidth=args.bandwidth, fmin=args.fmin, fmax=args.fmax)
     clip = detect_clipping(data, limit=args.limit)
     return {"fs": fs, "n_samples": int(data.shape[0]), "strength": s, "peaks": pk, "advice": adv, "clipping": clip}
+
+
+class _Parser(argparse.ArgumentParser):
+    """Usage errors in one line on stderr, exit code 2."""
+
+    def error(self, message: str) -> Any:  # argparse's signature returns NoReturn
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def _build_parser() -> argparse.ArgumentParser:
+    ap = _Parser(
+        prog="quadid vibration",
+        description="Vibration analysis of accelerometer CSV files: strength (THESIS eq 3.33), peaks and rotor "
+        f"harmonics in the vibration band (from {VIBRATION_FMIN_HZ:g} Hz), low-pass and notch advice that never "
+        f"goes below 5 x the control bandwidth (default {DEFAULT_BANDWIDTH_HZ:g} Hz, floor "
+        f"{5 * DEFAULT_BANDWIDTH_HZ:g} Hz; THESIS eq 5.2), clipping. Input: {_CSV_LAYOUT}; the column names "
+        "acc_x/accel_x/x and t/timestamp/time_s are accepted too. Label files MOTOR:CONDITION=PATH for a "
+        "balancing report. Exit code 0 on success, 2 on bad input (one line on stderr).",
+    )
+    ap.add_argument(
+        "files",
+        nargs="+",
+        metavar="FILE",
+        help="accelerometer CSV file(s); MOTOR:CONDITION=PATH (e.g. M1:before=m1_before.csv) for a balancing report",
+    )
+    ap.add_argument("--fs", type=float, default=None, help="sampling rate [Hz] (default: from the time column)")
+    ap.add_argument("--window", type=float, default=5.0, help="strength window [s] (default 5)")
+    ap.add_argument("--nperseg", type=int, default=1024, help="Welch segment length in samples (default 1024)")
+    ap.add_argument("--peaks", type=int, default=5, help="number of peaks reported (default 5)")
+    ap.add_argument("--min-snr", type=float, default=10.0, help="peak threshold as a ratio to the band median (default 10)")
+    ap.add_argument(
+        "--fmin",
+        type=float,
+        default=VIBRATION_FMIN_HZ,
+        help=f"lower edge of the vibration band [Hz] where peaks and rotor lines are sought (default {VIBRATION_FMIN_HZ:g})",
+    )
+    ap.add_argument("--fmax", type=float, default=None, help="upper edge of the vibration band [Hz] (default: Nyquist)")
+    ap.add_argument("--rotor-hz", type=float, default=None, help="rotor frequency [Hz] for harmonics (default: estimated)")
+    ap.add_argument("--rpm", type=float, default=None, help="rotor speed [rpm] for harmonics (instead of --rotor-hz)")
+    ap.add_argument(
+        "--bandwidth",
+        type=float,
+        default=DEFAULT_BANDWIDTH_HZ,
+        help=f"flight-control bandwidth f_max [Hz]; the advised cut-off is at least 5 f_max (default {DEFAULT_BANDWIDTH_HZ:g})",
+    )
+    ap.add_argument("--limit", type=float, default=None, help="accelerometer full-scale range for clipping (default: the data's extremes)")
+    ap.add_argument(
+        "--conditions",
+        default="before,after",
+        help="condition order of a balancing report: a comma-separated list, first and last compared (default before,after)",
+    )
+    ap.add_argument("--json", action="store_true", help="machine-readable output (JSON, schema quadid/1)")
+    return ap
 
 
 def cli_main(argv: Optional[Sequence[str]] = None) -> int:
     """``quadid vibration FILE...``: strength, peaks, filter advice and clipping per CSV file;
     a balancing table when the files are labelled ``MOTOR:CONDITION=PATH``. Exit code 0 on
     success, 2 on bad input (one-line reason on stderr)."""
-    ap = argparse.ArgumentParser(
-        prog="quadid vibration",
-        description="Vibration analysis of accelerometer CSV files "
-        "(columns time, ax, ay, az). Label files MOTOR:CONDITION=PATH for a balancing report.",
-    )
-    ap.add_argument("files", nargs="+", metavar="FILE")
-    ap.add_argument("--fs", type=float, default=None, help="sampling rate [Hz] (default: from the time column)")
-    ap.add_argument("--window", type=float, default=5.0, help="strength window [s] (default 5)")
-    ap.add_argument("--nperseg", type=int, default=1024, help="Welch segment length (default 1024)")
-    ap.add_argument("--peaks", type=int, default=5, help="number of peaks (default 5)")
-    ap.add_argument("--min-snr", type=float, default=10.0, help="peak threshold over the median (default 10)")
-    ap.add_argument("--rotor-hz", type=float, default=None, help="rotor frequency [Hz] for harmonics")
-    ap.add_argument("--rpm", type=float, default=None, help="rotor speed [rpm] for harmonics")
-    ap.add_argument("--bandwidth", type=float, default=None, help="control bandwidth f_max [Hz] for THESIS eq 5.2")
-    ap.add_argument("--limit", type=float, default=None, help="accelerometer full-scale range for clipping")
-    ap.add_argument("--conditions", default="before,after", help="condition order of a balancing report")
-    ap.add_argument("--json", action="store_true", help="machine-readable output")
+    ap = _build_parser()
     try:
         args = ap.parse_args(list(argv) if argv is not None else None)
     except SystemExit as exc:
-        return int(exc.code or 0)
+        return int(exc.code or 0) if not isinstance(exc.code, str) else 2
     try:
         labelled = ["=" in f and ":" in f.split("=", 1)[0] for f in args.files]
         if any(labelled) and not all(labelled):
@@ -1124,6 +1527,7 @@ def cli_main(argv: Optional[Sequence[str]] = None) -> int:
                 nperseg=args.nperseg,
                 n_peaks=args.peaks,
                 min_snr=args.min_snr,
+                fmin=args.fmin,
             )
             if args.json:
                 print(json.dumps(rep.to_dict(), indent=2, default=float))
@@ -1167,5 +1571,6 @@ def cli_main(argv: Optional[Sequence[str]] = None) -> int:
                 print(r["clipping"].summary())
         return 0
     except QuadidError as exc:
-        print(f"quadid vibration: {type(exc).__name__}: {exc}", file=sys.stderr)
+        msg = " ".join(str(exc).split())
+        print(f"quadid vibration: {type(exc).__name__}: {msg}", file=sys.stderr)
         return 2

@@ -303,9 +303,10 @@ fn vib_peaks<'py>(
     Ok(l)
 }
 
-/// Harmonics of `f0` [Hz].
+/// Harmonics of `f0` [Hz] inside [fmin, fmax].
 #[pyfunction]
-#[pyo3(signature = (f, pxx, f0, n=5, scaling="density"))]
+#[pyo3(signature = (f, pxx, f0, n=5, scaling="density", fmin=None, fmax=None))]
+#[allow(clippy::too_many_arguments)]
 fn vib_harmonics<'py>(
     py: Python<'py>,
     f: PyReadonlyArray1<'py, f64>,
@@ -313,10 +314,12 @@ fn vib_harmonics<'py>(
     f0: f64,
     n: usize,
     scaling: &str,
+    fmin: Option<f64>,
+    fmax: Option<f64>,
 ) -> PyResult<Bound<'py, PyList>> {
     let sc = core(py, Scaling::from_name(scaling))?;
     let (f, p) = (vec1(&f), vec1(&pxx));
-    let hs = guarded(py, || vib::harmonics(&f, &p, f0, n, sc))?;
+    let hs = guarded(py, || vib::harmonics_in_band(&f, &p, f0, n, sc, fmin, fmax))?;
     let l = PyList::empty(py);
     for h in &hs {
         let d = PyDict::new(py);

@@ -42,7 +42,8 @@ pub fn detect_clipping(x: &[&[f64]], limit: Option<f64>, rel_tol: f64, min_run: 
                 None => {
                     let mx = ch.iter().copied().fold(f64::NEG_INFINITY, f64::max);
                     let mn = ch.iter().copied().fold(f64::INFINITY, f64::min);
-                    let t = rel_tol * (mx - mn);
+                    // rel_tol mx - rel_tol mn rather than rel_tol (mx - mn): no overflow for |x| near 1e308
+                    let t = rel_tol * mx - rel_tol * mn;
                     (mx - t, mn + t, min_run)
                 }
             };

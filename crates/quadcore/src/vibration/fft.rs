@@ -187,6 +187,29 @@ fn tukey(m: usize, alpha: f64) -> Vec<f64> {
 }
 
 /// Frequencies of a one-sided spectrum of an `nfft`-point transform: f_k = k fs / nfft \[Hz\].
+/// 2^e exactly, for e in [-1022, 1023] (built from the exponent bits, no rounding).
+pub fn pow2(e: i32) -> f64 {
+    let e = e.clamp(-1022, 1023);
+    f64::from_bits(((e + 1023) as u64) << 52)
+}
+
+/// Exponent e with 2^e <= `max_abs` < 2^(e+1), clamped to [-1000, 1000] (0 for 0 or a
+/// non-finite value). Data are multiplied by 2^-e before squares and sums are formed, so that
+/// finite inputs up to the float64 limit (|x| < 1.8e308) cannot overflow in intermediate
+/// results; multiplying by a power of two is exact, so results are bit-for-bit those of the
+/// unscaled computation wherever that one does not overflow.
+pub fn scale_exponent(max_abs: f64) -> i32 {
+    if !(max_abs > 0.0 && max_abs.is_finite()) {
+        return 0;
+    }
+    (max_abs.log2().floor() as i32).clamp(-1000, 1000)
+}
+
+/// Largest |v| of a slice (0 for an empty one; NaN is ignored).
+pub fn max_abs(v: &[f64]) -> f64 {
+    v.iter().fold(0.0f64, |m, x| m.max(x.abs()))
+}
+
 pub fn rfft_freqs(nfft: usize, fs: f64) -> Vec<f64> {
     (0..nfft / 2 + 1).map(|k| k as f64 * fs / nfft as f64).collect()
 }

@@ -7,6 +7,10 @@
 //! 10 log10(1 + 2^4) = 12.3 dB; it is never put below 5 f_max. Peaks the low-pass leaves within
 //! 12 dB (f < cut-off / lowpass_ratio) get a notch centred on the peak, its width the peak's
 //! -3 dB width (at least `min_notch_width_hz`), Q = centre / width.
+//!
+//! The floor 5 f_max is reached with equality when the advice is raised to it, so the check is
+//! made as f_cutoff >= 5 f_max: the advised cut-off itself always passes it. Without any
+//! dominant peak no low-pass is advised (nothing to place it by); the notes state the floor.
 
 use std::f64::consts::{FRAC_1_SQRT_2, PI};
 
@@ -95,15 +99,30 @@ impl Biquad {
 /// Runs the cascade `stages` over every channel (channels in parallel).
 pub fn apply(x: &[&[f64]], stages: &[Biquad]) -> Result<Vec<Vec<f64>>> {
     super::spectral::check_channels(x)?;
-    Ok(x.par_iter()
+    for (i, s) in stages.iter().enumerate() {
+        if !s.b.iter().chain(&s.a).all(|v| v.is_finite()) {
+            return Err(Error::invalid("sos", i, "coefficients must be finite"));
+        }
+    }
+    // the cascade is linear: run it on the channel scaled by 2^-e (exact) and scale back, so
+    // only an output that truly exceeds float64 (or an unstable cascade) is refused
+    let y: Vec<Vec<f64>> = x
+        .par_iter()
         .map(|c| {
-            let mut y = c.to_vec();
+            let e = super::fft::scale_exponent(super::fft::max_abs(c));
+            let (g, back) = (super::fft::pow2(-e), super::fft::pow2(e));
+            let mut y: Vec<f64> = c.iter().map(|v| v * g).collect();
             for s in stages {
                 s.apply_in_place(&mut y);
             }
+            y.iter_mut().for_each(|v| *v *= back);
             y
         })
-        .collect())
+        .collect();
+    if y.iter().any(|c| c.iter().any(|v| !v.is_finite())) {
+        return Err(Error::invalid("x", "filter output", "the filtered signal exceeds the float64 range (|x| too large or an unstable filter)"));
+    }
+    Ok(y)
 }
 
 /// THESIS eq 5.2 checked for a cut-off.
@@ -111,7 +130,7 @@ pub fn apply(x: &[&[f64]], stages: &[Biquad]) -> Result<Vec<Vec<f64>>> {
 pub struct CutoffRule {
     /// 5 f_max \[Hz\]: the cut-off must exceed it.
     pub min_cutoff_hz: f64,
-    /// f_cutoff > 5 f_max.
+    /// f_cutoff >= 5 f_max (the floor itself is accepted, see the module notes).
     pub above_bandwidth: bool,
     /// f_sampling > f_cutoff.
     pub below_sampling: bool,
@@ -132,12 +151,16 @@ pub fn cutoff_rule(cutoff_hz: f64, f_max_hz: f64, fs: f64) -> Result<CutoffRule>
     check_positive("cutoff", cutoff_hz)?;
     check_positive("bandwidth", f_max_hz)?;
     check_positive("fs", fs)?;
+    let (floor, ratio) = (5.0 * f_max_hz, fs / f_max_hz);
+    if !(floor.is_finite() && ratio.is_finite()) {
+        return Err(Error::invalid("bandwidth", f_max_hz, &format!("5 x bandwidth and fs / bandwidth (fs = {fs}) must stay within float64")));
+    }
     Ok(CutoffRule {
-        min_cutoff_hz: 5.0 * f_max_hz,
-        above_bandwidth: cutoff_hz > 5.0 * f_max_hz,
+        min_cutoff_hz: floor,
+        above_bandwidth: cutoff_hz >= floor,
         below_sampling: fs > cutoff_hz,
         below_nyquist: cutoff_hz < fs / 2.0,
-        sampling_ratio: fs / f_max_hz,
+        sampling_ratio: ratio,
     })
 }
 
@@ -181,6 +204,9 @@ pub fn filter_advice(
     if !(min_notch_width_hz >= 0.0 && min_notch_width_hz.is_finite()) {
         return Err(Error::invalid("min_notch_width", min_notch_width_hz, "must be finite and >= 0"));
     }
+    if max_notches > super::peaks::MAX_LINES {
+        return Err(Error::ResourceLimit { what: "max_notches".into(), requested: max_notches, limit: super::peaks::MAX_LINES });
+    }
     let nyq = fs / 2.0;
     let mut notes = Vec::new();
     let floor = bandwidth_hz.map(|b| 5.0 * b);
@@ -189,8 +215,11 @@ pub fn filter_advice(
         notes.push(format!("lowest dominant peak {lowest:.2} Hz: low-pass at {lowpass_ratio} x peak = {:.2} Hz", lowpass_ratio * lowest));
         Some(lowpass_ratio * lowest)
     } else {
-        notes.push("no dominant peak".to_string());
-        floor
+        notes.push(match floor {
+            Some(fl) => format!("no dominant vibration line: no low-pass advised (a cut-off must stay at or above 5 x bandwidth = {fl:.2} Hz, THESIS eq 5.2)"),
+            None => "no dominant vibration line: no low-pass advised".to_string(),
+        });
+        None
     };
     if let (Some(l), Some(fl)) = (lp, floor) {
         if l < fl {
@@ -219,7 +248,8 @@ pub fn filter_advice(
         .filter(|p| p.freq > 0.0 && p.freq < nyq && p.freq < reach * (1.0 - 1e-12) && lp.is_some_and(|l| p.freq >= l || floor.is_some()))
         .filter(|p| bandwidth_hz.is_none_or(|b| p.freq > b))
         .map(|p| {
-            let w = p.width_hz.max(min_notch_width_hz).max(1e-9);
+            // Q at most 1e6: a narrower notch would be no filter at all (and 1 / width could overflow)
+            let w = p.width_hz.max(min_notch_width_hz).max(1e-6 * p.freq);
             NotchAdvice { centre_hz: p.freq, width_hz: w, q: p.freq / w, peak_value: p.value }
         })
         .collect();
@@ -258,5 +288,29 @@ mod tests {
         assert!((r.min_cutoff_hz - 35.0).abs() < 1e-12);
         assert!(r.sampling_ratio > 25.0);
         assert!(!cutoff_rule(5.0, 7.0, 250.0).unwrap().above_bandwidth);
+    }
+
+    #[test]
+    fn advice_never_below_the_floor_and_passes_its_check() {
+        let pk = |f: f64| Peak {
+            index: 0,
+            freq: f,
+            bin_freq: f,
+            value: 1.0,
+            prominence: 1.0,
+            width_hz: 1.0,
+            power: 0.0,
+            amplitude: 0.0,
+            snr: 0.0,
+        };
+        // a 0.3 Hz line: half of it would be 0.15 Hz; the floor 5 x 7 = 35 Hz wins, and passes
+        let a = filter_advice(&[pk(0.3)], 1000.0, Some(7.0), 0.5, 0.0, 3).unwrap();
+        assert_eq!(a.lowpass_hz, Some(35.0));
+        assert!(a.rule.unwrap().ok());
+        assert!(a.notches.is_empty());
+        // nothing to place a filter by: no low-pass
+        let b = filter_advice(&[], 1000.0, Some(7.0), 0.5, 0.0, 3).unwrap();
+        assert_eq!(b.lowpass_hz, None);
+        assert!(filter_advice(&[], 1000.0, Some(7.0), 0.5, 0.0, usize::MAX).is_err());
     }
 }

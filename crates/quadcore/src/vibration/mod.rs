@@ -23,7 +23,7 @@ pub mod strength;
 pub use clipping::{detect_clipping, ClipReport};
 pub use fft::Window;
 pub use filter::{cutoff_rule, filter_advice, Biquad, CutoffRule, FilterAdvice, NotchAdvice};
-pub use peaks::{band_rms, estimate_rotor, find_peaks, harmonics, Harmonic, Peak, PeakOptions};
+pub use peaks::{band_rms, estimate_rotor, find_peaks, harmonics, harmonics_in_band, Harmonic, Peak, PeakOptions, MAX_LINES};
 pub use spectral::{
     amplitude_spectrum, binned_spectrogram, periodogram, spectrogram, welch, Average, BinnedSpectrogram, Detrend, Mode, Psd, Scaling,
     SegmentOptions, Spectrogram,

@@ -9,12 +9,18 @@
 //! for even nfft, the Nyquist bin. Welch averages the K segment spectra (mean, or median divided
 //! by the median bias of K exponential variates).
 //!
+//! Sizes: nperseg and nfft are at most [`MAX_FFT_LEN`] (2^26), checked before anything is
+//! allocated. Range: each channel is scaled by a power of two (exact) before the transform, so
+//! finite data never overflow inside the computation; a spectrum whose true values exceed the
+//! float64 range (|x| of order 1e150 and more for PSDs in units^2) is refused with an error
+//! naming `x`, never returned as inf.
+//!
 //! Channels and segments run in parallel (rayon); every worker owns its FFT buffers and the plan
 //! is cached per length, so a transform allocates nothing.
 
 use rayon::prelude::*;
 
-use super::fft::{plan, rfft_freqs, Window, Workspace};
+use super::fft::{max_abs, plan, pow2, rfft_freqs, scale_exponent, Window, Workspace, MAX_FFT_LEN};
 use crate::error::{check_finite, check_positive};
 use crate::{Error, Result};
 
@@ -153,6 +159,14 @@ pub fn resolve(opts: &SegmentOptions, n: usize, fs: f64, default_overlap_div: us
     if n == 0 {
         return Err(Error::TooShort { needed: 1, got: 0, reason: "the signal is empty".into() });
     }
+    // sizes first: nothing below may allocate more than MAX_FFT_LEN values per buffer
+    for (name, v) in [("nperseg", opts.nperseg), ("nfft", opts.nfft), ("window length", opts.window.custom_len())] {
+        if let Some(v) = v {
+            if v > MAX_FFT_LEN {
+                return Err(Error::ResourceLimit { what: name.into(), requested: v, limit: MAX_FFT_LEN });
+            }
+        }
+    }
     let mut clipped = false;
     let nperseg = match opts.window.custom_len() {
         Some(len) => {
@@ -234,11 +248,32 @@ pub enum Mode {
     Magnitude,
 }
 
-/// Spectrum of the segment x[start .. start + nperseg] into `out` (n_freqs values).
-fn segment(x: &[f64], start: usize, p: &Plan, mode: Mode, ws: &mut Workspace, out: &mut [f64]) -> Result<()> {
+/// Scale exponent of each channel (see [`scale_exponent`]).
+fn channel_exponents(x: &[&[f64]]) -> Vec<i32> {
+    x.iter().map(|c| scale_exponent(max_abs(c))).collect()
+}
+
+/// Refuses a result that left the float64 range (the data were finite, so only their size can
+/// have caused it).
+fn check_range(values: &[f64], x: &[&[f64]]) -> Result<()> {
+    if values.iter().all(|v| v.is_finite()) {
+        return Ok(());
+    }
+    let m = x.iter().map(|c| max_abs(c)).fold(0.0, f64::max);
+    Err(Error::invalid(
+        "x",
+        format!("max |x| = {m:e}"),
+        "the spectrum exceeds the float64 range (about 1.8e308); rescale the data (e.g. to SI units)",
+    ))
+}
+
+/// Spectrum of the segment x[start .. start + nperseg] into `out` (n_freqs values). The
+/// segment is first multiplied by 2^-e (exact), the result by 2^e (magnitude) or 2^2e (power).
+fn segment(x: &[f64], start: usize, p: &Plan, mode: Mode, e: i32, ws: &mut Workspace, out: &mut [f64]) -> Result<()> {
     let m = p.nperseg;
     let (head, tail) = ws.input.split_at_mut(m);
-    head.copy_from_slice(&x[start..start + m]);
+    let g = pow2(-e);
+    head.iter_mut().zip(&x[start..start + m]).for_each(|(h, v)| *h = v * g);
     detrend_in_place(head, p.detrend);
     head.iter_mut().zip(&p.win).for_each(|(v, w)| *v *= w);
     tail.iter_mut().for_each(|v| *v = 0.0);
@@ -250,13 +285,13 @@ fn segment(x: &[f64], start: usize, p: &Plan, mode: Mode, ws: &mut Workspace, ou
             let last_doubled = if p.nfft.is_multiple_of(2) { nf.saturating_sub(1) } else { nf };
             for (k, (o, c)) in out.iter_mut().zip(&ws.output).enumerate() {
                 let f = if k >= 1 && k < last_doubled { 2.0 } else { 1.0 };
-                *o = c.norm_sqr() * p.scale * f;
+                *o = c.norm_sqr() * p.scale * f * pow2(e) * pow2(e);
             }
         }
         Mode::Magnitude => {
             let s = p.scale.sqrt();
             for (o, c) in out.iter_mut().zip(&ws.output) {
-                *o = c.norm() * s;
+                *o = c.norm() * s * pow2(e);
             }
         }
     }
@@ -272,14 +307,16 @@ fn all_segments(x: &[&[f64]], p: &Plan, mode: Mode) -> Result<Vec<f64>> {
         return Err(Error::ResourceLimit { what: "stored segment spectra (values)".into(), requested: total, limit: MAX_STORED });
     }
     let fft = plan(p.nfft)?;
+    let ex = channel_exponents(x);
     let mut out = vec![0.0; total];
     out.par_chunks_mut(nf).enumerate().with_min_len(8).try_for_each_init(
         || Workspace::new(fft.clone()),
         |ws, (r, row)| {
             let (c, k) = (r / p.n_segments, r % p.n_segments);
-            segment(x[c], k * p.hop, p, mode, ws, row)
+            segment(x[c], k * p.hop, p, mode, ex[c], ws, row)
         },
     )?;
+    check_range(&out, x)?;
     Ok(out)
 }
 
@@ -313,7 +350,6 @@ pub fn welch(x: &[&[f64]], fs: f64, opts: &SegmentOptions, average: Average) -> 
     let n = check_channels(x)?;
     let p = resolve(opts, n, fs, 2)?;
     let nf = p.n_freqs();
-    let freqs = rfft_freqs(p.nfft, fs);
     let k = p.n_segments;
     let pxx = match average {
         Average::Mean if k == 1 => {
@@ -327,6 +363,7 @@ pub fn welch(x: &[&[f64]], fs: f64, opts: &SegmentOptions, average: Average) -> 
             let tasks: Vec<(usize, usize, usize)> =
                 (0..x.len()).flat_map(|c| (0..k).step_by(per).map(move |s| (c, s, (s + per).min(k)))).collect();
             let fft = plan(p.nfft)?;
+            let ex = channel_exponents(x);
             let partial: Vec<(usize, Vec<f64>)> = tasks
                 .par_iter()
                 .map_init(
@@ -334,7 +371,7 @@ pub fn welch(x: &[&[f64]], fs: f64, opts: &SegmentOptions, average: Average) -> 
                     |(ws, buf), &(c, s, e)| -> Result<(usize, Vec<f64>)> {
                         let mut acc = vec![0.0; nf];
                         for seg in s..e {
-                            segment(x[c], seg * p.hop, &p, Mode::Psd, ws, buf)?;
+                            segment(x[c], seg * p.hop, &p, Mode::Psd, ex[c], ws, buf)?;
                             acc.iter_mut().zip(buf.iter()).for_each(|(a, b)| *a += b);
                         }
                         Ok((c, acc))
@@ -347,6 +384,9 @@ pub fn welch(x: &[&[f64]], fs: f64, opts: &SegmentOptions, average: Average) -> 
             }
             // mean over the K segments
             sums.iter_mut().for_each(|s| s.iter_mut().for_each(|v| *v /= k as f64));
+            for s in &sums {
+                check_range(s, x)?;
+            }
             sums
         }
         Average::Median => {
@@ -368,7 +408,7 @@ pub fn welch(x: &[&[f64]], fs: f64, opts: &SegmentOptions, average: Average) -> 
                 .collect()
         }
     };
-    Ok(Psd { freqs, pxx, plan: p })
+    Ok(Psd { freqs: rfft_freqs(p.nfft, fs), pxx, plan: p })
 }
 
 /// Periodogram as `scipy.signal.periodogram`: one segment of the whole signal (window boxcar
@@ -378,6 +418,7 @@ pub fn periodogram(x: &[&[f64]], fs: f64, window: Window, nfft: Option<usize>, d
     let (m, nfft_used) = match nfft {
         None => (n, None),
         Some(0) => return Err(Error::invalid("nfft", 0, "must be >= 1")),
+        Some(f) if f > MAX_FFT_LEN => return Err(Error::ResourceLimit { what: "nfft".into(), requested: f, limit: MAX_FFT_LEN }),
         Some(f) if f >= n => (n, Some(f)),
         Some(f) => (f, None),
     };
@@ -559,5 +600,24 @@ mod tests {
         assert!(r.plan.nperseg_clipped && r.plan.nperseg == 10);
         let o2 = SegmentOptions { nperseg: Some(8), noverlap: Some(8), ..Default::default() };
         assert!(welch(&[&x], 1.0, &o2, Average::Mean).is_err());
+    }
+
+    #[test]
+    fn sizes_refused_before_allocation_and_scaling_is_exact() {
+        let x: Vec<f64> = (0..4096).map(|i| ((i * 7919 % 1013) as f64).sin()).collect();
+        let o = SegmentOptions { nfft: Some(1_000_000_000_000), ..Default::default() };
+        assert!(matches!(welch(&[&x], 1.0, &o, Average::Mean), Err(Error::ResourceLimit { .. })));
+        let r = periodogram(&[&x], 1.0, Window::Boxcar, Some(1 << 40), Detrend::Constant, Scaling::Density);
+        assert!(matches!(r, Err(Error::ResourceLimit { .. })));
+        // 2^600 x: the spectrum is 2^1200 times that of x, bit for bit (power-of-two scaling)
+        let big: Vec<f64> = x.iter().map(|v| v * pow2(600)).collect();
+        let a = welch(&[&x], 1.0, &SegmentOptions::default(), Average::Mean).unwrap();
+        let b = welch(&[&big], 1.0, &SegmentOptions::default(), Average::Mean);
+        assert!(matches!(b, Err(Error::InvalidParameter { .. })));
+        let mid: Vec<f64> = x.iter().map(|v| v * pow2(500)).collect();
+        let c = welch(&[&mid], 1.0, &SegmentOptions::default(), Average::Mean).unwrap();
+        for (u, w) in a.pxx[0].iter().zip(&c.pxx[0]) {
+            assert_eq!(*u * pow2(500) * pow2(500), *w);
+        }
     }
 }

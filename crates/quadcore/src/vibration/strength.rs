@@ -5,9 +5,15 @@
 //! the thesis). With `remove_mean` each axis has its window mean (gravity and bias) removed
 //! first, so the figure measures vibration only; without it the static 1 g is included.
 //! A trailing part shorter than one window is not used (reported as `n_unused`).
+//!
+//! Range: each window is multiplied by a power of two 2^-e (exact) chosen from its largest
+//! |value| before squares and sums are formed, and the figures are multiplied back by 2^e, so
+//! finite data up to the float64 limit give finite figures (a figure that itself exceeds the
+//! float64 range, |a| near 1e308, is refused with an error naming `acc`).
 
 use rayon::prelude::*;
 
+use super::fft::{pow2, scale_exponent};
 use crate::error::{check_finite, check_positive};
 use crate::{Error, Result};
 
@@ -42,13 +48,19 @@ impl Strength {
     pub fn n_windows(&self) -> usize {
         self.mean.len()
     }
-    /// Mean strength over all windows (equal lengths, so also the mean over all samples used).
+    /// Mean strength over all windows (equal lengths, so also the mean over all samples used);
+    /// summed after scaling by 2^-e (exact, see [`super::fft::scale_exponent`]), so it cannot overflow.
     pub fn overall_mean(&self) -> f64 {
-        self.mean.iter().sum::<f64>() / self.mean.len().max(1) as f64
+        let e = scale_exponent(super::fft::max_abs(&self.mean));
+        let g = pow2(-e);
+        self.mean.iter().map(|v| v * g).sum::<f64>() / self.mean.len().max(1) as f64 * pow2(e)
     }
-    /// RMS over all samples used: sqrt(mean of window rms^2).
+    /// RMS over all samples used: sqrt(mean of window rms^2), computed as
+    /// 2^e sqrt(mean((2^-e rms)^2)) with 2^e near the largest window RMS (no overflow of the squares).
     pub fn overall_rms(&self) -> f64 {
-        (self.rms.iter().map(|r| r * r).sum::<f64>() / self.rms.len().max(1) as f64).sqrt()
+        let e = scale_exponent(super::fft::max_abs(&self.rms));
+        let g = pow2(-e);
+        (self.rms.iter().map(|r| (r * g) * (r * g)).sum::<f64>() / self.rms.len().max(1) as f64).sqrt() * pow2(e)
     }
 }
 
@@ -61,14 +73,30 @@ struct WinStats {
     kurt: f64,
 }
 
+impl WinStats {
+    /// Figures of data that were multiplied by 2^-e, back in the data's units (kurtosis is a
+    /// ratio and does not change).
+    fn scaled(self, e: i32) -> WinStats {
+        let g = pow2(e);
+        WinStats { mean: self.mean * g, rms: self.rms * g, std: self.std * g, peak: self.peak * g, min: self.min * g, kurt: self.kurt }
+    }
+
+    fn finite(&self) -> bool {
+        [self.mean, self.rms, self.std, self.peak, self.min, self.kurt, self.peak - self.min].iter().all(|v| v.is_finite())
+    }
+}
+
 /// Statistics of one window; `get(c, i)` reads channel c at sample i.
 fn window_stats(k: usize, get: impl Fn(usize, usize) -> f64, s: usize, l: usize, remove_mean: bool, buf: &mut Vec<f64>) -> WinStats {
     buf.clear();
     buf.resize(l, 0.0);
+    let amax = (0..k).flat_map(|c| (s..s + l).map(move |i| (c, i))).fold(0.0f64, |m, (c, i)| m.max(get(c, i).abs()));
+    let e = scale_exponent(amax);
+    let g = pow2(-e);
     for c in 0..k {
-        let m = if remove_mean { (s..s + l).map(|i| get(c, i)).sum::<f64>() / l as f64 } else { 0.0 };
+        let m = if remove_mean { (s..s + l).map(|i| get(c, i) * g).sum::<f64>() / l as f64 } else { 0.0 };
         buf.iter_mut().enumerate().for_each(|(j, b)| {
-            let d = get(c, s + j) - m;
+            let d = get(c, s + j) * g - m;
             *b += d * d;
         });
     }
@@ -81,7 +109,7 @@ fn window_stats(k: usize, get: impl Fn(usize, usize) -> f64, s: usize, l: usize,
         peak = peak.max(*b);
         min = min.min(*b);
     }
-    finish(buf, sum, sum2, peak, min)
+    finish(buf, sum, sum2, peak, min).scaled(e)
 }
 
 /// Window statistics from the ACC_xyz values of a window (`buf`, cache-resident), their sum,
@@ -102,6 +130,14 @@ fn finish(buf: &[f64], sum: f64, sum2: f64, peak: f64, min: f64) -> WinStats {
     m4 /= lf;
     let kurt = if m2 > 0.0 { m4 / (m2 * m2) } else { 0.0 };
     WinStats { mean, rms, std: m2.sqrt(), peak, min, kurt }
+}
+
+/// Refuses figures beyond the float64 range (only |acc| near 1e308 can cause them).
+fn check_stats(stats: &[WinStats]) -> Result<()> {
+    if stats.iter().all(WinStats::finite) {
+        return Ok(());
+    }
+    Err(Error::invalid("acc", "values near the float64 limit", "ACC_xyz exceeds the float64 range (about 1.8e308); rescale the data"))
 }
 
 fn window_len(n: usize, fs: f64, window_s: f64) -> Result<usize> {
@@ -146,15 +182,20 @@ fn window_stats_interleaved(w: &[f64], k: usize, remove_mean: bool, buf: &mut Ve
         big.resize(k, 0.0);
         &mut big
     };
-    // pass 1: axis sums (a non-finite value makes its sum non-finite)
+    // pass 0: finiteness and the largest |value|, which fixes the scale 2^-e of the window
+    let mut amax = 0.0f64;
+    for (i, v) in w.iter().enumerate() {
+        if !v.is_finite() {
+            return Err(i);
+        }
+        amax = amax.max(v.abs());
+    }
+    let e = scale_exponent(amax);
+    let g = pow2(-e);
+    // pass 1: axis sums of the scaled values (|v| 2^-e < 2, so L of them cannot overflow)
     for row in w.chunks_exact(k) {
         for (m, v) in means.iter_mut().zip(row) {
-            *m += v;
-        }
-    }
-    if means.iter().any(|m| !m.is_finite()) {
-        if let Some(i) = w.iter().position(|v| !v.is_finite()) {
-            return Err(i);
+            *m += v * g;
         }
     }
     for m in means.iter_mut() {
@@ -167,7 +208,7 @@ fn window_stats_interleaved(w: &[f64], k: usize, remove_mean: bool, buf: &mut Ve
     if k == 3 {
         let (m0, m1, m2) = (means[0], means[1], means[2]);
         for r in w.chunks_exact(3) {
-            let (a, b, c) = (r[0] - m0, r[1] - m1, r[2] - m2);
+            let (a, b, c) = (r[0] * g - m0, r[1] * g - m1, r[2] * g - m2);
             let d = a * a + b * b + c * c;
             let s = d.sqrt();
             sum2 += d;
@@ -178,7 +219,7 @@ fn window_stats_interleaved(w: &[f64], k: usize, remove_mean: bool, buf: &mut Ve
         }
     } else {
         for r in w.chunks_exact(k) {
-            let d: f64 = r.iter().zip(means.iter()).map(|(v, m)| (v - m) * (v - m)).sum();
+            let d: f64 = r.iter().zip(means.iter()).map(|(v, m)| (v * g - m) * (v * g - m)).sum();
             let s = d.sqrt();
             sum2 += d;
             sum += s;
@@ -187,7 +228,7 @@ fn window_stats_interleaved(w: &[f64], k: usize, remove_mean: bool, buf: &mut Ve
             buf.push(s);
         }
     }
-    Ok(finish(buf, sum, sum2, peak, min))
+    Ok(finish(buf, sum, sum2, peak, min).scaled(e))
 }
 
 /// As [`strength`] for sample-major data: `data` is (N, k) row-major (sample n, axis c at
@@ -218,7 +259,10 @@ pub fn strength_interleaved(data: &[f64], k: usize, fs: f64, window_s: f64, remo
         .map_init(Vec::new, |buf, (wi, w)| window_stats_interleaved(w, k, remove_mean, buf).map_err(|i| wi * l * k + i))
         .collect();
     match stats {
-        Ok(s) => Ok(collect(s, n, l, fs)),
+        Ok(s) => {
+            check_stats(&s)?;
+            Ok(collect(s, n, l, fs))
+        }
         Err(_) => {
             // report the first index and the total count, as every other finiteness check does
             check_finite("acc", data)?;
@@ -237,13 +281,27 @@ pub fn strength(ch: &[&[f64]], fs: f64, window_s: f64, remove_mean: bool) -> Res
         .with_min_len(4)
         .map_init(Vec::new, |buf, w| window_stats(ch.len(), |c, i| ch[c][i], w * l, l, remove_mean, buf))
         .collect();
+    check_stats(&stats)?;
     Ok(collect(stats, n, l, fs))
 }
 
 /// ACC_xyz sample by sample (eq 3.33), no windowing or mean removal.
 pub fn magnitude(ch: &[&[f64]]) -> Result<Vec<f64>> {
     let n = super::spectral::check_channels(ch)?;
-    Ok((0..n).into_par_iter().with_min_len(4096).map(|i| ch.iter().map(|c| c[i] * c[i]).sum::<f64>().sqrt()).collect())
+    // sqrt(sum c^2) of the sample scaled by 2^-e (exact), then times 2^e: no overflow of the squares
+    let out: Vec<f64> = (0..n)
+        .into_par_iter()
+        .with_min_len(4096)
+        .map(|i| {
+            let e = scale_exponent(ch.iter().fold(0.0f64, |m, c| m.max(c[i].abs())));
+            let g = pow2(-e);
+            ch.iter().map(|c| (c[i] * g) * (c[i] * g)).sum::<f64>().sqrt() * pow2(e)
+        })
+        .collect();
+    if out.iter().any(|v| !v.is_finite()) {
+        return Err(Error::invalid("acc", "values near the float64 limit", "ACC_xyz exceeds the float64 range (about 1.8e308)"));
+    }
+    Ok(out)
 }
 
 #[cfg(test)]
@@ -283,5 +341,20 @@ mod tests {
         assert!(matches!(strength(&[&x], -1.0, 0.5, true), Err(Error::InvalidParameter { .. })));
         assert!(matches!(strength(&[&x], 10.0, 0.01, true), Err(Error::InvalidParameter { .. })));
         assert!(matches!(strength(&[&x, &x[..5]], 10.0, 0.5, true), Err(Error::Shape { .. })));
+    }
+
+    #[test]
+    fn huge_values_give_exact_figures() {
+        // constant 1e300 on three axes without mean removal: ACC_xyz = sqrt(3) 1e300 everywhere
+        let data = vec![1e300; 3 * 2048];
+        let s = strength_interleaved(&data, 3, 1000.0, 0.5, false).unwrap();
+        let want = 3f64.sqrt() * 1e300;
+        assert!(s.mean.iter().all(|m| ((m - want) / want).abs() < 1e-15));
+        assert!(((s.overall_rms() - want) / want).abs() < 1e-15 && s.overall_mean().is_finite());
+        let ch = vec![1e300; 2048];
+        let m = magnitude(&[&ch, &ch, &ch]).unwrap();
+        assert!(m.iter().all(|v| ((v - want) / want).abs() < 1e-15));
+        let s2 = strength(&[&ch, &ch, &ch], 1000.0, 0.5, true).unwrap();
+        assert!(s2.mean.iter().all(|v| *v == 0.0));
     }
 }
