@@ -1,5 +1,8 @@
 """Hostile-input matrix over every public callable and result method of quadid.vibration."""
 
+import contextlib
+import io
+
 import numpy as np
 
 import quadid.vibration as v
@@ -14,6 +17,12 @@ def _data():
     x = np.sin(2 * np.pi * 87.0 * t) + 0.5 * np.sin(2 * np.pi * 174.0 * t) + 0.05 * rng.standard_normal(t.size)
     acc = np.stack([x, np.cos(2 * np.pi * 87.0 * t), 9.81 + 0.05 * rng.standard_normal(t.size)], axis=1)
     return t, x, acc
+
+
+def _cli(path, *rest):
+    """The verb on one file, its report discarded (the contract is the exit code)."""
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        return v.cli_main([path, *rest])
 
 
 def _entries(tmp_path):
@@ -42,10 +51,28 @@ def _entries(tmp_path):
     big_peaks = [{"freq": 60.0, "value": 1e300, "width_hz": 1e-300}]
     seg = dict(nperseg=256, noverlap=128, nfft=512, window="hann", detrend="constant", scaling="density", axis=-1)
     return [
-        Entry("welch", v.welch, (x, FS), dict(seg, average="mean"), extra=[("nfft", 10**12), ("nfft", 10**9), ("nperseg", 2**64), ("window", ("tukey", "x"))]),
+        Entry(
+            "welch",
+            v.welch,
+            (x, FS),
+            dict(seg, average="mean"),
+            extra=[("nfft", 10**12), ("nfft", 10**9), ("nperseg", 2**64), ("window", ("tukey", "x"))],
+        ),
         Entry("welch 2-D", v.welch, (acc.T.copy(), FS), {"nperseg": 128, "axis": -1}),
-        Entry("periodogram", v.periodogram, (x, FS), {"nfft": 4096, "window": "boxcar", "detrend": "linear", "scaling": "spectrum"}, extra=[("nfft", 10**12)]),
-        Entry("spectrogram", v.spectrogram, (x, FS), {"nperseg": 128, "noverlap": 16, "nfft": 256, "mode": "psd"}, extra=[("nfft", 10**12), ("mode", "magnitude")]),
+        Entry(
+            "periodogram",
+            v.periodogram,
+            (x, FS),
+            {"nfft": 4096, "window": "boxcar", "detrend": "linear", "scaling": "spectrum"},
+            extra=[("nfft", 10**12)],
+        ),
+        Entry(
+            "spectrogram",
+            v.spectrogram,
+            (x, FS),
+            {"nperseg": 128, "noverlap": 16, "nfft": 256, "mode": "psd"},
+            extra=[("nfft", 10**12), ("mode", "magnitude")],
+        ),
         # empty bins hold NaN by definition (no segment to average)
         Entry(
             "binned_spectrogram",
@@ -56,13 +83,23 @@ def _entries(tmp_path):
             extra=[("bins", 10**12), ("bins", np.array([0.0, 1.0, 3.0])), ("range", (0.0, "x"))],
         ),
         Entry("amplitude_spectrum", v.amplitude_spectrum, (x, FS), {"window": "hann", "detrend": "constant"}),
-        Entry("strength", v.strength, (acc, FS), {"window": 0.5, "remove_mean": True}, extra=[("arg0", np.full((2048, 3), 1e300))]),
+        Entry(
+            "strength", v.strength, (acc, FS), {"window": 0.5, "remove_mean": True}, extra=[("arg0", np.full((2048, 3), 1e300))]
+        ),
         Entry("magnitude", v.magnitude, (acc,)),
         Entry(
             "peaks",
             v.peaks,
             (f, p),
-            {"n": 5, "min_snr": 10.0, "fmin": 20.0, "fmax": 400.0, "n_harmonics": 5, "estimate_rotor": True, "scaling": "density"},
+            {
+                "n": 5,
+                "min_snr": 10.0,
+                "fmin": 20.0,
+                "fmax": 400.0,
+                "n_harmonics": 5,
+                "estimate_rotor": True,
+                "scaling": "density",
+            },
             extra=[("n", 2**64), ("n_harmonics", 10**12), ("fmin", 499.0), ("bands", [(20.0, 100.0)]), ("bands", [(1.0,)])],
         ),
         Entry("peaks given rotor", v.peaks, (f, p), {"rotor_hz": 87.0, "n_harmonics": 5}, extra=[("rotor_hz", 1e-300)]),
@@ -72,7 +109,17 @@ def _entries(tmp_path):
             "filter_advice",
             v.filter_advice,
             (f, p),
-            {"fs": FS, "bandwidth": 7.0, "lowpass_ratio": 0.5, "min_notch_width": 1.0, "max_notches": 3, "n": 5, "min_snr": 10.0, "fmin": 20.0, "fmax": 400.0},
+            {
+                "fs": FS,
+                "bandwidth": 7.0,
+                "lowpass_ratio": 0.5,
+                "min_notch_width": 1.0,
+                "max_notches": 3,
+                "n": 5,
+                "min_snr": 10.0,
+                "fmin": 20.0,
+                "fmax": 400.0,
+            },
             extra=[("max_notches", 10**12), ("n", 2**64)],
         ),
         Entry(
@@ -87,21 +134,36 @@ def _entries(tmp_path):
         Entry("lowpass_coeffs", v.lowpass_coeffs, (40.0, FS), {"q": 0.707}),
         Entry("notch", v.notch, (x, 50.0, 10.0, FS), {"axis": -1}),
         Entry("lowpass", v.lowpass, (x, 40.0, FS), {"q": 0.707, "axis": -1}),
-        Entry("detect_clipping", v.detect_clipping, (acc,), {"limit": 20.0, "rel_tol": 1e-9, "min_run": 3}, extra=[("min_run", 2**64)]),
+        Entry(
+            "detect_clipping",
+            v.detect_clipping,
+            (acc,),
+            {"limit": 20.0, "rel_tol": 1e-9, "min_run": 3},
+            extra=[("min_run", 2**64)],
+        ),
         Entry("detect_clipping own range", v.detect_clipping, (acc,), {"rel_tol": 1e-3}),
         Entry(
             "balance_report",
             v.balance_report,
             (runs, FS),
             {"window": 0.5, "nperseg": 256, "n_peaks": 5, "min_snr": 10.0, "fmin": 20.0, "remove_mean": True},
-            extra=[("arg0", [("M1", "before", np.full((2048, 3), 1e300)), ("M1", "after", acc)]), ("conditions", "before"), ("nperseg", 2**64)],
+            extra=[
+                ("arg0", [("M1", "before", np.full((2048, 3), 1e300)), ("M1", "after", acc)]),
+                ("conditions", "before"),
+                ("nperseg", 2**64),
+            ],
         ),
-        Entry("cli_main", lambda path, *a: v.cli_main([path, *a]), (Path_(str(csv)), "--json")),
+        Entry("cli_main", _cli, (Path_(str(csv)), "--json")),
+        Entry("cli_main argv", v.cli_main, ([str(csv)],), extra=[("arg0", [3]), ("arg0", "abc"), ("arg0", ["--bogus"])]),
         # result objects: constructors and methods
         Entry("StrengthResult", v.StrengthResult, (st_raw, FS, 0.5, True, 3)),
         Entry("StrengthResult.summary", st.summary, (), {"max_rows": 12}),
         Entry("StrengthResult.to_dict", st.to_dict),
-        Entry("PeaksResult", v.PeaksResult, (res.peaks, res.rotor_hz, res.rotor_source, res.harmonics, [], "density", 20.0, 400.0, 10.0, True)),
+        Entry(
+            "PeaksResult",
+            v.PeaksResult,
+            (res.peaks, res.rotor_hz, res.rotor_source, res.harmonics, [], "density", 20.0, 400.0, 10.0, True),
+        ),
         Entry("PeaksResult.summary", res.summary),
         Entry("PeaksResult.to_dict", res.to_dict),
         Entry("FilterAdvice", v.FilterAdvice, (adv.to_dict(), FS, 7.0, 20.0, 400.0)),
@@ -110,8 +172,10 @@ def _entries(tmp_path):
         Entry("FilterAdvice.to_dict", adv.to_dict),
         Entry("ClippingResult", v.ClippingResult, (clip.channels, 20.0)),
         Entry("ClippingResult.summary", clip.summary),
-        Entry("BalanceReport", v.BalanceReport, (rep.motors, rep.conditions, rep.table, rep.strengths, rep.peak_changes, 0.5, FS)),
-        Entry("BalanceReport.value", rep.value, ("M1", "before"), skip={"arg1": "a missing condition is a KeyError, as for a dict"}),
+        Entry(
+            "BalanceReport", v.BalanceReport, (rep.motors, rep.conditions, rep.table, rep.strengths, rep.peak_changes, 0.5, FS)
+        ),
+        Entry("BalanceReport.value", rep.value, ("M1", "before")),
         Entry("BalanceReport.change_percent", rep.change_percent),
         Entry("BalanceReport.summary", rep.summary),
         Entry("BalanceReport.to_dict", rep.to_dict),

@@ -366,7 +366,13 @@ def test_module_surface_and_reprs():
     clip = v.detect_clipping(acc)
     st = v.strength(acc, fs, window=2.0)
     bs = v.binned_spectrogram(acc[:, 0], t, fs, bins=4, nperseg=256)
-    for obj, head in ((res, "PeaksResult("), (adv, "FilterAdvice("), (clip, "ClippingResult("), (st, "StrengthResult("), (bs, "BinnedSpectrogram(")):
+    for obj, head in (
+        (res, "PeaksResult("),
+        (adv, "FilterAdvice("),
+        (clip, "ClippingResult("),
+        (st, "StrengthResult("),
+        (bs, "BinnedSpectrogram("),
+    ):
         r = repr(obj)
         assert r.startswith(head) and "object at 0x" not in r
         assert isinstance(obj.summary(), str) and obj.summary()

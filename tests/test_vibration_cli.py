@@ -10,7 +10,6 @@ import quadid.cli as qcli
 import quadid.vibration as v
 
 
-
 def _path(data, rel):
     p = data / rel
     if not p.is_file():

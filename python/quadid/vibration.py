@@ -56,7 +56,7 @@ import json
 import math
 import sys
 import warnings
-from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -427,8 +427,14 @@ class BinnedSpectrogram:
             "freqs": self.freqs.tolist(),
             "edges": self.edges.tolist(),
             "counts": self.counts.tolist(),
-            "pxx": np.asarray(np.where(np.isnan(self.pxx), None, self.pxx)).tolist(),
+            "pxx": self._pxx_json(),
         }
+
+    def _pxx_json(self) -> Any:
+        """pxx as nested lists, None for the NaN of empty bins (JSON has no NaN)."""
+        out = self.pxx.astype(object)
+        out[np.isnan(self.pxx)] = None
+        return out.tolist()
 
     def summary(self) -> str:
         lines = [f"spectra binned by {self.by_name}: {len(self.centers)} bins, nperseg {self.nperseg}"]
@@ -601,6 +607,7 @@ class StrengthResult:
         return d
 
     def summary(self, max_rows: int = 12) -> str:
+        max_rows = _req_int(max_rows, "max_rows", 0, 2**31)
         lines = [
             f"vibration strength ACC_xyz (eq 3.33): {self.strength:.4g}  (RMS {self.overall_rms:.4g}); "
             f"{self.n_windows} window(s) of {self.window:g} s" + ("" if self.remove_mean else ", static component included"),
@@ -832,9 +839,7 @@ def peaks(
     elif estimate_rotor:
         f0 = _core.vib_estimate_rotor(fa, pa, n=max(nh, 1), min_snr=snr, fmin=fmin, fmax=fmax, scaling=scaling)
         source = "estimated" if f0 is not None else None
-    harm = (
-        _core.vib_harmonics(fa, pa, f0, n=nh, scaling=scaling, fmin=fmin, fmax=fmax) if f0 is not None and nh > 0 else []
-    )
+    harm = _core.vib_harmonics(fa, pa, f0, n=nh, scaling=scaling, fmin=fmin, fmax=fmax) if f0 is not None and nh > 0 else []
     out_bands = []
     for band in bands or []:
         try:
@@ -861,7 +866,9 @@ class FilterAdvice:
     cut-off between the floor and Nyquist exists.
     """
 
-    def __init__(self, d: Mapping[str, Any], fs: float, bandwidth: float, fmin: Optional[float] = None, fmax: Optional[float] = None):
+    def __init__(
+        self, d: Mapping[str, Any], fs: float, bandwidth: float, fmin: Optional[float] = None, fmax: Optional[float] = None
+    ):
         d = _mapping(d, ("lowpass_hz", "rule", "notches", "notes"), "d")
         self.fs = positive(fs, "fs")
         self.bandwidth = positive(bandwidth, "bandwidth")
@@ -1168,10 +1175,13 @@ class BalanceReport:
         return f"BalanceReport(motors={self.motors}, conditions={self.conditions}, total={total})"
 
     def value(self, motor: str, condition: str) -> float:
+        """The strength of ``motor`` under ``condition`` (InvalidParameterError for unknown names)."""
+        if motor not in self.motors and motor != "total":
+            raise InvalidParameterError(f"motor = {motor!r}: not in the report (motors {self.motors} or 'total')")
         for row in self.table:
             if row["condition"] == condition:
-                return row[motor]
-        raise KeyError(condition)
+                return float(row[motor])
+        raise InvalidParameterError(f"condition = {condition!r}: not in the report (conditions {self.conditions})")
 
     def change_percent(self) -> Dict[str, float]:
         """100 (last - first) / first per motor and for the total."""
@@ -1313,7 +1323,9 @@ def balance_report(
     n_peaks = _req_int(n_peaks, "n_peaks", 0)
     rl = _runs(runs)
     if isinstance(conditions, str) or not isinstance(conditions, (list, tuple)):
-        raise InvalidParameterError(f"conditions = {conditions!r}: expected a list of condition names such as ('before', 'after')")
+        raise InvalidParameterError(
+            f"conditions = {conditions!r}: expected a list of condition names such as ('before', 'after')"
+        )
     conds = [str(c) for c in conditions]
     if len(conds) < 2:
         raise InvalidParameterError("conditions: need at least two (e.g. 'before', 'after')")
@@ -1406,7 +1418,9 @@ def _read_csv(path: str, fs: Optional[float]) -> Tuple[np.ndarray, float]:
     except OSError as exc:
         raise InvalidParameterError(f"{path}: cannot read ({exc.strerror or exc})") from None
     except UnicodeDecodeError as exc:
-        raise LogFormatError(f"{path}: not UTF-8 text (byte {exc.start} of a line); quadid vibration reads {_CSV_LAYOUT}") from None
+        raise LogFormatError(
+            f"{path}: not UTF-8 text (byte {exc.start} of a line); quadid vibration reads {_CSV_LAYOUT}"
+        ) from None
     except csv.Error as exc:
         raise LogFormatError(f"{path}: not a readable CSV ({exc}); quadid vibration reads {_CSV_LAYOUT}") from None
     cols = next((ax for ax in _AXES if all(a in names for a in ax)), None)
@@ -1486,7 +1500,9 @@ def _build_parser() -> argparse.ArgumentParser:
         default=DEFAULT_BANDWIDTH_HZ,
         help=f"flight-control bandwidth f_max [Hz]; the advised cut-off is at least 5 f_max (default {DEFAULT_BANDWIDTH_HZ:g})",
     )
-    ap.add_argument("--limit", type=float, default=None, help="accelerometer full-scale range for clipping (default: the data's extremes)")
+    ap.add_argument(
+        "--limit", type=float, default=None, help="accelerometer full-scale range for clipping (default: the data's extremes)"
+    )
     ap.add_argument(
         "--conditions",
         default="before,after",
@@ -1501,6 +1517,10 @@ def cli_main(argv: Optional[Sequence[str]] = None) -> int:
     a balancing table when the files are labelled ``MOTOR:CONDITION=PATH``. Exit code 0 on
     success, 2 on bad input (one-line reason on stderr)."""
     ap = _build_parser()
+    if argv is not None:
+        if isinstance(argv, (str, bytes)) or not isinstance(argv, (list, tuple)) or not all(isinstance(a, str) for a in argv):
+            print("quadid vibration: error: the arguments must be a list of strings", file=sys.stderr)
+            return 2
     try:
         args = ap.parse_args(list(argv) if argv is not None else None)
     except SystemExit as exc:

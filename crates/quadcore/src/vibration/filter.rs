@@ -120,7 +120,11 @@ pub fn apply(x: &[&[f64]], stages: &[Biquad]) -> Result<Vec<Vec<f64>>> {
         })
         .collect();
     if y.iter().any(|c| c.iter().any(|v| !v.is_finite())) {
-        return Err(Error::invalid("x", "filter output", "the filtered signal exceeds the float64 range (|x| too large or an unstable filter)"));
+        return Err(Error::invalid(
+            "x",
+            "filter output",
+            "the filtered signal exceeds the float64 range (|x| too large or an unstable filter)",
+        ));
     }
     Ok(y)
 }
@@ -153,7 +157,11 @@ pub fn cutoff_rule(cutoff_hz: f64, f_max_hz: f64, fs: f64) -> Result<CutoffRule>
     check_positive("fs", fs)?;
     let (floor, ratio) = (5.0 * f_max_hz, fs / f_max_hz);
     if !(floor.is_finite() && ratio.is_finite()) {
-        return Err(Error::invalid("bandwidth", f_max_hz, &format!("5 x bandwidth and fs / bandwidth (fs = {fs}) must stay within float64")));
+        return Err(Error::invalid(
+            "bandwidth",
+            f_max_hz,
+            &format!("5 x bandwidth and fs / bandwidth (fs = {fs}) must stay within float64"),
+        ));
     }
     Ok(CutoffRule {
         min_cutoff_hz: floor,

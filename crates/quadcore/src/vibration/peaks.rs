@@ -458,10 +458,7 @@ mod tests {
     fn every_reported_line_is_in_the_band() {
         // lines at 25.5, 51 and 76.5 Hz: 3rd, 6th and 9th harmonics of 8.5 Hz
         let f: Vec<f64> = (0..1001).map(|k| k as f64 * 0.5).collect();
-        let p: Vec<f64> = f
-            .iter()
-            .map(|x| 1e-4 + [25.5, 51.0, 76.5].iter().map(|c| (-(x - c).powi(2) / 0.5).exp()).sum::<f64>())
-            .collect();
+        let p: Vec<f64> = f.iter().map(|x| 1e-4 + [25.5, 51.0, 76.5].iter().map(|c| (-(x - c).powi(2) / 0.5).exp()).sum::<f64>()).collect();
         let o = PeakOptions { fmin: Some(20.0), fmax: Some(60.0), ..Default::default() };
         let f0 = estimate_rotor(&f, &p, 5, &o).unwrap().unwrap();
         assert!((20.0..=60.0).contains(&f0));
