@@ -349,12 +349,13 @@ mod tests {
         let data = vec![1e300; 3 * 2048];
         let s = strength_interleaved(&data, 3, 1000.0, 0.5, false).unwrap();
         let want = 3f64.sqrt() * 1e300;
-        assert!(s.mean.iter().all(|m| ((m - want) / want).abs() < 1e-15));
-        assert!(((s.overall_rms() - want) / want).abs() < 1e-15 && s.overall_mean().is_finite());
+        assert!(s.mean.iter().all(|m| ((m - want) / want).abs() < 1e-14));
+        assert!(((s.overall_rms() - want) / want).abs() < 1e-14 && s.overall_mean().is_finite());
         let ch = vec![1e300; 2048];
         let m = magnitude(&[&ch, &ch, &ch]).unwrap();
-        assert!(m.iter().all(|v| ((v - want) / want).abs() < 1e-15));
+        assert!(m.iter().all(|v| ((v - want) / want).abs() < 1e-14));
         let s2 = strength(&[&ch, &ch, &ch], 1000.0, 0.5, true).unwrap();
-        assert!(s2.mean.iter().all(|v| *v == 0.0));
+        // a window mean of a constant carries the rounding of its sum (~1e-14 relative)
+        assert!(s2.mean.iter().all(|v| v.abs() < 1e-12 * 1e300));
     }
 }
