@@ -4,11 +4,12 @@
 +-22 deg, pitch within -9..+8 deg), ``sensor_combined`` at 250 Hz, and PX4's logged
 ``vehicle_attitude`` (its own attitude estimator, about 94 Hz).
 
-Frames: PX4 uses a body FRD / world NED frame with the accelerometer reading (0, 0, -g) when
-level; quadid uses z up with (0, 0, +g) at rest. Turning both frames by 180 deg about x (the
-sensor axes become (x, -y, -z)) keeps roll and flips the sign of pitch (and yaw), so quadid's
-roll and pitch compare with PX4's (roll, -pitch). PX4's attitude is interpolated linearly onto
-the sensor timestamps inside its time span.
+Frames: PX4 logs a body FRD / world NED frame with the accelerometer reading (0, 0, -g) when
+level; quadid uses FLU body / z-up world with (0, 0, +g) at rest. ``px4.read_sensor_combined``
+converts the sensor data ((x, -y, -z), a rotation by 180 deg about x) and ``px4.read_attitude``
+PX4's quaternion ((w, x, -y, -z): roll kept, pitch and yaw negated), so both sides compare in
+quadid's frame with no conversion in the tests. PX4's attitude is interpolated linearly onto the
+sensor timestamps inside its time span.
 
 Measured (quadid defaults, ts = median sample interval 4 ms): RMS difference of roll / pitch
 0.12 / 0.12 deg for the EKF and 0.22 / 0.23 deg for the complementary filter (beta = 0.973); the
@@ -29,9 +30,6 @@ from quadid import px4
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 pytestmark = pytest.mark.data
 
-FRD_TO_FLU = np.array([1.0, -1.0, -1.0])
-
-
 def wrap(x):
     return (x + np.pi) % (2 * np.pi) - np.pi
 
@@ -45,20 +43,18 @@ def log():
     path = DATA / "px4-ulog-pyulog-samples" / "sample.ulg"
     if not path.is_file():
         pytest.skip(f"{path} not present")
-    pyulog = pytest.importorskip("pyulog")
+    pytest.importorskip("pyulog")
     sc = px4.read_sensor_combined(path)
-    ulog = pyulog.ULog(str(path), ["vehicle_attitude"])
-    va = [d for d in ulog.data_list if d.name == "vehicle_attitude"][0].data
-    t_att = va["timestamp"].astype(np.float64) * 1e-6
-    q_px4 = np.column_stack([va[f"q[{i}]"] for i in range(4)]).astype(np.float64)
+    assert (sc["frame"], sc["source_frame"]) == ("FLU", "FRD")
+    att = px4.read_attitude(path)
+    t_att, e = att["t"], att["euler"]
     t = sc["t"]
     inside = (t >= t_att[0]) & (t <= t_att[-1])
-    e = qf.quaternion_to_euler(q_px4)
-    # PX4 roll and pitch (both well inside +-90 deg here: no wrap) in quadid's frame.
-    ref = np.column_stack([np.interp(t[inside], t_att, e[:, 0]), -np.interp(t[inside], t_att, e[:, 1])])
+    # PX4 roll and pitch (both well inside +-90 deg here: no wrap), already in quadid's frame.
+    ref = np.column_stack([np.interp(t[inside], t_att, e[:, 0]), np.interp(t[inside], t_att, e[:, 1])])
     return {
-        "gyro": sc["gyro"] * FRD_TO_FLU,
-        "acc": sc["acc"] * FRD_TO_FLU,
+        "gyro": sc["gyro"],
+        "acc": sc["acc"],
         "ts": float(np.median(np.diff(t))),
         "inside": inside,
         "ref": ref,

@@ -132,6 +132,8 @@ def filters_complementary(
     acc_lowpass: float | None = None,
     gyro_lowpass: float | None = None,
     gyro_highpass: float | None = None,
+    dt: NDArray[np.float64] | None = None,
+    tau: float | None = None,
 ) -> NDArray[np.float64]: ...
 def filters_ekf(
     gyro: NDArray[np.float64],
@@ -146,6 +148,7 @@ def filters_ekf(
     p0_q: float = 0.1,
     p0_bias: float = 0.01,
     estimate_bias: bool = True,
+    dt: NDArray[np.float64] | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]: ...
 def filters_mahony(
     gyro: NDArray[np.float64],
@@ -155,6 +158,7 @@ def filters_mahony(
     q0: NDArray[np.float64] | None = None,
     kp: float = 1.0,
     ki: float = 0.3,
+    dt: NDArray[np.float64] | None = None,
 ) -> NDArray[np.float64]: ...
 def filters_madgwick(
     gyro: NDArray[np.float64],
@@ -163,6 +167,7 @@ def filters_madgwick(
     mag: NDArray[np.float64] | None = None,
     q0: NDArray[np.float64] | None = None,
     beta: float = 0.1,
+    dt: NDArray[np.float64] | None = None,
 ) -> NDArray[np.float64]: ...
 
 @final
@@ -174,8 +179,9 @@ class _Complementary:
         acc_lowpass: float | None = None,
         gyro_lowpass: float | None = None,
         gyro_highpass: float | None = None,
+        tau: float | None = None,
     ) -> _Complementary: ...
-    def step(self, gyro: Sequence[float], acc: Sequence[float]) -> tuple[float, float]: ...
+    def step(self, gyro: Sequence[float], acc: Sequence[float], dt: float | None = None) -> tuple[float, float]: ...
 
 @final
 class _Ekf:
@@ -192,7 +198,7 @@ class _Ekf:
         estimate_bias: bool = True,
     ) -> _Ekf: ...
     def step(
-        self, gyro: Sequence[float], acc: Sequence[float], mag: Sequence[float] | None = None
+        self, gyro: Sequence[float], acc: Sequence[float], mag: Sequence[float] | None = None, dt: float | None = None
     ) -> tuple[float, float, float, float]: ...
     @property
     def bias(self) -> tuple[float, float, float]: ...
@@ -201,14 +207,14 @@ class _Ekf:
 class _Mahony:
     def __new__(cls, ts: float, q0: NDArray[np.float64] | None = None, kp: float = 1.0, ki: float = 0.3) -> _Mahony: ...
     def step(
-        self, gyro: Sequence[float], acc: Sequence[float], mag: Sequence[float] | None = None
+        self, gyro: Sequence[float], acc: Sequence[float], mag: Sequence[float] | None = None, dt: float | None = None
     ) -> tuple[float, float, float, float]: ...
 
 @final
 class _Madgwick:
     def __new__(cls, ts: float, q0: NDArray[np.float64] | None = None, beta: float = 0.1) -> _Madgwick: ...
     def step(
-        self, gyro: Sequence[float], acc: Sequence[float], mag: Sequence[float] | None = None
+        self, gyro: Sequence[float], acc: Sequence[float], mag: Sequence[float] | None = None, dt: float | None = None
     ) -> tuple[float, float, float, float]: ...
 
 @final

@@ -127,4 +127,23 @@ class ResidualWarning(QuadidWarning):
     """The residual tests reject whiteness or independence."""
 
 
+
+class FrameError(DataError):
+    """Sensor data in another body-frame convention than the one declared (``frame``): e.g.
+    forward-right-down data, whose accelerometer reads about -g on z at rest, given as quadid's
+    forward-left-up (+g on z at rest). ``expected``, ``detected`` and ``fix`` say which."""
+
+    expected: str
+    detected: str
+    fix: str
+
+
+class TimeGapWarning(QuadidWarning):
+    """Sample intervals well above the nominal one (``count`` gaps, the ``largest`` in s)."""
+
+    count: int
+    largest: float
+    threshold: float
+
+
 __all__ = [name for name in dir() if name.endswith(("Error", "Warning"))]

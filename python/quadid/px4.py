@@ -37,27 +37,52 @@ Nyquist frequency counts double in amplitude. PX4's rate metric is quadid's
 and for white noise of equal variance on the three axes it is about sqrt(2) times the thesis
 figure (:func:`diff_power_from_psd` gives the mean square of the difference from a spectrum).
 
-pyulog is imported only inside :func:`read_sensor_combined` and :func:`read_imu_status`.
+Frames (``CONVENTIONS.md``): PX4 logs body vectors in FRD (x forward, y right, z down; a
+level vehicle reads about (0, 0, -9.81) m/s^2) and attitudes as FRD body to NED world.
+quadid's convention is FLU body (x forward, y left, z up; +9.81 m/s^2 on z at rest) and world
+x north, z up. The extractions convert: :func:`read_sensor_combined` returns ``(x, -y, -z)`` of
+the logged accelerometer and gyro with ``frame="FLU"`` and ``source_frame="FRD"``, and
+:func:`read_attitude` / :func:`attitude_to_flu` turn PX4's quaternion ``(w, x, y, z)`` into
+``(w, x, -y, -z)`` (the same rotation by 180 deg about x applied to body and world), so roll is
+unchanged and pitch and yaw change sign. :func:`read_topic` gives any topic exactly as logged
+(no conversion). The vibration metrics are lengths of differences and do not depend on the frame.
+
+pyulog is imported only inside the ``read_*`` functions.
 """
 
 from __future__ import annotations
 
-from typing import Any, Dict, List, Optional
+import os
+
+from typing import Any, Dict, List, Optional, Union
 
 import numpy as np
 
-from ._arrays import as_float_array, positive
-from .errors import InvalidParameterError, LogFormatError, ShapeError, TooShortError
+from ._arrays import as_float_array, nonneg_int, positive
+from .errors import DataError, InvalidParameterError, LogFormatError, ShapeError, TimestampError, TooShortError
 
 __all__ = [
     "VIBE_ALPHA",
+    "FRD_TO_FLU",
     "metric_definition",
     "vibration_metric",
     "diff_power_from_psd",
     "value_at",
+    "attitude_to_flu",
     "read_sensor_combined",
+    "read_attitude",
+    "read_topic",
     "read_imu_status",
 ]
+
+
+def __dir__() -> List[str]:
+    return sorted(__all__)
+
+
+#: per-axis signs that turn an FRD body vector into FLU: (x, y, z) -> (x, -y, -z)
+FRD_TO_FLU = (1.0, -1.0, -1.0)
+_FRD_TO_FLU = np.array(FRD_TO_FLU)
 
 #: weight of the newest sample in PX4's vibration-metric low-pass (VehicleIMU.cpp: 0.99 / 0.01)
 VIBE_ALPHA = 0.01
@@ -81,7 +106,7 @@ def metric_definition(ver_sw_release: Any) -> str:
     return "rate" if (major, minor) >= (1, 13) else "delta"
 
 
-def vibration_metric(x, dt=None, alpha=VIBE_ALPHA, init=None):
+def vibration_metric(x: Any, dt: Any = None, alpha: float = VIBE_ALPHA, init: Optional[float] = None) -> np.ndarray:
     """PX4's vibration metric recomputed from interval means ``x`` (N, 3).
 
     ``m[n] = (1 - alpha) m[n-1] + alpha |v[n] - v[n-1]|`` for n = 1..N-1, with ``v = x`` (the
@@ -105,10 +130,30 @@ def vibration_metric(x, dt=None, alpha=VIBE_ALPHA, init=None):
             raise ShapeError(f"dt: expected a scalar or {a.shape[0]} values, got shape {d.shape}")
         if np.any(d <= 0):
             raise InvalidParameterError("dt: integration intervals must be > 0")
-        a = a * d[:, None]  # delta velocity [m/s] = a [m/s^2] dt [s] (delta angle likewise)
-    # |v[n] - v[n-1]|: Euclidean length over the axes
-    step = np.sqrt(np.sum(np.diff(a, axis=0) ** 2, axis=1))
-    m0 = float(step[0]) if init is None else float(init)
+        with np.errstate(over="ignore"):
+            a = a * d[:, None]  # delta velocity [m/s] = a [m/s^2] dt [s] (delta angle likewise)
+        if not np.all(np.isfinite(a)):
+            raise DataError("x * dt overflows float64: check the units of x and dt")
+    # |v[n] - v[n-1]|: Euclidean length over the axes, scaled by the largest component so that
+    # magnitudes near 1e300 do not overflow the squares
+    with np.errstate(over="ignore", invalid="ignore"):
+        diff = np.diff(a, axis=0)
+    if not np.all(np.isfinite(diff)):
+        raise DataError("x: consecutive differences overflow float64 (values near 1e308)")
+    mx = np.max(np.abs(diff), axis=1)
+    sc = np.where(mx > 0, mx, 1.0)
+    step = mx * np.sqrt(np.sum((diff / sc[:, None]) ** 2, axis=1))
+    if not np.all(np.isfinite(step)):
+        raise DataError("x: difference lengths overflow float64 (values near 1e308)")
+    if init is None:
+        m0 = float(step[0])
+    else:
+        try:
+            m0 = float(init)
+        except (TypeError, ValueError):
+            raise InvalidParameterError(f"init = {init!r}: must be a finite number >= 0") from None
+        if not (np.isfinite(m0) and m0 >= 0):
+            raise InvalidParameterError(f"init = {init!r}: must be a finite number >= 0")
     from scipy.signal import lfilter
 
     # EMA m[n] = (1 - alpha) m[n-1] + alpha s[n] as the IIR filter alpha / (1 - (1 - alpha) z^-1)
@@ -116,7 +161,7 @@ def vibration_metric(x, dt=None, alpha=VIBE_ALPHA, init=None):
     return out
 
 
-def diff_power_from_psd(f, pxx, fs):
+def diff_power_from_psd(f: Any, pxx: Any, fs: float) -> float:
     """Mean square of the first difference ``x[n] - x[n-1]`` predicted from a density PSD.
 
     ``E[(x[n] - x[n-1])^2] = int P(f) |1 - exp(-j 2 pi f / fs)|^2 df = sum_k P_k 4 sin^2(pi f_k / fs) df``
@@ -128,14 +173,27 @@ def diff_power_from_psd(f, pxx, fs):
     fs = positive(fs, "fs")
     if pa.shape[-1] != fa.shape[0]:
         raise ShapeError(f"pxx: last axis must have {fa.shape[0]} values (the length of f), got {pa.shape}")
-    df = float(fa[1] - fa[0])
+    with np.errstate(over="ignore", invalid="ignore"):
+        df = float(fa[1] - fa[0])
+    if not (np.isfinite(df) and df > 0):
+        raise InvalidParameterError(f"f: expected evenly spaced increasing frequencies [Hz], got f[1] - f[0] = {df!r}")
+    if np.any(pa < 0):
+        raise InvalidParameterError("pxx: a power spectral density is >= 0")
     gain = 4.0 * np.sin(np.pi * fa / fs) ** 2
-    return float(np.sum(pa * gain) * df)
+    with np.errstate(over="ignore", invalid="ignore"):
+        out = float(np.sum(pa * gain) * df)
+    if not np.isfinite(out):
+        raise DataError("pxx: the integrated power overflows float64; scale the spectrum")
+    return out
 
 
-def value_at(t_samples, values, t_query):
-    """``values`` at the last sample time ``<= t_query`` (NaN before the first sample)."""
+def value_at(t_samples: Any, values: Any, t_query: Any) -> np.ndarray:
+    """``values`` at the last sample time ``<= t_query`` (NaN before the first sample);
+    ``t_samples`` must be non-decreasing."""
     ts = as_float_array(t_samples, "t_samples", ndim=1)
+    if ts.size > 1 and np.any(np.diff(ts) < 0):
+        k = int(np.flatnonzero(np.diff(ts) < 0)[0]) + 1
+        raise TimestampError(f"t_samples: must be non-decreasing; t_samples[{k}] < t_samples[{k - 1}]")
     vs = as_float_array(values, "values", ndim=1)
     tq = as_float_array(t_query, "t_query", ndim=1)
     if ts.shape != vs.shape:
@@ -158,12 +216,25 @@ def _ulog(path: Any, topics: List[str]):
         raise LogFormatError(f"{path}: not a readable ULog file ({exc})") from None
 
 
-def read_sensor_combined(path) -> Dict[str, Any]:
-    """``sensor_combined`` of a ULog as float64 arrays.
+def attitude_to_flu(q: Any) -> np.ndarray:
+    """PX4 attitude quaternions (N, 4) or (4,) ``(w, x, y, z)``, FRD body to NED world, as
+    quadid's FLU body to world-z-up quaternions: ``(w, x, -y, -z)`` (a new array). ZYX Euler
+    angles of the result: the same roll, the negated pitch and yaw."""
+    a = as_float_array(q, "q")
+    if not ((a.ndim == 1 and a.shape == (4,)) or (a.ndim == 2 and a.shape[1] == 4)):
+        raise ShapeError(f"q: expected shape (N, 4) or (4,) quaternions (w, x, y, z), got {a.shape}")
+    return a * np.array([1.0, 1.0, -1.0, -1.0])
 
-    Keys: ``t`` [s], ``acc`` (N, 3) [m/s^2], ``gyro`` (N, 3) [rad/s], ``acc_dt``, ``gyro_dt``
-    (integration intervals [s]), ``fs`` (1 / median sample interval [Hz]), ``ver_sw_release``
-    and ``definition`` (see :func:`metric_definition`; ``None`` when the version is unknown).
+
+def read_sensor_combined(path: Union[str, "os.PathLike[str]"]) -> Dict[str, Any]:
+    """``sensor_combined`` of a ULog as float64 arrays, body vectors in quadid's FLU frame.
+
+    Keys: ``t`` [s], ``acc`` (N, 3) [m/s^2] and ``gyro`` (N, 3) [rad/s] converted from PX4's
+    FRD to FLU (``(x, -y, -z)`` of the logged values: a level vehicle at rest reads about
+    +9.81 m/s^2 on z), ``frame`` (``"FLU"``), ``source_frame`` (``"FRD"``), ``acc_dt``,
+    ``gyro_dt`` (integration intervals [s]), ``fs`` (1 / median sample interval [Hz]),
+    ``ver_sw_release`` and ``definition`` (see :func:`metric_definition`; ``None`` when the
+    version is unknown). The logged values are :func:`read_topic` ``(path, "sensor_combined")``.
     """
     u = _ulog(path, ["sensor_combined"])
     ds = [d for d in u.data_list if d.name == "sensor_combined"]
@@ -173,8 +244,8 @@ def read_sensor_combined(path) -> Dict[str, Any]:
     t = d["timestamp"].astype(np.float64) * 1e-6
     if len(t) < 3:
         raise TooShortError(f"{path}: sensor_combined has {len(t)} samples")
-    acc = np.column_stack([d[f"accelerometer_m_s2[{i}]"] for i in range(3)]).astype(np.float64)
-    gyro = np.column_stack([d[f"gyro_rad[{i}]"] for i in range(3)]).astype(np.float64)
+    acc = np.column_stack([d[f"accelerometer_m_s2[{i}]"] for i in range(3)]).astype(np.float64) * _FRD_TO_FLU
+    gyro = np.column_stack([d[f"gyro_rad[{i}]"] for i in range(3)]).astype(np.float64) * _FRD_TO_FLU
 
     def interval(name: str) -> np.ndarray:
         v = d[name].astype(np.float64)
@@ -190,6 +261,8 @@ def read_sensor_combined(path) -> Dict[str, Any]:
         "t": t,
         "acc": acc,
         "gyro": gyro,
+        "frame": "FLU",
+        "source_frame": "FRD",
         "acc_dt": interval("accelerometer_integral_dt"),
         "gyro_dt": interval("gyro_integral_dt"),
         "fs": float(1.0 / np.median(np.diff(t))),
@@ -198,7 +271,42 @@ def read_sensor_combined(path) -> Dict[str, Any]:
     }
 
 
-def read_imu_status(path) -> List[Dict[str, Any]]:
+def read_attitude(path: Union[str, "os.PathLike[str]"]) -> Dict[str, Any]:
+    """PX4's own attitude estimate (``vehicle_attitude``) in quadid's convention.
+
+    Keys: ``t`` [s], ``q`` (N, 4) FLU body to world-z-up quaternions (:func:`attitude_to_flu` of
+    the logged FRD-to-NED ``q``), ``euler`` (N, 3) ZYX roll, pitch, yaw [rad] of ``q`` (roll as
+    PX4's, pitch and yaw negated), ``frame`` (``"FLU"``), ``source_frame`` (``"FRD"``).
+    """
+    from .filters import quaternion_to_euler
+
+    u = _ulog(path, ["vehicle_attitude"])
+    ds = [d for d in u.data_list if d.name == "vehicle_attitude"]
+    if not ds:
+        raise LogFormatError(f"{path}: no vehicle_attitude topic")
+    d = ds[0].data
+    t = d["timestamp"].astype(np.float64) * 1e-6
+    if len(t) < 1:
+        raise TooShortError(f"{path}: vehicle_attitude has no samples")
+    q = attitude_to_flu(np.column_stack([d[f"q[{i}]"] for i in range(4)]).astype(np.float64))
+    return {"t": t, "q": q, "euler": quaternion_to_euler(q), "frame": "FLU", "source_frame": "FRD"}
+
+
+def read_topic(path: Union[str, "os.PathLike[str]"], topic: str, instance: int = 0) -> Dict[str, np.ndarray]:
+    """Every field of one instance of a ULog topic exactly as logged (the logged dtypes, the
+    logged frame and units: PX4 body vectors are FRD; ``timestamp`` in microseconds)."""
+    if not isinstance(topic, str) or not topic:
+        raise InvalidParameterError(f"topic = {topic!r}: expected a ULog topic name such as 'sensor_combined'")
+    inst = nonneg_int(instance, "instance")
+    u = _ulog(path, [topic])
+    ds = [d for d in u.data_list if d.name == topic and int(d.multi_id) == inst]
+    if not ds:
+        have = sorted({int(d.multi_id) for d in u.data_list if d.name == topic})
+        raise LogFormatError(f"{path}: no instance {inst} of topic {topic!r} (instances: {have})")
+    return {k: np.array(v, copy=True) for k, v in ds[0].data.items()}
+
+
+def read_imu_status(path: Union[str, "os.PathLike[str]"]) -> List[Dict[str, Any]]:
     """Every ``vehicle_imu_status`` instance that carries the vibration metrics.
 
     One dict per instance: ``instance``, ``t`` [s], ``accel_device_id``, ``accel_vibration_metric``,

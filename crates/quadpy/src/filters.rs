@@ -31,7 +31,7 @@ fn q0_of(py: Python<'_>, q0: Option<PyReadonlyArray1<'_, f64>>) -> PyResult<Opti
 }
 
 #[pyfunction]
-#[pyo3(name = "filters_complementary", signature = (gyro, acc, ts, beta, acc_lowpass=None, gyro_lowpass=None, gyro_highpass=None))]
+#[pyo3(name = "filters_complementary", signature = (gyro, acc, ts, beta, acc_lowpass=None, gyro_lowpass=None, gyro_highpass=None, dt=None, tau=None))]
 #[allow(clippy::too_many_arguments)]
 fn complementary<'py>(
     py: Python<'py>,
@@ -42,10 +42,25 @@ fn complementary<'py>(
     acc_lowpass: Option<f64>,
     gyro_lowpass: Option<f64>,
     gyro_highpass: Option<f64>,
+    dt: Option<PyReadonlyArray1<'py, f64>>,
+    tau: Option<f64>,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let g = rows3_view(py, &gyro, "gyro")?;
     let a = rows3_view(py, &acc, "acc")?;
     let opts = ComplementaryOptions { acc_lowpass, gyro_lowpass, gyro_highpass };
+    if let Some(dt) = dt {
+        // Per-sample intervals: the serial recursion with each sample's own dt.
+        let dt = vec1(&dt);
+        let out = guarded(py, || {
+            let mut f = match tau {
+                Some(tau) => filters::Complementary::with_tau(ts, tau, &opts)?,
+                None => filters::Complementary::new(ts, beta, &opts)?,
+            };
+            filters::complementary_dt(&mut f, &g, &a, &dt)
+        })?;
+        let flat: Vec<f64> = out.iter().flat_map(|r| r.iter().copied()).collect();
+        return Ok(arr2(py, (out.len(), 2, flat)));
+    }
     let n = a.len();
     // The result buffer is handed to numpy without a copy.
     let mut flat = vec![0.0f64; 2 * n];
@@ -63,7 +78,7 @@ struct PyComplementary {
 #[pymethods]
 impl PyComplementary {
     #[new]
-    #[pyo3(signature = (ts, beta, acc_lowpass=None, gyro_lowpass=None, gyro_highpass=None))]
+    #[pyo3(signature = (ts, beta, acc_lowpass=None, gyro_lowpass=None, gyro_highpass=None, tau=None))]
     fn new(
         py: Python<'_>,
         ts: f64,
@@ -71,14 +86,24 @@ impl PyComplementary {
         acc_lowpass: Option<f64>,
         gyro_lowpass: Option<f64>,
         gyro_highpass: Option<f64>,
+        tau: Option<f64>,
     ) -> PyResult<Self> {
         let opts = ComplementaryOptions { acc_lowpass, gyro_lowpass, gyro_highpass };
-        let inner = filters::Complementary::new(ts, beta, &opts).map_err(|e| to_pyerr(py, &e))?;
+        let inner = match tau {
+            Some(tau) => filters::Complementary::with_tau(ts, tau, &opts),
+            None => filters::Complementary::new(ts, beta, &opts),
+        }
+        .map_err(|e| to_pyerr(py, &e))?;
         Ok(PyComplementary { inner })
     }
 
-    fn step(&mut self, py: Python<'_>, gyro: [f64; 3], acc: [f64; 3]) -> PyResult<(f64, f64)> {
-        let r = self.inner.step(&gyro, &acc).map_err(|e| to_pyerr(py, &e))?;
+    #[pyo3(signature = (gyro, acc, dt=None))]
+    fn step(&mut self, py: Python<'_>, gyro: [f64; 3], acc: [f64; 3], dt: Option<f64>) -> PyResult<(f64, f64)> {
+        let r = match dt {
+            Some(dt) => self.inner.step_dt(&gyro, &acc, dt),
+            None => self.inner.step(&gyro, &acc),
+        }
+        .map_err(|e| to_pyerr(py, &e))?;
         Ok((r[0], r[1]))
     }
 }
@@ -91,7 +116,7 @@ fn ekf_opts(gyro_noise: f64, bias_noise: f64, acc_noise: f64, mag_noise: f64, p0
 type QuatsAndBias<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<f64>>);
 
 #[pyfunction]
-#[pyo3(name = "filters_ekf", signature = (gyro, acc, ts, mag=None, q0=None, gyro_noise=0.005, bias_noise=1e-5, acc_noise=0.05, mag_noise=0.1, p0_q=0.1, p0_bias=0.01, estimate_bias=true))]
+#[pyo3(name = "filters_ekf", signature = (gyro, acc, ts, mag=None, q0=None, gyro_noise=0.005, bias_noise=1e-5, acc_noise=0.05, mag_noise=0.1, p0_q=0.1, p0_bias=0.01, estimate_bias=true, dt=None))]
 #[allow(clippy::too_many_arguments)]
 fn ekf<'py>(
     py: Python<'py>,
@@ -107,15 +132,17 @@ fn ekf<'py>(
     p0_q: f64,
     p0_bias: f64,
     estimate_bias: bool,
+    dt: Option<PyReadonlyArray1<'py, f64>>,
 ) -> PyResult<QuatsAndBias<'py>> {
     let g = rows3(py, &gyro, "gyro")?;
     let a = rows3(py, &acc, "acc")?;
     let m = mag.as_ref().map(|m| rows3(py, m, "mag")).transpose()?;
     let q0 = q0_of(py, q0)?;
+    let dt = dt.map(|d| vec1(&d));
     let opts = ekf_opts(gyro_noise, bias_noise, acc_noise, mag_noise, p0_q, p0_bias, estimate_bias);
     let (q, b) = guarded(py, || {
         let mut f = filters::Ekf::new(ts, q0, opts)?;
-        let q = filters::run(&mut f, &g, &a, m.as_deref())?;
+        let q = filters::run_dt(&mut f, &g, &a, m.as_deref(), dt.as_deref())?;
         Ok((q, f.bias()))
     })?;
     Ok((quats(py, &q), arr1(py, b.to_vec())))
@@ -149,9 +176,10 @@ impl PyEkf {
         Ok(PyEkf { inner })
     }
 
-    #[pyo3(signature = (gyro, acc, mag=None))]
-    fn step(&mut self, py: Python<'_>, gyro: [f64; 3], acc: [f64; 3], mag: Option<[f64; 3]>) -> PyResult<(f64, f64, f64, f64)> {
-        let q = self.inner.step(&gyro, &acc, mag.as_ref()).map_err(|e| to_pyerr(py, &e))?;
+    #[pyo3(signature = (gyro, acc, mag=None, dt=None))]
+    fn step(&mut self, py: Python<'_>, gyro: [f64; 3], acc: [f64; 3], mag: Option<[f64; 3]>, dt: Option<f64>) -> PyResult<(f64, f64, f64, f64)> {
+        let dt = dt.unwrap_or(self.inner.ts);
+        let q = self.inner.step_dt(&gyro, &acc, mag.as_ref(), dt).map_err(|e| to_pyerr(py, &e))?;
         Ok((q[0], q[1], q[2], q[3]))
     }
 
@@ -163,7 +191,7 @@ impl PyEkf {
 }
 
 #[pyfunction]
-#[pyo3(name = "filters_mahony", signature = (gyro, acc, ts, mag=None, q0=None, kp=1.0, ki=0.3))]
+#[pyo3(name = "filters_mahony", signature = (gyro, acc, ts, mag=None, q0=None, kp=1.0, ki=0.3, dt=None))]
 #[allow(clippy::too_many_arguments)]
 fn mahony<'py>(
     py: Python<'py>,
@@ -174,14 +202,16 @@ fn mahony<'py>(
     q0: Option<PyReadonlyArray1<'py, f64>>,
     kp: f64,
     ki: f64,
+    dt: Option<PyReadonlyArray1<'py, f64>>,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let g = rows3(py, &gyro, "gyro")?;
     let a = rows3(py, &acc, "acc")?;
     let m = mag.as_ref().map(|m| rows3(py, m, "mag")).transpose()?;
     let q0 = q0_of(py, q0)?;
+    let dt = dt.map(|d| vec1(&d));
     let q = guarded(py, || {
         let mut f = filters::Mahony::new(ts, kp, ki, q0)?;
-        filters::run(&mut f, &g, &a, m.as_deref())
+        filters::run_dt(&mut f, &g, &a, m.as_deref(), dt.as_deref())
     })?;
     Ok(quats(py, &q))
 }
@@ -201,15 +231,16 @@ impl PyMahony {
         Ok(PyMahony { inner })
     }
 
-    #[pyo3(signature = (gyro, acc, mag=None))]
-    fn step(&mut self, py: Python<'_>, gyro: [f64; 3], acc: [f64; 3], mag: Option<[f64; 3]>) -> PyResult<(f64, f64, f64, f64)> {
-        let q = self.inner.step(&gyro, &acc, mag.as_ref()).map_err(|e| to_pyerr(py, &e))?;
+    #[pyo3(signature = (gyro, acc, mag=None, dt=None))]
+    fn step(&mut self, py: Python<'_>, gyro: [f64; 3], acc: [f64; 3], mag: Option<[f64; 3]>, dt: Option<f64>) -> PyResult<(f64, f64, f64, f64)> {
+        let dt = dt.unwrap_or(self.inner.ts);
+        let q = self.inner.step_dt(&gyro, &acc, mag.as_ref(), dt).map_err(|e| to_pyerr(py, &e))?;
         Ok((q[0], q[1], q[2], q[3]))
     }
 }
 
 #[pyfunction]
-#[pyo3(name = "filters_madgwick", signature = (gyro, acc, ts, mag=None, q0=None, beta=0.1))]
+#[pyo3(name = "filters_madgwick", signature = (gyro, acc, ts, mag=None, q0=None, beta=0.1, dt=None))]
 #[allow(clippy::too_many_arguments)]
 fn madgwick<'py>(
     py: Python<'py>,
@@ -219,14 +250,16 @@ fn madgwick<'py>(
     mag: Option<PyReadonlyArray2<'py, f64>>,
     q0: Option<PyReadonlyArray1<'py, f64>>,
     beta: f64,
+    dt: Option<PyReadonlyArray1<'py, f64>>,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let g = rows3(py, &gyro, "gyro")?;
     let a = rows3(py, &acc, "acc")?;
     let m = mag.as_ref().map(|m| rows3(py, m, "mag")).transpose()?;
     let q0 = q0_of(py, q0)?;
+    let dt = dt.map(|d| vec1(&d));
     let q = guarded(py, || {
         let mut f = filters::Madgwick::new(ts, beta, q0)?;
-        filters::run(&mut f, &g, &a, m.as_deref())
+        filters::run_dt(&mut f, &g, &a, m.as_deref(), dt.as_deref())
     })?;
     Ok(quats(py, &q))
 }
@@ -246,9 +279,10 @@ impl PyMadgwick {
         Ok(PyMadgwick { inner })
     }
 
-    #[pyo3(signature = (gyro, acc, mag=None))]
-    fn step(&mut self, py: Python<'_>, gyro: [f64; 3], acc: [f64; 3], mag: Option<[f64; 3]>) -> PyResult<(f64, f64, f64, f64)> {
-        let q = self.inner.step(&gyro, &acc, mag.as_ref()).map_err(|e| to_pyerr(py, &e))?;
+    #[pyo3(signature = (gyro, acc, mag=None, dt=None))]
+    fn step(&mut self, py: Python<'_>, gyro: [f64; 3], acc: [f64; 3], mag: Option<[f64; 3]>, dt: Option<f64>) -> PyResult<(f64, f64, f64, f64)> {
+        let dt = dt.unwrap_or(self.inner.ts);
+        let q = self.inner.step_dt(&gyro, &acc, mag.as_ref(), dt).map_err(|e| to_pyerr(py, &e))?;
         Ok((q[0], q[1], q[2], q[3]))
     }
 }

@@ -7,18 +7,35 @@
 //! sample, yaw 0 without a magnetometer. The magnetometer reference is the first magnetometer
 //! sample rotated into the world frame (EKF) or the current horizontal/vertical split of the
 //! measured field (Mahony, Madgwick).
+//!
+//! Time: every filter integrates the gyro over the interval `dt` (s) that ends at the current
+//! sample. `step` uses the nominal `ts`; `step_dt` takes the true interval of that sample (a log
+//! with gaps), and [`run_dt`] takes one interval per sample (`dt[0]`, before the first sample,
+//! is not used: the first sample initialises the attitude).
 
 use nalgebra::{SMatrix, SVector};
 
 use super::quat::{self, Quat};
 use crate::error::{check_positive, Error, Result};
 
+/// `v / |v|`, scaled by the largest component first so that magnitudes near 1e300 (or 1e-300)
+/// do not overflow (underflow) the squares.
 fn unit3(v: &[f64; 3], what: &str) -> Result<[f64; 3]> {
-    let n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-    if !(n > 0.0) || !n.is_finite() {
+    let m = v[0].abs().max(v[1].abs()).max(v[2].abs());
+    if !(m > 0.0) || !m.is_finite() {
         return Err(Error::Calibration { reason: format!("{what} sample has zero or non-finite norm") });
     }
-    Ok([v[0] / n, v[1] / n, v[2] / n])
+    let u = [v[0] / m, v[1] / m, v[2] / m];
+    let n = (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).sqrt();
+    Ok([u[0] / n, u[1] / n, u[2] / n])
+}
+
+/// A sample interval (s): finite and > 0.
+fn check_dt(dt: f64) -> Result<()> {
+    if !(dt.is_finite() && dt > 0.0) {
+        return Err(Error::invalid("dt", dt, "sample interval must be finite and > 0 s"));
+    }
+    Ok(())
 }
 
 fn check_sample(g: &[f64; 3], a: &[f64; 3], m: Option<&[f64; 3]>) -> Result<()> {
@@ -126,8 +143,8 @@ impl Ekf {
         self.bias
     }
 
-    fn predict(&mut self, g: &[f64; 3]) {
-        let ts = self.ts;
+    /// Prediction over the interval `ts` (s) ending at this sample.
+    fn predict(&mut self, g: &[f64; 3], ts: f64) {
         let w = [g[0] - self.bias[0], g[1] - self.bias[1], g[2] - self.bias[2]];
         // eq 3.20: q_k = q_(k-1) (x) exp(omega ts / 2).
         let dq = quat::exp_rotvec(&[w[0] * ts, w[1] * ts, w[2] * ts]);
@@ -198,8 +215,14 @@ impl Ekf {
         self.p = 0.5 * (self.p + self.p.transpose());
     }
 
-    /// One sample; returns the updated quaternion.
+    /// One sample at the nominal interval `ts`; returns the updated quaternion.
     pub fn step(&mut self, gyro: &[f64; 3], acc: &[f64; 3], mag: Option<&[f64; 3]>) -> Result<Quat> {
+        self.step_dt(gyro, acc, mag, self.ts)
+    }
+
+    /// One sample `dt` seconds after the previous one; returns the updated quaternion.
+    pub fn step_dt(&mut self, gyro: &[f64; 3], acc: &[f64; 3], mag: Option<&[f64; 3]>, dt: f64) -> Result<Quat> {
+        check_dt(dt)?;
         check_sample(gyro, acc, mag)?;
         let a = unit3(acc, "accelerometer")?;
         let m = mag.map(|m| unit3(m, "magnetometer")).transpose()?;
@@ -211,7 +234,7 @@ impl Ekf {
             }
             return Ok(self.q);
         }
-        self.predict(gyro);
+        self.predict(gyro, dt);
         self.update(&a, &[0.0, 0.0, 1.0], self.opts.acc_noise);
         if let Some(m) = &m {
             match self.mag_ref {
@@ -273,7 +296,14 @@ impl Mahony {
         self.q
     }
 
+    /// One sample at the nominal interval `ts`.
     pub fn step(&mut self, gyro: &[f64; 3], acc: &[f64; 3], mag: Option<&[f64; 3]>) -> Result<Quat> {
+        self.step_dt(gyro, acc, mag, self.ts)
+    }
+
+    /// One sample `dt` seconds after the previous one.
+    pub fn step_dt(&mut self, gyro: &[f64; 3], acc: &[f64; 3], mag: Option<&[f64; 3]>, dt: f64) -> Result<Quat> {
+        check_dt(dt)?;
         check_sample(gyro, acc, mag)?;
         let a = unit3(acc, "accelerometer")?;
         let m = mag.map(|m| unit3(m, "magnetometer")).transpose()?;
@@ -283,7 +313,7 @@ impl Mahony {
             return Ok(self.q);
         }
         // Predict with the gyro, then correct with the measurements of the same instant.
-        let dq = quat::exp_rotvec(&[gyro[0] * self.ts, gyro[1] * self.ts, gyro[2] * self.ts]);
+        let dq = quat::exp_rotvec(&[gyro[0] * dt, gyro[1] * dt, gyro[2] * dt]);
         let qp = quat::normalize(&quat::mul(&self.q, &dq));
         let v = quat::rotate_inv(&qp, &[0.0, 0.0, 1.0]);
         let mut e = cross(&a, &v);
@@ -296,10 +326,10 @@ impl Mahony {
         }
         let mut w = [0.0; 3];
         for j in 0..3 {
-            self.integral[j] += self.ki * e[j] * self.ts;
+            self.integral[j] += self.ki * e[j] * dt;
             w[j] = self.kp * e[j] + self.integral[j];
         }
-        let dq = quat::exp_rotvec(&[w[0] * self.ts, w[1] * self.ts, w[2] * self.ts]);
+        let dq = quat::exp_rotvec(&[w[0] * dt, w[1] * dt, w[2] * dt]);
         self.q = quat::normalize(&quat::mul(&qp, &dq));
         Ok(self.q)
     }
@@ -332,7 +362,14 @@ impl Madgwick {
         self.q
     }
 
+    /// One sample at the nominal interval `ts`.
     pub fn step(&mut self, gyro: &[f64; 3], acc: &[f64; 3], mag: Option<&[f64; 3]>) -> Result<Quat> {
+        self.step_dt(gyro, acc, mag, self.ts)
+    }
+
+    /// One sample `dt` seconds after the previous one.
+    pub fn step_dt(&mut self, gyro: &[f64; 3], acc: &[f64; 3], mag: Option<&[f64; 3]>, dt: f64) -> Result<Quat> {
+        check_dt(dt)?;
         check_sample(gyro, acc, mag)?;
         let a = unit3(acc, "accelerometer")?;
         let m = mag.map(|m| unit3(m, "magnetometer")).transpose()?;
@@ -342,7 +379,7 @@ impl Madgwick {
             return Ok(self.q);
         }
         // Predict with the gyro, then one normalised gradient step at the predicted attitude.
-        let dq = quat::exp_rotvec(&[gyro[0] * self.ts, gyro[1] * self.ts, gyro[2] * self.ts]);
+        let dq = quat::exp_rotvec(&[gyro[0] * dt, gyro[1] * dt, gyro[2] * dt]);
         let q = quat::normalize(&quat::mul(&self.q, &dq));
         let mut grad = [0.0; 4];
         let mut add = |v: &[f64; 3], meas: &[f64; 3]| {
@@ -364,7 +401,7 @@ impl Madgwick {
         // attitude error below ~1e-9 rad) would be blown up to that length, so it counts as zero.
         if gn > 1e-9 {
             for k in 0..4 {
-                qn[k] -= self.beta * self.ts * grad[k] / gn;
+                qn[k] -= self.beta * dt * grad[k] / gn;
             }
         }
         self.q = quat::normalize(&qn);
@@ -375,26 +412,50 @@ impl Madgwick {
 /// Any of the three estimators, for the array form.
 pub trait AttitudeFilter {
     fn step(&mut self, gyro: &[f64; 3], acc: &[f64; 3], mag: Option<&[f64; 3]>) -> Result<Quat>;
+    /// One sample `dt` (s) after the previous one.
+    fn step_dt(&mut self, gyro: &[f64; 3], acc: &[f64; 3], mag: Option<&[f64; 3]>, dt: f64) -> Result<Quat>;
 }
 
 impl AttitudeFilter for Ekf {
     fn step(&mut self, g: &[f64; 3], a: &[f64; 3], m: Option<&[f64; 3]>) -> Result<Quat> {
         Ekf::step(self, g, a, m)
     }
+    fn step_dt(&mut self, g: &[f64; 3], a: &[f64; 3], m: Option<&[f64; 3]>, dt: f64) -> Result<Quat> {
+        Ekf::step_dt(self, g, a, m, dt)
+    }
 }
 impl AttitudeFilter for Mahony {
     fn step(&mut self, g: &[f64; 3], a: &[f64; 3], m: Option<&[f64; 3]>) -> Result<Quat> {
         Mahony::step(self, g, a, m)
+    }
+    fn step_dt(&mut self, g: &[f64; 3], a: &[f64; 3], m: Option<&[f64; 3]>, dt: f64) -> Result<Quat> {
+        Mahony::step_dt(self, g, a, m, dt)
     }
 }
 impl AttitudeFilter for Madgwick {
     fn step(&mut self, g: &[f64; 3], a: &[f64; 3], m: Option<&[f64; 3]>) -> Result<Quat> {
         Madgwick::step(self, g, a, m)
     }
+    fn step_dt(&mut self, g: &[f64; 3], a: &[f64; 3], m: Option<&[f64; 3]>, dt: f64) -> Result<Quat> {
+        Madgwick::step_dt(self, g, a, m, dt)
+    }
 }
 
 /// Runs `filter` over all samples (the loop of the array functions); errors carry the index.
 pub fn run<F: AttitudeFilter>(filter: &mut F, gyro: &[[f64; 3]], acc: &[[f64; 3]], mag: Option<&[[f64; 3]]>) -> Result<Vec<Quat>> {
+    run_dt(filter, gyro, acc, mag, None)
+}
+
+/// [`run`] with one sample interval per sample (s): `dt[k]` is the time from sample `k - 1` to
+/// sample `k` (`dt[0]` is not used); `None` steps at the filter's nominal `ts`. Intervals must be
+/// finite and > 0 (checked before the first step).
+pub fn run_dt<F: AttitudeFilter>(
+    filter: &mut F,
+    gyro: &[[f64; 3]],
+    acc: &[[f64; 3]],
+    mag: Option<&[[f64; 3]]>,
+    dt: Option<&[f64]>,
+) -> Result<Vec<Quat>> {
     if gyro.len() != acc.len() {
         return Err(Error::shape("gyro vs acc samples", acc.len(), gyro.len()));
     }
@@ -403,9 +464,17 @@ pub fn run<F: AttitudeFilter>(filter: &mut F, gyro: &[[f64; 3]], acc: &[[f64; 3]
             return Err(Error::shape("mag vs acc samples", acc.len(), m.len()));
         }
     }
+    if let Some(d) = dt {
+        check_intervals(d, acc.len())?;
+    }
     let mut out = Vec::with_capacity(gyro.len());
     for k in 0..gyro.len() {
-        let q = filter.step(&gyro[k], &acc[k], mag.map(|m| &m[k])).map_err(|e| match e {
+        let m = mag.map(|m| &m[k]);
+        let r = match dt {
+            Some(d) if k > 0 => filter.step_dt(&gyro[k], &acc[k], m, d[k]),
+            _ => filter.step(&gyro[k], &acc[k], m),
+        };
+        let q = r.map_err(|e| match e {
             Error::NonFinite { channel, count, .. } => Error::NonFinite { channel, index: k, count },
             Error::Calibration { reason } => Error::Calibration { reason: format!("sample {k}: {reason}") },
             o => o,
@@ -413,6 +482,18 @@ pub fn run<F: AttitudeFilter>(filter: &mut F, gyro: &[[f64; 3]], acc: &[[f64; 3]
         out.push(q);
     }
     Ok(out)
+}
+
+/// Checks per-sample intervals: `n` of them, each finite and > 0 from index 1 on (`dt[0]`, the
+/// interval before the first sample, is not used).
+pub fn check_intervals(dt: &[f64], n: usize) -> Result<()> {
+    if dt.len() != n {
+        return Err(Error::shape("dt (one interval per sample)", n, dt.len()));
+    }
+    if let Some(k) = dt.iter().skip(1).position(|v| !(v.is_finite() && *v > 0.0)) {
+        return Err(Error::invalid(&format!("dt[{}]", k + 1), dt[k + 1], "sample intervals must be finite and > 0 s"));
+    }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -492,6 +573,47 @@ mod tests {
         let qs = run(&mut md, &vec![[0.0; 3]; n], &a, None).unwrap();
         // The normalised gradient step chatters with amplitude of order beta ts.
         assert!(tilt_err(&qs[n - 1]) < 5.0 * 0.1 * ts, "{}", tilt_err(&qs[n - 1]));
+    }
+
+    #[test]
+    fn irregular_intervals_integrate_to_the_analytic_quaternion() {
+        // Constant body rate w: the exact attitude at time t is exp(w t / 2) whatever the
+        // sampling; intervals alternate 4 ms and 10 ms with a 60 ms gap every 50 samples.
+        let w = [0.3, -0.2, 0.7];
+        let n = 600;
+        let mut dt = vec![0.0; n];
+        let mut t = vec![0.0; n];
+        for k in 1..n {
+            dt[k] = if k % 50 == 0 { 0.06 } else if k % 2 == 0 { 0.004 } else { 0.01 };
+            t[k] = t[k - 1] + dt[k];
+        }
+        let mref = [0.4, 0.0, -0.9];
+        let truth: Vec<Quat> = t.iter().map(|&tk| quat::exp_rotvec(&[w[0] * tk, w[1] * tk, w[2] * tk])).collect();
+        let a: Vec<[f64; 3]> = truth.iter().map(|q| quat::rotate_inv(q, &[0.0, 0.0, 1.0])).collect();
+        let m: Vec<[f64; 3]> = truth.iter().map(|q| quat::rotate_inv(q, &mref)).collect();
+        let g = vec![w; n];
+        let q0 = Some([1.0, 0.0, 0.0, 0.0]);
+        let mut mh = Mahony::new(0.004, 1.0, 0.3, q0).unwrap();
+        let qs = run_dt(&mut mh, &g, &a, Some(&m), Some(&dt)).unwrap();
+        assert!(max_err(&qs[1..], &truth[1..]) < 1e-9, "mahony {}", max_err(&qs[1..], &truth[1..]));
+        let mut ekf = Ekf::new(0.004, q0, EkfOptions::default()).unwrap();
+        let qs = run_dt(&mut ekf, &g, &a, Some(&m), Some(&dt)).unwrap();
+        assert!(max_err(&qs[1..], &truth[1..]) < 1e-6, "ekf {}", max_err(&qs[1..], &truth[1..]));
+        // The nominal interval misses the gaps: an error of the order of |w| * sum(dt - ts).
+        let mut md = Madgwick::new(0.004, 0.0, q0).unwrap();
+        let fixed = run(&mut md, &g, &a, None).unwrap();
+        assert!(max_err(&fixed[1..], &truth[1..]) > 0.5);
+        let mut md = Madgwick::new(0.004, 0.0, q0).unwrap();
+        let qs = run_dt(&mut md, &g, &a, None, Some(&dt)).unwrap();
+        assert!(max_err(&qs[1..], &truth[1..]) < 1e-9, "madgwick {}", max_err(&qs[1..], &truth[1..]));
+        // Bad intervals are refused by index before any step.
+        let mut bad = dt.clone();
+        bad[7] = -0.004;
+        match run_dt(&mut Mahony::new(0.004, 1.0, 0.3, q0).unwrap(), &g, &a, None, Some(&bad)) {
+            Err(Error::InvalidParameter { name, .. }) => assert_eq!(name, "dt[7]"),
+            e => panic!("{e:?}"),
+        }
+        assert!(matches!(run_dt(&mut Mahony::new(0.004, 1.0, 0.3, q0).unwrap(), &g, &a, None, Some(&dt[1..])), Err(Error::Shape { .. })));
     }
 
     #[test]

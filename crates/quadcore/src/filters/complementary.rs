@@ -5,6 +5,12 @@
 //! `pitch_acc = atan(-ax / sqrt(ay^2 + az^2))`. The state starts at the accelerometer angles
 //! of sample 0; for k >= 1, `angle_k = beta (angle_(k-1) + gyro_k ts) + (1 - beta) acc_angle_k`,
 //! roll from gyro x and pitch from gyro y (small-angle, as flown), `beta = tau / (ts + tau)`.
+//!
+//! Time stamps: [`Complementary::step_dt`] and [`complementary_dt`] integrate each sample over
+//! its own interval `dt_k` (s): `angle_k = beta_k (angle_(k-1) + gyro_k dt_k) + (1 - beta_k)
+//! acc_angle_k`, with `beta_k = tau / (dt_k + tau)` when the filter was built from a time
+//! constant ([`Complementary::with_tau`]) and the fixed `beta` otherwise; the pre-filters use
+//! `alpha_k = dt_k / (RC + dt_k)` and `gamma_k = RC / (RC + dt_k)` likewise.
 
 use crate::error::{check_positive, Error, Result};
 
@@ -13,6 +19,7 @@ use crate::error::{check_positive, Error, Result};
 #[derive(Debug, Clone, Copy)]
 pub struct LowPass {
     alpha: f64,
+    rc: f64,
     y: [f64; 3],
     started: bool,
 }
@@ -22,7 +29,17 @@ impl LowPass {
         check_positive("cutoff", cutoff_hz)?;
         check_positive("ts", ts)?;
         let rc = 1.0 / (2.0 * std::f64::consts::PI * cutoff_hz);
-        Ok(LowPass { alpha: ts / (rc + ts), y: [0.0; 3], started: false })
+        Ok(LowPass { alpha: ts / (rc + ts), rc, y: [0.0; 3], started: false })
+    }
+
+    /// One sample `dt` (s) after the previous one: `alpha = dt / (RC + dt)`.
+    #[inline]
+    pub fn step_dt(&mut self, x: &[f64; 3], dt: f64) -> [f64; 3] {
+        let keep = self.alpha;
+        self.alpha = dt / (self.rc + dt);
+        let y = self.step(x);
+        self.alpha = keep;
+        y
     }
 
     #[inline]
@@ -44,6 +61,7 @@ impl LowPass {
 #[derive(Debug, Clone, Copy)]
 pub struct HighPass {
     gamma: f64,
+    rc: f64,
     y: [f64; 3],
     x: [f64; 3],
 }
@@ -53,7 +71,17 @@ impl HighPass {
         check_positive("cutoff", cutoff_hz)?;
         check_positive("ts", ts)?;
         let rc = 1.0 / (2.0 * std::f64::consts::PI * cutoff_hz);
-        Ok(HighPass { gamma: rc / (rc + ts), y: [0.0; 3], x: [0.0; 3] })
+        Ok(HighPass { gamma: rc / (rc + ts), rc, y: [0.0; 3], x: [0.0; 3] })
+    }
+
+    /// One sample `dt` (s) after the previous one: `gamma = RC / (RC + dt)`.
+    #[inline]
+    pub fn step_dt(&mut self, x: &[f64; 3], dt: f64) -> [f64; 3] {
+        let keep = self.gamma;
+        self.gamma = self.rc / (self.rc + dt);
+        let y = self.step(x);
+        self.gamma = keep;
+        y
     }
 
     #[inline]
@@ -146,6 +174,8 @@ pub struct Complementary {
     /// `angle_k = beta angle_(k-1) + (beta ts gyro_k + (1 - beta) acc_angle_k)`.
     bts: f64,
     cb: f64,
+    /// Time constant (s) when built by [`Complementary::with_tau`]: `beta_k = tau / (dt_k + tau)`.
+    tau: Option<f64>,
     angle: [f64; 2],
     started: bool,
     acc_lp: Option<LowPass>,
@@ -170,7 +200,16 @@ impl Complementary {
                 }
             }
         }
-        Ok(Complementary { ts, beta, bts: beta * ts, cb: 1.0 - beta, angle: [0.0; 2], started: false, acc_lp, gyro_lp, gyro_hp })
+        Ok(Complementary { ts, beta, bts: beta * ts, cb: 1.0 - beta, tau: None, angle: [0.0; 2], started: false, acc_lp, gyro_lp, gyro_hp })
+    }
+
+    /// The filter with time constant `tau` (s): `beta = tau / (ts + tau)` at the nominal
+    /// interval, and `beta_k = tau / (dt_k + tau)` in [`Complementary::step_dt`].
+    pub fn with_tau(ts: f64, tau: f64, opts: &ComplementaryOptions) -> Result<Complementary> {
+        let beta = Complementary::beta_from_tau(tau, ts)?;
+        let mut f = Complementary::new(ts, beta, opts)?;
+        f.tau = Some(tau);
+        Ok(f)
     }
 
     /// `beta = tau / (ts + tau)` (eq 5.2), `tau` in s.
@@ -194,6 +233,41 @@ impl Complementary {
             return Err(Error::Calibration { reason: "accelerometer sample with zero norm: roll/pitch undefined".into() });
         }
         Ok(self.fuse(gyro, &aa))
+    }
+
+    /// One sample `dt` (s) after the previous one (see the module documentation).
+    pub fn step_dt(&mut self, gyro: &[f64; 3], acc: &[f64; 3], dt: f64) -> Result<[f64; 2]> {
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(Error::invalid("dt", dt, "sample interval must be finite and > 0 s"));
+        }
+        if gyro.iter().chain(acc.iter()).any(|v| !v.is_finite()) {
+            return Err(Error::NonFinite { channel: "gyro/acc sample".into(), index: 0, count: 1 });
+        }
+        let a = match &mut self.acc_lp {
+            Some(f) => f.step_dt(acc, dt),
+            None => *acc,
+        };
+        let aa = acc_angles(&a);
+        if !(aa[0].is_finite() && aa[1].is_finite()) {
+            return Err(Error::Calibration { reason: "accelerometer sample with zero norm: roll/pitch undefined".into() });
+        }
+        let mut g = *gyro;
+        if let Some(f) = &mut self.gyro_lp {
+            g = f.step_dt(&g, dt);
+        }
+        if let Some(f) = &mut self.gyro_hp {
+            g = f.step_dt(&g, dt);
+        }
+        if !self.started {
+            self.angle = aa;
+            self.started = true;
+        } else {
+            let beta = self.tau.map_or(self.beta, |tau| tau / (dt + tau));
+            for j in 0..2 {
+                self.angle[j] = beta * (self.angle[j] + g[j] * dt) + (1.0 - beta) * aa[j];
+            }
+        }
+        Ok(self.angle)
     }
 
     /// The input term of eq 5.2, `u = beta ts gyro + (1 - beta) acc_angle` (rad).
@@ -237,6 +311,28 @@ fn annotate(e: Error, k: usize) -> Error {
         Error::Calibration { reason } => Error::Calibration { reason: format!("sample {k}: {reason}") },
         o => o,
     }
+}
+
+/// The array form with one interval per sample (s): `dt[k]` is the time from sample `k - 1` to
+/// sample `k` (`dt[0]` is not used); each sample is a [`Complementary::step_dt`] of `filter`
+/// (built by [`Complementary::new`] or [`Complementary::with_tau`]). Errors carry the sample
+/// index (non-finite values: the flat index `3 k + j`, as in [`complementary_into`]).
+pub fn complementary_dt(filter: &mut Complementary, gyro: &[[f64; 3]], acc: &[[f64; 3]], dt: &[f64]) -> Result<Vec<[f64; 2]>> {
+    if gyro.len() != acc.len() {
+        return Err(Error::shape("gyro vs acc samples", acc.len(), gyro.len()));
+    }
+    crate::filters::attitude::check_intervals(dt, acc.len())?;
+    for (name, x) in [("gyro", gyro), ("acc", acc)] {
+        if let Some((index, count)) = first_non_finite(x) {
+            return Err(Error::NonFinite { channel: name.into(), index, count });
+        }
+    }
+    let mut out = Vec::with_capacity(acc.len());
+    for k in 0..acc.len() {
+        let d = if k == 0 { filter.ts } else { dt[k] };
+        out.push(filter.step_dt(&gyro[k], &acc[k], d).map_err(|e| annotate(e, k))?);
+    }
+    Ok(out)
 }
 
 /// Samples per parallel block of the array form.
@@ -408,6 +504,35 @@ mod tests {
         match complementary(&g, &a, 0.01, 0.9, &Default::default()).unwrap_err() {
             Error::Calibration { reason } => assert!(reason.starts_with("sample 33333:"), "{reason}"),
             e => panic!("{e:?}"),
+        }
+    }
+
+    #[test]
+    fn per_sample_intervals_follow_the_recursion() {
+        // Reference: eq 5.2 written out with the interval of each sample and beta_k from tau.
+        let n = 400;
+        let dt: Vec<f64> = (0..n).map(|k| if k % 37 == 0 { 0.03 } else { 0.004 + 0.001 * ((k % 3) as f64) }).collect();
+        let g: Vec<[f64; 3]> = (0..n).map(|k| [(k as f64 * 0.05).sin(), 0.5 * (k as f64 * 0.03).cos(), 0.0]).collect();
+        let a: Vec<[f64; 3]> = (0..n).map(|k| [0.1 * (k as f64 * 0.01).sin(), 0.2, 1.0]).collect();
+        let tau = 0.15;
+        let mut f = Complementary::with_tau(0.004, tau, &Default::default()).unwrap();
+        let out = complementary_dt(&mut f, &g, &a, &dt).unwrap();
+        let mut x = acc_angles(&a[0]);
+        assert_eq!(out[0], x);
+        for k in 1..n {
+            let aa = acc_angles(&a[k]);
+            let b = tau / (dt[k] + tau);
+            x = [b * (x[0] + g[k][0] * dt[k]) + (1.0 - b) * aa[0], b * (x[1] + g[k][1] * dt[k]) + (1.0 - b) * aa[1]];
+            assert!((out[k][0] - x[0]).abs() < 1e-14 && (out[k][1] - x[1]).abs() < 1e-14, "sample {k}");
+        }
+        // Constant intervals equal to ts give the fixed-ts filter (to rounding).
+        let even = vec![0.004; n];
+        let opts = ComplementaryOptions { gyro_lowpass: Some(20.0), acc_lowpass: Some(5.0), ..Default::default() };
+        let mut f = Complementary::new(0.004, 0.97, &opts).unwrap();
+        let a1 = complementary_dt(&mut f, &g, &a, &even).unwrap();
+        let a2 = complementary(&g, &a, 0.004, 0.97, &opts).unwrap();
+        for k in 0..n {
+            assert!((a1[k][0] - a2[k][0]).abs() < 1e-12 && (a1[k][1] - a2[k][1]).abs() < 1e-12);
         }
     }
 

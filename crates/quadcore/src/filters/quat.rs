@@ -36,6 +36,18 @@ pub fn normalize(q: &Quat) -> Quat {
 #[inline]
 pub fn exp_rotvec(theta: &[f64; 3]) -> Quat {
     let a = (theta[0] * theta[0] + theta[1] * theta[1] + theta[2] * theta[2]).sqrt();
+    if !a.is_finite() {
+        // A rotation vector whose squares overflow (|theta| > ~1e154 rad): the angle by scaling.
+        let m = theta[0].abs().max(theta[1].abs()).max(theta[2].abs());
+        let u = [theta[0] / m, theta[1] / m, theta[2] / m];
+        let n = (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).sqrt();
+        let a = m * n;
+        if !a.is_finite() {
+            return [1.0, 0.0, 0.0, 0.0];
+        }
+        let s = (0.5 * a).sin();
+        return [(0.5 * a).cos(), u[0] / n * s, u[1] / n * s, u[2] / n * s];
+    }
     if a < 1e-8 {
         // Taylor series to second order: cos(a/2) ~ 1 - a^2/8, sin(a/2)/a ~ 1/2 - a^2/48.
         let s = 0.5 - a * a / 48.0;
