@@ -30,6 +30,7 @@ from quadid import px4
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 pytestmark = pytest.mark.data
 
+
 def wrap(x):
     return (x + np.pi) % (2 * np.pi) - np.pi
 

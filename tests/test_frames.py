@@ -28,7 +28,9 @@ def flight():
     dur = 24.0
     n = int(round(dur / TS))
     tt = np.arange(n) * TS
-    ref = np.column_stack([15 * np.sin(2 * np.pi * 0.4 * tt), 10 * np.sin(2 * np.pi * 0.25 * tt + 1.0), 40 * np.sin(2 * np.pi * 0.1 * tt)])
+    ref = np.column_stack(
+        [15 * np.sin(2 * np.pi * 0.4 * tt), 10 * np.sin(2 * np.pi * 0.25 * tt + 1.0), 40 * np.sin(2 * np.pi * 0.1 * tt)]
+    )
     # Ball joint at the centre of gravity (rotation only): the accelerometer reads gravity alone,
     # so the estimators' model holds and the remaining error is the integration of time.
     r = qi.quadsim.simulate(dur, mount="ball_joint", reference=ref, throttle=1400.0, sensors={"ideal": True}, seed=3)
@@ -197,7 +199,9 @@ def test_frd_conversion_is_a_rotation_about_x():
     roll, pitch = 0.3, -0.2
     a_flu = np.array([[-np.sin(pitch), np.cos(pitch) * np.sin(roll), np.cos(pitch) * np.cos(roll)]])
     a_frd = a_flu * [1, -1, -1]
-    np.testing.assert_allclose(qf.acc_angles(a_frd, frame="FRD"), [[np.arctan(a_flu[0, 1] / np.hypot(a_flu[0, 0], a_flu[0, 2])), pitch]], atol=1e-12)
+    np.testing.assert_allclose(
+        qf.acc_angles(a_frd, frame="FRD"), [[np.arctan(a_flu[0, 1] / np.hypot(a_flu[0, 0], a_flu[0, 2])), pitch]], atol=1e-12
+    )
     np.testing.assert_array_equal(qf.to_flu(a_frd, "FRD"), a_flu)
     q = qi.px4.attitude_to_flu(np.array([np.cos(0.25), 0.0, np.sin(0.25), 0.0]))  # FRD pitch +0.5 rad
     np.testing.assert_allclose(qf.quaternion_to_euler(q), [0.0, -0.5, 0.0], atol=1e-12)

@@ -91,15 +91,20 @@ def _attitude_raw(key):
     return [raw[f"q[{i}]"].astype(np.float64) for i in range(4)]
 
 
-# Measured RMS roll / pitch differences to PX4's vehicle_attitude [deg], EKF and complementary
-# (defaults, t = the logged time stamps): see the report in the tolerance table below.
-# log: (EKF tolerance, complementary tolerance) in deg RMS, each axis.
+# RMS roll / pitch differences to PX4's vehicle_attitude [deg] measured with the defaults and
+# t = the logged time stamps (EKF; complementary):
+#   sample    0.12 / 0.11; 0.22 / 0.23   (moved by hand: attitude 2.5 / 1.7 deg RMS, 43 / 16 p-p)
+#   appended  0.05 / 0.05; 0.08 / 0.07   (static on the ground)
+#   small     0.05 / 0.04; 0.04 / 0.04   (static)
+#   events    0.03 / 0.05; 0.09 / 0.10   (static)
+#   test      0.80 / 0.52; 0.87 / 0.97   (bench log: 0.7 / 0.9 deg RMS of motion, 5 / 7 p-p)
+# Tolerances about 2.5-5 times the measured figures; a sign error of the frame is 180 deg.
 TOL = {
     "sample": (0.5, 0.75),
-    "appended": (2.0, 2.0),
-    "small": (2.0, 2.0),
-    "events": (2.0, 2.0),
-    "test": (2.0, 2.0),
+    "appended": (0.25, 0.3),
+    "small": (0.25, 0.25),
+    "events": (0.25, 0.4),
+    "test": (2.0, 2.5),
 }
 
 

@@ -77,7 +77,9 @@ TIME_EXTRAS = [
 def entries():
     g1, a1, m1 = GYRO[3].copy(), ACC[3].copy(), MAG[3].copy()
     out = [
-        Entry("acc_angles", qf.acc_angles, (ACC,), {"frame": "FLU"}, extra=[("arg0", ZERO_ACC), ("arg0", FRD_ACC)] + FRAME_EXTRAS),
+        Entry(
+            "acc_angles", qf.acc_angles, (ACC,), {"frame": "FLU"}, extra=[("arg0", ZERO_ACC), ("arg0", FRD_ACC)] + FRAME_EXTRAS
+        ),
         Entry(
             "complementary",
             qf.complementary,
@@ -87,13 +89,25 @@ def entries():
         ),
         Entry("complementary fixed ts", qf.complementary, (GYRO, ACC, TS), {"beta": 0.97, "gyro_highpass": 0.5}),
         Entry("Complementary", qf.Complementary, (TS,), {"beta": 0.97, "gyro_cutoff": 20.0, "frame": "FRD"}),
-        Entry("Complementary.step", _cstream, (g1, a1), {"dt": 0.01}, extra=[("arg1", [0.0, 0.0, -9.8]), ("arg1", [0.0, 0.0, 0.0])]),
+        Entry(
+            "Complementary.step", _cstream, (g1, a1), {"dt": 0.01}, extra=[("arg1", [0.0, 0.0, -9.8]), ("arg1", [0.0, 0.0, 0.0])]
+        ),
         Entry("propose_cutoffs", _cutoff_methods, (ACC[:, 0] + np.sin(0.9 * _k), 250.0)),
         Entry("propose_cutoffs kw", qf.propose_cutoffs, (GYRO,), {"fs": 250.0, "energy": 0.9, "factor": 4.0, "nperseg": 32}),
         Entry("KalmanFilter", qf.KalmanFilter, (A, B, C, QN, R), {"x0": np.zeros(2), "P0": np.eye(2)}),
         Entry("KalmanFilter.step", _kf_step, (np.array([0.3]), np.array([0.1]))),
-        Entry("KalmanFilter.filter", _kf_filter, (Y, U), extra=[("arg0", np.ones((N, 2))), ("arg0", np.ones((2, N))), ("arg1", np.ones((N - 1, 1)))]),
-        Entry("quaternion_to_euler", qf.quaternion_to_euler, (Q,), extra=[("arg0", np.ascontiguousarray(Q[:8].T)), ("arg0", np.zeros((3, 4)))]),
+        Entry(
+            "KalmanFilter.filter",
+            _kf_filter,
+            (Y, U),
+            extra=[("arg0", np.ones((N, 2))), ("arg0", np.ones((2, N))), ("arg1", np.ones((N - 1, 1)))],
+        ),
+        Entry(
+            "quaternion_to_euler",
+            qf.quaternion_to_euler,
+            (Q,),
+            extra=[("arg0", np.ascontiguousarray(Q[:8].T)), ("arg0", np.zeros((3, 4)))],
+        ),
         Entry("to_flu", qf.to_flu, (ACC,), {"frame": "FRD", "name": "acc"}),
     ]
     for name, fn, cls, kw in (
@@ -108,7 +122,13 @@ def entries():
                 fn,
                 (GYRO, ACC),
                 {"t": T, "mag": MAG, "q0": q0, "frame": "FLU", **kw},
-                extra=[("arg1", ZERO_ACC), ("arg1", FRD_ACC), ("q0", np.ascontiguousarray(Q[:4].T)), ("q0", q0[:, None]), ("ts", 0.004)]
+                extra=[
+                    ("arg1", ZERO_ACC),
+                    ("arg1", FRD_ACC),
+                    ("q0", np.ascontiguousarray(Q[:4].T)),
+                    ("q0", q0[:, None]),
+                    ("ts", 0.004),
+                ]
                 + FRAME_EXTRAS
                 + TIME_EXTRAS,
             )

@@ -44,7 +44,7 @@ from typing import Any, List, Optional, Tuple, Union
 import numpy as np
 
 from . import _core
-from ._arrays import as_float_array, positive
+from ._arrays import as_float_array, nonneg_int, positive
 from .errors import (
     CalibrationError,
     FrameError,
@@ -177,7 +177,7 @@ def _check_gravity(acc: np.ndarray, gyro: Optional[np.ndarray], check: bool, nam
         err = FrameError(
             f"{name}: gravity reads along body -z on the first {n_still} quasi-static samples (mean unit specific force "
             f"({mean[0]:.3f}, {mean[1]:.3f}, {mean[2]:.3f})): this is forward-right-down (FRD, e.g. PX4) data, while quadid's "
-            f"body frame is forward-left-up (FLU, +g on z at rest). Fix: pass frame=\"FRD\" (converts x, -y, -z), or negate "
+            f'body frame is forward-left-up (FLU, +g on z at rest). Fix: pass frame="FRD" (converts x, -y, -z), or negate '
             "the y and z columns of the gyro, accelerometer and magnetometer; check_frame=False skips this check "
             "(a vehicle that starts upside down)"
         )
@@ -212,7 +212,8 @@ def _times(t: Any, ts: Any, n: int) -> Tuple[float, Optional[np.ndarray]]:
         raise TimestampError(f"t: the interval t[{k}] - t[{k - 1}] overflows float64")
     nominal = float(np.median(d))
     thr = GAP_FACTOR * nominal
-    gaps = np.flatnonzero(d > thr)
+    # 1e-9 relative: an interval of exactly 3 periods stays one whatever the rounding of t.
+    gaps = np.flatnonzero(d > thr * (1.0 + 1e-9))
     if gaps.size:
         big = int(gaps[np.argmax(d[gaps])])
         w = TimeGapWarning(
@@ -396,7 +397,9 @@ class CutoffProposal:
     power), ``cutoff`` (= ``factor * f_max``), ``fs``, ``satisfied`` (``cutoff < fs / 2``),
     ``freqs`` and ``psd`` (Welch)."""
 
-    def __init__(self, f_max: float, cutoff: float, fs: float, factor: float, energy: float, freqs: np.ndarray, psd: np.ndarray):
+    def __init__(
+        self, f_max: float, cutoff: float, fs: float, factor: float, energy: float, freqs: np.ndarray, psd: np.ndarray
+    ) -> None:
         self.f_max, self.cutoff, self.fs, self.factor, self.energy = f_max, cutoff, fs, factor, energy
         self.freqs, self.psd = freqs, psd
         self.satisfied = bool(cutoff < fs / 2.0)
@@ -444,8 +447,10 @@ def propose_cutoffs(
         a = a[:, None]
     if a.ndim != 2:
         raise ShapeError(f"x: expected (N,) or (N, channels), got {a.shape}")
+    if np.max(np.abs(a)) > 1e150:
+        raise InvalidParameterError("x: magnitudes above 1e150 overflow the power spectrum; rescale the signal")
     n = a.shape[0]
-    seg = min(n, 256) if nperseg is None else int(nperseg)
+    seg = min(n, 256) if nperseg is None else nonneg_int(nperseg, "nperseg")
     if seg < 8 or seg > n:
         raise InvalidParameterError(f"nperseg = {nperseg!r}: must be in [8, {n}]")
     f, p = signal.welch(a - a.mean(axis=0), fs=fs, nperseg=seg, axis=0)

@@ -53,7 +53,6 @@ pyulog is imported only inside the ``read_*`` functions.
 from __future__ import annotations
 
 import os
-
 from typing import Any, Dict, List, Optional, Union
 
 import numpy as np
@@ -98,7 +97,7 @@ def metric_definition(ver_sw_release: Any) -> str:
         raise InvalidParameterError("ver_sw_release: unknown PX4 version; choose the definition explicitly")
     try:
         v = int(ver_sw_release)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise InvalidParameterError(f"ver_sw_release = {ver_sw_release!r}: expected the integer ULog field") from None
     major, minor = (v >> 24) & 0xFF, (v >> 16) & 0xFF
     if v <= 0 or major == 0:
@@ -171,7 +170,7 @@ def diff_power_from_psd(f: Any, pxx: Any, fs: float) -> float:
     fa = as_float_array(f, "f", ndim=1, min_len=2)
     pa = as_float_array(pxx, "pxx")
     fs = positive(fs, "fs")
-    if pa.shape[-1] != fa.shape[0]:
+    if pa.ndim == 0 or pa.shape[-1] != fa.shape[0]:
         raise ShapeError(f"pxx: last axis must have {fa.shape[0]} values (the length of f), got {pa.shape}")
     with np.errstate(over="ignore", invalid="ignore"):
         df = float(fa[1] - fa[0])

@@ -177,7 +177,14 @@ impl PyEkf {
     }
 
     #[pyo3(signature = (gyro, acc, mag=None, dt=None))]
-    fn step(&mut self, py: Python<'_>, gyro: [f64; 3], acc: [f64; 3], mag: Option<[f64; 3]>, dt: Option<f64>) -> PyResult<(f64, f64, f64, f64)> {
+    fn step(
+        &mut self,
+        py: Python<'_>,
+        gyro: [f64; 3],
+        acc: [f64; 3],
+        mag: Option<[f64; 3]>,
+        dt: Option<f64>,
+    ) -> PyResult<(f64, f64, f64, f64)> {
         let dt = dt.unwrap_or(self.inner.ts);
         let q = self.inner.step_dt(&gyro, &acc, mag.as_ref(), dt).map_err(|e| to_pyerr(py, &e))?;
         Ok((q[0], q[1], q[2], q[3]))
@@ -232,7 +239,14 @@ impl PyMahony {
     }
 
     #[pyo3(signature = (gyro, acc, mag=None, dt=None))]
-    fn step(&mut self, py: Python<'_>, gyro: [f64; 3], acc: [f64; 3], mag: Option<[f64; 3]>, dt: Option<f64>) -> PyResult<(f64, f64, f64, f64)> {
+    fn step(
+        &mut self,
+        py: Python<'_>,
+        gyro: [f64; 3],
+        acc: [f64; 3],
+        mag: Option<[f64; 3]>,
+        dt: Option<f64>,
+    ) -> PyResult<(f64, f64, f64, f64)> {
         let dt = dt.unwrap_or(self.inner.ts);
         let q = self.inner.step_dt(&gyro, &acc, mag.as_ref(), dt).map_err(|e| to_pyerr(py, &e))?;
         Ok((q[0], q[1], q[2], q[3]))
@@ -280,7 +294,14 @@ impl PyMadgwick {
     }
 
     #[pyo3(signature = (gyro, acc, mag=None, dt=None))]
-    fn step(&mut self, py: Python<'_>, gyro: [f64; 3], acc: [f64; 3], mag: Option<[f64; 3]>, dt: Option<f64>) -> PyResult<(f64, f64, f64, f64)> {
+    fn step(
+        &mut self,
+        py: Python<'_>,
+        gyro: [f64; 3],
+        acc: [f64; 3],
+        mag: Option<[f64; 3]>,
+        dt: Option<f64>,
+    ) -> PyResult<(f64, f64, f64, f64)> {
         let dt = dt.unwrap_or(self.inner.ts);
         let q = self.inner.step_dt(&gyro, &acc, mag.as_ref(), dt).map_err(|e| to_pyerr(py, &e))?;
         Ok((q[0], q[1], q[2], q[3]))

@@ -584,7 +584,13 @@ mod tests {
         let mut dt = vec![0.0; n];
         let mut t = vec![0.0; n];
         for k in 1..n {
-            dt[k] = if k % 50 == 0 { 0.06 } else if k % 2 == 0 { 0.004 } else { 0.01 };
+            dt[k] = if k % 50 == 0 {
+                0.06
+            } else if k % 2 == 0 {
+                0.004
+            } else {
+                0.01
+            };
             t[k] = t[k - 1] + dt[k];
         }
         let mref = [0.4, 0.0, -0.9];

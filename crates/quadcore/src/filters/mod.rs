@@ -15,5 +15,7 @@ pub mod kalman;
 pub mod quat;
 
 pub use attitude::{check_intervals, check_unit_quaternion, run, run_dt, AttitudeFilter, Ekf, EkfOptions, Madgwick, Mahony};
-pub use complementary::{acc_angles, complementary, complementary_dt, complementary_into, Complementary, ComplementaryOptions, HighPass, LowPass};
+pub use complementary::{
+    acc_angles, complementary, complementary_dt, complementary_into, Complementary, ComplementaryOptions, HighPass, LowPass,
+};
 pub use kalman::KalmanFilter;
