@@ -27,8 +27,9 @@ Conventions (``CONVENTIONS.md``)
 - Time: either a nominal interval ``ts`` [s] or per-sample time stamps ``t`` [s] (finite,
   strictly increasing, one per sample); with ``t`` each step integrates over its own interval
   ``t[k] - t[k-1]`` (in Rust), and a :class:`~quadid.errors.TimeGapWarning` reports intervals
-  above 3 times the median interval (count, largest, first time). Streaming ``step`` takes an
-  optional ``dt`` [s] (the interval since the previous sample; default ``ts``).
+  above 3 times the median interval (count, largest and where). With ``q0`` the first sample
+  is one interval (``ts``, or the median interval of ``t``) after ``q0``. Streaming ``step``
+  takes an optional ``dt`` [s] (the interval since the previous sample; default ``ts``).
 - Without ``q0`` the attitude filters start from the first accelerometer (and magnetometer)
   sample (yaw 0 without a magnetometer; with one, the horizontal field defines world +x).
 
@@ -52,6 +53,7 @@ from .errors import (
     ShapeError,
     TimeGapWarning,
     TimestampError,
+    TooShortError,
     UnstableSimulationError,
 )
 
@@ -186,7 +188,8 @@ def _check_gravity(acc: np.ndarray, gyro: Optional[np.ndarray], check: bool, nam
 
 
 def _times(t: Any, ts: Any, n: int) -> Tuple[float, Optional[np.ndarray]]:
-    """Nominal interval [s] and per-sample intervals (N,) [s] (``dt[0]`` = nominal, unused)."""
+    """Nominal interval [s] and per-sample intervals (N,) [s]; ``dt[0]`` (from ``q0`` to sample 0,
+    used only with ``q0``) is the median interval."""
     if t is None:
         if ts is None:
             raise InvalidParameterError("ts: give the sample interval ts [s] or per-sample time stamps t [s]")
@@ -197,7 +200,7 @@ def _times(t: Any, ts: Any, n: int) -> Tuple[float, Optional[np.ndarray]]:
     if tt.shape[0] != n:
         raise ShapeError(f"t: expected shape ({n},) (one time stamp [s] per sample), got {tt.shape}")
     if n < 2:
-        return 1.0, np.ones(n)
+        raise TooShortError(f"t: {n} time stamp(s) define no sample interval; give ts for a single sample")
     with np.errstate(over="ignore", invalid="ignore"):
         d = np.diff(tt)
     bad = np.flatnonzero(~(d > 0))

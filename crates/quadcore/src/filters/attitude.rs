@@ -10,8 +10,7 @@
 //!
 //! Time: every filter integrates the gyro over the interval `dt` (s) that ends at the current
 //! sample. `step` uses the nominal `ts`; `step_dt` takes the true interval of that sample (a log
-//! with gaps), and [`run_dt`] takes one interval per sample (`dt[0]`, before the first sample,
-//! is not used: the first sample initialises the attitude).
+//! with gaps), and [`run_dt`] takes one interval per sample.
 
 use nalgebra::{SMatrix, SVector};
 
@@ -447,8 +446,9 @@ pub fn run<F: AttitudeFilter>(filter: &mut F, gyro: &[[f64; 3]], acc: &[[f64; 3]
 }
 
 /// [`run`] with one sample interval per sample (s): `dt[k]` is the time from sample `k - 1` to
-/// sample `k` (`dt[0]` is not used); `None` steps at the filter's nominal `ts`. Intervals must be
-/// finite and > 0 (checked before the first step).
+/// sample `k` (`dt[0]`, from the initial attitude `q0` to sample 0, matters only when the
+/// filter was given `q0`; otherwise sample 0 initialises the attitude); `None` steps at the
+/// filter's nominal `ts`. Intervals must be finite and > 0 (checked before the first step).
 pub fn run_dt<F: AttitudeFilter>(
     filter: &mut F,
     gyro: &[[f64; 3]],
@@ -471,8 +471,8 @@ pub fn run_dt<F: AttitudeFilter>(
     for k in 0..gyro.len() {
         let m = mag.map(|m| &m[k]);
         let r = match dt {
-            Some(d) if k > 0 => filter.step_dt(&gyro[k], &acc[k], m, d[k]),
-            _ => filter.step(&gyro[k], &acc[k], m),
+            Some(d) => filter.step_dt(&gyro[k], &acc[k], m, d[k]),
+            None => filter.step(&gyro[k], &acc[k], m),
         };
         let q = r.map_err(|e| match e {
             Error::NonFinite { channel, count, .. } => Error::NonFinite { channel, index: k, count },
@@ -484,14 +484,13 @@ pub fn run_dt<F: AttitudeFilter>(
     Ok(out)
 }
 
-/// Checks per-sample intervals: `n` of them, each finite and > 0 from index 1 on (`dt[0]`, the
-/// interval before the first sample, is not used).
+/// Checks per-sample intervals: `n` of them, each finite and > 0.
 pub fn check_intervals(dt: &[f64], n: usize) -> Result<()> {
     if dt.len() != n {
         return Err(Error::shape("dt (one interval per sample)", n, dt.len()));
     }
-    if let Some(k) = dt.iter().skip(1).position(|v| !(v.is_finite() && *v > 0.0)) {
-        return Err(Error::invalid(&format!("dt[{}]", k + 1), dt[k + 1], "sample intervals must be finite and > 0 s"));
+    if let Some(k) = dt.iter().position(|v| !(v.is_finite() && *v > 0.0)) {
+        return Err(Error::invalid(&format!("dt[{k}]"), dt[k], "sample intervals must be finite and > 0 s"));
     }
     Ok(())
 }
@@ -581,8 +580,9 @@ mod tests {
         // sampling; intervals alternate 4 ms and 10 ms with a 60 ms gap every 50 samples.
         let w = [0.3, -0.2, 0.7];
         let n = 600;
-        let mut dt = vec![0.0; n];
-        let mut t = vec![0.0; n];
+        // dt[0] = 4 ms: the filters start from q0 = identity one interval before sample 0.
+        let mut dt = vec![0.004; n];
+        let mut t = vec![0.004; n];
         for k in 1..n {
             dt[k] = if k % 50 == 0 {
                 0.06

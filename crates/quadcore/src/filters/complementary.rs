@@ -314,7 +314,8 @@ fn annotate(e: Error, k: usize) -> Error {
 }
 
 /// The array form with one interval per sample (s): `dt[k]` is the time from sample `k - 1` to
-/// sample `k` (`dt[0]` is not used); each sample is a [`Complementary::step_dt`] of `filter`
+/// sample `k` (`dt[0]` only enters the pre-filters' first step; sample 0 initialises the
+/// angles); each sample is a [`Complementary::step_dt`] of `filter`
 /// (built by [`Complementary::new`] or [`Complementary::with_tau`]). Errors carry the sample
 /// index (non-finite values: the flat index `3 k + j`, as in [`complementary_into`]).
 pub fn complementary_dt(filter: &mut Complementary, gyro: &[[f64; 3]], acc: &[[f64; 3]], dt: &[f64]) -> Result<Vec<[f64; 2]>> {
@@ -329,8 +330,7 @@ pub fn complementary_dt(filter: &mut Complementary, gyro: &[[f64; 3]], acc: &[[f
     }
     let mut out = Vec::with_capacity(acc.len());
     for k in 0..acc.len() {
-        let d = if k == 0 { filter.ts } else { dt[k] };
-        out.push(filter.step_dt(&gyro[k], &acc[k], d).map_err(|e| annotate(e, k))?);
+        out.push(filter.step_dt(&gyro[k], &acc[k], dt[k]).map_err(|e| annotate(e, k))?);
     }
     Ok(out)
 }
