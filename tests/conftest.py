@@ -13,7 +13,9 @@ try:
 except ImportError:  # pragma: no cover
     pass
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+# The shared third-party data sits beside the repository (../shared/data); QUADID_SHARED_DATA
+# points elsewhere (a second checkout, a worktree).
+DATA = Path(os.environ.get("QUADID_SHARED_DATA", Path(__file__).resolve().parents[2] / "shared" / "data"))
 
 
 @pytest.fixture

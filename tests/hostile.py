@@ -170,7 +170,11 @@ def hostile_values(valid: Any, tmp: str) -> List[Tuple[str, Any]]:
         return _arrays_like(valid)
     if isinstance(valid, (list, tuple)) and valid and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in valid):
         arr = np.asarray(valid, dtype=float)
-        vals = [(f"sequence {k}", x) for k, x in _arrays_like(arr) if k in ("nan", "inf", "1e300", "empty 1-D", "3-D", "strings", "None", "string")]
+        vals = [
+            (f"sequence {k}", x)
+            for k, x in _arrays_like(arr)
+            if k in ("nan", "inf", "1e300", "empty 1-D", "3-D", "strings", "None", "string")
+        ]
         vals += [("negative entries", [-abs(float(x)) - 1.0 for x in valid]), ("one longer", list(valid) + [valid[-1]])]
         return vals
     return [("None", None), ("string", "abc"), ("nan", math.nan)]
@@ -247,7 +251,9 @@ def _allowed(path: str, nan_ok: Sequence[str]) -> bool:
     return any(path == p or path.startswith(p + ".") or path.startswith(p + "[") for p in nan_ok)
 
 
-def run_case(entry: Entry, args: Sequence[Any], kwargs: Dict[str, Any], arg: str, case: str, check_output: bool) -> Optional[Failure]:
+def run_case(
+    entry: Entry, args: Sequence[Any], kwargs: Dict[str, Any], arg: str, case: str, check_output: bool
+) -> Optional[Failure]:
     snaps = [(a, _snapshot(a)) for a in list(args) + list(kwargs.values())]
     t0 = time.perf_counter()
     if arg == "<valid>":

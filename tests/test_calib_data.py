@@ -16,15 +16,14 @@ Model differences (why the comparisons are on invariants, not on every parameter
 """
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 import quadid.calib as qc
+from conftest import DATA  # noqa: E402
 from quadid.errors import IllConditionedWarning
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 pytestmark = pytest.mark.data
 
 

@@ -19,15 +19,13 @@ the measured difference for build and platform differences and stay well below t
 so an estimator that ignored the motion (or had a frame sign wrong) fails.
 """
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 import quadid.filters as qf
+from conftest import DATA  # noqa: E402
 from quadid import px4
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 pytestmark = pytest.mark.data
 
 

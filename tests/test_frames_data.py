@@ -8,16 +8,15 @@ computation; every figure quoted below was measured on these files (see each tes
 """
 
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 import quadid.filters as qf
+from conftest import DATA  # noqa: E402
 from quadid import px4
 from quadid.errors import FrameError, TimeGapWarning
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 pytestmark = pytest.mark.data
 
 LOGS = {

@@ -2,16 +2,14 @@
 quadid.px4, with the cases of the frames-and-time work as extras: (4, N) quaternions, FRD data
 given as FLU, zero accelerometer samples, bad time stamps and frame names."""
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 import quadid.filters as qf
 import quadid.px4 as px4
+from conftest import DATA  # noqa: E402
 from hostile import Entry, Path_, assert_clean
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 SMALL_ULOG = DATA / "px4-ulog-pyulog-samples" / "sample_log_small.ulg"
 
 N = 64

@@ -39,7 +39,6 @@ of the three gyro axes summed:
 import csv
 import functools
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -47,9 +46,9 @@ import scipy.signal as ss
 
 import quadid.px4 as px4
 import quadid.vibration as v
+from conftest import DATA  # noqa: E402
 from quadid.errors import DTypeError, InvalidParameterError, LogFormatError, NonFiniteError, ShapeError, TooShortError
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 PX4_LOGS = {
     "test": "px4-ulog-robologs-fmuv5/test.ulg",
     "small": "px4-ulog-pyulog-samples/sample_log_small.ulg",

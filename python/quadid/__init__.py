@@ -24,6 +24,7 @@ from .errors import (
     DegenerateGeometryError,
     DTypeError,
     ExcitationError,
+    FrameError,
     IdentificationError,
     InternalError,
     InvalidParameterError,
@@ -34,6 +35,7 @@ from .errors import (
     RankDeficientError,
     ResourceLimitError,
     ShapeError,
+    TimeGapWarning,
     TooShortError,
     UnstableSimulationError,
 )
@@ -119,6 +121,8 @@ __all__ = [
     "LogFormatError",
     "InternalError",
     "QuadidWarning",
+    "FrameError",
+    "TimeGapWarning",
 ]
 
 
