@@ -116,3 +116,120 @@ def test_demo_end_to_end(tmp_path):
     assert isinstance(m, qi.PolyModel) and m.nk == 1
     assert qi.load(tmp_path / "d" / "tuned_gains.json").gains == s["control"]["ga"]["gains"]
     assert not [p for p in (tmp_path / "d").iterdir() if p.name.startswith(".")]  # no temporary files left
+
+
+def _tiny_csv(tmp_path):
+    rng = np.random.default_rng(2)
+    u = np.sign(rng.standard_normal(600))
+    y = simulate_arx([1.0, -0.6], [[0.0, 1.0]], u, 0.02 * rng.standard_normal(600))
+    p = tmp_path / "d.csv"
+    with open(p, "w") as f:
+        f.write("rate,u_roll,other\n")
+        for a, b in zip(y, u):
+            f.write(f"{float(a)!r},{float(b)!r},0\n")
+    return str(p)
+
+
+@pytest.mark.parametrize(
+    "extra, match",
+    [
+        (["--y", "other"], "--y given 2 times"),
+        (["--val", "VAL", "--split", "0.5"], "--val and --split"),
+        (["--ts", "0.01"], "--ts given more than once"),
+        (["--na", "1:2"], "--na given more than once"),
+        (["--criterion", "val_fit"], "needs validation data"),
+    ],
+)
+def test_identify_refuses_options_it_would_ignore(tmp_path, capsys, extra, match):
+    f = _tiny_csv(tmp_path)
+    extra = [f if x == "VAL" else x for x in extra]
+    rc = main(
+        ["identify", f, "--y", "rate", "--u", "u_roll", "--ts", "0.004", "--na", "1:2", "--nb", "1:2", "--nk", "1:2"] + extra
+    )
+    assert rc == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert match in err[-1]
+
+
+def test_version_and_help_texts(capsys):
+    assert main(["--version"]) == 0
+    assert capsys.readouterr().out.strip() == f"quadid {qi.__version__}"
+    from quadid.cli import build_parser
+
+    p = build_parser()
+    assert p.description
+    sub = next(a for a in p._actions if a.__class__.__name__ == "_SubParsersAction")
+    for verb in ("identify", "demo"):
+        sp = sub.choices[verb]
+        assert sp.description, verb
+        for action in sp._actions:
+            assert action.help, (verb, action.dest)
+    for action in p._actions:
+        assert action.help, action.dest
+    assert main(["identify", "--help"]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert "1:10 means 1, 2, ..., 10" in text and "CSV layout" in text
+
+
+def test_identify_reports_statuses_edges_and_both_aics(tmp_path, capsys):
+    f = _tiny_csv(tmp_path)
+    rc = main(
+        [
+            "identify",
+            f,
+            "--y",
+            "rate",
+            "--u",
+            "u_roll",
+            "--ts",
+            "0.004",
+            "--na",
+            "0:1",
+            "--nb",
+            "1:2",
+            "--nk",
+            "1:2",
+            "--json",
+            "--split",
+            "0.6",
+        ]
+    )
+    assert rc == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["best"]["n_obs"] >= out["best"]["n_sweep"] and "aic_sweep" in out["best"]
+    assert sum(out["status_counts"].values()) == out["structures"] == 8
+    # The truth (na = 1, nb = 1, nk = 1) sits on the upper na bound of 0:1: a warning says so.
+    assert any(e["order"] == "na" and e["bound"] == "upper" for e in out["edges"])
+    assert out["validation"]["mode"] == "simulation" and out["validation"]["rms"] > 0
+    rc = main(["identify", f, "--y", "rate", "--u", "u_roll", "--ts", "0.004", "--na", "0:1", "--nb", "1:2", "--nk", "1:2"])
+    text = capsys.readouterr().out
+    assert rc == 0 and "status:" in text and "widen the na grid upward" in text and "AIC (N=" in text
+
+
+def test_identify_to_a_device_is_refused(tmp_path, capsys):
+    f = _tiny_csv(tmp_path)
+    rc = main(
+        [
+            "identify",
+            f,
+            "--y",
+            "rate",
+            "--u",
+            "u_roll",
+            "--ts",
+            "0.004",
+            "--na",
+            "1",
+            "--nb",
+            "1",
+            "--nk",
+            "1",
+            "--out",
+            "/dev/null",
+        ]
+    )
+    assert rc == 2 and "regular files only" in capsys.readouterr().err
+    import os
+    import stat
+
+    assert stat.S_ISCHR(os.stat("/dev/null").st_mode)

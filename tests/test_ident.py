@@ -106,7 +106,7 @@ def test_sweep_matches_brute_force_numpy_loop(arx_system):
     assert len(sw.table) == len(ref)
     for row, (na, nb, nk, aic) in zip(sw.table, ref):
         assert (row["na"], row["nb"], row["nk"]) == (na, nb, nk)
-        assert row["aic"] == pytest.approx(aic, abs=1e-6 * abs(aic))
+        assert row["aic_sweep"] == pytest.approx(aic, abs=1e-6 * abs(aic))
     best_ref = min(ref, key=lambda r: r[3])
     assert (sw.best.na, sw.best.nb, sw.best.nk) == best_ref[:3]
     # The chosen structure contains the true one (na = 2, input lags 2..3).
@@ -140,7 +140,7 @@ def test_miso_sweep_matches_numpy():
         X, Y = regressor(y, u, row["na"], [row["nb"]] * 2, [row["nk"]] * 2, t0=t0)
         theta, rss, *_ = np.linalg.lstsq(X, Y, rcond=None)
         np.testing.assert_allclose(sw.model(i).params, theta, rtol=1e-8, atol=1e-11)
-        assert row["loss"] == pytest.approx(rss[0] / len(Y), rel=1e-8)
+        assert row["loss_sweep"] == pytest.approx(rss[0] / len(Y), rel=1e-8)
     assert (sw.best.na, sw.best.nb, sw.best.nk) == (1, (2, 2), (1, 1))
 
 

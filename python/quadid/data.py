@@ -1,13 +1,61 @@
-"""Input-output data for identification: :class:`IdData`."""
+"""Input-output data for identification: :class:`IdData`.
+
+Sample times agree when ``|ts_a - ts_b| <= TS_RTOL * max(ts_a, ts_b)`` (relative tolerance
+``TS_RTOL = 1e-6``, see CONVENTIONS.md): data read from logs whose time stamps were averaged
+into a sample time still combine, a different rate never does.
+"""
 
 from __future__ import annotations
 
+import math
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
 from ._arrays import as_float_array, positive
 from .errors import InvalidParameterError, ShapeError, TooShortError
+
+__all__ = ["IdData", "TS_RTOL", "MAX_CHANNELS", "same_ts"]
+
+#: Relative tolerance within which two sample times are the same (see module docstring).
+TS_RTOL = 1e-6
+
+#: Largest number of input channels of one data set.
+MAX_CHANNELS = 1000
+
+
+def __dir__() -> List[str]:
+    return sorted(__all__)
+
+
+def same_ts(a: float, b: float) -> bool:
+    """True when sample times ``a`` and ``b`` agree within :data:`TS_RTOL` (relative)."""
+    return abs(a - b) <= TS_RTOL * max(abs(a), abs(b))
+
+
+def _names(value: Any, n: int, name: str, default: List[str]) -> List[str]:
+    if value is None:
+        return list(default)
+    if isinstance(value, str) or not isinstance(value, (list, tuple)):
+        raise InvalidParameterError(f"{name} = {value!r}: expected a list of {n} channel name(s)")
+    out = list(value)
+    if len(out) != n:
+        raise ShapeError(f"{name}: {n} name(s) expected, got {len(out)}")
+    for v in out:
+        if not isinstance(v, str) or not v.strip():
+            raise InvalidParameterError(f"{name}: every channel name must be a non-empty string, got {v!r}")
+    if len(set(out)) != len(out):
+        raise InvalidParameterError(f"{name}: channel names must be distinct, got {out}")
+    return out
+
+
+def _finite_float(value: Any, name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise InvalidParameterError(f"{name} = {value!r}: must be a finite number")
+    v = float(value)
+    if not math.isfinite(v):
+        raise InvalidParameterError(f"{name} = {value!r}: must be finite")
+    return v
 
 
 class IdData:
@@ -41,6 +89,7 @@ class IdData:
         t_start: float = 0.0,
     ) -> None:
         self.ts = positive(ts, "ts")
+        t0 = _finite_float(t_start, "t_start")
         y = as_float_array(y, "y")
         if y.ndim == 2 and y.shape[1] == 1:
             y = y[:, 0].copy()
@@ -59,16 +108,19 @@ class IdData:
             raise TooShortError(f"IdData needs at least 2 samples, got {y.shape[0]}")
         if u.shape[1] == 0:
             raise ShapeError("u has no input channel")
+        if u.shape[1] > MAX_CHANNELS:
+            raise ShapeError(f"u has {u.shape[1]} input channels (more than {MAX_CHANNELS}); inputs go in columns")
         self._y: List[np.ndarray] = [y]
         self._u: List[np.ndarray] = [u]
-        self._t_start: List[float] = [float(t_start)]
+        self._t_start: List[float] = [t0]
         nu = u.shape[1]
-        self.output_names = list(output_names) if output_names is not None else ["y"]
-        self.input_names = list(input_names) if input_names is not None else [f"u{i}" for i in range(nu)]
-        if len(self.output_names) != 1:
-            raise ShapeError(f"output_names: one name expected, got {len(self.output_names)}")
-        if len(self.input_names) != nu:
-            raise ShapeError(f"input_names: {nu} names expected, got {len(self.input_names)}")
+        self.output_names = _names(output_names, 1, "output_names", ["y"])
+        self.input_names = _names(input_names, nu, "input_names", [f"u{i}" for i in range(nu)])
+        if units is not None and not isinstance(units, dict):
+            raise InvalidParameterError(f"units = {units!r}: expected a dict of channel name to unit string")
+        for k, v in (units or {}).items():
+            if not isinstance(k, str) or not isinstance(v, str):
+                raise InvalidParameterError(f"units: keys and values must be strings, got {k!r}: {v!r}")
         self.units = dict(units or {})
         self.trend: List[Dict[str, Any]] = [{}]
 
@@ -102,10 +154,17 @@ class IdData:
         for d in datasets:
             if not isinstance(d, IdData):
                 raise InvalidParameterError(f"merge takes IdData objects, got {type(d).__name__}")
-            if d.ts != first.ts:
-                raise ShapeError(f"cannot merge experiments with sample times {first.ts} and {d.ts}")
+        for d in datasets:
+            if not same_ts(d.ts, first.ts):
+                raise ShapeError(
+                    f"cannot merge experiments with sample times {first.ts} and {d.ts} (relative tolerance {TS_RTOL:g})"
+                )
             if d.n_inputs != first.n_inputs:
                 raise ShapeError(f"cannot merge experiments with {first.n_inputs} and {d.n_inputs} inputs")
+            if d.input_names != first.input_names or d.output_names != first.output_names:
+                raise ShapeError(
+                    f"cannot merge experiments with channels {first.output_names + first.input_names} and {d.output_names + d.input_names}"
+                )
         ys = [y for d in datasets for y in d._y]
         us = [u for d in datasets for u in d._u]
         st = [s for d in datasets for s in d._t_start]
@@ -148,6 +207,8 @@ class IdData:
 
     def experiment(self, i: int) -> "IdData":
         """Experiment ``i`` as its own data set."""
+        if isinstance(i, bool) or not isinstance(i, (int, np.integer)):
+            raise InvalidParameterError(f"i = {i!r}: must be an integer experiment index")
         if not -self.n_experiments <= i < self.n_experiments:
             raise InvalidParameterError(f"experiment index {i} out of range ({self.n_experiments} experiments)")
         return IdData._from_parts(self, [self._y[i]], [self._u[i]], [self._t_start[i]], [dict(self.trend[i])])
@@ -159,10 +220,9 @@ class IdData:
         return self.n_samples
 
     def __repr__(self) -> str:
-        return (
-            f"IdData(n_samples={self.n_samples}, n_experiments={self.n_experiments}, ts={self.ts}, "
-            f"output={self.output_names[0]!r}, inputs={self.input_names!r})"
-        )
+        lengths = [len(y) for y in self._y]
+        exp = f"{lengths[0]} samples" if len(lengths) == 1 else f"{len(lengths)} experiments of {lengths} samples"
+        return f"IdData({exp}, ts={self.ts:g} s, output={self.output_names[0]!r}, inputs={self.input_names!r})"
 
     # -- transformations ------------------------------------------------------------------
     def __getitem__(self, key: slice) -> "IdData":
@@ -171,6 +231,9 @@ class IdData:
             raise InvalidParameterError("IdData supports slicing by sample range only, e.g. data[100:2000]")
         i = self._single("slicing")
         n = len(self._y[i])
+        for part in (key.start, key.stop, key.step):
+            if part is not None and (isinstance(part, bool) or not isinstance(part, (int, np.integer))):
+                raise InvalidParameterError(f"slice bounds must be integers or None, got {key!r}")
         start, stop, step = key.indices(n)
         if step != 1:
             raise InvalidParameterError("slicing with a step would change ts; resample explicitly")
@@ -183,13 +246,19 @@ class IdData:
     def time_slice(self, t_from: Optional[float] = None, t_to: Optional[float] = None) -> "IdData":
         """Samples with ``t_from <= t < t_to`` (seconds)."""
         t = self.time
-        lo = 0 if t_from is None else int(np.searchsorted(t, float(t_from) - 1e-9 * self.ts, side="left"))
-        hi = len(t) if t_to is None else int(np.searchsorted(t, float(t_to) - 1e-9 * self.ts, side="left"))
+        lo_t = None if t_from is None else _finite_float(t_from, "t_from")
+        hi_t = None if t_to is None else _finite_float(t_to, "t_to")
+        if lo_t is not None and hi_t is not None and not hi_t > lo_t:
+            raise InvalidParameterError(f"t_to = {t_to!r} must be greater than t_from = {t_from!r}")
+        lo = 0 if lo_t is None else int(np.searchsorted(t, lo_t - 1e-9 * self.ts, side="left"))
+        hi = len(t) if hi_t is None else int(np.searchsorted(t, hi_t - 1e-9 * self.ts, side="left"))
+        if hi - lo < 2:
+            raise TooShortError(f"time_slice({t_from!r}, {t_to!r}) keeps {max(hi - lo, 0)} sample(s); at least 2 are needed")
         return self[lo:hi]
 
     def split(self, fraction: float = 0.7) -> Tuple["IdData", "IdData"]:
         """(estimation, validation): the first ``fraction`` of each experiment and the rest."""
-        f = float(fraction)
+        f = _finite_float(fraction, "fraction")
         if not (0.0 < f < 1.0):
             raise InvalidParameterError(f"fraction = {fraction!r}: must be in (0, 1)")
         est_y, est_u, val_y, val_u, est_s, val_s = [], [], [], [], [], []
@@ -208,7 +277,7 @@ class IdData:
     def detrend(self, kind: str = "constant") -> "IdData":
         """Removes the mean (``"constant"``) or a least-squares line (``"linear"``) from every
         channel of every experiment; the removed trends are kept in ``.trend``."""
-        if kind not in ("constant", "linear"):
+        if not isinstance(kind, str) or kind not in ("constant", "linear"):
             raise InvalidParameterError(f"kind = {kind!r}: must be 'constant' or 'linear'")
         ys, us, trends = [], [], []
         for y, u in zip(self._y, self._u):
@@ -246,7 +315,15 @@ class IdData:
 
     @classmethod
     def from_dict(cls, d: Dict[str, Any]) -> "IdData":
+        """Rebuilds the data of :meth:`to_dict`, validated like the constructor."""
+        if not isinstance(d, dict):
+            raise InvalidParameterError(f"d: expected a dict from IdData.to_dict(), got {type(d).__name__}")
+        for key in ("ts", "experiments"):
+            if key not in d:
+                raise InvalidParameterError(f"d: missing key {key!r} (not an IdData.to_dict())")
         exps = d["experiments"]
+        if not isinstance(exps, list) or not exps or not all(isinstance(e, dict) and "y" in e and "u" in e for e in exps):
+            raise InvalidParameterError("d['experiments']: expected a non-empty list of {'y': ..., 'u': ...}")
         parts = [
             cls(
                 e["y"],

@@ -30,6 +30,7 @@ class NonFiniteError(DataError):
     index: int
     count: int
 
+
 class ShapeError(DataError):
     """Lengths, shapes or channel counts that do not agree."""
 
@@ -38,6 +39,7 @@ class ShapeError(DataError):
     got: Any
     motor: Any  # set by the balancing comparison for a motor without every condition
     missing: Any
+
 
 class DTypeError(DataError, TypeError):
     """An array of a kind quadid does not convert (bool, complex, object, strings)."""
@@ -50,12 +52,14 @@ class TooShortError(DataError):
     got: int
     reason: str
 
+
 class ExcitationError(DataError):
     """An input that does not excite the structure (``needed``, ``achieved`` orders)."""
 
     channel: Any
     needed: int
     achieved: int
+
 
 class TimestampError(DataError):
     """Time stamps that are not strictly increasing."""
@@ -72,17 +76,20 @@ class RankDeficientError(IdentificationError):
     cols: int
     rcond: float
 
+
 class ConvergenceError(IdentificationError):
     """An iterative method that did not converge."""
 
     what: str
     reason: str
 
+
 class UnstableSimulationError(IdentificationError):
     """Simulation of an unstable model or loop (``max_pole_radius``)."""
 
     reason: str
     max_pole_radius: float
+
 
 class CalibrationError(QuadidError, ValueError):
     """A calibration that the data cannot support."""
@@ -93,6 +100,7 @@ class DegenerateGeometryError(CalibrationError):
 
     coverage: float
 
+
 class InvalidParameterError(QuadidError, ValueError):
     """An option outside its domain (``name``, ``value``, ``constraint``)."""
 
@@ -100,12 +108,14 @@ class InvalidParameterError(QuadidError, ValueError):
     value: Any
     constraint: str
 
+
 class ResourceLimitError(QuadidError, MemoryError):
     """A request beyond a size guard (``what``, ``requested``, ``limit``)."""
 
     what: str
     requested: Any
     limit: Any
+
 
 class LogFormatError(QuadidError, ValueError):
     """A log file that cannot be decoded."""
@@ -128,3 +138,19 @@ class ResidualWarning(QuadidWarning):
 
 
 __all__ = [name for name in dir() if name.endswith(("Error", "Warning"))]
+
+
+class PathError(InvalidParameterError, OSError):
+    """A file path quadid refuses or cannot use: empty, a directory, a device node or other
+    non-regular file, a missing file to read (``path``, ``reason``). Also an ``OSError``, so
+    ``except OSError`` keeps working."""
+
+    path: Any
+    reason: str
+
+
+class MissingFileError(PathError, FileNotFoundError):
+    """A file to read that does not exist (also a ``FileNotFoundError``)."""
+
+
+__all__ += ["PathError", "MissingFileError"]

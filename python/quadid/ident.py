@@ -16,32 +16,150 @@ import numpy as np
 
 from . import _core
 from ._arrays import as_float_array, nonneg_int, positive
-from .data import IdData
+from .data import TS_RTOL, IdData, same_ts
 from .errors import (
     IllConditionedWarning,
     InvalidParameterError,
+    QuadidWarning,
+    ResourceLimitError,
     ShapeError,
     UnstableModelWarning,
 )
+
+__all__ = [
+    "PolyModel",
+    "SweepResult",
+    "ResidResult",
+    "CompareResult",
+    "PrbsDesign",
+    "arx",
+    "iv",
+    "arx_sweep",
+    "compare",
+    "resid",
+    "prbs",
+    "prbs_design",
+    "excitation_order",
+    "check_compatible",
+    "COND_WARN",
+    "MAX_ORDER",
+    "MAX_PARAMS",
+    "MAX_HORIZON",
+    "MAX_SAMPLES",
+    "MAX_GRID",
+    "TS_RTOL",
+    "SWEEP_STATUSES",
+]
+
+
+def __dir__() -> List[str]:
+    return sorted(__all__)
+
 
 IntOrSeq = Union[int, Sequence[int]]
 
 #: Condition number of the column-scaled regressor above which summaries warn.
 COND_WARN = 1e5
 
+#: Largest order or delay (``na``, each ``nb``, each ``nk``) any call accepts.
+MAX_ORDER = 2000
 
-def _per_input(value: IntOrSeq, nu: int, name: str) -> List[int]:
-    if isinstance(value, (int, np.integer)) and not isinstance(value, bool):
-        vals = [int(value)] * nu
-    elif isinstance(value, (list, tuple, np.ndarray)):
-        vals = [nonneg_int(v, name) for v in value]
+#: Largest number of estimated parameters ``na + sum(nb)`` (the core's limit).
+MAX_PARAMS = 2000
+
+#: Largest prediction horizon and residual ``max_lag``.
+MAX_HORIZON = 1_000_000
+
+#: Largest generated signal (``prbs``) in samples.
+MAX_SAMPLES = 100_000_000
+
+#: Largest number of values in one axis of a sweep grid (the core bounds the product by 1e6).
+MAX_GRID = 1_000_000
+
+#: Status values of a sweep row (``SweepResult.table[i]["status"]``).
+SWEEP_STATUSES = ("ok", "empty", "rank_deficient", "not_excited", "ill_conditioned", "unstable", "unstable_on_validation")
+
+
+def _order(value: Any, name: str, limit: int = MAX_ORDER) -> int:
+    """A non-negative integer order, delay or count, at most ``limit``."""
+    v = nonneg_int(value, name)
+    if v > limit:
+        err = ResourceLimitError(f"{name} = {v}: at most {limit} is supported")
+        err.what, err.requested, err.limit = name, v, limit
+        raise err
+    return v
+
+
+def _per_input(value: Any, nu: int, name: str) -> List[int]:
+    if isinstance(value, (list, tuple, np.ndarray)):
+        if isinstance(value, np.ndarray) and value.ndim != 1:
+            raise ShapeError(f"{name}: expected an int or one value per input, got an array of shape {value.shape}")
+        vals = [_order(v, name) for v in value]
         if len(vals) != nu:
             raise ShapeError(f"{name}: one value per input expected ({nu}), got {len(vals)}")
-    else:
-        vals = [nonneg_int(value, name)] * nu
-    for v in vals:
-        nonneg_int(v, name)
-    return vals
+        return vals
+    return [_order(value, name)] * nu
+
+
+def _is_default_inputs(names: Sequence[str]) -> bool:
+    return list(names) == [f"u{i}" for i in range(len(names))]
+
+
+def check_compatible(model: "PolyModel", data: IdData) -> None:
+    """Refuses data that does not belong to ``model``: a different sample time (beyond the
+    relative tolerance ``TS_RTOL``), input count, or channel names where both carry them (names
+    other than the defaults ``y``, ``u0``, ``u1``, ...). Raises :class:`~quadid.errors.ShapeError`
+    (a :class:`~quadid.errors.DataError`) naming both values; ``err.what``, ``err.model`` and
+    ``err.data`` hold them."""
+
+    def fail(cls: type, what: str, mv: Any, dv: Any, text: str) -> None:
+        err = cls(text)
+        err.what, err.model, err.data = what, mv, dv
+        raise err
+
+    if data.n_inputs != model.n_inputs:
+        fail(
+            ShapeError,
+            "n_inputs",
+            model.n_inputs,
+            data.n_inputs,
+            f"the model has {model.n_inputs} input(s), the data {data.n_inputs}",
+        )
+    if not same_ts(model.ts, data.ts):
+        fail(
+            ShapeError,
+            "ts",
+            model.ts,
+            data.ts,
+            f"sample times differ: the model has ts = {model.ts:g} s, the data ts = {data.ts:g} s "
+            f"(relative tolerance {TS_RTOL:g}); resample the data or identify a model at this rate",
+        )
+    mo, do = model.output_name, data.output_names[0]
+    if mo != "y" and do != "y" and mo != do:
+        fail(ShapeError, "output_name", mo, do, f"output names differ: the model's is {mo!r}, the data's {do!r}")
+    mi, di = list(model.input_names), list(data.input_names)
+    if not _is_default_inputs(mi) and not _is_default_inputs(di) and mi != di:
+        fail(ShapeError, "input_names", mi, di, f"input names differ: the model's are {mi}, the data's {di}")
+
+
+def _check_model(model: Any) -> "PolyModel":
+    if not isinstance(model, PolyModel):
+        raise InvalidParameterError(f"model must be a quadid.PolyModel, got {type(model).__name__}")
+    return model
+
+
+def _stat(value: Any, name: str, nonneg: bool = False) -> float:
+    """A statistic of a model: finite, or NaN for not known (never +-inf)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        if value is None:
+            return float("nan")
+        raise InvalidParameterError(f"{name} = {value!r}: must be a number (NaN or None when not known)")
+    v = float(value)
+    if math.isinf(v):
+        raise InvalidParameterError(f"{name} = {value!r}: must be finite (NaN when not known)")
+    if nonneg and v < 0:
+        raise InvalidParameterError(f"{name} = {value!r}: must be >= 0")
+    return v
 
 
 def _check_data(data: Any, name: str = "data") -> IdData:
@@ -64,6 +182,16 @@ class PolyModel:
     n_obs : number of regressor rows N; ts : sample time
     method : "arx" or "iv"; solver : "cholesky", "qr" or "lu"; cond : condition number of the
     column-scaled regressor (or instrument matrix)
+
+    The constructor (and :meth:`from_dict`) validates everything, so no model exists in a state
+    its methods cannot handle: orders and delays are integers in 0..``MAX_ORDER`` (2000) with
+    ``na + sum(nb)`` in 1..``MAX_PARAMS`` (2000); ``a`` is monic and finite; ``b`` is 1-D or
+    (n_inputs, width) with ``width >= nk + nb`` and zeros outside each row's lags
+    ``nk..nk+nb-1``; ``params``, when given, equals the coefficients of ``a`` and ``b``; ``cov``
+    is (d, d), symmetric, finite or all NaN (not known); the statistics are finite or NaN (not
+    known), never infinite; ``n_obs >= 0``; ``ts`` finite and > 0. ``aic`` and ``n_obs`` are the
+    model's own (its regressor rows); a model chosen by :func:`arx_sweep` also carries the
+    sweep's ``aic_sweep`` and ``n_sweep`` in ``info["sweep"]`` (see CONVENTIONS.md).
     """
 
     def __init__(
@@ -77,44 +205,96 @@ class PolyModel:
         nk: Sequence[int],
         params: Union[None, Sequence[float], np.ndarray] = None,
         cov: Optional[Any] = None,
-        noise_variance: float = float("nan"),
+        noise_variance: Optional[float] = float("nan"),
         n_obs: int = 0,
-        aic: float = float("nan"),
-        fpe: float = float("nan"),
+        aic: Optional[float] = float("nan"),
+        fpe: Optional[float] = float("nan"),
         method: str = "arx",
         solver: str = "",
-        cond: float = float("nan"),
+        cond: Optional[float] = float("nan"),
         input_names: Optional[Sequence[str]] = None,
         output_name: str = "y",
         info: Optional[Dict[str, Any]] = None,
     ) -> None:
         self.ts = positive(ts, "ts")
+        self.na = _order(na, "na")
         self.a = as_float_array(a, "a", ndim=1)
         if self.a.size == 0 or self.a[0] != 1.0:
             raise InvalidParameterError("a must be monic: [1, a1, ..., a_na]")
+        if self.na != len(self.a) - 1:
+            raise ShapeError(f"na = {na} but a has {len(self.a) - 1} coefficients after the 1")
+        for key, seq in (("nb", nb), ("nk", nk)):
+            if isinstance(seq, str) or not isinstance(seq, (list, tuple, np.ndarray)):
+                raise InvalidParameterError(f"{key} = {seq!r}: expected one integer per input (a list)")
+        self._nb = [_order(v, "nb") for v in nb]
+        self._nk = [_order(v, "nk") for v in nk]
         b2 = as_float_array(b, "b")
         if b2.ndim == 1:
             b2 = b2[None, :]
-        self._b = b2
-        self.na = int(na)
-        self._nb = [int(v) for v in nb]
-        self._nk = [int(v) for v in nk]
+        if b2.ndim != 2 or b2.shape[0] == 0:
+            raise ShapeError(f"b: expected shape (nk + nb,) or (n_inputs, nk + nb), got {as_float_array(b, 'b').shape}")
         if len(self._nb) != b2.shape[0] or len(self._nk) != b2.shape[0]:
-            raise ShapeError("nb and nk need one entry per row of b")
-        if self.na != len(self.a) - 1:
-            raise ShapeError(f"na = {na} but a has {len(self.a) - 1} coefficients after the 1")
-        self.params = np.asarray(params, dtype=float) if params is not None else self._params_from_polys()
-        d = self.params.size
-        self.cov = np.asarray(cov, dtype=float) if cov is not None else np.full((d, d), np.nan)
-        self.noise_variance = float(noise_variance)
-        self.n_obs = int(n_obs)
-        self.aic = float(aic)
-        self.fpe = float(fpe)
+            raise ShapeError(f"nb and nk need one entry per row of b ({b2.shape[0]}), got {len(self._nb)} and {len(self._nk)}")
+        width = max(k + n for k, n in zip(self._nk, self._nb))
+        if b2.shape[1] < width:
+            raise ShapeError(f"b: rows need nk + nb = {width} entries, got {b2.shape[1]}")
+        for i, (n, k) in enumerate(zip(self._nb, self._nk)):
+            outside = np.concatenate([b2[i, :k], b2[i, k + n :]])
+            if np.any(outside != 0.0):
+                raise InvalidParameterError(f"b[{i}]: entries outside lags nk..nk+nb-1 = {k}..{k + n - 1} must be zero")
+        self._b = b2
+        d = self.na + sum(self._nb)
+        if d == 0:
+            raise InvalidParameterError("na + sum(nb) = 0: the model needs at least one parameter")
+        if d > MAX_PARAMS:
+            err = ResourceLimitError(f"na + sum(nb) = {d}: at most {MAX_PARAMS} parameters are supported")
+            err.what, err.requested, err.limit = "parameters", d, MAX_PARAMS
+            raise err
+        own = self._params_from_polys()
+        if params is not None:
+            pv = as_float_array(params, "params", ndim=1)
+            if pv.shape != own.shape or not np.array_equal(pv, own):
+                raise InvalidParameterError(f"params must equal [a1..a_na, b coefficients] of a and b ({own.size} values)")
+        self.params = own
+        if cov is None:
+            self.cov = np.full((d, d), np.nan)
+        else:
+            c = as_float_array(cov, "cov", ndim=2, finite=False)
+            if c.shape != (d, d):
+                raise ShapeError(f"cov: expected shape ({d}, {d}), got {c.shape}")
+            if np.isinf(c).any() or (np.isnan(c).any() and not np.isnan(c).all()):
+                raise InvalidParameterError("cov must be finite (or all NaN when not known)")
+            if not np.allclose(c, c.T, rtol=1e-9, atol=0.0, equal_nan=True):
+                raise InvalidParameterError("cov must be symmetric")
+            self.cov = c
+        self.noise_variance = _stat(noise_variance, "noise_variance", nonneg=True)
+        if isinstance(n_obs, (float, np.floating)) and math.isnan(n_obs):
+            raise InvalidParameterError("n_obs = nan: must be an integer >= 0")
+        self.n_obs = nonneg_int(n_obs, "n_obs")
+        self.aic = _stat(aic, "aic")
+        self.fpe = _stat(fpe, "fpe", nonneg=True)
+        if method not in ("arx", "iv"):
+            raise InvalidParameterError(f"method = {method!r}: must be 'arx' or 'iv'")
+        if solver not in ("", "cholesky", "qr", "lu"):
+            raise InvalidParameterError(f"solver = {solver!r}: must be '', 'cholesky', 'qr' or 'lu'")
         self.method = method
         self.solver = solver
-        self.cond = float(cond)
-        self.input_names = list(input_names) if input_names is not None else [f"u{i}" for i in range(b2.shape[0])]
+        self.cond = _stat(cond, "cond", nonneg=True)
+        nu = b2.shape[0]
+        if input_names is None:
+            self.input_names = [f"u{i}" for i in range(nu)]
+        else:
+            if isinstance(input_names, str) or not isinstance(input_names, (list, tuple)):
+                raise InvalidParameterError(f"input_names = {input_names!r}: expected a list of {nu} names")
+            names = list(input_names)
+            if len(names) != nu or not all(isinstance(x, str) and x for x in names):
+                raise ShapeError(f"input_names: {nu} non-empty strings expected, got {names!r}")
+            self.input_names = names
+        if not isinstance(output_name, str) or not output_name:
+            raise InvalidParameterError(f"output_name = {output_name!r}: must be a non-empty string")
         self.output_name = output_name
+        if info is not None and not isinstance(info, dict):
+            raise InvalidParameterError(f"info = {info!r}: must be a dict")
         self.info: Dict[str, Any] = dict(info or {})
 
     # -- structure ------------------------------------------------------------------------
@@ -167,7 +347,11 @@ class PolyModel:
         return np.roots(self.a) if self.na > 0 else np.array([], dtype=complex)
 
     def zeros(self, input: int = 0) -> np.ndarray:
-        row = np.trim_zeros(self._b[input], "f")
+        """Roots of input ``input``'s B polynomial (delay zeros removed)."""
+        i = nonneg_int(input, "input")
+        if i >= self.n_inputs:
+            raise InvalidParameterError(f"input = {input}: the model has {self.n_inputs} input(s)")
+        row = np.trim_zeros(self._b[i], "f")
         return np.roots(row) if row.size > 1 else np.array([], dtype=complex)
 
     @property
@@ -194,11 +378,18 @@ class PolyModel:
         return np.ascontiguousarray(u.T)
 
     def simulate(self, u: Any, y0: Optional[Any] = None) -> np.ndarray:
-        """Noise-free response to ``u`` (N,) or (N, nu). ``y0`` gives the first outputs
-        (initial conditions); past values before sample 0 are zero. An unstable model that
-        diverges raises :class:`~quadid.errors.UnstableSimulationError`."""
+        """Noise-free response to ``u`` (N,) or (N, nu), or to the inputs of a single-experiment
+        :class:`IdData` (checked with :func:`check_compatible`: sample time, channel counts and
+        names). ``y0`` gives the first outputs (initial conditions); past values before sample 0
+        are zero. An unstable model that diverges raises
+        :class:`~quadid.errors.UnstableSimulationError`."""
+        if isinstance(u, IdData):
+            check_compatible(self, u)
+            u = u.u
         uc = self._u_channels(u)
         init = np.zeros(0) if y0 is None else as_float_array(y0, "y0", ndim=1)
+        if init.size > uc.shape[1]:
+            raise ShapeError(f"y0 has {init.size} values for {uc.shape[1]} samples")
         return _core.simulate(self.a[1:].copy(), [r.copy() for r in self._b], uc, init)
 
     def predict(self, data: IdData, horizon: Optional[int] = 1) -> Union[np.ndarray, List[np.ndarray]]:
@@ -206,8 +397,8 @@ class PolyModel:
         ``t0`` samples are the measured outputs. One array per experiment (a single array for
         single-experiment data)."""
         data = _check_data(data)
-        self._check_compatible(data)
-        h = None if horizon is None else nonneg_int(horizon, "horizon")
+        check_compatible(self, data)
+        h = None if horizon is None else _order(horizon, "horizon", MAX_HORIZON)
         if h == 0:
             raise InvalidParameterError("horizon = 0: must be >= 1 or None (simulation)")
         ys, us = data._channels()
@@ -217,15 +408,12 @@ class PolyModel:
     def residuals(self, data: IdData) -> Union[np.ndarray, List[np.ndarray]]:
         """One-step prediction errors ``y(t) - yhat(t|t-1)`` for ``t >= t0`` of every experiment."""
         data = _check_data(data)
+        check_compatible(self, data)
         preds = self.predict(data, horizon=1)
         preds = preds if isinstance(preds, list) else [preds]
         t0 = self.t0
         out = [y[t0:] - p[t0:] for y, p in zip(data._y, preds)]
         return out[0] if len(out) == 1 else out
-
-    def _check_compatible(self, data: IdData) -> None:
-        if data.n_inputs != self.n_inputs:
-            raise ShapeError(f"the model has {self.n_inputs} input(s), the data {data.n_inputs}")
 
     # -- reporting ------------------------------------------------------------------------
     @property
@@ -252,7 +440,12 @@ class PolyModel:
         lines.append("=" * 72)
         lines.append(f"{'output':<18}{self.output_name:<18}{'ts [s]':<18}{self.ts:<.6g}")
         lines.append(f"{'observations N':<18}{self.n_obs:<18}{'parameters d':<18}{self.params.size}")
-        lines.append(f"{'noise var V':<18}{self.noise_variance:<18.6g}{'AIC':<18}{self.aic:<.6g}")
+        lines.append(f"{'noise var V':<18}{self.noise_variance:<18.6g}{f'AIC (N={self.n_obs})':<18}{self.aic:<.6g}")
+        sw = self.info.get("sweep")
+        if isinstance(sw, dict) and sw.get("aic_sweep") is not None:
+            lines.append(
+                f"{'sweep AIC':<18}{sw['aic_sweep']:<18.6g}{'sweep N':<18}{sw.get('n_sweep')}  (common rows of the sweep)"
+            )
         lines.append(f"{'FPE':<18}{self.fpe:<18.6g}{'solver':<18}{self.solver}")
         lines.append(f"{'condition':<18}{self.cond:<18.4g}{'stable':<18}{self.is_stable}")
         lines.append("-" * 72)
@@ -266,9 +459,13 @@ class PolyModel:
         return "\n".join(lines)
 
     def __repr__(self) -> str:
-        return f"PolyModel(method={self.method!r}, na={self.na}, nb={self.nb}, nk={self.nk}, ts={self.ts})"
+        stats = f", n_obs={self.n_obs}, aic={self.aic:.6g}" if self.n_obs else ""
+        return (
+            f"PolyModel({self.method.upper()} na={self.na} nb={self.nb} nk={self.nk}, ts={self.ts:g} s, "
+            f"{self.output_name!r} <- {self.input_names!r}{stats})"
+        )
 
-    def to_control(self):
+    def to_control(self) -> Any:
         """A python-control discrete TransferFunction ``B(z)/A(z)`` (MISO: one column per input)."""
         import control
 
@@ -306,9 +503,21 @@ class PolyModel:
 
     @classmethod
     def from_dict(cls, d: Dict[str, Any]) -> "PolyModel":
-        def num(key: str) -> float:
+        """Rebuilds a model from :meth:`to_dict`, validated exactly like the constructor."""
+        if not isinstance(d, dict):
+            raise InvalidParameterError(f"d: expected a dict from PolyModel.to_dict(), got {type(d).__name__}")
+        for key in ("a", "b", "ts", "na", "nb", "nk"):
+            if key not in d:
+                raise InvalidParameterError(f"d: missing key {key!r} (not a PolyModel.to_dict())")
+
+        def num(key: str) -> Any:
             v = d.get(key)
-            return float("nan") if v is None else float(v)
+            return float("nan") if v is None else v
+
+        cov = d.get("cov")
+        if isinstance(cov, list):
+            # JSON stores unknown (NaN) entries as null.
+            cov = [[float("nan") if x is None else x for x in row] if isinstance(row, list) else row for row in cov]
 
         return cls(
             d["a"],
@@ -318,7 +527,7 @@ class PolyModel:
             nb=d["nb"],
             nk=d["nk"],
             params=d.get("params"),
-            cov=d.get("cov"),
+            cov=cov,
             noise_variance=num("noise_variance"),
             n_obs=d.get("n_obs", 0),
             aic=num("aic"),
@@ -387,10 +596,12 @@ def arx(data: IdData, na: int, nb: IntOrSeq, nk: IntOrSeq, *, check_excitation: 
     ``solver="qr"`` forces the QR path.
     """
     data = _check_data(data)
-    na = nonneg_int(na, "na")
+    na = _order(na, "na")
     nbl = _per_input(nb, data.n_inputs, "nb")
     nkl = _per_input(nk, data.n_inputs, "nk")
-    if solver not in ("auto", "qr"):
+    if not isinstance(check_excitation, (bool, np.bool_)):
+        raise InvalidParameterError(f"check_excitation = {check_excitation!r}: must be True or False")
+    if not isinstance(solver, str) or solver not in ("auto", "qr"):
         raise InvalidParameterError(f"solver = {solver!r}: must be 'auto' or 'qr'")
     ys, us = data._channels()
     fit = _core.arx_fit(ys, us, na, nbl, nkl, bool(check_excitation), solver == "qr")
@@ -408,36 +619,60 @@ def iv(data: IdData, na: int, nb: IntOrSeq, nk: IntOrSeq, *, iterations: int = 1
     ``sigma2 M^-1 Z'Z M^-T`` with ``M = Z' Phi``.
     """
     data = _check_data(data)
-    na = nonneg_int(na, "na")
+    na = _order(na, "na")
     nbl = _per_input(nb, data.n_inputs, "nb")
     nkl = _per_input(nk, data.n_inputs, "nk")
-    it = nonneg_int(iterations, "iterations")
+    it = _order(iterations, "iterations", 100)
+    if it == 0:
+        raise InvalidParameterError("iterations = 0: must be >= 1")
     ys, us = data._channels()
     fit = _core.iv_fit(ys, us, na, nbl, nkl, it)
     return _build_model(fit, data, na, nbl, nkl, "iv")
 
 
 def _grid(v: Any, name: str) -> List[int]:
-    if isinstance(v, (int, np.integer)) and not isinstance(v, bool):
-        vals = [int(v)]
+    if isinstance(v, bool):
+        raise InvalidParameterError(f"{name} = {v!r}: expected an int or an iterable of ints")
+    if isinstance(v, (int, np.integer, float, np.floating)):
+        vals = [_order(v, name)]
     else:
-        try:
-            vals = [nonneg_int(x, name) for x in v]
-        except TypeError:
-            raise InvalidParameterError(f"{name}: expected an int or an iterable of ints") from None
-    for x in vals:
-        nonneg_int(x, name)
+        if isinstance(v, (str, bytes, dict)) or not hasattr(v, "__iter__"):
+            raise InvalidParameterError(f"{name} = {v!r}: expected an int or an iterable of ints")
+        if hasattr(v, "__len__") and len(v) > MAX_GRID:
+            raise ResourceLimitError(f"{name}: the grid has {len(v)} values, at most {MAX_GRID} are supported")
+        if isinstance(v, np.ndarray) and v.ndim != 1:
+            raise ShapeError(f"{name}: expected a 1-D grid of ints, got an array of shape {v.shape}")
+        vals = []
+        for x in v:
+            vals.append(_order(x, name))
+            if len(vals) > MAX_GRID:
+                raise ResourceLimitError(f"{name}: the grid has more than {MAX_GRID} values")
     if not vals:
         raise InvalidParameterError(f"{name}: the grid is empty")
-    return vals
+    return sorted(set(vals))
+
+
+#: Column of the table holding each criterion's score.
+_CRITERION_COLUMN = {"aic": "aic_sweep", "fpe": "fpe_sweep", "val_fit": "val_fit"}
 
 
 class SweepResult:
     """Every structure of an ARX sweep with its scores.
 
-    ``table`` is a list of dict rows ``na, nb, nk, n_params, loss, aic, fpe, val_fit, status``
-    (all scored on the same regressor rows, ``t >= t0`` of the largest structure), ``best`` the
-    chosen structure refitted on the estimation data, ``best_row`` its table row.
+    ``table`` is a list of dict rows ``na, nb, nk, n_params, loss_sweep, aic_sweep, fpe_sweep,
+    n_sweep, val_fit, max_pole_radius, status, solver, cond``. The ``*_sweep`` scores are taken
+    on the sweep's common regressor rows (``t >= t0`` of the largest structure, ``n_sweep`` of
+    them) so that they compare across structures; the chosen model ``best`` is refitted with
+    :func:`arx` on its own rows, so its ``aic`` and ``n_obs`` differ (see CONVENTIONS.md).
+    ``status`` is one of :data:`SWEEP_STATUSES`: ``ok`` (ranked; ``solver`` ``"qr"`` and
+    ``cond`` note an ill-conditioned structure solved as :func:`arx` solves it), ``empty`` (no
+    parameter), ``rank_deficient`` (numerically rank deficient even for QR, or no more rows
+    than parameters), ``not_excited`` (an input excites fewer than ``nb`` coefficients),
+    ``ill_conditioned`` (beyond the Gram path and too large for the QR fallback), ``unstable``
+    (a pole of A on or outside the unit circle; ranked only with ``require_stable=False``) and
+    ``unstable_on_validation`` (stable, but the validation simulation did not stay finite).
+    ``edges`` lists the grid bounds the chosen structure sits on (``order``, ``value``,
+    ``bound``, ``widen``); ``best_row`` is the chosen row.
     """
 
     def __init__(
@@ -449,20 +684,60 @@ class SweepResult:
         n_obs: int,
         t0: int,
         require_stable: bool = True,
+        edges: Optional[List[Dict[str, Any]]] = None,
     ) -> None:
-        self.require_stable = require_stable
+        if not isinstance(table, list) or not table or not all(isinstance(r, dict) for r in table):
+            raise InvalidParameterError("table: expected a non-empty list of row dicts")
+        if not isinstance(best, PolyModel):
+            raise InvalidParameterError(f"best must be a PolyModel, got {type(best).__name__}")
+        bi = nonneg_int(best_index, "best_index")
+        if bi >= len(table):
+            raise InvalidParameterError(f"best_index = {bi}: the table has {len(table)} rows")
+        if criterion not in _CRITERION_COLUMN:
+            raise InvalidParameterError(f"criterion = {criterion!r}: must be 'aic', 'fpe' or 'val_fit'")
+        need = ("na", "nb", "nk", "n_params", "status", _CRITERION_COLUMN[criterion])
+        for i, r in enumerate(table):
+            missing = [k for k in need if k not in r]
+            if missing:
+                raise InvalidParameterError(f"table[{i}]: missing column(s) {missing}")
+            if r["status"] not in SWEEP_STATUSES:
+                raise InvalidParameterError(f"table[{i}]: status {r['status']!r} is not one of {SWEEP_STATUSES}")
+        self.require_stable = bool(require_stable)
         self._params: Optional[List[np.ndarray]] = None
         self.table = table
         self.best = best
-        self.best_index = best_index
-        self.best_row = table[best_index]
+        self.best_index = bi
+        self.best_row = table[bi]
         self.criterion = criterion
-        self.n_obs = n_obs
-        self.t0 = t0
+        self.n_obs = nonneg_int(n_obs, "n_obs")
+        self.t0 = nonneg_int(t0, "t0")
+        self.edges: List[Dict[str, Any]] = list(edges or [])
+
+    @property
+    def n_sweep(self) -> int:
+        """Number of common regressor rows every structure was scored on."""
+        return self.n_obs
+
+    def __repr__(self) -> str:
+        r = self.best_row
+        counts: Dict[str, int] = {}
+        for row in self.table:
+            counts[row["status"]] = counts.get(row["status"], 0) + 1
+        st = ", ".join(f"{n} {k}" for k, n in counts.items())
+        return (
+            f"SweepResult({len(self.table)} structures ({st}), criterion={self.criterion!r}, "
+            f"best na={r['na']} nb={r['nb']} nk={r['nk']}, n_sweep={self.n_obs})"
+        )
+
+    def _rankable(self, r: Dict[str, Any]) -> bool:
+        ok = r["status"] == "ok" or (not self.require_stable and r["status"] == "unstable")
+        return ok and r.get(_CRITERION_COLUMN[self.criterion]) is not None
 
     def model(self, index: int) -> PolyModel:
         """The model of table row ``index`` as estimated in the sweep (on the common rows,
         parameters only: no covariance)."""
+        if isinstance(index, bool) or not isinstance(index, (int, np.integer)):
+            raise InvalidParameterError(f"index = {index!r}: must be an integer row index")
         if not 0 <= index < len(self.table):
             raise InvalidParameterError(f"row index {index} out of range ({len(self.table)} rows)")
         p = self._params[index] if self._params is not None else None
@@ -484,43 +759,62 @@ class SweepResult:
             nk=nk,
             params=p,
             n_obs=self.n_obs,
-            aic=r["aic"] or float("nan"),
-            fpe=r["fpe"] or float("nan"),
-            noise_variance=r["loss"] or float("nan"),
+            aic=r.get("aic_sweep"),
+            fpe=r.get("fpe_sweep"),
+            noise_variance=r.get("loss_sweep"),
             method="arx",
-            solver="cholesky",
+            solver=r.get("solver") or "",
+            cond=r.get("cond"),
             input_names=self.best.input_names,
             output_name=self.best.output_name,
         )
 
     def top(self, k: int = 10) -> List[Dict[str, Any]]:
-        """The ``k`` best rows by the sweep's criterion."""
-        ok = [
-            r
-            for r in self.table
-            if r["status"] == "ok"
-            and (self.criterion != "val_fit" or r["val_fit"] is not None)
-            and (not self.require_stable or (r["max_pole_radius"] is not None and r["max_pole_radius"] < 1.0))
-        ]
+        """The ``k`` best rows by the sweep's criterion (rankable rows only)."""
+        k = nonneg_int(k, "k")
+        ok = [r for r in self.table if self._rankable(r)]
+        col = _CRITERION_COLUMN[self.criterion]
         if self.criterion == "val_fit":
-            ok.sort(key=lambda r: (-r["val_fit"], r["n_params"]))
+            ok.sort(key=lambda r: (-r[col], r["n_params"]))
         else:
-            ok.sort(key=lambda r: (r[self.criterion], r["n_params"]))
+            ok.sort(key=lambda r: (r[col], r["n_params"]))
         return ok[:k]
 
+    def status_counts(self) -> Dict[str, int]:
+        """Number of rows of each status."""
+        out = {s: 0 for s in SWEEP_STATUSES}
+        for r in self.table:
+            out[r["status"]] = out.get(r["status"], 0) + 1
+        return {s: n for s, n in out.items() if n}
+
     def summary(self, k: int = 10) -> str:
+        k = nonneg_int(k, "k")
         lines = [
-            f"ARX sweep: {len(self.table)} structures, N = {self.n_obs} common rows (t >= {self.t0}), criterion {self.criterion}"
+            f"ARX sweep: {len(self.table)} structures, criterion {self.criterion}; sweep scores on "
+            f"n_sweep = {self.n_obs} common rows (t >= {self.t0})"
         ]
-        lines.append(f"{'na':>4}{'nb':>4}{'nk':>4}{'d':>5}{'loss V':>14}{'AIC':>16}{'FPE':>14}{'val fit %':>11}")
+        lines.append(
+            f"{'na':>4}{'nb':>4}{'nk':>4}{'d':>5}{'loss_sweep':>14}{'aic_sweep':>16}{'fpe_sweep':>14}{'val fit %':>11}{'solver':>10}{'cond':>11}"
+        )
         for r in self.top(k):
-            vf = "" if r["val_fit"] is None else f"{r['val_fit']:.2f}"
+            vf = "" if r.get("val_fit") is None else f"{r['val_fit']:.2f}"
+            cond = "" if r.get("cond") is None else f"{r['cond']:.3g}"
             lines.append(
-                f"{r['na']:>4}{r['nb']:>4}{r['nk']:>4}{r['n_params']:>5}{r['loss']:>14.6g}{r['aic']:>16.6f}{r['fpe']:>14.6g}{vf:>11}"
+                f"{r['na']:>4}{r['nb']:>4}{r['nk']:>4}{r['n_params']:>5}{r['loss_sweep']:>14.6g}{r['aic_sweep']:>16.6f}"
+                f"{r['fpe_sweep']:>14.6g}{vf:>11}{(r.get('solver') or ''):>10}{cond:>11}"
             )
-        skipped = sum(1 for r in self.table if r["status"] != "ok")
-        if skipped:
-            lines.append(f"{skipped} structure(s) not ranked (rank deficient, not excited or unstable on validation)")
+        counts = self.status_counts()
+        lines.append("status: " + ", ".join(f"{n} {s}" for s, n in counts.items()))
+        qr = sum(1 for r in self.table if r.get("solver") == "qr")
+        if qr:
+            lines.append(f"{qr} structure(s) ill-conditioned for the normal equations, solved by QR (see cond)")
+        b = self.best
+        lines.append(
+            f"chosen: na={b.na} nb={b.nb} nk={b.nk}: aic_sweep = {self.best_row.get('aic_sweep')} on n_sweep = {self.n_obs}; "
+            f"refitted model aic = {b.aic:.6g} on its n_obs = {b.n_obs}"
+        )
+        for e in self.edges:
+            lines.append(f"Warning: {_edge_text(e)}")
         return "\n".join(lines)
 
     def to_dict(self) -> Dict[str, Any]:
@@ -529,15 +823,24 @@ class SweepResult:
             "kind": "sweep_result",
             "criterion": self.criterion,
             "n_obs": self.n_obs,
+            "n_sweep": self.n_obs,
             "t0": self.t0,
             "best_index": self.best_index,
             "require_stable": self.require_stable,
+            "edges": self.edges,
             "table": self.table,
             "best": self.best.to_dict(),
         }
 
     @classmethod
     def from_dict(cls, d: Dict[str, Any]) -> "SweepResult":
+        """Rebuilds a sweep from :meth:`to_dict` (the per-row parameters are not stored, so
+        :meth:`model` is not available on the result)."""
+        if not isinstance(d, dict):
+            raise InvalidParameterError(f"d: expected a dict from SweepResult.to_dict(), got {type(d).__name__}")
+        for key in ("table", "best", "best_index", "criterion", "n_obs", "t0"):
+            if key not in d:
+                raise InvalidParameterError(f"d: missing key {key!r} (not a SweepResult.to_dict())")
         return cls(
             d["table"],
             PolyModel.from_dict(d["best"]),
@@ -546,7 +849,32 @@ class SweepResult:
             d["n_obs"],
             d["t0"],
             d.get("require_stable", True),
+            d.get("edges"),
         )
+
+
+def _edge_text(e: Dict[str, Any]) -> str:
+    return (
+        f"the chosen {e['order']} = {e['value']} lies on the {e['bound']} bound of the grid; "
+        f"widen the {e['order']} grid {e['widen']} ({e['suggest']})"
+    )
+
+
+def _edges(row: Dict[str, Any], grids: Dict[str, List[int]]) -> List[Dict[str, Any]]:
+    """Grid bounds the chosen structure sits on. An axis with one value was fixed by the caller
+    and is never reported; a lower bound is reported only above 1 (orders and delays below 1
+    are rarely meant)."""
+    out = []
+    for key in ("na", "nb", "nk"):
+        g = grids[key]
+        v = row[key]
+        if len(g) < 2:
+            continue
+        if v == g[-1]:
+            out.append({"order": key, "value": v, "bound": "upper", "widen": "upward", "suggest": f"{key} > {v}"})
+        elif v == g[0] and v > 1:
+            out.append({"order": key, "value": v, "bound": "lower", "widen": "downward", "suggest": f"{key} < {v}"})
+    return out
 
 
 def arx_sweep(
@@ -561,71 +889,171 @@ def arx_sweep(
     """Scores every ARX structure of the grid ``na x nb x nk`` (``nb``, ``nk`` shared by all inputs).
 
     The Gram matrix of the largest regressor is built once; each structure is solved from its
-    sub-block, so the sweep costs about one fit and never materialises the regressor. All
-    structures use the same rows (``t >= max(na_max, nk_max + nb_max - 1)``) so losses and AIC
-    compare. ``val`` adds the simulation fit % on validation data. ``criterion`` is ``"aic"``,
-    ``"fpe"`` or ``"val_fit"``; the best structure is refitted with :func:`arx`. With
-    ``require_stable`` (default) only structures whose A has every pole inside the unit circle
-    can be chosen; every structure is still scored and listed with its ``max_pole_radius``.
+    sub-block, so the sweep costs about one fit and never materialises the regressor. A
+    structure whose sub-block is ill-conditioned is solved exactly as :func:`arx` solves it
+    (singular-value condition number, refinement, Householder QR beyond 1e5), so a structure
+    :func:`arx` can fit is ranked, with its ``solver`` and ``cond`` in the table. All
+    structures use the same rows (``t >= max(na_max, nk_max + nb_max - 1)``, ``n_sweep`` of
+    them) so losses and AIC compare (``aic_sweep``); the chosen structure is refitted with
+    :func:`arx` on its own rows (``best.aic`` on ``best.n_obs``). ``val`` adds the simulation
+    fit % on validation data (checked against ``est`` like :func:`check_compatible`).
+    ``criterion`` is ``"aic"``, ``"fpe"`` or ``"val_fit"``. With ``require_stable`` (default)
+    only structures whose A has every pole inside the unit circle can be chosen; every
+    structure is still scored and listed with its ``status`` (see :class:`SweepResult`). A
+    chosen structure on the edge of the grid warns (:class:`~quadid.errors.QuadidWarning`)
+    with the bound and the direction to widen.
     """
     est = _check_data(est, "est")
     if val is not None:
         val = _check_data(val, "val")
         if val.n_inputs != est.n_inputs:
             raise ShapeError(f"est has {est.n_inputs} input(s), val {val.n_inputs}")
-    if criterion not in ("aic", "fpe", "val_fit"):
+        if not same_ts(val.ts, est.ts):
+            raise ShapeError(
+                f"sample times differ: est has ts = {est.ts:g} s, val ts = {val.ts:g} s (relative tolerance {TS_RTOL:g})"
+            )
+        if val.input_names != est.input_names or val.output_names != est.output_names:
+            raise ShapeError(
+                f"channels differ: est has {est.output_names + est.input_names}, val {val.output_names + val.input_names}"
+            )
+    if not isinstance(criterion, str) or criterion not in _CRITERION_COLUMN:
         raise InvalidParameterError(f"criterion = {criterion!r}: must be 'aic', 'fpe' or 'val_fit'")
     if criterion == "val_fit" and val is None:
         raise InvalidParameterError("criterion 'val_fit' needs validation data (val=...)")
+    if not isinstance(require_stable, (bool, np.bool_)):
+        raise InvalidParameterError(f"require_stable = {require_stable!r}: must be True or False")
     ga, gb, gk = _grid(na, "na"), _grid(nb, "nb"), _grid(nk, "nk")
+    count = len(ga) * len(gb) * len(gk)
+    if count > MAX_GRID:
+        err = ResourceLimitError(f"na x nb x nk = {count} structures: at most {MAX_GRID} per sweep")
+        err.what, err.requested, err.limit = "structures", count, MAX_GRID
+        raise err
     ys, us = est._channels()
     if val is not None:
         vys, vus = val._channels()
         out = _core.arx_sweep(ys, us, ga, gb, gk, vys, vus, criterion, bool(require_stable))
     else:
         out = _core.arx_sweep(ys, us, ga, gb, gk, None, None, criterion, bool(require_stable))
+
+    def f(x: Optional[float]) -> Optional[float]:
+        return None if x is None or not math.isfinite(x) else float(x)
+
+    n_sweep = int(out["n_obs"])
     table = []
     for i in range(len(out["na"])):
-
-        def f(x: float) -> Optional[float]:
-            return None if x is None or not math.isfinite(x) else float(x)
-
         table.append(
             {
                 "na": out["na"][i],
                 "nb": out["nb"][i],
                 "nk": out["nk"][i],
                 "n_params": out["n_params"][i],
-                "loss": f(out["loss"][i]),
-                "aic": f(out["aic"][i]),
-                "fpe": f(out["fpe"][i]),
-                "val_fit": f(out["val_fit"][i]) if out["val_fit"][i] is not None else None,
+                "loss_sweep": f(out["loss"][i]),
+                "aic_sweep": f(out["aic"][i]),
+                "fpe_sweep": f(out["fpe"][i]),
+                "n_sweep": n_sweep,
+                "val_fit": f(out["val_fit"][i]),
                 "max_pole_radius": f(out["max_pole_radius"][i]),
                 "status": out["status"][i],
+                "solver": out["solver"][i],
+                "cond": f(out["cond"][i]),
             }
         )
     b = out["best"]
     row = table[b]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", IllConditionedWarning)
+        if not require_stable:
+            warnings.simplefilter("ignore", UnstableModelWarning)
         best = arx(est, row["na"], row["nb"], row["nk"])
-    best.info["sweep"] = {"criterion": criterion, "aic_common_rows": row["aic"], "val_fit": row["val_fit"]}
-    result = SweepResult(table, best, b, criterion, out["n_obs"], out["t0"], bool(require_stable))
+    best.info["sweep"] = {
+        "criterion": criterion,
+        "aic_sweep": row["aic_sweep"],
+        "n_sweep": n_sweep,
+        "val_fit": row["val_fit"],
+    }
+    edges = _edges(row, {"na": ga, "nb": gb, "nk": gk})
+    for e in edges:
+        warnings.warn(_edge_text(e), QuadidWarning, stacklevel=2)
+    result = SweepResult(table, best, b, criterion, n_sweep, out["t0"], bool(require_stable), edges)
     result._params = [np.asarray(p, dtype=float) for p in out["params"]]
     return result
 
 
-def compare(model: PolyModel, data: IdData, horizon: Optional[int] = None) -> Union[float, List[float]]:
+class CompareResult(float):
+    """The fit % of :func:`compare`: a ``float`` (so arithmetic and comparisons work unchanged)
+    that prints as ``89.33 %`` and carries ``fit`` (%), ``rms`` (root-mean-square error over
+    the compared samples, in the output's unit), ``n`` (samples compared), ``mode``
+    (``"simulation"`` or ``"prediction"``) and ``horizon`` (``None`` for simulation, else the
+    prediction horizon in samples)."""
+
+    fit: float
+    rms: float
+    n: int
+    mode: str
+    horizon: Optional[int]
+
+    def __new__(cls, fit: float, rms: float, n: int, horizon: Optional[int]) -> "CompareResult":
+        for name, v in (("fit", fit), ("rms", rms)):
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not math.isfinite(v):
+                raise InvalidParameterError(f"{name} = {v!r}: must be a finite number")
+        if rms < 0:
+            raise InvalidParameterError(f"rms = {rms!r}: must be >= 0")
+        n = nonneg_int(n, "n")
+        if horizon is not None:
+            horizon = _order(horizon, "horizon", MAX_HORIZON)
+        obj = super().__new__(cls, fit)
+        obj.fit = float(fit)
+        obj.rms = float(rms)
+        obj.n = int(n)
+        obj.horizon = horizon
+        obj.mode = "simulation" if horizon is None else "prediction"
+        return obj
+
+    def __repr__(self) -> str:
+        return f"{float(self):.2f} %"
+
+    __str__ = __repr__
+
+    def describe(self) -> str:
+        """``fit 89.33 % (simulation), RMS error 0.012 over 500 samples``."""
+        how = "simulation" if self.horizon is None else f"{self.horizon}-step prediction"
+        return f"fit {float(self):.2f} % ({how}), RMS error {self.rms:.4g} over {self.n} samples"
+
+    def to_dict(self) -> Dict[str, Any]:
+        return {"fit": self.fit, "rms": self.rms, "n": self.n, "mode": self.mode, "horizon": self.horizon}
+
+    def __reduce__(self) -> Any:
+        return (CompareResult, (self.fit, self.rms, self.n, self.horizon))
+
+
+def _rms(d: np.ndarray) -> float:
+    # Scaled so that finite errors up to f64::MAX give a finite RMS.
+    if d.size == 0:
+        return float("nan")
+    peak = float(np.max(np.abs(d)))
+    if peak == 0.0:
+        return 0.0
+    return peak * float(np.sqrt(np.mean((d / peak) ** 2)))
+
+
+def compare(model: PolyModel, data: IdData, horizon: Optional[int] = None) -> Union[CompareResult, List[CompareResult]]:
     """Fit % ``100 (1 - |y - yhat| / |y - mean(y)|)`` over ``t >= t0``, for simulation
-    (``horizon=None``) or ``horizon``-step prediction. One float per experiment (a float for
-    single-experiment data)."""
-    if not isinstance(model, PolyModel):
-        raise InvalidParameterError(f"model must be a quadid.PolyModel, got {type(model).__name__}")
+    (``horizon=None``) or ``horizon``-step prediction, as a :class:`CompareResult` (a float that
+    prints as ``89.33 %`` and carries the RMS error, the mode and the horizon). One per
+    experiment (a single one for single-experiment data). The data must belong to the model
+    (:func:`check_compatible`: sample time within ``TS_RTOL``, channel counts and names). The fit
+    convention is MATLAB's ``compare`` (see CONVENTIONS.md)."""
+    model = _check_model(model)
     data = _check_data(data)
+    check_compatible(model, data)
     preds = model.predict(data, horizon=horizon)
     preds = preds if isinstance(preds, list) else [preds]
     t0 = model.t0
-    fits = [float(_core.fit_percent(y, np.ascontiguousarray(p), t0)) for y, p in zip(data._y, preds)]
+    h = None if horizon is None else int(horizon)
+    fits = []
+    for y, p in zip(data._y, preds):
+        fit = float(_core.fit_percent(y, np.ascontiguousarray(p), t0))
+        fits.append(CompareResult(fit, _rms(y[t0:] - p[t0:]), len(y) - t0, h))
     return fits[0] if len(fits) == 1 else fits
 
 
@@ -641,6 +1069,10 @@ class ResidResult:
     """
 
     def __init__(self, d: Dict[str, Any], residuals: Union[np.ndarray, List[np.ndarray]], nu: int) -> None:
+        keys = ("max_lag", "n", "autocorr", "crosscorr", "bound", "confidence", "q_white", "p_white", "q_indep", "p_indep")
+        if not isinstance(d, dict) or any(k not in d for k in keys):
+            raise InvalidParameterError(f"d: expected the dict of the core's residual analysis with keys {keys}")
+        nu = nonneg_int(nu, "nu")
         self.max_lag = int(d["max_lag"])
         self.n = int(d["n"])
         self.lags = np.arange(self.max_lag + 1)
@@ -659,6 +1091,12 @@ class ResidResult:
         self.white = bool(d["white"])
         self.independent = bool(d["independent"])
         self.residuals = residuals
+
+    def __repr__(self) -> str:
+        return (
+            f"ResidResult(N={self.n}, max_lag={self.max_lag}, white={self.white} (p={self.p_white:.3g}), "
+            f"independent={self.independent} (p={', '.join(f'{p:.3g}' for p in self.p_indep)}))"
+        )
 
     @property
     def verdict(self) -> str:
@@ -704,11 +1142,15 @@ class ResidResult:
 
 def resid(model: PolyModel, data: IdData, max_lag: int = 25, confidence: float = 0.99) -> ResidResult:
     """Whiteness and independence tests of the one-step prediction errors on ``data``."""
-    if not isinstance(model, PolyModel):
-        raise InvalidParameterError(f"model must be a quadid.PolyModel, got {type(model).__name__}")
+    model = _check_model(model)
     data = _check_data(data)
-    ml = nonneg_int(max_lag, "max_lag")
-    conf = float(confidence)
+    check_compatible(model, data)
+    ml = _order(max_lag, "max_lag", MAX_HORIZON)
+    if ml == 0:
+        raise InvalidParameterError("max_lag = 0: must be >= 1")
+    conf = positive(confidence, "confidence")
+    if not conf < 1.0:
+        raise InvalidParameterError(f"confidence = {confidence!r}: must be in (0, 1)")
     res = model.residuals(data)
     res_list = res if isinstance(res, list) else [res]
     t0 = model.t0
@@ -726,10 +1168,21 @@ def prbs(nbits: int, n_samples: Optional[int] = None, clock: int = 1, amplitude:
     shifted sequences).
     """
     nb = nonneg_int(nbits, "nbits")
-    ck = nonneg_int(clock, "clock")
+    if not 2 <= nb <= 20:
+        raise InvalidParameterError(f"nbits = {nbits!r}: must be in 2..20")
+    ck = _order(clock, "clock", MAX_SAMPLES)
+    if ck == 0:
+        raise InvalidParameterError("clock = 0: must be >= 1")
     st = nonneg_int(state, "state")
+    if not 1 <= st < 2**nb:
+        raise InvalidParameterError(f"state = {state!r}: must be in 1..{2**nb - 1} (a non-zero {nb}-bit register)")
+    amp = positive(amplitude, "amplitude")
     n = (2**nb - 1) * ck if n_samples is None else nonneg_int(n_samples, "n_samples")
-    return _core.prbs(nb, ck, float(amplitude), n, st)
+    if n > MAX_SAMPLES:
+        err = ResourceLimitError(f"n_samples = {n}: at most {MAX_SAMPLES} samples are generated")
+        err.what, err.requested, err.limit = "n_samples", n, MAX_SAMPLES
+        raise err
+    return _core.prbs(nb, ck, amp, n, st)
 
 
 class PrbsDesign(dict):
@@ -750,7 +1203,11 @@ def prbs_design(tau_min: float, tau_max: float, ts: float, ratio: float = 4.0) -
     ``(2^nbits - 1) dt >= ratio * tau_max`` (``ratio`` 3 to 5). Returns ``nbits``, ``length``,
     ``clock``, ``dt``, ``dt_exact``, ``period`` and ``period_ratio``.
     """
-    return PrbsDesign(_core.prbs_design(float(tau_min), float(tau_max), float(ts), float(ratio)))
+    return PrbsDesign(
+        _core.prbs_design(
+            positive(tau_min, "tau_min"), positive(tau_max, "tau_max"), positive(ts, "ts"), positive(ratio, "ratio")
+        )
+    )
 
 
 def excitation_order(u: Any, max_order: Optional[int] = None) -> int:
@@ -758,5 +1215,5 @@ def excitation_order(u: Any, max_order: Optional[int] = None) -> int:
     covariance of ``[u(t), ..., u(t-n+1)]`` is numerically non-singular (mean not removed),
     searched up to ``max_order`` (default ``min(N/3, 50)``)."""
     x = as_float_array(u, "u", ndim=1, min_len=1)
-    mo = None if max_order is None else nonneg_int(max_order, "max_order")
+    mo = None if max_order is None else _order(max_order, "max_order", MAX_ORDER)
     return int(_core.excitation_order(x, mo))

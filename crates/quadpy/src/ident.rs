@@ -141,6 +141,8 @@ fn arx_sweep<'py>(
     d.set_item("val_fit", out.rows.iter().map(|r| r.val_fit).collect::<Vec<_>>())?;
     d.set_item("max_pole_radius", col(&|r| r.max_pole_radius))?;
     d.set_item("status", out.rows.iter().map(|r| r.status.as_str()).collect::<Vec<_>>())?;
+    d.set_item("solver", out.rows.iter().map(|r| r.solver.map(|s| s.as_str())).collect::<Vec<_>>())?;
+    d.set_item("cond", col(&|r| r.cond))?;
     let params = PyList::empty(py);
     for r in &out.rows {
         params.append(arr1(py, r.params.clone()))?;

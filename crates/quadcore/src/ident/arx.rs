@@ -10,7 +10,7 @@
 use nalgebra::{DMatrix, DVector};
 
 use super::prbs::pivot_order;
-use super::{count_rows, lag_gram, regressor_matrix, residual_pass, validate_records, LagRange, Record, Structure};
+use super::{count_rows, lag_gram, regressor_matrix, residual_pass, validate_records, Column, LagRange, Record, Structure};
 use crate::error::{Error, Result};
 use crate::linalg::{qr_lstsq, GramFactor, Solver, GRAM_COND_LIMIT};
 
@@ -159,6 +159,90 @@ pub(crate) fn ranges_with_target(s: &Structure) -> (Vec<LagRange>, Vec<usize>) {
     (ranges, idx)
 }
 
+/// A least-squares solution of one structure: parameters, `(X^T X)^-1`, the condition number of
+/// the column-scaled regressor, the solver that produced it and the residual sum of squares.
+#[derive(Debug, Clone)]
+pub(crate) struct Solved {
+    pub theta: DVector<f64>,
+    pub ginv: DMatrix<f64>,
+    pub cond: f64,
+    pub solver: Solver,
+    pub rss: f64,
+}
+
+/// Solves one structure over the regressor rows `t0..N-1` of every record (`rows` in all), from
+/// the Gram matrix `full` of the lag ranges whose index 0 is the output at lag 0 (the target)
+/// and whose indices `idx` are the regressor columns `cols` in parameter order. The normal
+/// equations are solved by Cholesky when the scaled regressor's condition number is at most
+/// [`GRAM_COND_LIMIT`] (refined above [`REFINE_COND`]); otherwise, or when the Gram looks
+/// singular, Householder QR on the materialised regressor decides (it resolves rank far
+/// better). `arx` and the sweep share this path, so a structure the one can fit the other can
+/// rank.
+pub(crate) fn solve_structure(
+    records: &[Record<'_>],
+    cols: &[Column],
+    t0: usize,
+    rows: usize,
+    full: &DMatrix<f64>,
+    idx: &[usize],
+    force_qr: bool,
+) -> Result<Solved> {
+    let p = cols.len();
+    let gram_try = if force_qr {
+        None
+    } else {
+        let sign: Vec<f64> = cols.iter().map(|c| c.sign).collect();
+        let g = DMatrix::from_fn(p, p, |i, j| sign[i] * sign[j] * full[(idx[i], idx[j])]);
+        let rhs = DVector::from_fn(p, |i, _| sign[i] * full[(idx[i], 0)]);
+        match GramFactor::new(&g, rows) {
+            Ok(f) if f.cond <= GRAM_COND_LIMIT => Some((f, rhs)),
+            // Ill-conditioned or apparently singular: QR decides.
+            _ => None,
+        }
+    };
+    match gram_try {
+        Some((f, rhs)) => {
+            let mut theta = f.solve(&rhs);
+            // The normal equations lose about eps cond^2; above REFINE_COND one step of iterative
+            // refinement, theta += G^-1 X^T (y - X theta), with directly computed residuals
+            // restores the accuracy of a QR solution.
+            if f.cond > REFINE_COND {
+                let mut corr = DVector::zeros(p);
+                for rec in records {
+                    let (_, xe) = residual_pass(rec, cols, theta.as_slice(), t0, true);
+                    for k in 0..p {
+                        corr[k] += xe[k];
+                    }
+                }
+                theta += f.solve(&corr);
+            }
+            // y'y - theta'X'y cancels for very good fits; then the residuals are summed from the data.
+            let yy = full[(0, 0)];
+            let rss_gram = yy - theta.dot(&rhs);
+            let rss = if f.cond <= REFINE_COND && rss_gram >= RSS_FROM_GRAM * yy {
+                rss_gram
+            } else {
+                records.iter().map(|rec| residual_pass(rec, cols, theta.as_slice(), t0, false).0).sum()
+            };
+            Ok(Solved { theta, ginv: f.inverse(), cond: f.cond, solver: Solver::Cholesky, rss })
+        }
+        None => {
+            if rows.saturating_mul(p) > MAX_REGRESSOR_ELEMENTS {
+                return Err(Error::ResourceLimit {
+                    what: "QR fallback regressor (elements)".into(),
+                    requested: rows.saturating_mul(p),
+                    limit: MAX_REGRESSOR_ELEMENTS,
+                });
+            }
+            let (x, y) = regressor_matrix(records, cols, t0, rows);
+            let y = DVector::from_vec(y);
+            let (theta, ginv, cond) = qr_lstsq(&x, &y)?;
+            let e = &y - &x * &theta;
+            Ok(Solved { theta, ginv, cond, solver: Solver::Qr, rss: e.norm_squared() })
+        }
+    }
+}
+
 /// Fits an ARX model of the given structure to one or more records.
 pub fn arx(records: &[Record<'_>], s: &Structure, opts: &ArxOptions) -> Result<ArxFit> {
     let nu = validate_records(records)?;
@@ -172,66 +256,8 @@ pub fn arx(records: &[Record<'_>], s: &Structure, opts: &ArxOptions) -> Result<A
     let full = lag_gram(records, &ranges, t0);
     let excitation = if opts.check_excitation { excitation_from_gram(&full, s)? } else { vec![0; nu] };
 
-    let gram_try = if opts.force_qr {
-        None
-    } else {
-        let sign: Vec<f64> = cols.iter().map(|c| c.sign).collect();
-        let g = DMatrix::from_fn(p, p, |i, j| sign[i] * sign[j] * full[(idx[i], idx[j])]);
-        let rhs = DVector::from_fn(p, |i, _| sign[i] * full[(idx[i], 0)]);
-        match GramFactor::new(&g, rows) {
-            Ok(f) if f.cond <= GRAM_COND_LIMIT => Some((f, rhs)),
-            // Ill-conditioned or apparently singular: QR decides (it resolves rank far better).
-            _ => None,
-        }
-    };
-
-    let (theta, ginv, cond, solver, rss) = match gram_try {
-        Some((f, rhs)) => {
-            let mut theta = f.solve(&rhs);
-            // The normal equations lose about eps cond^2; above REFINE_COND one step of iterative
-            // refinement, theta += G^-1 X^T (y - X theta), with directly computed residuals
-            // restores the accuracy of a QR solution.
-            if f.cond > REFINE_COND {
-                let mut corr = DVector::zeros(p);
-                for rec in records {
-                    let (_, xe) = residual_pass(rec, &cols, theta.as_slice(), t0, true);
-                    for k in 0..p {
-                        corr[k] += xe[k];
-                    }
-                }
-                theta += f.solve(&corr);
-            }
-            // y'y - theta'X'y cancels for very good fits; then the residuals are summed from the data.
-            let yy = full[(0, 0)];
-            let rss_gram = yy - theta.dot(&rhs);
-            let rss = if f.cond <= REFINE_COND && rss_gram >= RSS_FROM_GRAM * yy {
-                rss_gram
-            } else {
-                records.iter().map(|rec| residual_pass(rec, &cols, theta.as_slice(), t0, false).0).sum()
-            };
-            (theta, f.inverse(), f.cond, Solver::Cholesky, rss)
-        }
-        None => {
-            if rows.saturating_mul(p) > MAX_REGRESSOR_ELEMENTS {
-                return Err(Error::ResourceLimit {
-                    what: "QR fallback regressor (elements)".into(),
-                    requested: rows.saturating_mul(p),
-                    limit: MAX_REGRESSOR_ELEMENTS,
-                });
-            }
-            let (x, y) = regressor_matrix(records, &cols, t0, rows);
-            let y = DVector::from_vec(y);
-            let (theta, ginv, cond) = qr_lstsq(&x, &y)?;
-            let e = &y - &x * &theta;
-            (theta, ginv, cond, Solver::Qr, e.norm_squared())
-        }
-    };
-    if theta.iter().any(|v| !v.is_finite()) || !rss.is_finite() {
-        return Err(Error::NoConvergence {
-            what: "ARX least squares".into(),
-            reason: "non-finite estimate (check the scaling of the data)".into(),
-        });
-    }
+    let sol = solve_structure(records, &cols, t0, rows, &full, &idx, opts.force_qr)?;
+    let (theta, ginv, cond, solver, rss) = (sol.theta, sol.ginv, sol.cond, sol.solver, sol.rss);
     let sigma2 = rss / (rows - p) as f64;
     let cov = ginv * sigma2;
     Ok(ArxFit { structure: s.clone(), params: theta.as_slice().to_vec(), cov, rss, n_obs: rows, t0, solver, cond, excitation })

@@ -43,10 +43,16 @@ pub struct ResidAnalysis {
     pub independent: bool,
 }
 
+/// The signal divided by its largest magnitude, then centred on its pooled mean. Every
+/// statistic here is a normalised correlation, invariant to the scale of each signal, so the
+/// division changes no result; it keeps the sums of squares finite for any finite input (values
+/// up to f64::MAX would otherwise overflow to inf).
 fn centred(x: &[&[f64]]) -> Vec<Vec<f64>> {
     let n: usize = x.iter().map(|s| s.len()).sum();
-    let mean = x.iter().flat_map(|s| s.iter()).sum::<f64>() / n as f64;
-    x.iter().map(|s| s.iter().map(|v| v - mean).collect()).collect()
+    let peak = x.iter().flat_map(|s| s.iter()).fold(0.0f64, |m, v| m.max(v.abs()));
+    let inv = if peak > 0.0 { 1.0 / peak } else { 1.0 };
+    let mean = x.iter().flat_map(|s| s.iter()).map(|v| v * inv).sum::<f64>() / n as f64;
+    x.iter().map(|s| s.iter().map(|v| v * inv - mean).collect()).collect()
 }
 
 /// Runs the residual analysis over one or more segments.
@@ -156,6 +162,23 @@ pub fn analyse(segments: &[ResidSegment<'_>], max_lag: usize, confidence: f64) -
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn huge_values_give_the_same_correlations_as_unit_ones() {
+        let e = [1.0, -1.0, 2.0, 0.0, -2.0, 0.5, 1.5];
+        let u = [0.5, 1.5, -1.0, 0.0, -1.0, 2.0, -0.3];
+        let big_e: Vec<f64> = e.iter().map(|v| v * 1e300).collect();
+        let big_u: Vec<f64> = u.iter().map(|v| v * 1e300).collect();
+        let a = analyse(&[ResidSegment { e: &e, u: vec![&u] }], 2, 0.99).unwrap();
+        let b = analyse(&[ResidSegment { e: &big_e, u: vec![&big_u] }], 2, 0.99).unwrap();
+        for (x, y) in a.autocorr.iter().zip(&b.autocorr) {
+            assert!((x - y).abs() < 1e-14 && y.is_finite());
+        }
+        for (x, y) in a.crosscorr[0].iter().zip(&b.crosscorr[0]) {
+            assert!((x - y).abs() < 1e-14 && y.is_finite());
+        }
+        assert!((a.q_white - b.q_white).abs() < 1e-12 && b.p_white.is_finite());
+    }
 
     #[test]
     fn hand_computed_correlations() {

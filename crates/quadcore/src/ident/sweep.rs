@@ -11,12 +11,12 @@
 use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
 
-use super::arx::{aic, fpe, split_b};
+use super::arx::{aic, fpe, solve_structure, split_b};
 use super::prbs::pivot_order;
 use super::simulate::{model_t0, simulate};
-use super::{count_rows, lag_gram, validate_records, LagRange, Record, Structure};
+use super::{count_rows, lag_gram, validate_records, Column, LagRange, Record, Structure};
 use crate::error::{Error, Result};
-use crate::linalg::GramFactor;
+use crate::linalg::{GramFactor, Solver};
 
 /// Grid of a sweep. `nb` and `nk` apply to every input alike.
 #[derive(Debug, Clone)]
@@ -35,15 +35,25 @@ pub enum Criterion {
     ValFit,
 }
 
-/// Outcome of one structure.
+/// Outcome of one structure. Only `Ok` rows (and `Unstable` rows when stability is not
+/// required) can be chosen; the others are listed with the reason.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum RowStatus {
+    /// Estimated and rankable (its `solver` and `cond` say how well conditioned it was).
     Ok,
-    /// The sub-block of the Gram matrix is numerically singular.
+    /// The structure has no parameter (`na = 0` and `nb = 0`).
+    Empty,
+    /// The regressor is numerically rank deficient even for Householder QR, or the structure
+    /// has at least as many parameters as common rows.
     RankDeficient,
     /// An input excites fewer than nb coefficients.
     NotExcited,
-    /// Estimated fine, but its simulation on the validation data diverged.
+    /// The Gram path could not resolve the structure and the QR fallback regressor would exceed
+    /// [`super::arx::MAX_REGRESSOR_ELEMENTS`].
+    IllConditioned,
+    /// Estimated, but the estimated A has a pole on or outside the unit circle.
+    Unstable,
+    /// Estimated and stable, but its simulation on the validation data did not stay finite.
     UnstableValidation,
 }
 
@@ -51,12 +61,22 @@ impl RowStatus {
     pub fn as_str(&self) -> &'static str {
         match self {
             RowStatus::Ok => "ok",
+            RowStatus::Empty => "empty",
             RowStatus::RankDeficient => "rank_deficient",
             RowStatus::NotExcited => "not_excited",
+            RowStatus::IllConditioned => "ill_conditioned",
+            RowStatus::Unstable => "unstable",
             RowStatus::UnstableValidation => "unstable_on_validation",
         }
     }
 }
+
+/// Pivot ratio `max L_ii / min L_ii` of the scaled Gram's Cholesky factor up to which a
+/// structure's sub-block is solved directly; beyond it the structure is solved as [`super::arx`]
+/// does (singular-value condition number, refinement, QR beyond
+/// [`crate::linalg::GRAM_COND_LIMIT`]). The pivot ratio is a lower bound of the regressor's
+/// condition number, so 100 leaves a wide margin below the QR hand-over at 1e5.
+pub const SWEEP_PIVOT_RATIO: f64 = 100.0;
 
 /// One structure of the sweep.
 #[derive(Debug, Clone)]
@@ -75,6 +95,12 @@ pub struct SweepRow {
     pub max_pole_radius: f64,
     /// Parameters of the structure (empty when not estimated).
     pub params: Vec<f64>,
+    /// Solver that produced the estimate (None when not estimated).
+    pub solver: Option<Solver>,
+    /// Condition number of the column-scaled regressor: from singular values for rows solved
+    /// like `arx`, the Cholesky pivot ratio (a lower bound) for the direct path; NaN when not
+    /// estimated.
+    pub cond: f64,
 }
 
 /// A whole sweep.
@@ -208,8 +234,14 @@ pub fn sweep(
                 status: RowStatus::Ok,
                 max_pole_radius: f64::NAN,
                 params: vec![],
+                solver: None,
+                cond: f64::NAN,
             };
-            if d == 0 || d >= n_obs {
+            if d == 0 {
+                row.status = RowStatus::Empty;
+                return row;
+            }
+            if d >= n_obs {
                 row.status = RowStatus::RankDeficient;
                 return row;
             }
@@ -217,43 +249,70 @@ pub fn sweep(
                 row.status = RowStatus::NotExcited;
                 return row;
             }
-            // Indices into `full` and signs of the columns, in parameter order.
+            // Indices into `full` and the regressor columns, in parameter order.
             let mut idx = Vec::with_capacity(d);
-            let mut sign = Vec::with_capacity(d);
+            let mut cols = Vec::with_capacity(d);
             for l in 1..=na {
                 idx.push(l);
-                sign.push(-1.0);
+                cols.push(Column { signal: 0, lag: l, sign: -1.0 });
             }
             for i in 0..nu {
                 let base = na_max + 1 + i * span;
                 for l in nk..nk + nb {
                     idx.push(base + (l - nk_min));
-                    sign.push(1.0);
+                    cols.push(Column { signal: i + 1, lag: l, sign: 1.0 });
                 }
             }
-            let g = DMatrix::from_fn(d, d, |r, c| sign[r] * sign[c] * full[(idx[r], idx[c])]);
-            let rhs = DVector::from_fn(d, |r, _| sign[r] * full[(idx[r], 0)]);
-            let f = match GramFactor::new_cholesky_only(&g, n_obs) {
-                Ok(f) => f,
-                Err(_) => {
-                    row.status = RowStatus::RankDeficient;
-                    return row;
+            let g = DMatrix::from_fn(d, d, |r, c| cols[r].sign * cols[c].sign * full[(idx[r], idx[c])]);
+            let rhs = DVector::from_fn(d, |r, _| cols[r].sign * full[(idx[r], 0)]);
+            // Direct path: a well-conditioned sub-block, RSS = y'y - theta' X'y.
+            let direct = match GramFactor::new_cholesky_only(&g, n_obs) {
+                Ok(f) if f.cond <= SWEEP_PIVOT_RATIO => {
+                    let theta = f.solve(&rhs);
+                    let rss = (yy - theta.dot(&rhs)).max(yy * f64::EPSILON);
+                    Some((theta.as_slice().to_vec(), rss, Solver::Cholesky, f.cond))
                 }
+                _ => None,
             };
-            let theta = f.solve(&rhs);
-            let rss = (yy - theta.dot(&rhs)).max(yy * f64::EPSILON);
+            let solved = match direct {
+                Some(s) => s,
+                // Otherwise exactly as `arx` solves it (on the common rows).
+                None => match solve_structure(est, &cols, t0, n_obs, &full, &idx, false) {
+                    Ok(s) => (s.theta.as_slice().to_vec(), s.rss, s.solver, s.cond),
+                    Err(Error::ResourceLimit { .. }) => {
+                        row.status = RowStatus::IllConditioned;
+                        return row;
+                    }
+                    Err(_) => {
+                        row.status = RowStatus::RankDeficient;
+                        return row;
+                    }
+                },
+            };
+            let (params, rss, solver, cond) = solved;
+            if params.iter().any(|v| !v.is_finite()) || !rss.is_finite() {
+                row.status = RowStatus::RankDeficient;
+                return row;
+            }
             row.loss = rss / n_obs as f64;
             row.aic = aic(rss, n_obs, d);
             row.fpe = fpe(rss, n_obs, d);
-            row.params = theta.as_slice().to_vec();
+            row.params = params;
+            row.solver = Some(solver);
+            row.cond = cond;
             row.max_pole_radius = crate::linalg::max_root_radius(&row.params[..na]);
+            let stable = row.max_pole_radius < 1.0;
+            if !stable {
+                row.status = RowStatus::Unstable;
+            }
             if let Some(v) = val {
                 let s = Structure { na, nb: vec![nb; nu], nk: vec![nk; nu] };
                 let a = &row.params[..na];
                 let b = split_b(&s, &row.params);
                 match val_fit(a, &b, v) {
                     Some(fit) => row.val_fit = Some(fit),
-                    None => row.status = RowStatus::UnstableValidation,
+                    None if stable => row.status = RowStatus::UnstableValidation,
+                    None => {}
                 }
             }
             row
@@ -261,7 +320,8 @@ pub fn sweep(
         .collect();
 
     let score = |r: &SweepRow| -> Option<f64> {
-        if r.status != RowStatus::Ok || (require_stable && !(r.max_pole_radius < 1.0)) {
+        let rankable = r.status == RowStatus::Ok || (!require_stable && r.status == RowStatus::Unstable);
+        if !rankable {
             return None;
         }
         match criterion {
@@ -285,6 +345,129 @@ pub fn sweep(
             }
         }
     }
-    let best = best.ok_or_else(|| Error::RankDeficient { rank: 0, cols: p_full, rcond: crate::linalg::default_rcond(n_obs, p_full) })?;
+    let best = best.ok_or_else(|| {
+        // Say why nothing could be chosen, by status.
+        let mut counts: Vec<(&str, usize)> = Vec::new();
+        for r in &rows {
+            let k = if r.status == RowStatus::Ok && criterion == Criterion::ValFit { "no validation fit" } else { r.status.as_str() };
+            match counts.iter_mut().find(|(name, _)| *name == k) {
+                Some(c) => c.1 += 1,
+                None => counts.push((k, 1)),
+            }
+        }
+        let listing: Vec<String> = counts.iter().map(|(k, n)| format!("{n} {k}")).collect();
+        Error::NoConvergence {
+            what: "structure selection".into(),
+            reason: format!("no structure of the grid can be chosen ({})", listing.join(", ")),
+        }
+    })?;
     Ok(SweepOutput { rows, best, n_obs, t0 })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ident::arx::{arx, ArxOptions};
+
+    /// Noise-free `y(t) = -a1 y(t-1) + b1 u(t-1) + b2 u(t-2)` from zero initial conditions.
+    fn generate(u: &[f64], a1: f64, b: [f64; 2]) -> Vec<f64> {
+        let mut y = vec![0.0; u.len()];
+        for t in 0..u.len() {
+            let mut v = 0.0;
+            if t >= 1 {
+                v += -a1 * y[t - 1] + b[0] * u[t - 1];
+            }
+            if t >= 2 {
+                v += b[1] * u[t - 2];
+            }
+            y[t] = v;
+        }
+        y
+    }
+
+    fn lcg_signs(n: usize, seed: u64) -> Vec<f64> {
+        let mut s = seed;
+        (0..n)
+            .map(|_| {
+                s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                if (s >> 33) & 1 == 1 {
+                    1.0
+                } else {
+                    -1.0
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn over_parameterised_noise_free_structure_is_rank_deficient_others_exact() {
+        // With y(t-1) = -a1 y(t-2) + b1 u(t-2) + b2 u(t-3) exactly, the columns of na = 2,
+        // nb = 3 are linearly dependent (a common factor in A and B), so that structure is rank
+        // deficient; every smaller one contains the truth and is fitted exactly.
+        let u = lcg_signs(600, 11);
+        let y = generate(&u, -0.6, [1.0, 0.4]);
+        let rec = [Record::new(&y, vec![&u])];
+        let grid = SweepGrid { na: vec![1, 2], nb: vec![2, 3], nk: vec![1] };
+        let out = sweep(&rec, &grid, None, Criterion::Aic, true).unwrap();
+        for r in &out.rows {
+            if (r.na, r.nb) == (2, 3) {
+                assert_eq!(r.status, RowStatus::RankDeficient, "{r:?}");
+                assert!(r.params.is_empty());
+            } else {
+                assert_eq!(r.status, RowStatus::Ok, "{r:?}");
+                assert!((r.params[0] + 0.6).abs() < 1e-9, "{r:?}");
+                assert!((r.params[r.na] - 1.0).abs() < 1e-9 && (r.params[r.na + 1] - 0.4).abs() < 1e-9, "{r:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn ill_conditioned_structures_are_ranked_through_the_arx_fallback() {
+        // A heavily low-passed input makes neighbouring input lags nearly collinear: the larger
+        // structures exceed the Gram path's condition limit, yet are full rank. They must be
+        // estimated (by QR, as `arx` does) with the noise-free truth recovered, not dropped.
+        let w = lcg_signs(3000, 5);
+        let mut u = vec![0.0; w.len()];
+        for t in 1..w.len() {
+            u[t] = 0.995 * u[t - 1] + 0.005 * w[t];
+        }
+        let y = generate(&u, -0.9, [0.5, -0.2]);
+        let rec = [Record::new(&y, vec![&u])];
+        let grid = SweepGrid { na: vec![1], nb: vec![2, 3, 4, 5, 6], nk: vec![1] };
+        let out = sweep(&rec, &grid, None, Criterion::Aic, true).unwrap();
+        let mut qr_rows = 0;
+        for r in &out.rows {
+            assert_eq!(r.status, RowStatus::Ok, "{r:?}");
+            assert!((r.params[0] + 0.9).abs() < 1e-6, "{r:?}");
+            assert!((r.params[1] - 0.5).abs() < 1e-6 && (r.params[2] + 0.2).abs() < 1e-6, "{r:?}");
+            for extra in &r.params[3..] {
+                assert!(extra.abs() < 1e-6, "{r:?}");
+            }
+            if r.solver == Some(Solver::Qr) {
+                qr_rows += 1;
+                assert!(r.cond > crate::linalg::GRAM_COND_LIMIT);
+                // The same structure by `arx` on the same rows gives the same parameters.
+                let s = Structure::siso(r.na, r.nb, r.nk);
+                let f = arx(&rec, &s, &ArxOptions { check_excitation: false, force_qr: true }).unwrap();
+                for (p, q) in f.params.iter().zip(&r.params) {
+                    assert!((p - q).abs() < 1e-6);
+                }
+            }
+        }
+        assert!(qr_rows >= 1, "the construction must exercise the fallback: {:?}", out.rows.iter().map(|r| r.cond).collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn unstable_structures_have_their_own_status() {
+        // An integrator-like output that a first-order model fits with a pole just outside 1.
+        let u = lcg_signs(400, 3);
+        let y = generate(&u, -1.01, [1.0, 0.0]);
+        let rec = [Record::new(&y, vec![&u])];
+        let grid = SweepGrid { na: vec![1], nb: vec![1], nk: vec![1] };
+        let e = sweep(&rec, &grid, None, Criterion::Aic, true).unwrap_err();
+        assert!(format!("{e}").contains("1 unstable"), "{e}");
+        let out = sweep(&rec, &grid, None, Criterion::Aic, false).unwrap();
+        assert_eq!(out.rows[0].status, RowStatus::Unstable);
+        assert!((out.rows[0].max_pole_radius - 1.01).abs() < 1e-9);
+    }
 }
