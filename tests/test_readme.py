@@ -46,13 +46,7 @@ def test_readme_cli_example_runs(tmp_path):
     exc = qi.prbs(9, n_samples=n, clock=4, amplitude=20.0)
     run = qi.sim.rig(a, b, 0.004, np.zeros(n), exc, sensor_noise=0.5, seed=3)
     for name, sl in (("flight.csv", slice(0, 2800)), ("val.csv", slice(2800, n))):
-        np.savetxt(
-            tmp_path / name,
-            np.column_stack([run.rate_measured[sl], run.u[sl]]),
-            delimiter=",",
-            header="gyro_x,u_roll",
-            comments="",
-        )
+        np.savetxt(tmp_path / name, np.column_stack([run.rate_measured[sl], run.u[sl]]), delimiter=",", header="gyro_x,u_roll", comments="")
     line = next(ln for ln in README.splitlines() if "quadid identify flight.csv" in ln)
     cmd = re.search(r"`(quadid identify [^`]*)`", line).group(1).split()
     cmd = [sys.executable, "-m", "quadid"] + cmd[1:]
