@@ -31,6 +31,9 @@ def _entries(tmp):
     est, val = d.split(0.6)
     u2 = np.column_stack([u, np.roll(u, 7)])
     m = qi.arx(d, 1, 2, 1)
+    c = 1e300 / max(np.abs(y).max(), np.abs(u).max())
+    huge = qi.IdData(y * c, u * c, 0.01)
+    alt = qi.IdData(np.where(np.arange(len(y)) % 2 == 0, 1e300, -1e300), u * 1e300, 0.01)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         sw = qi.arx_sweep(est, val, na=[1, 2], nb=[1, 2], nk=[1, 2])
@@ -43,7 +46,7 @@ def _entries(tmp):
     with open(csv_path, "w") as f:
         f.write("rate,u_roll\n")
         for a, b in zip(y, u):
-            f.write(f"{a!r},{b!r}\n")
+            f.write(f"{float(a)!r},{float(b)!r}\n")
     argv = [
         "identify",
         csv_path,
@@ -85,7 +88,14 @@ def _entries(tmp):
             qi.IdData,
             (y.copy(), u.copy(), 0.01),
             dict(output_names=["rate"], input_names=["u_roll"], units={"rate": "rad/s"}, t_start=0.0),
-            extra=[("arg1", u2), ("output_names", "rate"), ("input_names", ["a", "a"]), ("units", {"a": 3}), ("arg2", 1e308)],
+            extra=[
+                ("arg0", y * 1e300),
+                ("arg1", u2),
+                ("output_names", "rate"),
+                ("input_names", ["a", "a"]),
+                ("units", {"a": 3}),
+                ("arg2", 1e308),
+            ],
         ),
         Entry(
             "IdData.merge", qi.IdData.merge, (est, val), extra=[("arg1", qi.IdData(y, u, 0.02)), ("arg1", qi.IdData(y, u2, 0.01))]
@@ -117,9 +127,22 @@ def _entries(tmp):
             qi.arx,
             (d, 1, 2, 1),
             dict(check_excitation=True, solver="auto"),
-            extra=[("arg1", 2**64), ("arg2", [1, 2]), ("arg2", np.zeros((1, 1), dtype=int)), ("arg3", [10**12])],
+            extra=[
+                ("arg0", huge),
+                ("arg0", alt),
+                ("arg1", 2**64),
+                ("arg2", [1, 2]),
+                ("arg2", np.zeros((1, 1), dtype=int)),
+                ("arg3", [10**12]),
+            ],
         ),
-        Entry("iv", qi.iv, (d, 1, 2, 1), dict(iterations=2), extra=[("arg1", 2**64), ("iterations", 10**9)]),
+        Entry(
+            "iv",
+            qi.iv,
+            (d, 1, 2, 1),
+            dict(iterations=2),
+            extra=[("arg0", huge), ("arg0", alt), ("arg1", 2**64), ("iterations", 10**9)],
+        ),
         Entry(
             "arx_sweep",
             qi.arx_sweep,
@@ -127,6 +150,9 @@ def _entries(tmp):
             dict(na=[1, 2], nb=[1, 2], nk=[1, 2], criterion="aic", require_stable=True),
             extra=[
                 ("na", range(10**12)),
+                ("arg0", huge),
+                ("arg0", alt),
+                ("arg1", qi.IdData(val.y * c, val.u * c, 0.01)),
                 ("nb", iter(range(3))),
                 ("nk", "12"),
                 ("arg1", qi.IdData(val.y, val.u, 0.02)),
@@ -141,13 +167,21 @@ def _entries(tmp):
             (m, val),
             dict(horizon=None),
             extra=[
+                ("arg1", huge),
+                ("arg1", alt),
                 ("horizon", 3),
                 ("horizon", 10**12),
                 ("arg1", qi.IdData(val.y, val.u, 0.02)),
                 ("arg1", qi.IdData(val.y, u2[:96], 0.01)),
             ],
         ),
-        Entry("resid", qi.resid, (m, d), dict(max_lag=10, confidence=0.99), extra=[("confidence", 1.0), ("max_lag", 10**12)]),
+        Entry(
+            "resid",
+            qi.resid,
+            (m, d),
+            dict(max_lag=10, confidence=0.99),
+            extra=[("arg1", huge), ("arg1", alt), ("confidence", 1.0), ("max_lag", 10**12)],
+        ),
         Entry("check_compatible", ident.check_compatible, (m, val), extra=[("arg1", qi.IdData(val.y, val.u, 0.011))]),
         Entry(
             "prbs", qi.prbs, (7,), dict(n_samples=300, clock=2, amplitude=1.5, state=1), extra=[("arg0", 64), ("state", 2**40)]
@@ -182,7 +216,12 @@ def _entries(tmp):
             (m, u.copy(), y[:2].copy()),
             extra=[("arg1", d), ("arg1", val)],
         ),
-        Entry("PolyModel.predict", lambda mm, dd, h: mm.predict(dd, h), (m, val, 2), extra=[("arg2", None)]),
+        Entry(
+            "PolyModel.predict",
+            lambda mm, dd, h: mm.predict(dd, h),
+            (m, val, 2),
+            extra=[("arg2", None), ("arg1", huge), ("arg1", alt)],
+        ),
         Entry("PolyModel.residuals", lambda mm, dd: mm.residuals(dd), (m, val)),
         Entry("PolyModel.report", lambda mm: (mm.summary(), repr(mm), mm.param_names, mm.std, mm.warnings, mm.to_dict()), (m,)),
         Entry(
@@ -252,11 +291,39 @@ def _entries(tmp):
     ]
 
 
+#: Entries that call a method on their first argument: that argument is the object itself, not
+#: an input of the method, so it is left out of the matrix.
+METHODS = {
+    "IdData.experiment",
+    "IdData.experiments",
+    "IdData.__getitem__",
+    "IdData.time_slice",
+    "IdData.split",
+    "IdData.detrend",
+    "IdData.props",
+    "IdData.to_dict",
+    "PolyModel.poles/zeros",
+    "PolyModel.simulate",
+    "PolyModel.predict",
+    "PolyModel.residuals",
+    "PolyModel.report",
+    "PolyModel.to_control",
+    "SweepResult.model",
+    "SweepResult.top/summary",
+    "ResidResult.report",
+}
+
+
 def test_fuzz_ident(tmp_path, capsys):
     y, u = _data()
     qi.save(qi.arx(qi.IdData(y, u, 0.01), 1, 2, 1), tmp_path / "saved.json")
+    entries = _entries(str(tmp_path))
+    for e in entries:
+        if e.name in METHODS:
+            e.skip = {"arg0": "the object whose method is called"}
+    assert METHODS <= {e.name for e in entries}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        n = assert_clean(_entries(str(tmp_path)), str(tmp_path), min_cases=1200)
+        n = assert_clean(entries, str(tmp_path), min_cases=1000)
     capsys.readouterr()
-    assert n >= 1200
+    assert n >= 1000

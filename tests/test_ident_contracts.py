@@ -189,15 +189,28 @@ def test_sweep_result_and_data_methods_refuse_by_name(fitted):
         est.split(float("nan"))
 
 
-def test_residual_tests_of_huge_but_finite_data_are_finite(fitted):
+def test_huge_data_is_refused_by_name_or_gives_the_unit_scale_numbers(fitted):
     # Scaling y and u by the same c scales the residuals by c and leaves every normalised
-    # correlation unchanged: the 1e300 case must reproduce the unit-scale numbers.
+    # correlation unchanged: large data must reproduce the unit-scale numbers; data beyond
+    # MAX_ABS (whose sums of squares would overflow) is refused by name.
     _, _, _, y, u = fitted
-    c = 1e300 / max(np.abs(y).max(), np.abs(u).max())
     m = qi.arx(qi.IdData(y, u, 0.004), 2, 2, 2)
     ref = qi.resid(m, qi.IdData(y, u, 0.004))
+    c = 1e140 / max(np.abs(y).max(), np.abs(u).max())
     big = qi.resid(m, qi.IdData(y * c, u * c, 0.004))
     assert np.all(np.isfinite(big.autocorr)) and math.isfinite(big.q_white) and math.isfinite(big.p_white)
     np.testing.assert_allclose(big.autocorr, ref.autocorr, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(big.crosscorr, ref.crosscorr, rtol=1e-9, atol=1e-12)
     assert big.q_white == pytest.approx(ref.q_white, rel=1e-9)
+    assert float(qi.compare(m, qi.IdData(y * c, u * c, 0.004))) == pytest.approx(
+        float(qi.compare(m, qi.IdData(y, u, 0.004))), rel=1e-9
+    )
+    huge = qi.IdData(y * 1e300 / np.abs(y).max(), u * 1e300, 0.004)
+    for call in (
+        lambda: qi.resid(m, huge),
+        lambda: qi.compare(m, huge),
+        lambda: qi.arx(huge, 1, 1, 1),
+        lambda: m.simulate(u * 1e300),
+    ):
+        with pytest.raises(qi.DataError, match="1e\\+150"):
+            call()

@@ -10,7 +10,6 @@ import csv
 import json
 import sys
 import warnings
-from pathlib import Path
 from typing import Any, Dict, List, Optional, Sequence
 
 import numpy as np
@@ -46,10 +45,13 @@ def _int_grid(text: str) -> List[int]:
 
 
 def read_csv_columns(path: str, columns: Sequence[str]) -> Dict[str, np.ndarray]:
-    """Reads named numeric columns from a CSV file with a header row."""
-    from .errors import DataError, ShapeError
+    """Reads named numeric columns from a CSV file with a header row (see :data:`CSV_LAYOUT`)."""
+    from .errors import DataError, InvalidParameterError, ShapeError
+    from .io import check_source
 
-    p = Path(path)
+    if isinstance(columns, str) or not isinstance(columns, (list, tuple)) or not all(isinstance(c, str) for c in columns):
+        raise InvalidParameterError(f"columns = {columns!r}: expected a list of column names")
+    p = check_source(path)
     with open(p, newline="") as f:
         reader = csv.reader(f)
         try:

@@ -18,6 +18,7 @@ from . import _core
 from ._arrays import as_float_array, nonneg_int, positive
 from .data import TS_RTOL, IdData, same_ts
 from .errors import (
+    DataError,
     IllConditionedWarning,
     InvalidParameterError,
     QuadidWarning,
@@ -47,6 +48,7 @@ __all__ = [
     "MAX_HORIZON",
     "MAX_SAMPLES",
     "MAX_GRID",
+    "MAX_ABS",
     "TS_RTOL",
     "SWEEP_STATUSES",
 ]
@@ -101,6 +103,23 @@ def _per_input(value: Any, nu: int, name: str) -> List[int]:
     return [_order(value, name)] * nu
 
 
+#: Largest magnitude of data the identification functions accept. Sums of squares of N
+#: samples reach N * MAX_ABS^2 = N * 1e300, finite for N up to about 1e8; larger data would
+#: overflow to inf, so it is refused (rescale it, for example by a change of unit).
+MAX_ABS = 1e150
+
+
+def _check_magnitude(data: IdData, name: str = "data") -> None:
+    for what, arrays in (("y", data._y), ("u", data._u)):
+        peak = max(float(np.max(np.abs(a))) for a in arrays)
+        if peak > MAX_ABS:
+            err = DataError(
+                f"{name}.{what}: values up to {peak:.3g} exceed {MAX_ABS:g} (MAX_ABS); sums of squares would overflow, rescale the data"
+            )
+            err.what, err.requested, err.limit = f"{name}.{what}", peak, MAX_ABS
+            raise err
+
+
 def _is_default_inputs(names: Sequence[str]) -> bool:
     return list(names) == [f"u{i}" for i in range(len(names))]
 
@@ -111,6 +130,10 @@ def check_compatible(model: "PolyModel", data: IdData) -> None:
     other than the defaults ``y``, ``u0``, ``u1``, ...). Raises :class:`~quadid.errors.ShapeError`
     (a :class:`~quadid.errors.DataError`) naming both values; ``err.what``, ``err.model`` and
     ``err.data`` hold them."""
+
+    model = _check_model(model)
+    data = _check_data(data)
+    _check_magnitude(data)
 
     def fail(cls: type, what: str, mv: Any, dv: Any, text: str) -> None:
         err = cls(text)
@@ -388,6 +411,9 @@ class PolyModel:
             u = u.u
         uc = self._u_channels(u)
         init = np.zeros(0) if y0 is None else as_float_array(y0, "y0", ndim=1)
+        for what, arr in (("u", uc), ("y0", init)):
+            if arr.size and float(np.max(np.abs(arr))) > MAX_ABS:
+                raise DataError(f"{what}: values beyond {MAX_ABS:g} (MAX_ABS) are refused; rescale the data")
         if init.size > uc.shape[1]:
             raise ShapeError(f"y0 has {init.size} values for {uc.shape[1]} samples")
         return _core.simulate(self.a[1:].copy(), [r.copy() for r in self._b], uc, init)
@@ -596,6 +622,7 @@ def arx(data: IdData, na: int, nb: IntOrSeq, nk: IntOrSeq, *, check_excitation: 
     ``solver="qr"`` forces the QR path.
     """
     data = _check_data(data)
+    _check_magnitude(data)
     na = _order(na, "na")
     nbl = _per_input(nb, data.n_inputs, "nb")
     nkl = _per_input(nk, data.n_inputs, "nk")
@@ -619,6 +646,7 @@ def iv(data: IdData, na: int, nb: IntOrSeq, nk: IntOrSeq, *, iterations: int = 1
     ``sigma2 M^-1 Z'Z M^-T`` with ``M = Z' Phi``.
     """
     data = _check_data(data)
+    _check_magnitude(data)
     na = _order(na, "na")
     nbl = _per_input(nb, data.n_inputs, "nb")
     nkl = _per_input(nk, data.n_inputs, "nk")
@@ -904,8 +932,10 @@ def arx_sweep(
     with the bound and the direction to widen.
     """
     est = _check_data(est, "est")
+    _check_magnitude(est, "est")
     if val is not None:
         val = _check_data(val, "val")
+        _check_magnitude(val, "val")
         if val.n_inputs != est.n_inputs:
             raise ShapeError(f"est has {est.n_inputs} input(s), val {val.n_inputs}")
         if not same_ts(val.ts, est.ts):
@@ -1073,6 +1103,9 @@ class ResidResult:
         if not isinstance(d, dict) or any(k not in d for k in keys):
             raise InvalidParameterError(f"d: expected the dict of the core's residual analysis with keys {keys}")
         nu = nonneg_int(nu, "nu")
+        res_list = residuals if isinstance(residuals, list) else [residuals]
+        for r in res_list:
+            as_float_array(r, "residuals", ndim=1)
         self.max_lag = int(d["max_lag"])
         self.n = int(d["n"])
         self.lags = np.arange(self.max_lag + 1)

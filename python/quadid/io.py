@@ -37,6 +37,7 @@ __all__ = [
     "write_json_atomic",
     "write_csv_atomic",
     "check_target",
+    "check_source",
 ]
 
 SCHEMA = "quadid/1"
@@ -204,11 +205,18 @@ def write_json_atomic(path: PathLike, payload: Dict[str, Any]) -> Path:
 
 def write_csv_atomic(path: PathLike, header: Sequence[str], rows: Iterable[Sequence[Any]]) -> Path:
     """Writes a CSV file (a header row, then ``rows``) to ``path`` atomically."""
+    if isinstance(header, str) or not isinstance(header, (list, tuple)) or not all(isinstance(h, str) for h in header):
+        raise InvalidParameterError(f"header = {header!r}: expected a list of column names")
     buf = _io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(list(header))
-    for r in rows:
-        w.writerow(list(r))
+    try:
+        for r in rows:
+            if isinstance(r, (str, bytes)) or len(r) != len(header):
+                raise InvalidParameterError(f"rows: every row needs {len(header)} values, got {r!r}")
+            w.writerow(list(r))
+    except TypeError:
+        raise InvalidParameterError("rows: expected an iterable of rows (sequences of values)") from None
     return write_text_atomic(path, buf.getvalue())
 
 
@@ -224,18 +232,28 @@ def save(obj: Any, path: PathLike) -> Path:
     return write_json_atomic(path, d)
 
 
-def load(path: PathLike) -> Any:
-    """Loads a file written by :func:`save`. A missing, empty-named or non-regular path raises
-    :class:`~quadid.errors.PathError` (also an ``OSError``)."""
-    p = _as_path(path)
+def check_source(path: PathLike, arg: str = "path") -> Path:
+    """``path`` as a :class:`~pathlib.Path` when it names an existing regular file (symbolic
+    links followed); :class:`~quadid.errors.MissingFileError` when nothing is there,
+    :class:`~quadid.errors.PathError` for an empty path, a directory, a device or another
+    non-regular file."""
+    p = _as_path(path, arg)
     try:
         st = os.stat(p)
     except FileNotFoundError:
-        raise _path_error("path", path, "no such file", MissingFileError) from None
+        raise _path_error(arg, path, "no such file", MissingFileError) from None
     except OSError as exc:
-        raise _path_error("path", path, f"cannot be read ({exc.strerror or exc})") from None
+        raise _path_error(arg, path, f"cannot be read ({exc.strerror or exc})") from None
     if not stat.S_ISREG(st.st_mode):
-        raise _path_error("path", path, f"is {_kind(st.st_mode)}, not a quadid JSON file")
+        raise _path_error(arg, path, f"is {_kind(st.st_mode)}, not a data file")
+    return p
+
+
+def load(path: PathLike) -> Any:
+    """Loads a file written by :func:`save`. A missing, empty-named or non-regular path raises
+    :class:`~quadid.errors.PathError` (also an ``OSError``; :class:`~quadid.errors.MissingFileError`,
+    a ``FileNotFoundError``, when the file does not exist)."""
+    p = check_source(path)
     try:
         text = p.read_text(encoding="utf-8")
     except UnicodeDecodeError:

@@ -40,10 +40,14 @@ fn exogenous(b: &[Vec<f64>], u: &[&[f64]], t: usize) -> f64 {
 }
 
 fn diverged(a: &[f64]) -> Error {
-    Error::UnstableSimulation {
-        reason: "the simulated output grew beyond 1e150; the model is unstable".into(),
-        max_pole_radius: max_root_radius(a),
-    }
+    let r = max_root_radius(a);
+    // A stable model grows past the guard only when the data itself is that large.
+    let reason = if r < 1.0 {
+        "the simulated output grew beyond 1e150 although the model is stable: the data or the gains are too large; rescale them"
+    } else {
+        "the simulated output grew beyond 1e150; the model is unstable"
+    };
+    Error::UnstableSimulation { reason: reason.into(), max_pole_radius: r }
 }
 
 /// Simulates `A(q) y = B(q) u` from the inputs. The first `init.len()` outputs are taken from
