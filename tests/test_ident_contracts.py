@@ -214,3 +214,18 @@ def test_huge_data_is_refused_by_name_or_gives_the_unit_scale_numbers(fitted):
     ):
         with pytest.raises(qi.DataError, match="1e\\+150"):
             call()
+
+
+def test_sweep_files_of_the_earlier_layout_still_load(fitted):
+    _, est, *_ = fitted
+    sw = qi.arx_sweep(est, na=[1, 2], nb=[1, 2], nk=[1, 2])
+    d = sw.to_dict()
+    old = dict(d)
+    old["table"] = [
+        {{"loss_sweep": "loss", "aic_sweep": "aic", "fpe_sweep": "fpe"}.get(k, k): v for k, v in r.items() if k != "n_sweep"}
+        for r in d["table"]
+    ]
+    back = qi.SweepResult.from_dict(old)
+    assert [r["aic_sweep"] for r in back.table] == [r["aic_sweep"] for r in sw.table]
+    assert all(r["n_sweep"] == sw.n_sweep for r in back.table)
+    assert back.top(3) == sw.top(3)

@@ -838,7 +838,7 @@ class SweepResult:
             lines.append(f"{qr} structure(s) ill-conditioned for the normal equations, solved by QR (see cond)")
         b = self.best
         lines.append(
-            f"chosen: na={b.na} nb={b.nb} nk={b.nk}: aic_sweep = {self.best_row.get('aic_sweep')} on n_sweep = {self.n_obs}; "
+            f"chosen: na={b.na} nb={b.nb} nk={b.nk}: aic_sweep = {self.best_row.get('aic_sweep', float('nan')):.6g} on n_sweep = {self.n_obs}; "
             f"refitted model aic = {b.aic:.6g} on its n_obs = {b.n_obs}"
         )
         for e in self.edges:
@@ -869,8 +869,18 @@ class SweepResult:
         for key in ("table", "best", "best_index", "criterion", "n_obs", "t0"):
             if key not in d:
                 raise InvalidParameterError(f"d: missing key {key!r} (not a SweepResult.to_dict())")
+        table = d["table"]
+        if isinstance(table, list):
+            # Files written before the sweep scores were labelled with their N.
+            renamed = {"loss": "loss_sweep", "aic": "aic_sweep", "fpe": "fpe_sweep"}
+            table = [
+                {renamed.get(k, k): v for k, v in r.items()} if isinstance(r, dict) and "aic_sweep" not in r else r for r in table
+            ]
+            for r in table:
+                if isinstance(r, dict):
+                    r.setdefault("n_sweep", d["n_obs"])
         return cls(
-            d["table"],
+            table,
             PolyModel.from_dict(d["best"]),
             d["best_index"],
             d["criterion"],
