@@ -423,17 +423,23 @@ mod tests {
 
     #[test]
     fn ill_conditioned_structures_are_ranked_through_the_arx_fallback() {
-        // A heavily low-passed input makes neighbouring input lags nearly collinear: the larger
-        // structures exceed the Gram path's condition limit, yet are full rank. They must be
-        // estimated (by QR, as `arx` does) with the noise-free truth recovered, not dropped.
-        let w = lcg_signs(3000, 5);
-        let mut u = vec![0.0; w.len()];
-        for t in 1..w.len() {
-            u[t] = 0.995 * u[t - 1] + 0.005 * w[t];
+        // An input low-passed three times (pole 0.98) makes neighbouring input lags nearly
+        // collinear: from nb = 5 on the scaled regressor's condition number exceeds the Gram
+        // path's limit (about 1.5e5), while every input lag still passes the excitation test (the
+        // smallest relative Cholesky pivot squared is about 9e-9 > 1e-9). Those structures are
+        // full rank and must be estimated (by QR, as `arx` does) with the noise-free truth
+        // recovered, not dropped.
+        let mut u = lcg_signs(3000, 5);
+        for _ in 0..3 {
+            let mut v = vec![0.0; u.len()];
+            for t in 1..u.len() {
+                v[t] = 0.98 * v[t - 1] + 0.02 * u[t];
+            }
+            u = v;
         }
         let y = generate(&u, -0.9, [0.5, -0.2]);
         let rec = [Record::new(&y, vec![&u])];
-        let grid = SweepGrid { na: vec![1], nb: vec![2, 3, 4, 5, 6], nk: vec![1] };
+        let grid = SweepGrid { na: vec![1], nb: vec![2, 3, 4, 5, 6, 7], nk: vec![1] };
         let out = sweep(&rec, &grid, None, Criterion::Aic, true).unwrap();
         let mut qr_rows = 0;
         for r in &out.rows {
