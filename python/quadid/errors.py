@@ -156,3 +156,19 @@ class TimeGapWarning(QuadidWarning):
 
 
 __all__ = [name for name in dir() if name.endswith(("Error", "Warning"))]
+
+
+class PathError(InvalidParameterError, OSError):
+    """A file path quadid refuses or cannot use: empty, a directory, a device node or other
+    non-regular file, a missing file to read (``path``, ``reason``). Also an ``OSError``, so
+    ``except OSError`` keeps working."""
+
+    path: Any
+    reason: str
+
+
+class MissingFileError(PathError, FileNotFoundError):
+    """A file to read that does not exist (also a ``FileNotFoundError``)."""
+
+
+__all__ += ["PathError", "MissingFileError"]
