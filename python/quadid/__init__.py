@@ -29,7 +29,9 @@ from .errors import (
     InternalError,
     InvalidParameterError,
     LogFormatError,
+    MissingFileError,
     NonFiniteError,
+    PathError,
     QuadidError,
     QuadidWarning,
     RankDeficientError,
@@ -40,6 +42,7 @@ from .errors import (
     UnstableSimulationError,
 )
 from .ident import (
+    CompareResult,
     PolyModel,
     ResidResult,
     SweepResult,
@@ -123,6 +126,9 @@ __all__ = [
     "QuadidWarning",
     "FrameError",
     "TimeGapWarning",
+    "PathError",
+    "MissingFileError",
+    "CompareResult",
 ]
 
 

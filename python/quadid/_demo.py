@@ -23,7 +23,6 @@
 
 from __future__ import annotations
 
-import csv
 import sys
 import time
 import warnings
@@ -37,7 +36,7 @@ from . import sim as qsim
 from .data import IdData
 from .errors import QuadidWarning
 from .ident import PolyModel, arx_sweep, compare, prbs, prbs_design, resid
-from .io import save, write_json_atomic, write_text_atomic
+from .io import save, write_csv_atomic, write_json_atomic, write_text_atomic
 
 TS = 0.004  # 250 Hz, the flight software's loop rate
 STEPS = 8
@@ -55,13 +54,7 @@ class _Progress:
 
 
 def _write_csv(path: Path, header: List[str], cols: List[np.ndarray]) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(header)
-        for row in zip(*cols):
-            w.writerow([f"{float(v):.10g}" for v in row])
-    tmp.replace(path)
+    write_csv_atomic(path, header, ([f"{float(v):.10g}" for v in row] for row in zip(*cols)))
 
 
 def _itae(t: np.ndarray, err: np.ndarray) -> float:

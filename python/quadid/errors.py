@@ -155,8 +155,6 @@ class TimeGapWarning(QuadidWarning):
     threshold: float
 
 
-__all__ = [name for name in dir() if name.endswith(("Error", "Warning"))]
-
 
 class PathError(InvalidParameterError, OSError):
     """A file path quadid refuses or cannot use: empty, a directory, a device node or other
@@ -171,4 +169,4 @@ class MissingFileError(PathError, FileNotFoundError):
     """A file to read that does not exist (also a ``FileNotFoundError``)."""
 
 
-__all__ += ["PathError", "MissingFileError"]
+__all__ = [name for name in dir() if name.endswith(("Error", "Warning"))]
