@@ -1,4 +1,4 @@
-"""The bad-input matrix of DESIGN.md for every identification entry point: the exception class
+"""The bad-input matrix (CONVENTIONS.md, Errors) for every identification entry point: the exception class
 is asserted and the caller's arrays are left unchanged."""
 
 import numpy as np

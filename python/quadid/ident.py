@@ -2,7 +2,7 @@
 
 The numbers are computed by the Rust core (``quadid._core``); this module composes them into
 result objects in the style of statsmodels / python-control and MATLAB's idpoly conventions
-(see DESIGN.md): ``m.a = [1, a1..a_na]``, ``m.b`` with ``nk`` leading zeros, ``m.params``
+(see CONVENTIONS.md): ``m.a = [1, a1..a_na]``, ``m.b`` with ``nk`` leading zeros, ``m.params``
 without the leading 1 and the delay zeros.
 """
 
@@ -1098,7 +1098,7 @@ def compare(model: PolyModel, data: IdData, horizon: Optional[int] = None) -> Un
 
 
 class ResidResult:
-    """Residual analysis (see DESIGN.md): correlations, bound and portmanteau tests.
+    """Residual analysis (see CONVENTIONS.md): correlations, bound and portmanteau tests.
 
     ``lags`` 0..max_lag with ``autocorr``; ``cross_lags`` -max_lag..max_lag with ``crosscorr``
     (1-D for one input, one row per input otherwise); ``bound = z / sqrt(N)``; ``white`` is the

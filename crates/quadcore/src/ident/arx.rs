@@ -98,7 +98,7 @@ pub fn split_b(s: &Structure, params: &[f64]) -> Vec<Vec<f64>> {
         .collect()
 }
 
-/// Akaike's criterion in the Gaussian form of DESIGN.md.
+/// Akaike's criterion in the Gaussian form of CONVENTIONS.md.
 pub fn aic(rss: f64, n: usize, d: usize) -> f64 {
     let nf = n as f64;
     let v = rss / nf;

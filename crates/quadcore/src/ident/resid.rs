@@ -1,5 +1,5 @@
 //! Residual analysis: whiteness of the one-step prediction errors and their independence from
-//! the inputs (DESIGN.md definitions).
+//! the inputs (CONVENTIONS.md definitions).
 //!
 //! With means removed (pooled over records), for lags k >= 0
 //! `r_ee(k) = sum_t e(t) e(t+k) / sum_t e(t)^2` and, for all k in -M..M,
