@@ -155,7 +155,6 @@ class TimeGapWarning(QuadidWarning):
     threshold: float
 
 
-
 class PathError(InvalidParameterError, OSError):
     """A file path quadid refuses or cannot use: empty, a directory, a device node or other
     non-regular file, a missing file to read (``path``, ``reason``). Also an ``OSError``, so

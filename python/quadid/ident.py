@@ -116,7 +116,8 @@ def _check_magnitude(data: IdData, name: str = "data") -> None:
             err = DataError(
                 f"{name}.{what}: values up to {peak:.3g} exceed {MAX_ABS:g} (MAX_ABS); sums of squares would overflow, rescale the data"
             )
-            err.what, err.requested, err.limit = f"{name}.{what}", peak, MAX_ABS
+            # The same structured fields as a ResourceLimitError, on the data error it is.
+            vars(err).update(what=f"{name}.{what}", requested=peak, limit=MAX_ABS)
             raise err
 
 
