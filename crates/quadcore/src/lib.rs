@@ -20,6 +20,7 @@
 //! - [`quadsim`]: the 6-DOF simulator of the thesis aircraft, its sensors, flight software and
 //!   test benches (`qi.quadsim`).
 //! - [`greybox`]: physical coefficients from test-bench data (`qi.greybox`).
+//! - [`logs`]: flight-log readers (PX4 ULog) with damage reports, and the ULog writer (`qi.logs`).
 //!
 //! Shared foundations, with no Python module of their own:
 //!
@@ -45,6 +46,7 @@ pub mod filters;
 pub mod greybox;
 pub mod ident;
 pub mod linalg;
+pub mod logs;
 pub mod quadsim;
 pub mod sim;
 pub mod stats;

@@ -13,6 +13,7 @@ mod errors;
 mod filters;
 mod greybox;
 mod ident;
+mod logs;
 mod quadsim;
 mod sim;
 mod tune;
@@ -29,6 +30,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     tune::register(m)?;
     greybox::register(m)?;
     quadsim::register(m)?;
+    logs::register(m)?;
     errors::register(m)?;
     Ok(())
 }

@@ -1,0 +1,78 @@
+//! Throughput of the flight-log readers in MB/s: every shared PX4 ULog read in full, a
+//! selection of 3 topics, and a synthetic 20 MB ULog written by the writer (always available).
+//!
+//! The shared logs are looked up in `$QUADID_SHARED_DATA`, then `../shared/data` beside the
+//! repository or beside its folder of worktrees; without them only the synthetic log runs.
+
+use std::path::PathBuf;
+
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use quadcore::logs::ulog_writer::{UlogSpec, WField, WTopic};
+use quadcore::logs::{self, Column, Selection};
+
+fn shared_ulogs() -> Vec<PathBuf> {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let mut cands: Vec<PathBuf> = std::env::var_os("QUADID_SHARED_DATA").map(PathBuf::from).into_iter().collect();
+    cands.push(root.join("../../shared/data"));
+    cands.push(root.join("../../../shared/data"));
+    for c in cands {
+        let mut out = Vec::new();
+        for sub in ["px4-ulog-pyulog-samples", "px4-ulog-robologs-fmuv5"] {
+            if let Ok(rd) = std::fs::read_dir(c.join(sub)) {
+                out.extend(rd.flatten().map(|e| e.path()).filter(|p| p.extension().is_some_and(|x| x == "ulg")));
+            }
+        }
+        if !out.is_empty() {
+            out.sort();
+            return out;
+        }
+    }
+    Vec::new()
+}
+
+fn synthetic(n: usize) -> Vec<u8> {
+    let mut s = UlogSpec::new(0);
+    let t: Vec<u64> = (0..n as u64).map(|i| 1000 + 1000 * i).collect();
+    s.topics.push(WTopic {
+        name: "sensor_combined".into(),
+        instance: 0,
+        timestamps: t.clone(),
+        fields: vec![
+            WField::new("gyro_rad", 3, Column::F32((0..3 * n).map(|i| i as f32).collect())),
+            WField::new("accelerometer_m_s2", 3, Column::F32((0..3 * n).map(|i| -(i as f32)).collect())),
+            WField::new("gyro_integral_dt", 0, Column::U32((0..n as u32).collect())),
+        ],
+    });
+    for name in ["vehicle_angular_velocity", "vehicle_torque_setpoint", "vehicle_rates_setpoint"] {
+        s.topics.push(WTopic {
+            name: name.into(),
+            instance: 0,
+            timestamps: t.clone(),
+            fields: vec![WField::new("xyz", 3, Column::F32(vec![0.5; 3 * n]))],
+        });
+    }
+    s.to_bytes().expect("valid spec")
+}
+
+fn bench_logs(c: &mut Criterion) {
+    let mut g = c.benchmark_group("logs");
+    g.sample_size(20);
+    for p in shared_ulogs() {
+        let b = std::fs::read(&p).expect("readable shared log");
+        g.throughput(Throughput::Bytes(b.len() as u64));
+        let name = p.file_name().unwrap().to_string_lossy().to_string();
+        g.bench_function(format!("ulog_all_topics/{name}"), |x| x.iter(|| logs::read(&b, &Selection::all()).unwrap()));
+    }
+    let syn = synthetic(400_000);
+    g.throughput(Throughput::Bytes(syn.len() as u64));
+    g.bench_function("ulog_all_topics/synthetic_400k_records_x4", |x| x.iter(|| logs::read(&syn, &Selection::all()).unwrap()));
+    let three = Selection {
+        topics: Some(vec!["sensor_combined".into(), "vehicle_angular_velocity".into(), "vehicle_rates_setpoint".into()]),
+        ..Selection::default()
+    };
+    g.bench_function("ulog_3_topics/synthetic_400k_records_x4", |x| x.iter(|| logs::read(&syn, &three).unwrap()));
+    g.finish();
+}
+
+criterion_group!(benches, bench_logs);
+criterion_main!(benches);

@@ -1,0 +1,333 @@
+//! Bindings of `quadcore::logs`: read a log file (or bytes) into plain dicts of numpy columns,
+//! write a ULog from typed columns. The file is read once, detached, and decoded in place; each
+//! decoded column moves into its numpy array without a copy.
+
+use std::collections::HashMap;
+use std::io::Write;
+
+use numpy::{IntoPyArray, PyArrayMethods, PyUntypedArrayMethods};
+use pyo3::prelude::*;
+use pyo3::types::{PyBytes, PyDict, PyList, PyTuple};
+use quadcore::logs::ulog_writer::{UlogSpec, WField, WTopic};
+use quadcore::logs::{self, Column, Dropout, Log, LoggedMessage, ScalarType, Selection, Value};
+use quadcore::Error;
+
+use crate::errors::{guarded, to_pyerr};
+
+/// Largest log file read (bytes): 8 GiB, far above any flight log, below what would exhaust memory.
+const MAX_LOG_BYTES: u64 = 8 << 30;
+
+fn value<'py>(py: Python<'py>, v: &Value) -> PyResult<Bound<'py, PyAny>> {
+    Ok(match v {
+        Value::Int(i) => i.into_pyobject(py)?.into_any(),
+        Value::UInt(u) => u.into_pyobject(py)?.into_any(),
+        Value::Float(f) => f.into_pyobject(py)?.into_any(),
+        Value::Bool(b) => b.into_pyobject(py)?.to_owned().into_any(),
+        Value::Str(s) => s.into_pyobject(py)?.into_any(),
+        Value::Bytes(b) => PyBytes::new(py, b).into_any(),
+    })
+}
+
+fn column<'py>(py: Python<'py>, c: Column) -> Bound<'py, PyAny> {
+    match c {
+        Column::I8(v) => v.into_pyarray(py).into_any(),
+        Column::U8(v) => v.into_pyarray(py).into_any(),
+        Column::I16(v) => v.into_pyarray(py).into_any(),
+        Column::U16(v) => v.into_pyarray(py).into_any(),
+        Column::I32(v) => v.into_pyarray(py).into_any(),
+        Column::U32(v) => v.into_pyarray(py).into_any(),
+        Column::I64(v) => v.into_pyarray(py).into_any(),
+        Column::U64(v) => v.into_pyarray(py).into_any(),
+        Column::F32(v) => v.into_pyarray(py).into_any(),
+        Column::F64(v) => v.into_pyarray(py).into_any(),
+    }
+}
+
+fn type_str(t: ScalarType) -> &'static str {
+    logs::ulog::type_name(t)
+}
+
+fn to_dict<'py>(py: Python<'py>, log: Log) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("format", log.format.map(|f| f.key()))?;
+    d.set_item("format_name", log.format.map(|f| f.name()))?;
+    d.set_item("version", log.version)?;
+    d.set_item("start_timestamp", log.start_timestamp)?;
+    d.set_item("last_timestamp", log.last_timestamp)?;
+    d.set_item("complete", log.complete)?;
+    d.set_item("n_sync", log.n_sync)?;
+    d.set_item("n_bytes", log.n_bytes)?;
+    let sk = PyList::empty(py);
+    for s in &log.skipped {
+        sk.append((s.start, s.end, s.reason.as_str()))?;
+    }
+    d.set_item("skipped", sk)?;
+    let dr = PyList::empty(py);
+    for x in &log.dropouts {
+        dr.append((x.timestamp, x.duration_ms))?;
+    }
+    d.set_item("dropouts", dr)?;
+    let ms = PyList::empty(py);
+    for m in &log.messages {
+        ms.append((m.timestamp, m.level, m.tag, m.text.as_str()))?;
+    }
+    d.set_item("messages", ms)?;
+    let pl = PyList::empty(py);
+    for (k, v) in &log.parameters {
+        pl.append((k.as_str(), value(py, v)?))?;
+    }
+    d.set_item("parameters", pl)?;
+    let dl = PyList::empty(py);
+    for (b, k, v) in &log.default_parameters {
+        dl.append((*b, k.as_str(), value(py, v)?))?;
+    }
+    d.set_item("default_parameters", dl)?;
+    let cl = PyList::empty(py);
+    for c in &log.changed_parameters {
+        cl.append((c.timestamp, c.name.as_str(), value(py, &c.value)?))?;
+    }
+    d.set_item("changed_parameters", cl)?;
+    let il = PyList::empty(py);
+    for (k, v) in &log.info {
+        il.append((k.as_str(), value(py, v)?))?;
+    }
+    d.set_item("info", il)?;
+    let iml = PyList::empty(py);
+    for (k, lists) in &log.info_multiple {
+        let outer = PyList::empty(py);
+        for l in lists {
+            let inner = PyList::empty(py);
+            for v in l {
+                inner.append(value(py, v)?)?;
+            }
+            outer.append(inner)?;
+        }
+        iml.append((k.as_str(), outer))?;
+    }
+    d.set_item("info_multiple", iml)?;
+    let tl = PyList::empty(py);
+    for t in log.topics {
+        let td = PyDict::new(py);
+        td.set_item("name", t.name.as_str())?;
+        td.set_item("instance", t.instance)?;
+        td.set_item("n_records", t.n_records)?;
+        td.set_item("decoded", t.decoded)?;
+        let fl = PyList::empty(py);
+        for f in &t.fields {
+            fl.append((f.name.as_str(), type_str(f.ty)))?;
+        }
+        td.set_item("fields", fl)?;
+        let cols = PyDict::new(py);
+        for (n, c) in t.columns {
+            cols.set_item(n, column(py, c))?;
+        }
+        td.set_item("columns", cols)?;
+        tl.append(td)?;
+    }
+    d.set_item("topics", tl)?;
+    Ok(d)
+}
+
+fn selection(topics: Option<Vec<String>>, fields: Option<HashMap<String, Vec<String>>>) -> Selection {
+    Selection { topics, fields: fields.unwrap_or_default() }
+}
+
+fn read_file(path: &str) -> quadcore::Result<Vec<u8>> {
+    let io = |e: std::io::Error| Error::invalid("path", path, &format!("a readable log file ({e})"));
+    let meta = std::fs::metadata(path).map_err(io)?;
+    if !meta.is_file() {
+        return Err(Error::invalid("path", path, "a regular file"));
+    }
+    if meta.len() > MAX_LOG_BYTES {
+        return Err(Error::ResourceLimit {
+            what: format!("log file {path}"),
+            requested: meta.len() as usize,
+            limit: MAX_LOG_BYTES as usize,
+        });
+    }
+    std::fs::read(path).map_err(io)
+}
+
+/// Reads and decodes the log at `path` (format recognised from its content).
+#[pyfunction]
+#[pyo3(signature = (path, topics=None, fields=None))]
+fn logs_read<'py>(
+    py: Python<'py>,
+    path: &str,
+    topics: Option<Vec<String>>,
+    fields: Option<HashMap<String, Vec<String>>>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let sel = selection(topics, fields);
+    let p = path.to_string();
+    let log = guarded(py, move || {
+        let bytes = read_file(&p)?;
+        logs::read(&bytes, &sel)
+    })?;
+    to_dict(py, log)
+}
+
+/// Decodes a log held in `data`.
+#[pyfunction]
+#[pyo3(signature = (data, topics=None, fields=None))]
+fn logs_read_bytes<'py>(
+    py: Python<'py>,
+    data: &[u8],
+    topics: Option<Vec<String>>,
+    fields: Option<HashMap<String, Vec<String>>>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let sel = selection(topics, fields);
+    let log = guarded(py, || logs::read(data, &sel))?;
+    to_dict(py, log)
+}
+
+/// The format key recognised from the first bytes of a file, or None.
+#[pyfunction]
+fn logs_detect(data: &[u8]) -> Option<&'static str> {
+    logs::detect(data).map(|f| f.key())
+}
+
+fn py_value(v: &Bound<'_, PyAny>, what: &str) -> quadcore::Result<Value> {
+    if let Ok(b) = v.cast::<pyo3::types::PyBool>() {
+        return Ok(Value::Bool(b.is_true()));
+    }
+    if let Ok(i) = v.extract::<i64>() {
+        if v.is_instance_of::<pyo3::types::PyInt>() {
+            return Ok(Value::Int(i));
+        }
+    }
+    if v.is_instance_of::<pyo3::types::PyInt>() {
+        if let Ok(u) = v.extract::<u64>() {
+            return Ok(Value::UInt(u));
+        }
+        return Err(Error::invalid(what, "an integer", "an integer in the int64 or uint64 range"));
+    }
+    if let Ok(f) = v.extract::<f64>() {
+        if !f.is_finite() {
+            return Err(Error::invalid(what, f, "a finite number"));
+        }
+        return Ok(Value::Float(f));
+    }
+    if let Ok(s) = v.extract::<String>() {
+        return Ok(Value::Str(s));
+    }
+    if let Ok(b) = v.cast::<PyBytes>() {
+        return Ok(Value::Bytes(b.as_bytes().to_vec()));
+    }
+    Err(Error::invalid(what, v.get_type().name().map(|n| n.to_string()).unwrap_or_default(), "an int, float, bool, str or bytes"))
+}
+
+fn field_column(a: &Bound<'_, PyAny>, ty: &str, what: &str) -> quadcore::Result<(Column, ScalarType)> {
+    macro_rules! take {
+        ($t:ty, $var:ident, $st:expr) => {{
+            let arr = a.cast::<numpy::PyArrayDyn<$t>>().map_err(|_| Error::invalid(what, ty, "a numpy array of the named dtype"))?;
+            let ro = arr.try_readonly().map_err(|_| Error::invalid(what, ty, "an array not being written elsewhere"))?;
+            let v: Vec<$t> = ro.as_array().iter().copied().collect();
+            (Column::$var(v), $st)
+        }};
+    }
+    Ok(match ty {
+        "int8" => take!(i8, I8, ScalarType::I8),
+        "bool" => take!(i8, I8, ScalarType::Bool),
+        "uint8" => take!(u8, U8, ScalarType::U8),
+        "int16" => take!(i16, I16, ScalarType::I16),
+        "uint16" => take!(u16, U16, ScalarType::U16),
+        "int32" => take!(i32, I32, ScalarType::I32),
+        "uint32" => take!(u32, U32, ScalarType::U32),
+        "int64" => take!(i64, I64, ScalarType::I64),
+        "uint64" => take!(u64, U64, ScalarType::U64),
+        "float32" => take!(f32, F32, ScalarType::F32),
+        "float64" => take!(f64, F64, ScalarType::F64),
+        other => {
+            return Err(Error::invalid(
+                what,
+                other,
+                "one of int8, uint8, int16, uint16, int32, uint32, int64, uint64, float32, float64, bool",
+            ))
+        }
+    })
+}
+
+/// Writes a ULog file atomically (temporary file in the same folder, then a rename).
+///
+/// `topics`: list of `(name, instance, timestamps u64 array, [(field, len, array, dtype name)])`,
+/// `parameters` / `info`: lists of `(name, value)`, `messages`: `(timestamp, level byte, tag or
+/// None, text)`, `dropouts`: `(timestamp, duration_ms)`. Returns the number of bytes written.
+#[pyfunction]
+#[pyo3(signature = (path, start_timestamp, topics, parameters, info, messages, dropouts, sync_every))]
+#[allow(clippy::too_many_arguments)]
+fn logs_write_ulog(
+    py: Python<'_>,
+    path: &str,
+    start_timestamp: u64,
+    topics: &Bound<'_, PyList>,
+    parameters: Vec<(String, Bound<'_, PyAny>)>,
+    info: Vec<(String, Bound<'_, PyAny>)>,
+    messages: Vec<(u64, u8, Option<u16>, String)>,
+    dropouts: Vec<(u64, u16)>,
+    sync_every: usize,
+) -> PyResult<usize> {
+    let err = |e: Error| to_pyerr(py, &e);
+    let mut spec = UlogSpec::new(start_timestamp);
+    spec.sync_every = sync_every;
+    for t in topics.iter() {
+        let t = t.cast::<PyTuple>().map_err(|_| err(Error::invalid("topics", "an entry", "a tuple")))?;
+        let (name, instance, ts, fields): (String, u32, numpy::PyReadonlyArray1<'_, u64>, Vec<(String, usize, Bound<'_, PyAny>, String)>) =
+            t.extract()?;
+        let timestamps: Vec<u64> = ts.as_array().iter().copied().collect();
+        let mut wf = Vec::with_capacity(fields.len());
+        for (fname, len, arr, dt) in fields {
+            let what = format!("{name}.{fname}");
+            let (col, st) = field_column(&arr, &dt, &what).map_err(err)?;
+            let _ = arr.cast::<numpy::PyUntypedArray>().map(|a| a.ndim());
+            wf.push(WField { name: fname, len, data: col, ty: st });
+        }
+        spec.topics.push(WTopic { name, instance, timestamps, fields: wf });
+    }
+    for (k, v) in parameters {
+        let val = py_value(&v, &format!("parameters[{k:?}]")).map_err(err)?;
+        spec.parameters.push((k, val));
+    }
+    for (k, v) in info {
+        let val = py_value(&v, &format!("info[{k:?}]")).map_err(err)?;
+        spec.info.push((k, val));
+    }
+    for (ts, level, tag, text) in messages {
+        spec.messages.push(LoggedMessage { timestamp: ts, level, tag, text });
+    }
+    for (ts, d) in dropouts {
+        spec.dropouts.push(Dropout { timestamp: ts, duration_ms: d });
+    }
+    let p = path.to_string();
+    guarded(py, move || {
+        let bytes = spec.to_bytes()?;
+        write_atomic(&p, &bytes)?;
+        Ok(bytes.len())
+    })
+}
+
+fn write_atomic(path: &str, bytes: &[u8]) -> quadcore::Result<()> {
+    let target = std::path::Path::new(path);
+    let io = |e: std::io::Error| Error::invalid("path", path, &format!("a writable file path ({e})"));
+    let dir = target.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(std::path::Path::new("."));
+    let name = target.file_name().ok_or_else(|| Error::invalid("path", path, "a file path"))?;
+    let tmp = dir.join(format!(".{}.{}.tmp", name.to_string_lossy(), std::process::id()));
+    let res = (|| -> std::io::Result<()> {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, target)
+    })();
+    if let Err(e) = res {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(io(e));
+    }
+    Ok(())
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(logs_read, m)?)?;
+    m.add_function(wrap_pyfunction!(logs_read_bytes, m)?)?;
+    m.add_function(wrap_pyfunction!(logs_detect, m)?)?;
+    m.add_function(wrap_pyfunction!(logs_write_ulog, m)?)?;
+    Ok(())
+}
