@@ -635,14 +635,21 @@ impl<'a> Reader<'a> {
                 }
             }
             let mut columns = Vec::new();
-            if ts.selected {
+            if ts.selected && ts.layout.min_size > 0 {
+                // The records packed one after the other (one pass over the file in record
+                // order), so that each column is then gathered from a compact buffer.
+                let stride = ts.layout.min_size;
+                let mut rows = Vec::with_capacity(ts.records.len() * stride);
+                for &r in &ts.records {
+                    rows.extend_from_slice(&b[r..r + stride]);
+                }
                 for f in &ts.layout.fields {
                     if let Some(w) = want {
                         if f.name != "timestamp" && !w.iter().any(|x| x == &f.name) {
                             continue;
                         }
                     }
-                    columns.push((f.name.clone(), decode_column(b, &ts.records, f.offset, f.ty)));
+                    columns.push((f.name.clone(), decode_column(&rows, stride, f.offset, f.ty)));
                 }
             }
             out.push(Topic {
@@ -659,30 +666,29 @@ impl<'a> Reader<'a> {
     }
 }
 
-fn gather<const N: usize, T>(b: &[u8], recs: &[usize], off: usize, f: impl Fn([u8; N]) -> T) -> Vec<T> {
-    recs.iter()
-        .map(|&r| {
-            let s = &b[r + off..r + off + N];
+fn gather<const N: usize, T>(rows: &[u8], stride: usize, off: usize, f: impl Fn([u8; N]) -> T) -> Vec<T> {
+    rows.chunks_exact(stride)
+        .map(|r| {
             let mut a = [0u8; N];
-            a.copy_from_slice(s);
+            a.copy_from_slice(&r[off..off + N]);
             f(a)
         })
         .collect()
 }
 
-/// The values of one field over the records at `recs` (offsets of the record payloads).
-fn decode_column(b: &[u8], recs: &[usize], off: usize, ty: ScalarType) -> Column {
+/// The values of one field over the records packed in `rows` (`stride` bytes each).
+fn decode_column(rows: &[u8], stride: usize, off: usize, ty: ScalarType) -> Column {
     match ty {
-        ScalarType::I8 | ScalarType::Bool | ScalarType::Char => Column::I8(gather::<1, _>(b, recs, off, |a| a[0] as i8)),
-        ScalarType::U8 => Column::U8(gather::<1, _>(b, recs, off, |a| a[0])),
-        ScalarType::I16 => Column::I16(gather(b, recs, off, i16::from_le_bytes)),
-        ScalarType::U16 => Column::U16(gather(b, recs, off, u16::from_le_bytes)),
-        ScalarType::I32 => Column::I32(gather(b, recs, off, i32::from_le_bytes)),
-        ScalarType::U32 => Column::U32(gather(b, recs, off, u32::from_le_bytes)),
-        ScalarType::I64 => Column::I64(gather(b, recs, off, i64::from_le_bytes)),
-        ScalarType::U64 => Column::U64(gather(b, recs, off, u64::from_le_bytes)),
-        ScalarType::F32 => Column::F32(gather(b, recs, off, f32::from_le_bytes)),
-        ScalarType::F64 => Column::F64(gather(b, recs, off, f64::from_le_bytes)),
+        ScalarType::I8 | ScalarType::Bool | ScalarType::Char => Column::I8(gather::<1, _>(rows, stride, off, |a| a[0] as i8)),
+        ScalarType::U8 => Column::U8(gather::<1, _>(rows, stride, off, |a| a[0])),
+        ScalarType::I16 => Column::I16(gather(rows, stride, off, i16::from_le_bytes)),
+        ScalarType::U16 => Column::U16(gather(rows, stride, off, u16::from_le_bytes)),
+        ScalarType::I32 => Column::I32(gather(rows, stride, off, i32::from_le_bytes)),
+        ScalarType::U32 => Column::U32(gather(rows, stride, off, u32::from_le_bytes)),
+        ScalarType::I64 => Column::I64(gather(rows, stride, off, i64::from_le_bytes)),
+        ScalarType::U64 => Column::U64(gather(rows, stride, off, u64::from_le_bytes)),
+        ScalarType::F32 => Column::F32(gather(rows, stride, off, f32::from_le_bytes)),
+        ScalarType::F64 => Column::F64(gather(rows, stride, off, f64::from_le_bytes)),
     }
 }
 

@@ -1,0 +1,136 @@
+"""Peer comparison of the ULog reader: qi.logs vs pyulog on the shared PX4 logs, same process,
+medians of repeated runs, reported as ratios (pyulog time / quadid time).
+
+    python benches/peer_logs.py            # all comparisons
+    python benches/peer_logs.py --quick    # fewer repeats
+
+- Every topic of every shared ULog: ``qi.logs.open(path)`` (Rust decode plus the numpy columns
+  handed to Python) against ``pyulog.ULog(path)``; both include reading the file from the page
+  cache.
+- 3 topics of the largest log against all of its topics (``topics=[...]``), for quadid and pyulog
+  (``message_name_filter_list``).
+
+Both sides are checked to give the same columns before timing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import glob
+import json
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+from pyulog import ULog
+
+from quadid import logs as ql
+
+THREE = ["sensor_combined", "vehicle_attitude", "actuator_controls_0"]
+
+
+def data_dir() -> Path:
+    here = Path(__file__).resolve()
+    for c in (
+        here.parents[1] / ".." / "shared" / "data",
+        here.parents[2] / ".." / "shared" / "data",
+        here.parents[2] / "shared" / "data",
+    ):
+        if c.is_dir():
+            return c.resolve()
+    raise SystemExit("shared data not found")
+
+
+def median_time(fn, repeats):
+    ts = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t0)
+    return float(np.median(ts))
+
+
+def same(path):
+    ref = ULog(path)
+    log = ql.open(path)
+    for d in ref.data_list:
+        td = log[d.name, d.multi_id]
+        for k, v in d.data.items():
+            assert np.array_equal(td[k], v, equal_nan=True), (path, d.name, k)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--json", action="store_true")
+    a = ap.parse_args()
+    rep = 3 if a.quick else 7
+    files = sorted(glob.glob(str(data_dir() / "px4-ulog-*" / "*.ulg")))
+    rows = []
+    tot_q = tot_p = 0.0
+    tot_b = 0
+    for f in files:
+        same(f)
+        tq = median_time(lambda: ql.open(f), rep)
+        tp = median_time(lambda: ULog(f), rep)
+        n = os.path.getsize(f)
+        tot_q += tq
+        tot_p += tp
+        tot_b += n
+        rows.append(
+            {
+                "file": os.path.basename(f),
+                "bytes": n,
+                "quadid_s": tq,
+                "pyulog_s": tp,
+                "ratio": tp / tq,
+                "quadid_MB_s": n / tq / 1e6,
+            }
+        )
+    big = max(files, key=os.path.getsize)
+    t3q = median_time(lambda: ql.open(big, topics=THREE), rep)
+    t3p = median_time(lambda: ULog(big, message_name_filter_list=THREE), rep)
+    allq = next(r["quadid_s"] for r in rows if r["file"] == os.path.basename(big))
+    allp = next(r["pyulog_s"] for r in rows if r["file"] == os.path.basename(big))
+    out = {
+        "files": rows,
+        "all_files": {
+            "bytes": tot_b,
+            "quadid_s": tot_q,
+            "pyulog_s": tot_p,
+            "ratio": tot_p / tot_q,
+            "quadid_MB_s": tot_b / tot_q / 1e6,
+        },
+        "three_topics": {
+            "file": os.path.basename(big),
+            "topics": THREE,
+            "quadid_s": t3q,
+            "quadid_all_s": allq,
+            "quadid_fraction_of_all": t3q / allq,
+            "pyulog_s": t3p,
+            "pyulog_all_s": allp,
+            "ratio": t3p / t3q,
+        },
+    }
+    if a.json:
+        print(json.dumps(out, indent=1))
+        return
+    print(f"{'file':<32} {'bytes':>9} {'quadid ms':>10} {'pyulog ms':>10} {'ratio':>7} {'MB/s':>7}")
+    for r in rows:
+        print(
+            f"{r['file']:<32} {r['bytes']:>9} {r['quadid_s'] * 1e3:>10.2f} {r['pyulog_s'] * 1e3:>10.1f} {r['ratio']:>7.1f} {r['quadid_MB_s']:>7.0f}"
+        )
+    s = out["all_files"]
+    print(
+        f"{'all shared ULogs':<32} {s['bytes']:>9} {s['quadid_s'] * 1e3:>10.2f} {s['pyulog_s'] * 1e3:>10.1f} {s['ratio']:>7.1f} {s['quadid_MB_s']:>7.0f}"
+    )
+    t = out["three_topics"]
+    print(
+        f"3 topics of {t['file']}: quadid {t['quadid_s'] * 1e3:.2f} ms ({100 * t['quadid_fraction_of_all']:.0f} % of all topics), "
+        f"pyulog {t['pyulog_s'] * 1e3:.1f} ms (all: {t['pyulog_all_s'] * 1e3:.1f} ms), ratio {t['ratio']:.1f}"
+    )
+
+
+if __name__ == "__main__":
+    main()

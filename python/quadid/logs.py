@@ -1,0 +1,903 @@
+"""Flight logs: open a log of any flight stack, read its topics as numpy columns, turn its
+rate loop into identification data.
+
+>>> import quadid as qi
+>>> log = qi.logs.open("flight.ulg")                     # doctest: +SKIP
+>>> log.topics()                                         # doctest: +SKIP
+>>> gyro = log["sensor_combined"]; gyro["gyro_rad[0]"]   # doctest: +SKIP
+>>> data = qi.logs.rate_loop(log, axis="roll")           # doctest: +SKIP
+
+The format is recognised from the content, not the file name. PX4 ULog is read by the Rust
+core (``quadcore::logs``); ArduPilot DataFlash and Betaflight blackbox files are recognised
+and refused with a :class:`~quadid.errors.LogFormatError` that says so.
+
+Column conventions follow pyulog so that scripts port over: arrays are expanded as
+``name[i]``, nested types flattened with ``.`` (``esc[0].esc_rpm``), ``bool`` and ``char``
+columns are ``int8``, trailing ``_padding*`` fields are dropped, each column keeps the type the
+log stores. ``timestamp`` is the raw time in microseconds since boot (uint64) and every topic
+also has ``t``: the same time in seconds (float64).
+
+A damaged file is read as far as it is readable: ``log.complete`` is False and ``log.damage``
+lists the byte ranges skipped and why. A file cut exactly between two messages cannot be told
+from a complete one (ULog has no end marker).
+
+Frames: :func:`rate_loop` delivers rates and torques in the package's body frame, FLU (x
+forward, y left, z up). PX4 logs FRD (x forward, y right, z down), so the y (pitch) and z (yaw)
+components are negated; the result records ``frame="FLU"`` and ``source_frame="FRD"``
+(CONVENTIONS.md).
+"""
+
+from __future__ import annotations
+
+import argparse
+import builtins
+import math
+import os
+import sys
+from pathlib import Path
+from typing import Any, Dict, Iterator, List, Mapping, NamedTuple, Optional, Sequence, Tuple, Union
+
+import numpy as np
+
+from . import _core
+from ._arrays import positive
+from .data import IdData
+from .errors import DTypeError, InvalidParameterError, LogFormatError, ShapeError, TooShortError
+
+__all__ = [
+    "FlightLog",
+    "TopicData",
+    "Damage",
+    "Dropout",
+    "LogMessage",
+    "MissingTopicError",
+    "FORMAT_NAMES",
+    "open",
+    "read_bytes",
+    "detect",
+    "write_ulog",
+    "rate_loop",
+    "cli_main",
+]
+
+#: Names of the formats recognised from their content (the key is ``FlightLog.format``).
+FORMAT_NAMES = {
+    "ulog": "PX4 ULog",
+    "dataflash": "ArduPilot DataFlash",
+    "dataflash_text": "ArduPilot DataFlash",
+    "blackbox": "Betaflight blackbox",
+}
+
+#: ULog level bytes ('0' .. '7') and their names.
+LEVELS = ["EMERGENCY", "ALERT", "CRITICAL", "ERROR", "WARNING", "NOTICE", "INFO", "DEBUG"]
+
+#: Largest number of samples a resampled rate-loop experiment may hold (a day at 1 kHz x 100).
+MAX_GRID = 10**8
+
+
+class MissingTopicError(LogFormatError, KeyError):
+    """A topic, instance or field the log does not have (``missing`` names it)."""
+
+    missing: Any
+
+    def __init__(self, msg: str, missing: Any = None) -> None:
+        super().__init__(msg)
+        self.missing = missing
+
+    def __str__(self) -> str:  # KeyError would quote the message
+        return str(self.args[0]) if self.args else ""
+
+
+class Damage(NamedTuple):
+    """Bytes ``[start, end)`` of the file that were not decoded, and why."""
+
+    start: int
+    end: int
+    reason: str
+
+
+class Dropout(NamedTuple):
+    """``duration_ms`` milliseconds of data lost by the logger after ``timestamp`` (µs since boot)."""
+
+    timestamp: int
+    duration_ms: int
+
+    @property
+    def duration(self) -> float:
+        """The lost time in seconds."""
+        return self.duration_ms * 1e-3
+
+
+class LogMessage(NamedTuple):
+    """A line of text the flight software logged."""
+
+    timestamp: int
+    level: str
+    text: str
+    tag: Optional[int]
+
+    @property
+    def t(self) -> float:
+        """Time in seconds since boot."""
+        return self.timestamp * 1e-6
+
+
+def _path(path: Any, what: str = "path") -> str:
+    if isinstance(path, bool) or not isinstance(path, (str, os.PathLike)):
+        raise InvalidParameterError(f"{what}: expected a file path (str or os.PathLike), got {type(path).__name__}")
+    p = os.fspath(path)
+    if not isinstance(p, str) or not p:
+        raise InvalidParameterError(f"{what}: expected a non-empty file path, got {p!r}")
+    return p
+
+
+class TopicData(Mapping[str, np.ndarray]):
+    """The decoded columns of one topic instance: ``topic["gyro_rad[0]"]``.
+
+    ``timestamp`` (µs since boot, uint64) and ``t`` (seconds since boot, float64) are always
+    present; the other keys are the field names of the log, in record order. A field of the
+    log named ``t`` keeps its name and hides the seconds column, which stays at :attr:`t`.
+    """
+
+    def __init__(self, name: str, instance: int, fields: List[Tuple[str, str]], columns: Dict[str, np.ndarray], n_records: int):
+        self.name = name
+        self.instance = instance
+        #: every field of the record: (name, ULog type), decoded or not
+        self.fields = list(fields)
+        self.n_records = int(n_records)
+        self._cols = dict(columns)
+        ts = self._cols.get("timestamp")
+        self._t = ts.astype(np.float64) * 1e-6 if ts is not None else np.zeros(0)
+        for a in self._cols.values():
+            a.setflags(write=False)
+        self._t.setflags(write=False)
+
+    @property
+    def t(self) -> np.ndarray:
+        """Record times in seconds since boot."""
+        return self._t
+
+    @property
+    def timestamp(self) -> np.ndarray:
+        """Record times in microseconds since boot."""
+        return self._cols.get("timestamp", np.zeros(0, dtype=np.uint64))
+
+    @property
+    def rate(self) -> float:
+        """Mean record rate in Hz over the topic's span (0 for fewer than 2 records)."""
+        if self._t.size < 2 or self._t[-1] <= self._t[0]:
+            return 0.0
+        return float((self._t.size - 1) / (self._t[-1] - self._t[0]))
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        if isinstance(key, str):
+            if key in self._cols:
+                return self._cols[key]
+            if key == "t":
+                return self._t
+        raise MissingTopicError(
+            f"{self.name}[{self.instance}] has no decoded field {key!r}; fields: {', '.join(list(self)[:60])}", missing=key
+        )
+
+    def __iter__(self) -> Iterator[str]:
+        keys = list(self._cols)
+        if "t" not in self._cols:
+            keys.insert(1 if keys and keys[0] == "timestamp" else 0, "t")
+        return iter(keys)
+
+    def __len__(self) -> int:
+        return len(self._cols) + (0 if "t" in self._cols else 1)
+
+    def __repr__(self) -> str:
+        return f"TopicData({self.name!r}, instance={self.instance}, {self.n_records} records, {len(self)} columns)"
+
+    def to_pandas(self) -> Any:
+        """The columns as a ``pandas.DataFrame`` (pandas is optional)."""
+        try:
+            import pandas as pd
+        except ImportError:
+            raise InvalidParameterError("to_pandas needs pandas, which is not installed (pip install pandas)") from None
+        return pd.DataFrame({k: self[k] for k in self})
+
+
+class FlightLog:
+    """A decoded flight log (see :func:`open`).
+
+    Attributes: ``format`` (``"ulog"``), ``format_name``, ``path``, ``version``,
+    ``start_timestamp`` / ``last_timestamp`` (µs), ``duration`` (s), ``parameters`` (initial
+    values), ``default_parameters`` ({kind bit: {name: value}}, ULog bit 0 system, 1 current
+    setup), ``changed_parameters`` [(timestamp, name, value)], ``info``, ``info_multiple``,
+    ``messages`` (:class:`LogMessage`), ``dropouts`` (:class:`Dropout`), ``complete``,
+    ``damage`` (:class:`Damage`), ``n_bytes``.
+    """
+
+    def __init__(self, raw: Dict[str, Any], path: Optional[str] = None) -> None:
+        self.path = path
+        self.format: str = raw["format"]
+        self.format_name: str = raw["format_name"]
+        self.version: int = raw["version"]
+        self.start_timestamp: int = raw["start_timestamp"]
+        self.last_timestamp: int = raw["last_timestamp"]
+        self.complete: bool = bool(raw["complete"])
+        self.n_bytes: int = raw["n_bytes"]
+        self.n_sync: int = raw["n_sync"]
+        self.damage: List[Damage] = [Damage(*s) for s in raw["skipped"]]
+        self.dropouts: List[Dropout] = [Dropout(ts, ms) for ts, ms in raw["dropouts"]]
+        self.messages: List[LogMessage] = [
+            LogMessage(ts, LEVELS[lv - 48] if 48 <= lv < 56 else "UNKNOWN", text, tag) for ts, lv, tag, text in raw["messages"]
+        ]
+        self.parameters: Dict[str, Any] = {}
+        for k, v in raw["parameters"]:
+            self.parameters.setdefault(k, v)
+        self.default_parameters: Dict[int, Dict[str, Any]] = {}
+        for bits, k, v in raw["default_parameters"]:
+            for bit in range(8):
+                if bits & (1 << bit):
+                    self.default_parameters.setdefault(bit, {})[k] = v
+        self.changed_parameters: List[Tuple[int, str, Any]] = [tuple(c) for c in raw["changed_parameters"]]  # type: ignore[misc]
+        self.info: Dict[str, Any] = dict(raw["info"])
+        self.info_multiple: Dict[str, List[List[Any]]] = dict(raw["info_multiple"])
+        self._topics: Dict[Tuple[str, int], Dict[str, Any]] = {(t["name"], t["instance"]): t for t in raw["topics"]}
+        self._cache: Dict[Tuple[str, int], TopicData] = {}
+
+    @property
+    def duration(self) -> float:
+        """Seconds from the header time to the newest record."""
+        return max(0, self.last_timestamp - self.start_timestamp) * 1e-6
+
+    def topics(self) -> List[str]:
+        """Names of the topics with at least one record, sorted."""
+        return sorted({n for n, _ in self._topics})
+
+    def instances(self, name: str) -> List[int]:
+        """Instance numbers of topic ``name``."""
+        out = sorted(i for n, i in self._topics if n == name)
+        if not out:
+            raise self._missing(name)
+        return out
+
+    def topic_info(self) -> List[Dict[str, Any]]:
+        """One dict per topic instance: name, instance, records, rate (Hz, 0 when not decoded), fields."""
+        rows = []
+        for (n, i), t in sorted(self._topics.items()):
+            rate = self[n, i].rate if t["decoded"] else 0.0
+            rows.append(
+                {"name": n, "instance": i, "records": t["n_records"], "rate": rate, "fields": [f for f, _ in t["fields"]]}
+            )
+        return rows
+
+    def _missing(self, name: Any, instance: Any = None) -> MissingTopicError:
+        have = ", ".join(self.topics()[:80])
+        if instance is None:
+            return MissingTopicError(f"the log has no topic {name!r}; topics: {have}", missing=name)
+        return MissingTopicError(
+            f"the log has no instance {instance!r} of {name!r} (instances: {sorted(i for n, i in self._topics if n == name)})",
+            missing=(name, instance),
+        )
+
+    def __contains__(self, key: Any) -> bool:
+        if isinstance(key, tuple) and len(key) == 2:
+            return key in self._topics
+        return isinstance(key, str) and any(n == key for n, _ in self._topics)
+
+    def __getitem__(self, key: Union[str, Tuple[str, int]]) -> TopicData:
+        if isinstance(key, tuple) and len(key) == 2:
+            name, inst = key
+        else:
+            name, inst = key, 0
+        if not isinstance(name, str):
+            raise InvalidParameterError(f"topic: expected a topic name (str) or (name, instance), got {type(name).__name__}")
+        if isinstance(inst, bool) or not isinstance(inst, (int, np.integer)):
+            raise InvalidParameterError(f"instance: expected an integer, got {inst!r}")
+        k = (name, int(inst))
+        if k not in self._topics:
+            if name in self:
+                raise self._missing(name, inst)
+            raise self._missing(name)
+        if k not in self._cache:
+            t = self._topics[k]
+            if not t["decoded"]:
+                raise InvalidParameterError(f"topic {name!r} was not selected when the log was opened (topics=...)")
+            self._cache[k] = TopicData(name, int(inst), t["fields"], t["columns"], t["n_records"])
+        return self._cache[k]
+
+    def to_pandas(self, name: str, instance: int = 0) -> Any:
+        """Topic ``name`` (instance ``instance``) as a ``pandas.DataFrame``."""
+        return self[name, instance].to_pandas()
+
+    def summary(self) -> Dict[str, Any]:
+        """Format, duration, topics with their rates, completeness and damage, as plain data."""
+        return {
+            "path": self.path,
+            "format": self.format,
+            "format_name": self.format_name,
+            "duration_s": self.duration,
+            "bytes": self.n_bytes,
+            "complete": self.complete,
+            "damage": [d._asdict() for d in self.damage],
+            "dropouts": len(self.dropouts),
+            "dropout_s": float(sum(d.duration for d in self.dropouts)),
+            "messages": len(self.messages),
+            "parameters": len(self.parameters),
+            "topics": [{k: v for k, v in r.items() if k != "fields"} for r in self.topic_info()],
+        }
+
+    def __repr__(self) -> str:
+        return (
+            f"FlightLog({self.format_name}, {self.duration:.1f} s, {len(self._topics)} topic instances, "
+            f"{'complete' if self.complete else f'damaged: {len(self.damage)} skipped ranges'})"
+        )
+
+
+def _selection(topics: Any, fields: Any) -> Tuple[Optional[List[str]], Optional[Dict[str, List[str]]]]:
+    if topics is not None:
+        if isinstance(topics, str):
+            topics = [topics]
+        if not isinstance(topics, (list, tuple, set, frozenset)) or not all(isinstance(t, str) and t for t in topics):
+            raise InvalidParameterError(f"topics: expected a list of topic names, got {topics!r}"[:200])
+        topics = sorted(set(topics))
+    if fields is not None:
+        if not isinstance(fields, Mapping):
+            raise InvalidParameterError(f"fields: expected a dict topic -> list of field names, got {type(fields).__name__}")
+        out: Dict[str, List[str]] = {}
+        for k, v in fields.items():
+            if isinstance(v, str):
+                v = [v]
+            if not isinstance(k, str) or not isinstance(v, (list, tuple)) or not all(isinstance(f, str) for f in v):
+                raise InvalidParameterError(f"fields: expected topic name -> list of field names, got {k!r}: {v!r}"[:200])
+            out[k] = list(v)
+        fields = out
+    return topics, fields
+
+
+def _refuse(found: Optional[str]) -> None:
+    if found is not None and found != "ulog":
+        raise LogFormatError(
+            f"recognised an {FORMAT_NAMES[found]} log, but its reader is not available yet; quadid reads PX4 ULog",
+        )
+
+
+def open(path: Any, topics: Any = None, fields: Any = None) -> FlightLog:
+    """Opens a flight log, recognising its format from the content.
+
+    ``topics``: the topic names to decode (default all); ``fields``: {topic: [field names]} to
+    decode only those fields of a topic (``timestamp`` always comes along). What is not selected
+    is skipped over, never decoded. Raises :class:`LogFormatError` for a file that is not a
+    flight log (naming the bytes found) or whose format's reader is not available yet, and
+    :class:`InvalidParameterError` for a path that is not a readable regular file.
+    """
+    p = _path(path)
+    topics, fields = _selection(topics, fields)
+    if not os.path.exists(p):
+        raise InvalidParameterError(f"path: {p!r} does not exist")
+    if not os.path.isfile(p):
+        raise InvalidParameterError(f"path: {p!r} is not a regular file")
+    try:
+        with builtins.open(p, "rb") as f:
+            head = f.read(4096)
+    except OSError as exc:
+        raise InvalidParameterError(f"path: cannot read {p!r} ({exc.strerror or exc})") from None
+    _refuse(_core.logs_detect(head))
+    return FlightLog(_core.logs_read(p, topics, fields), path=p)
+
+
+def read_bytes(data: Any, topics: Any = None, fields: Any = None) -> FlightLog:
+    """Like :func:`open`, for a log held in memory (``bytes``, ``bytearray`` or ``memoryview``)."""
+    if not isinstance(data, (bytes, bytearray, memoryview)):
+        raise InvalidParameterError(f"data: expected bytes, got {type(data).__name__}")
+    b = bytes(data)
+    topics, fields = _selection(topics, fields)
+    _refuse(_core.logs_detect(b[:4096]))
+    return FlightLog(_core.logs_read_bytes(b, topics, fields))
+
+
+def detect(path: Any) -> Optional[str]:
+    """The format key (``"ulog"``, ``"dataflash"``, ``"dataflash_text"``, ``"blackbox"``) of the
+    file at ``path`` from its first bytes, or None when no known format matches."""
+    p = _path(path)
+    if not os.path.isfile(p):
+        raise InvalidParameterError(f"path: {p!r} is not an existing regular file")
+    try:
+        with builtins.open(p, "rb") as f:
+            head = f.read(4096)
+    except OSError as exc:
+        raise InvalidParameterError(f"path: cannot read {p!r} ({exc.strerror or exc})") from None
+    return _core.logs_detect(head)
+
+
+# -- writer -----------------------------------------------------------------------------
+
+_DTYPES = {
+    np.dtype(np.int8): "int8",
+    np.dtype(np.uint8): "uint8",
+    np.dtype(np.int16): "int16",
+    np.dtype(np.uint16): "uint16",
+    np.dtype(np.int32): "int32",
+    np.dtype(np.uint32): "uint32",
+    np.dtype(np.int64): "int64",
+    np.dtype(np.uint64): "uint64",
+    np.dtype(np.float32): "float32",
+    np.dtype(np.float64): "float64",
+}
+
+
+def _timestamps(x: Any, what: str) -> np.ndarray:
+    try:
+        a = np.asarray(x)
+    except (ValueError, TypeError):
+        raise DTypeError(f"{what}: expected an array of microsecond timestamps") from None
+    if a.dtype.kind not in "iuf" or a.dtype.kind == "b":
+        raise DTypeError(f"{what}: expected integer microseconds, got dtype {a.dtype}")
+    if a.ndim != 1:
+        raise ShapeError(f"{what}: expected a 1-D array, got shape {a.shape}")
+    if a.dtype.kind == "f":
+        if not np.all(np.isfinite(a)):
+            raise InvalidParameterError(f"{what}: timestamps must be finite")
+        if np.any(a != np.round(a)):
+            raise InvalidParameterError(f"{what}: timestamps are integer microseconds; got fractional values")
+    if a.size and (np.any(a < 0) or np.any(a.astype(np.float64) >= 2.0**64)):
+        raise InvalidParameterError(f"{what}: timestamps must be in 0 .. 2**64 - 1 microseconds")
+    a = a.astype(np.uint64)
+    if a.size > 1 and np.any(a[1:] < a[:-1]):
+        raise InvalidParameterError(f"{what}: timestamps must be non-decreasing")
+    return a
+
+
+def _field(name: str, x: Any, n: int) -> Tuple[int, np.ndarray, str]:
+    try:
+        a = np.asarray(x)
+    except (ValueError, TypeError):
+        raise DTypeError(f"{name}: expected a numeric array") from None
+    if a.dtype == np.bool_:
+        a, dt = a.astype(np.int8), "bool"
+    elif a.dtype.newbyteorder("=") in _DTYPES:
+        a = a.astype(a.dtype.newbyteorder("="))
+        dt = _DTYPES[a.dtype]
+    else:
+        raise DTypeError(f"{name}: dtype {a.dtype} cannot be stored in a ULog (use bool, (u)int8..64, float32 or float64)")
+    if a.ndim == 1:
+        length = 0
+    elif a.ndim == 2:
+        length = a.shape[1]
+        if length == 0:
+            raise ShapeError(f"{name}: an array field needs at least one column, got shape {a.shape}")
+    else:
+        raise ShapeError(f"{name}: expected shape (N,) or (N, k), got {a.shape}")
+    if a.shape[0] != n:
+        raise ShapeError(f"{name}: {a.shape[0]} records but {n} timestamps")
+    return length, np.ascontiguousarray(a).reshape(-1), dt
+
+
+def _level(v: Any, what: str) -> int:
+    if isinstance(v, str) and v.upper() in LEVELS:
+        return 48 + LEVELS.index(v.upper())
+    if isinstance(v, (int, np.integer)) and not isinstance(v, bool) and 0 <= int(v) <= 7:
+        return 48 + int(v)
+    raise InvalidParameterError(f"{what}: expected a level 0..7 or one of {LEVELS}, got {v!r}")
+
+
+def write_ulog(
+    path: Any,
+    topics: Mapping[Any, Mapping[str, Any]],
+    timestamps: Any,
+    parameters: Optional[Mapping[str, Any]] = None,
+    info: Optional[Mapping[str, Any]] = None,
+    messages: Optional[Sequence[Sequence[Any]]] = None,
+    start_timestamp: int = 0,
+    dropouts: Optional[Sequence[Sequence[Any]]] = None,
+    sync_every: int = 500,
+) -> Path:
+    """Writes a PX4 ULog file (version 1) atomically and returns its path.
+
+    ``topics``: {name or (name, instance): {field: array}}; an (N,) array is a scalar field, an
+    (N, k) array the array field ``field[0..k-1]``; the ULog type follows the dtype (bool,
+    (u)int8..64, float32, float64; lists become float64 or int64). The name ``timestamp`` is
+    reserved. ``timestamps``: one array of microseconds since boot for every topic, or
+    {same keys: array}; non-decreasing per topic. ``parameters``: {name: int (int32) or float
+    (stored as float32)}; ``info``: {name: str, int, float, bool or bytes}; ``messages``:
+    [(timestamp µs, level 0..7 or name, text[, tag])]; ``dropouts``: [(timestamp µs, duration
+    ms)]. Records, messages and dropouts are written in time order, with a sync message every
+    ``sync_every`` records (0: none). Values are stored as given (NaN included, as PX4 does).
+    """
+    p = _path(path)
+    if os.path.isdir(p):
+        raise InvalidParameterError(f"path: {p!r} is a directory")
+    parent = os.path.dirname(p) or "."
+    if not os.path.isdir(parent):
+        raise InvalidParameterError(f"path: the folder {parent!r} does not exist")
+    if os.path.exists(p) and not os.path.isfile(p):
+        raise InvalidParameterError(f"path: {p!r} exists and is not a regular file")
+    if not isinstance(topics, Mapping) or not topics:
+        raise InvalidParameterError("topics: expected a non-empty dict {name: {field: array}}")
+    if (
+        isinstance(start_timestamp, bool)
+        or not isinstance(start_timestamp, (int, np.integer))
+        or not 0 <= int(start_timestamp) < 2**64
+    ):
+        raise InvalidParameterError(f"start_timestamp: expected integer microseconds in 0 .. 2**64 - 1, got {start_timestamp!r}")
+    if isinstance(sync_every, bool) or not isinstance(sync_every, (int, np.integer)) or not 0 <= int(sync_every) <= 10**9:
+        raise InvalidParameterError(f"sync_every: expected an integer in 0 .. 10**9, got {sync_every!r}")
+    for what, v, kind in (
+        ("parameters", parameters, Mapping),
+        ("info", info, Mapping),
+        ("messages", messages, (list, tuple)),
+        ("dropouts", dropouts, (list, tuple)),
+    ):
+        if v is not None and not isinstance(v, kind):
+            raise InvalidParameterError(
+                f"{what}: expected {'a dict' if kind is Mapping else 'a list'} or None, got {type(v).__name__}"
+            )
+    shared = None if isinstance(timestamps, Mapping) else _timestamps(timestamps, "timestamps")
+    spec: List[Any] = []
+    for key, fields in topics.items():
+        if isinstance(key, tuple) and len(key) == 2:
+            name, inst = key
+        else:
+            name, inst = key, 0
+        if (
+            not isinstance(name, str)
+            or isinstance(inst, bool)
+            or not isinstance(inst, (int, np.integer))
+            or not 0 <= int(inst) <= 255
+        ):
+            raise InvalidParameterError(f"topics: keys are a name or (name, instance 0..255), got {key!r}")
+        if shared is not None:
+            ts = shared
+        else:
+            assert isinstance(timestamps, Mapping)
+            if key not in timestamps:
+                raise ShapeError(f"timestamps: no entry for topic {key!r}")
+            ts = _timestamps(timestamps[key], f"timestamps[{key!r}]")
+        if not isinstance(fields, Mapping):
+            raise InvalidParameterError(f"topics[{key!r}]: expected a dict {{field: array}}")
+        fl = []
+        for fname, arr in fields.items():
+            if not isinstance(fname, str):
+                raise InvalidParameterError(f"topics[{key!r}]: field names must be str, got {fname!r}")
+            length, flat, dt = _field(f"{name}.{fname}", arr, ts.shape[0])
+            fl.append((fname, length, flat, dt))
+        spec.append((name, int(inst), ts, fl))
+    params = []
+    for k, v in (parameters or {}).items():
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+            raise InvalidParameterError(f"parameters[{k!r}]: expected an int or a float, got {type(v).__name__}")
+        if isinstance(v, (float, np.floating)) and not (math.isfinite(float(v)) and abs(float(v)) <= 3.4028234663852886e38):
+            raise InvalidParameterError(f"parameters[{k!r}] = {v!r}: a float parameter must be finite and fit in float32")
+        params.append((str(k), int(v) if isinstance(v, (int, np.integer)) else float(v)))
+    inf = []
+    for k, v in (info or {}).items():
+        if isinstance(v, (np.integer, np.floating)):
+            v = v.item()
+        if isinstance(v, float) and not math.isfinite(v):
+            raise InvalidParameterError(f"info[{k!r}] = {v!r}: must be finite")
+        inf.append((str(k), v))
+    msgs = []
+    for i, m in enumerate(messages or []):
+        if not isinstance(m, (list, tuple)) or len(m) not in (3, 4):
+            raise InvalidParameterError(f"messages[{i}]: expected (timestamp, level, text[, tag]), got {m!r}"[:200])
+        ts_m = _timestamps([m[0]], f"messages[{i}] timestamp")[0]
+        if not isinstance(m[2], str):
+            raise InvalidParameterError(f"messages[{i}]: the text must be a str")
+        tag = None
+        if len(m) == 4 and m[3] is not None:
+            if isinstance(m[3], bool) or not isinstance(m[3], (int, np.integer)) or not 0 <= int(m[3]) <= 65535:
+                raise InvalidParameterError(f"messages[{i}]: the tag must be an integer 0..65535")
+            tag = int(m[3])
+        msgs.append((int(ts_m), _level(m[1], f"messages[{i}] level"), tag, m[2]))
+    drops = []
+    for i, d in enumerate(dropouts or []):
+        if not isinstance(d, (list, tuple)) or len(d) != 2:
+            raise InvalidParameterError(f"dropouts[{i}]: expected (timestamp, duration_ms)")
+        ts_d = _timestamps([d[0]], f"dropouts[{i}] timestamp")[0]
+        ms = d[1]
+        if isinstance(ms, bool) or not isinstance(ms, (int, np.integer)) or not 0 <= int(ms) <= 65535:
+            raise InvalidParameterError(f"dropouts[{i}]: the duration is integer milliseconds 0..65535, got {ms!r}")
+        drops.append((int(ts_d), int(ms)))
+    _core.logs_write_ulog(p, int(start_timestamp), spec, params, inf, msgs, drops, int(sync_every))
+    return Path(p)
+
+
+# -- rate loop --------------------------------------------------------------------------
+
+_AXES = {"roll": 0, "pitch": 1, "yaw": 2}
+# FRD -> FLU: x kept, y and z negated (a rotation of pi about x).
+_FLU_SIGN = (1.0, -1.0, -1.0)
+
+#: PX4 topics of the rate loop, newest generation first: (topic, field pattern with {i}).
+PX4_INPUTS = (("vehicle_torque_setpoint", "xyz[{i}]"), ("actuator_controls_0", "control[{i}]"))
+PX4_OUTPUTS = (("vehicle_angular_velocity", "xyz[{i}]"), ("sensor_combined", "gyro_rad[{i}]"))
+PX4_SETPOINT = ("vehicle_rates_setpoint", ("roll", "pitch", "yaw"))
+
+
+def _pick(log: FlightLog, options: Sequence[Tuple[str, str]], i: int) -> Optional[Tuple[str, str, np.ndarray, np.ndarray]]:
+    for topic, pattern in options:
+        if topic in log:
+            td = log[topic]
+            f = pattern.format(i=i)
+            if f in td and td.n_records >= 2:
+                return topic, f, td.timestamp.astype(np.int64), np.asarray(td[f], dtype=np.float64)
+    return None
+
+
+def _armed_spans(log: FlightLog) -> Optional[List[Tuple[int, int]]]:
+    """Armed intervals [start, end) in µs from actuator_armed.armed or vehicle_status.arming_state."""
+    src = None
+    if "actuator_armed" in log and "armed" in log["actuator_armed"]:
+        td = log["actuator_armed"]
+        src = (td.timestamp.astype(np.int64), np.asarray(td["armed"]) != 0)
+    elif "vehicle_status" in log and "arming_state" in log["vehicle_status"]:
+        td = log["vehicle_status"]
+        src = (td.timestamp.astype(np.int64), np.asarray(td["arming_state"]) == 2)  # ARMING_STATE_ARMED
+    if src is None or src[0].size == 0:
+        return None
+    t, a = src
+    spans: List[Tuple[int, int]] = []
+    start = None
+    for k in range(t.size):
+        if a[k] and start is None:
+            start = int(t[k])
+        elif not a[k] and start is not None:
+            spans.append((start, int(t[k])))
+            start = None
+    if start is not None:
+        spans.append((start, np.iinfo(np.int64).max))
+    return spans
+
+
+def _segments(t: np.ndarray, max_gap: int) -> List[Tuple[int, int]]:
+    """[start, end] time spans of t (µs) with no step above max_gap."""
+    if t.size == 0:
+        return []
+    cut = np.nonzero(np.diff(t) > max_gap)[0]
+    starts = np.concatenate([[0], cut + 1])
+    ends = np.concatenate([cut, [t.size - 1]])
+    return [(int(t[s]), int(t[e])) for s, e in zip(starts, ends)]
+
+
+def _intersect(a: List[Tuple[int, int]], b: List[Tuple[int, int]]) -> List[Tuple[int, int]]:
+    out = []
+    for s1, e1 in a:
+        for s2, e2 in b:
+            s, e = max(s1, s2), min(e1, e2)
+            if e > s:
+                out.append((s, e))
+    return sorted(out)
+
+
+def rate_loop(
+    log: FlightLog,
+    axis: str = "roll",
+    rate: Optional[float] = None,
+    max_gap: Optional[float] = None,
+    min_duration: float = 1.0,
+    armed_only: bool = True,
+    setpoint: bool = False,
+) -> IdData:
+    """Identification data of one axis of the rate loop of a PX4 log.
+
+    Input ``u``: the torque setpoint (``vehicle_torque_setpoint.xyz``, or
+    ``actuator_controls_0.control[0..2]`` in logs before it existed), normalised [-1, 1];
+    output ``y``: the angular rate in rad/s (``vehicle_angular_velocity.xyz``, or
+    ``sensor_combined.gyro_rad``); with ``setpoint=True`` the rate setpoint
+    (``vehicle_rates_setpoint``) becomes a second input. Components are in the FLU body frame
+    (PX4's FRD pitch and yaw negated); the result carries ``frame="FLU"``,
+    ``source_frame="FRD"``, ``sources`` (the topics and fields used) and ``method``.
+
+    Resampling: a uniform grid at ``rate`` Hz (default: the slower of the input's and the
+    output's median logging rate, so no channel is interpolated beyond what it holds); the
+    input is sampled as a zero-order hold (the newest setpoint published at or before each grid
+    time, as the mixer receives it), the output by linear interpolation between samples.
+    Times are the records' publication ``timestamp``.
+
+    Experiments: the log is split wherever either channel has a gap longer than ``max_gap``
+    seconds (default 5 median sample intervals of that channel), at each logger dropout, and at
+    arming changes (with ``armed_only``, only armed spans are kept; logs without an arming
+    topic count as armed throughout). Spans shorter than ``min_duration`` seconds are dropped;
+    the rest are merged with :meth:`IdData.merge`, so no regressor crosses a gap. The grid of
+    experiment k starts at ``start_timestamps[k]`` µs (exact; ``t_start`` is in seconds).
+    """
+    if not isinstance(log, FlightLog):
+        raise InvalidParameterError(f"log: expected a FlightLog (qi.logs.open), got {type(log).__name__}")
+    if log.format != "ulog":
+        raise LogFormatError(f"rate_loop: no rate-loop preset for {log.format_name} logs yet")
+    if not isinstance(axis, str) or axis not in _AXES:
+        raise InvalidParameterError(f"axis: expected one of {list(_AXES)}, got {axis!r}")
+    if not isinstance(armed_only, bool) or not isinstance(setpoint, bool):
+        raise InvalidParameterError("armed_only and setpoint: expected True or False")
+    min_duration = positive(min_duration, "min_duration")
+    i = _AXES[axis]
+    sign = _FLU_SIGN[i]
+    u = _pick(log, PX4_INPUTS, i)
+    y = _pick(log, PX4_OUTPUTS, i)
+    missing = []
+    if u is None:
+        missing.append("input: none of " + ", ".join(t for t, _ in PX4_INPUTS))
+    if y is None:
+        missing.append("output: none of " + ", ".join(t for t, _ in PX4_OUTPUTS))
+    sp = None
+    if setpoint:
+        if PX4_SETPOINT[0] in log and PX4_SETPOINT[1][i] in log[PX4_SETPOINT[0]]:
+            td = log[PX4_SETPOINT[0]]
+            sp = (
+                PX4_SETPOINT[0],
+                PX4_SETPOINT[1][i],
+                td.timestamp.astype(np.int64),
+                np.asarray(td[PX4_SETPOINT[1][i]], dtype=np.float64),
+            )
+        else:
+            missing.append(f"setpoint: {PX4_SETPOINT[0]}")
+    if missing:
+        raise MissingTopicError(
+            f"rate_loop: the log has no rate-loop data ({'; '.join(missing)}); topics present: {', '.join(log.topics()[:80])}",
+            missing=missing,
+        )
+    assert u is not None and y is not None
+    chans = [u, y] + ([sp] if sp is not None else [])
+    med = []
+    for c in chans:
+        d = np.diff(c[2])
+        d = d[d > 0]
+        if d.size == 0:
+            raise TooShortError(f"rate_loop: {c[0]} has no two records at different times")
+        med.append(float(np.median(d)))
+    if rate is None:
+        ts_us = max(med[0], med[1])
+    else:
+        ts_us = 1e6 / positive(rate, "rate")
+        if ts_us < 1.0:
+            raise InvalidParameterError(f"rate = {rate!r}: above 1 MHz, finer than the microsecond timestamps")
+    spans = None
+    for k, c in enumerate(chans):
+        gap = 5.0 * med[k] if max_gap is None else positive(max_gap, "max_gap") * 1e6
+        s = _segments(c[2], int(min(gap, 2**62)))
+        spans = s if spans is None else _intersect(spans, s)
+    assert spans is not None
+    for d in log.dropouts:
+        t0 = int(d.timestamp)
+        spans = _intersect(spans, [(-(2**62), t0), (t0 + 1000 * int(d.duration_ms), 2**62)])
+    arm = _armed_spans(log) if armed_only else None
+    if arm is not None:
+        spans = _intersect(spans, arm)
+    pieces = []
+    for s, e in spans:
+        if (e - s) * 1e-6 < min_duration:
+            continue
+        n = int(math.floor((e - s) / ts_us)) + 1
+        if n > MAX_GRID:
+            raise InvalidParameterError(
+                f"rate = {rate!r}: the span of {(e - s) * 1e-6:.1f} s would need {n} samples (limit {MAX_GRID})"
+            )
+        grid = s + ts_us * np.arange(n)
+        cols = []
+        for k, c in enumerate(chans):
+            tc, vc = c[2].astype(np.float64), c[3]
+            if k == 1:
+                cols.append(np.interp(grid, tc, vc))  # output: linear interpolation
+            else:
+                j = np.searchsorted(tc, grid, side="right") - 1  # input: zero-order hold
+                cols.append(vc[np.clip(j, 0, vc.size - 1)])
+        yv = sign * cols[1]
+        uv = np.column_stack([sign * cols[0]] + ([sign * cols[2]] if sp is not None else []))
+        if not (np.all(np.isfinite(yv)) and np.all(np.isfinite(uv))):
+            # PX4 logs NaN for invalid samples: keep the finite runs only.
+            ok = np.isfinite(yv) & np.all(np.isfinite(uv), axis=1)
+            edges = np.flatnonzero(np.diff(np.concatenate([[0], ok.astype(np.int8), [0]])))
+            for a, b in zip(edges[::2], edges[1::2]):
+                if (b - a) * ts_us * 1e-6 >= min_duration:
+                    pieces.append((yv[a:b], uv[a:b], int(round(grid[a]))))
+            continue
+        pieces.append((yv, uv, int(s)))
+    if not pieces:
+        raise TooShortError(
+            f"rate_loop: no span of at least {min_duration} s with {u[0]} and {y[0]} both present"
+            + (" while armed" if arm is not None else "")
+            + f" ({len(spans)} candidate spans)"
+        )
+    names = [f"{u[0]}.{u[1]}"] + ([f"{sp[0]}.{sp[1]}"] if sp is not None else [])
+    units = {"y": "rad/s", names[0]: "normalised torque setpoint [-1, 1]"}
+    if sp is not None:
+        units[names[1]] = "rad/s"
+    ts = ts_us * 1e-6
+    parts = [
+        IdData(yv, uv, ts, output_names=[f"{y[0]}.{y[1]}"], input_names=names, units=units, t_start=t0) for yv, uv, t0 in pieces
+    ]
+    data = IdData.merge(parts) if len(parts) > 1 else parts[0]
+    data.units = units
+    data.frame = "FLU"  # type: ignore[attr-defined]
+    data.source_frame = "FRD"  # type: ignore[attr-defined]
+    data.axis = axis  # type: ignore[attr-defined]
+    # Exact grid origins in µs since boot (t_start in seconds rounds for epoch-based clocks).
+    data.start_timestamps = [t0 for _, _, t0 in pieces]  # type: ignore[attr-defined]
+    data.sources = {"input": f"{u[0]}.{u[1]}", "output": f"{y[0]}.{y[1]}", "setpoint": names[1] if sp is not None else None}  # type: ignore[attr-defined]
+    data.method = (  # type: ignore[attr-defined]
+        f"uniform grid at {1.0 / ts:.6g} Hz from the publication timestamps; input(s) zero-order hold, "
+        f"output linear interpolation; split at gaps, dropouts" + (" and arming changes" if arm is not None else "")
+    )
+    return data
+
+
+# -- command line -----------------------------------------------------------------------
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="quadid log", description="Summarise a flight log or export one topic as CSV.")
+    p.add_argument("file", help="the log file (format recognised from its content)")
+    p.add_argument("--topic", help="topic to export (with --csv) or to list the fields of")
+    p.add_argument("--instance", type=int, default=0, help="instance of a multi-instance topic (default 0)")
+    p.add_argument("--csv", metavar="OUT", help="write the topic's columns to this CSV file (needs --topic)")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    return p
+
+
+def _write_csv(td: TopicData, out: str) -> None:
+    import csv
+
+    from .io import write_text_atomic
+
+    keys = list(td)
+    cols = [td[k] for k in keys]
+    import io as _io
+
+    buf = _io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(keys)
+    for row in zip(*[c.tolist() for c in cols]):
+        w.writerow([repr(v) if isinstance(v, float) else v for v in row])
+    write_text_atomic(out, buf.getvalue())
+
+
+def cli_main(argv: Optional[Sequence[str]] = None) -> int:
+    """``quadid log FILE [--topic NAME [--instance I] [--csv OUT]] [--json]``; exit 2 with one
+    line on stderr for a file it cannot read."""
+    import json
+
+    if argv is None:
+        argv = sys.argv[1:]
+    if isinstance(argv, (str, bytes)) or not isinstance(argv, (list, tuple)) or not all(isinstance(a, str) for a in argv):
+        raise InvalidParameterError(f"argv: expected a list of str arguments, got {argv!r}"[:200])
+    try:
+        args = _parser().parse_args(list(argv))
+    except SystemExit as exc:  # --help (0) or a usage error (2, reported by argparse)
+        return int(exc.code or 0) if isinstance(exc.code, int) or exc.code is None else 2
+    try:
+        if args.csv and not args.topic:
+            raise InvalidParameterError("--csv needs --topic NAME")
+        log = open(args.file, topics=[args.topic] if args.topic else None)
+        if args.topic:
+            td = log[args.topic, args.instance]
+            if args.csv:
+                _write_csv(td, args.csv)
+                print(f"{td.name}[{td.instance}]: {td.n_records} records x {len(td)} columns -> {args.csv}")
+                return 0
+            if args.json:
+                print(
+                    json.dumps(
+                        {"topic": td.name, "instance": td.instance, "records": td.n_records, "rate": td.rate, "fields": list(td)}
+                    )
+                )
+            else:
+                print(f"{td.name}[{td.instance}]: {td.n_records} records, {td.rate:.1f} Hz")
+                for k in td:
+                    print(f"  {k}")
+            return 0
+        s = log.summary()
+        if args.json:
+            print(json.dumps(s, indent=1))
+            return 0
+        print(f"{s['path']}: {s['format_name']}, {s['duration_s']:.1f} s, {s['bytes']} bytes")
+        print(
+            f"complete: {'yes' if s['complete'] else 'no'}; {len(s['damage'])} skipped ranges; "
+            f"{s['dropouts']} dropouts ({s['dropout_s']:.3f} s); {s['messages']} messages; {s['parameters']} parameters"
+        )
+        for d in s["damage"][:20]:
+            print(f"  skipped bytes {d['start']}..{d['end']}: {d['reason']}")
+        print(f"{'topic':<40} {'inst':>4} {'records':>9} {'rate Hz':>9}")
+        for r in s["topics"]:
+            print(f"{r['name']:<40} {r['instance']:>4} {r['records']:>9} {r['rate']:>9.1f}")
+        return 0
+    except (LogFormatError, InvalidParameterError, ShapeError, TooShortError) as exc:
+        print(f"quadid log: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f"quadid log: cannot write {args.csv!r}: {exc.strerror or exc}", file=sys.stderr)
+        return 2

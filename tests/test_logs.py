@@ -1,0 +1,268 @@
+"""qi.logs on logs with known truth: the ULog writer round trip, damage reports, the rate-loop
+preset (frames, resampling, experiments) and the CLI."""
+
+from __future__ import annotations
+
+import json
+import struct
+
+import numpy as np
+import pytest
+
+import quadid as qi
+from quadid import logs
+
+
+def _flight(tmp_path, n=2000, rate=250.0, dropout=None, armed=None, seed=3):
+    """A synthetic PX4 rate loop: torque -> rate through y[k] = 0.9 y[k-1] + 0.5 u[k-1] per axis."""
+    rng = np.random.default_rng(seed)
+    dt_us = int(round(1e6 / rate))
+    t = 1_000_000 + dt_us * np.arange(n, dtype=np.uint64)
+    u = np.sign(rng.standard_normal((n, 3))).astype(np.float32) * np.float32(0.2)
+    y = np.zeros((n, 3), dtype=np.float32)
+    for k in range(1, n):
+        y[k] = np.float32(0.9) * y[k - 1] + np.float32(0.5) * u[k - 1]
+    topics = {
+        "vehicle_torque_setpoint": {"xyz": u},
+        "vehicle_angular_velocity": {"xyz": y},
+    }
+    ts = {"vehicle_torque_setpoint": t, "vehicle_angular_velocity": t}
+    if armed is not None:
+        at, av = armed
+        topics["actuator_armed"] = {"armed": np.asarray(av, dtype=bool)}
+        ts["actuator_armed"] = np.asarray(at, dtype=np.uint64)
+    path = tmp_path / "flight.ulg"
+    qi.logs.write_ulog(
+        path,
+        topics,
+        ts,
+        parameters={"MC_ROLLRATE_P": 0.15, "SYS_AUTOSTART": 4001},
+        info={"sys_name": "PX4", "ver_sw_release": 0x010D00FF},
+        messages=[(1_500_000, "INFO", "Takeoff detected"), (1_600_000, 4, "low battery", 3)],
+        dropouts=dropout or [],
+    )
+    return path, t, u, y
+
+
+def test_write_read_round_trip_is_exact(tmp_path):
+    path, t, u, y = _flight(tmp_path)
+    log = qi.logs.open(path)
+    assert log.complete and not log.damage and log.format == "ulog"
+    assert log.topics() == ["vehicle_angular_velocity", "vehicle_torque_setpoint"]
+    av = log["vehicle_angular_velocity"]
+    assert list(av) == ["timestamp", "t", "xyz[0]", "xyz[1]", "xyz[2]"]
+    for i in range(3):
+        assert av[f"xyz[{i}]"].dtype == np.float32
+        assert np.array_equal(av[f"xyz[{i}]"], y[:, i])
+    assert np.array_equal(av["timestamp"], t) and av["timestamp"].dtype == np.uint64
+    assert np.array_equal(av.t, t * 1e-6)
+    assert av.rate == pytest.approx(250.0, rel=1e-12)
+    assert log.parameters == {"MC_ROLLRATE_P": float(np.float32(0.15)), "SYS_AUTOSTART": 4001}
+    assert log.info == {"sys_name": "PX4", "ver_sw_release": 0x010D00FF}
+    assert [(m.timestamp, m.level, m.text, m.tag) for m in log.messages] == [
+        (1_500_000, "INFO", "Takeoff detected", None),
+        (1_600_000, "WARNING", "low battery", 3),
+    ]
+    assert log.last_timestamp == int(t[-1])
+
+
+def test_pyulog_reads_our_ulog_identically(tmp_path):
+    pyulog = pytest.importorskip("pyulog")
+    path, t, u, y = _flight(tmp_path, n=300)
+    ref = pyulog.ULog(str(path))
+    assert not ref.file_corruption
+    d = ref.get_dataset("vehicle_torque_setpoint")
+    assert np.array_equal(d.data["xyz[1]"], u[:, 1]) and np.array_equal(d.data["timestamp"], t)
+    assert ref.initial_parameters["SYS_AUTOSTART"] == 4001
+    assert [m.message for m in ref.logged_messages] == ["Takeoff detected"]
+    assert [m.message for m in ref.logged_messages_tagged[3]] == ["low battery"]
+
+
+def test_multi_instance_and_every_dtype(tmp_path):
+    n = 7
+    t = np.arange(n, dtype=np.uint64) * 1000
+    cols = {
+        "a": np.arange(n, dtype=np.int8) - 3,
+        "b": np.arange(n, dtype=np.uint16),
+        "c": -np.arange(n, dtype=np.int64) * 10**15,
+        "d": np.arange(n, dtype=np.uint64) * 2**60,
+        "e": np.linspace(0, 1, n),
+        "f": np.array([True, False] * 3 + [True]),
+        "g": np.arange(2 * n, dtype=np.int32).reshape(n, 2),
+    }
+    p = qi.logs.write_ulog(tmp_path / "m.ulg", {("sensor_x", 0): cols, ("sensor_x", 2): cols}, t)
+    log = qi.logs.open(p)
+    assert log.instances("sensor_x") == [0, 2]
+    s2 = log["sensor_x", 2]
+    for k in "abcde":
+        assert s2[k].dtype == cols[k].dtype and np.array_equal(s2[k], cols[k]), k
+    assert s2["f"].dtype == np.int8 and np.array_equal(s2["f"], cols["f"].astype(np.int8))
+    assert np.array_equal(s2["g[1]"], cols["g"][:, 1])
+    with pytest.raises(logs.MissingTopicError, match=r"instances: \[0, 2\]"):
+        log["sensor_x", 1]
+    with pytest.raises(KeyError):
+        log["nothing"]
+
+
+def test_truncated_and_damaged_files_report_what_was_skipped(tmp_path):
+    path, t, u, y = _flight(tmp_path, n=500)
+    b = path.read_bytes()
+    full = qi.logs.read_bytes(b)
+    # The file ends with a sync message (11 bytes, after every 500 records) preceded by the last
+    # vehicle_angular_velocity record: cutting 18 bytes cuts into that record.
+    assert b[-11:-8] == bytes([8, 0, ord("S")])
+    cut = qi.logs.read_bytes(b[:-18])
+    assert not cut.complete and cut.damage[-1].end == len(b) - 18 and "cut by the end" in cut.damage[-1].reason
+    n_full = full["vehicle_angular_velocity"].n_records
+    assert cut["vehicle_angular_velocity"].n_records == n_full - 1
+    # 64 zero bytes in the middle: skipped, and reading resumes at the next sync or valid pair of messages.
+    d = bytearray(b)
+    mid = len(d) // 2
+    d[mid : mid + 64] = bytes(64)
+    dm = qi.logs.read_bytes(bytes(d))
+    assert not dm.complete
+    hit = [x for x in dm.damage if x.start <= mid + 64 and x.end >= mid]
+    assert hit, dm.damage
+    # The 64 bytes overlap 3 or 4 messages of 3 + 2 + 8 + 12 = 25 bytes. Those whose header was
+    # zeroed are lost; the first one keeps its header when the zeros start inside its payload, and
+    # is then read with zeroed values (no reader can tell). So 2 to 4 records are lost.
+    names = ["vehicle_angular_velocity", "vehicle_torque_setpoint"]
+    lost = sum(full[k].n_records - dm[k].n_records for k in names)
+    assert 2 <= lost <= 4, lost
+    for k in names:
+        foreign = ~np.isin(dm[k]["timestamp"], t)
+        assert foreign.sum() <= 1, k
+
+
+def test_unknown_message_type_is_skipped_without_damage(tmp_path):
+    path, *_ = _flight(tmp_path, n=50)
+    b = path.read_bytes()
+    # Insert a well-framed message of a type ULog does not define right after the header's flag bits.
+    extra = struct.pack("<HB", 4, ord("X")) + b"abcd"
+    pos = 16 + 3 + 40
+    log = qi.logs.read_bytes(b[:pos] + extra + b[pos:])
+    assert log.complete
+    assert log.damage and "unknown type 0x58" in log.damage[0].reason
+    assert log["vehicle_angular_velocity"].n_records == 50
+
+
+def test_dataflash_and_blackbox_are_recognised_and_refused(tmp_path):
+    bin_ = tmp_path / "a.bin"
+    bin_.write_bytes(bytes([0xA3, 0x95, 0x80, 0x80, 89]) + bytes(100))
+    with pytest.raises(qi.LogFormatError, match="ArduPilot DataFlash"):
+        qi.logs.open(bin_)
+    bb = tmp_path / "a.txt"
+    bb.write_bytes(b"H Product:Blackbox flight data recorder by Nicholas Sherlock\nH Data version:2\n")
+    with pytest.raises(qi.LogFormatError, match="Betaflight blackbox"):
+        qi.logs.open(bb)
+    empty = tmp_path / "e.ulg"
+    empty.write_bytes(b"")
+    with pytest.raises(qi.LogFormatError, match="an empty file"):
+        qi.logs.open(empty)
+
+
+def test_rate_loop_frames_grid_and_known_truth(tmp_path):
+    path, t, u, y = _flight(tmp_path)
+    log = qi.logs.open(path)
+    for axis, i, sign in (("roll", 0, 1.0), ("pitch", 1, -1.0), ("yaw", 2, -1.0)):
+        data = qi.logs.rate_loop(log, axis=axis)
+        assert data.frame == "FLU" and data.source_frame == "FRD" and data.axis == axis
+        assert data.ts == pytest.approx(0.004) and data.n_experiments == 1
+        # Grid times coincide with the records: the resampled data is the logged data, FLU signs.
+        assert np.array_equal(data.y, sign * y[:, i].astype(float))
+        assert np.array_equal(data.u[:, 0], sign * u[:, i].astype(float))
+        # ARX(1,1,1) recovers the simulated plant exactly (noise-free, FLU sign cancels in a, b).
+        m = qi.arx(data, 1, 1, 1)
+        np.testing.assert_allclose(m.a, [1.0, -0.9], atol=1e-6)
+        np.testing.assert_allclose(np.ravel(m.b)[-1], 0.5, atol=1e-6)
+
+
+def test_rate_loop_resamples_zero_order_hold_and_linear(tmp_path):
+    # Input at 100 Hz, output at 250 Hz: the grid runs at 100 Hz (the slower channel).
+    tu = 1_000_000 + 10_000 * np.arange(300, dtype=np.uint64)
+    ty = 1_000_000 + 4_000 * np.arange(750, dtype=np.uint64)
+    u = np.sin(np.arange(300) * 0.1).astype(np.float32)
+    yv = np.cos(np.arange(750) * 0.04)
+    p = qi.logs.write_ulog(
+        tmp_path / "r.ulg",
+        {
+            "vehicle_torque_setpoint": {"xyz": np.column_stack([u, u, u])},
+            "vehicle_angular_velocity": {"xyz": np.column_stack([yv, yv, yv]).astype(np.float32)},
+        },
+        {"vehicle_torque_setpoint": tu, "vehicle_angular_velocity": ty},
+    )
+    data = qi.logs.rate_loop(qi.logs.open(p), axis="roll", min_duration=0.5)
+    assert data.ts == pytest.approx(0.01)
+    g = 1_000_000 + 10_000 * np.arange(len(data))
+    assert np.array_equal(data.u[:, 0], u[: len(data)].astype(float))
+    np.testing.assert_allclose(data.y, np.interp(g, ty.astype(float), yv.astype(np.float32).astype(float)), atol=1e-12)
+    assert "zero-order hold" in data.method and "linear interpolation" in data.method
+
+
+def test_rate_loop_splits_at_dropouts_gaps_and_arming(tmp_path):
+    n = 2500
+    t0 = 1_000_000
+    armed = ([t0, t0 + 4_000 * 1200, t0 + 4_000 * 1300], [True, False, True])
+    path, t, u, y = _flight(tmp_path, n=n, dropout=[(t0 + 4_000 * 600, 20)], armed=armed)
+    data = qi.logs.rate_loop(qi.logs.open(path), axis="roll")
+    # Armed [0, 1200) with a dropout at 600 -> two spans; armed again from 1300 -> a third.
+    assert data.n_experiments == 3
+    starts = [round(s * 1e6) for s in data._t_start]
+    assert starts[0] == t0
+    assert starts[1] == t0 + 4_000 * 600 + 20_000
+    assert starts[2] == t0 + 4_000 * 1300
+    lens = [len(e) for e in data.experiments()]
+    assert lens[0] == 601 and lens[2] == n - 1300
+    whole = qi.logs.rate_loop(qi.logs.open(path), axis="roll", armed_only=False)
+    assert whole.n_experiments == 2
+
+
+def test_rate_loop_missing_topics_are_named(tmp_path):
+    t = np.arange(10, dtype=np.uint64) * 1000
+    p = qi.logs.write_ulog(tmp_path / "g.ulg", {"sensor_combined": {"gyro_rad": np.zeros((10, 3), np.float32)}}, t)
+    with pytest.raises(logs.MissingTopicError, match="vehicle_torque_setpoint, actuator_controls_0"):
+        qi.logs.rate_loop(qi.logs.open(p))
+
+
+def test_writer_refuses_bad_specs(tmp_path):
+    t = np.arange(3, dtype=np.uint64)
+    with pytest.raises(qi.ShapeError):
+        qi.logs.write_ulog(tmp_path / "a.ulg", {"x": {"v": np.zeros(4)}}, t)
+    with pytest.raises(qi.InvalidParameterError, match="non-decreasing"):
+        qi.logs.write_ulog(tmp_path / "a.ulg", {"x": {"v": np.zeros(3)}}, t[::-1])
+    with pytest.raises(qi.DTypeError):
+        qi.logs.write_ulog(tmp_path / "a.ulg", {"x": {"v": np.zeros(3, complex)}}, t)
+    with pytest.raises(qi.InvalidParameterError, match="timestamp"):
+        qi.logs.write_ulog(tmp_path / "a.ulg", {"x": {"timestamp": np.zeros(3)}}, t)
+    with pytest.raises(qi.InvalidParameterError):
+        qi.logs.write_ulog(tmp_path / "a.ulg", {"bad name": {"v": np.zeros(3)}}, t)
+    with pytest.raises(qi.InvalidParameterError, match="float32"):
+        qi.logs.write_ulog(tmp_path / "a.ulg", {"x": {"v": np.zeros(3)}}, t, parameters={"P": 1e300})
+    assert not (tmp_path / "a.ulg").exists()
+
+
+def test_cli_summary_and_csv(tmp_path, capsys):
+    path, t, u, y = _flight(tmp_path, n=100)
+    assert logs.cli_main([str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "PX4 ULog" in out and "vehicle_angular_velocity" in out and "complete: yes" in out and "250.0" in out
+    assert logs.cli_main([str(path), "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["complete"] and {r["name"] for r in s["topics"]} == {"vehicle_angular_velocity", "vehicle_torque_setpoint"}
+    out_csv = tmp_path / "av.csv"
+    assert logs.cli_main([str(path), "--topic", "vehicle_angular_velocity", "--csv", str(out_csv)]) == 0
+    rows = out_csv.read_text().splitlines()
+    assert rows[0] == "timestamp,t,xyz[0],xyz[1],xyz[2]" and len(rows) == 101
+    first = rows[1].split(",")
+    assert int(first[0]) == int(t[0]) and float(first[3]) == float(y[0, 1])
+    bad = tmp_path / "bad.ulg"
+    bad.write_text("hello")
+    assert logs.cli_main([str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "LogFormatError" in err
+    assert logs.cli_main([str(tmp_path / "missing.ulg")]) == 2
+    assert logs.cli_main([str(path), "--csv", str(out_csv)]) == 2
+    assert logs.cli_main(["--help"]) == 0
+    help_text = capsys.readouterr().out
+    for opt in ("--topic", "--instance", "--csv", "--json"):
+        assert opt in help_text
