@@ -15,8 +15,8 @@ import statistics
 import time
 
 import numpy as np
-import quadid._core as core
 
+import quadid._core as core
 from quadid import tune
 from quadid.sim import thesis_arx10105
 

@@ -193,8 +193,10 @@ class TopicData(Mapping[str, np.ndarray]):
 
     def to_pandas(self) -> Any:
         """The columns as a ``pandas.DataFrame`` (pandas is optional)."""
+        import importlib
+
         try:
-            import pandas as pd
+            pd = importlib.import_module("pandas")
         except ImportError:
             raise InvalidParameterError("to_pandas needs pandas, which is not installed (pip install pandas)") from None
         return pd.DataFrame({k: self[k] for k in self})
@@ -234,7 +236,7 @@ class FlightLog:
             for bit in range(8):
                 if bits & (1 << bit):
                     self.default_parameters.setdefault(bit, {})[k] = v
-        self.changed_parameters: List[Tuple[int, str, Any]] = [tuple(c) for c in raw["changed_parameters"]]  # type: ignore[misc]
+        self.changed_parameters: List[Tuple[int, str, Any]] = [(int(a), str(b), c) for a, b, c in raw["changed_parameters"]]
         self.info: Dict[str, Any] = dict(raw["info"])
         self.info_multiple: Dict[str, List[List[Any]]] = dict(raw["info_multiple"])
         self._topics: Dict[Tuple[str, int], Dict[str, Any]] = {(t["name"], t["instance"]): t for t in raw["topics"]}
@@ -517,15 +519,15 @@ def write_ulog(
         raise InvalidParameterError(f"start_timestamp: expected integer microseconds in 0 .. 2**64 - 1, got {start_timestamp!r}")
     if isinstance(sync_every, bool) or not isinstance(sync_every, (int, np.integer)) or not 0 <= int(sync_every) <= 10**9:
         raise InvalidParameterError(f"sync_every: expected an integer in 0 .. 10**9, got {sync_every!r}")
-    for what, v, kind in (
+    for what, given, kind in (
         ("parameters", parameters, Mapping),
         ("info", info, Mapping),
         ("messages", messages, (list, tuple)),
         ("dropouts", dropouts, (list, tuple)),
     ):
-        if v is not None and not isinstance(v, kind):
+        if given is not None and not isinstance(given, kind):
             raise InvalidParameterError(
-                f"{what}: expected {'a dict' if kind is Mapping else 'a list'} or None, got {type(v).__name__}"
+                f"{what}: expected {'a dict' if kind is Mapping else 'a list'} or None, got {type(given).__name__}"
             )
     shared = None if isinstance(timestamps, Mapping) else _timestamps(timestamps, "timestamps")
     spec: List[Any] = []
@@ -585,11 +587,11 @@ def write_ulog(
             tag = int(m[3])
         msgs.append((int(ts_m), _level(m[1], f"messages[{i}] level"), tag, m[2]))
     drops = []
-    for i, d in enumerate(dropouts or []):
-        if not isinstance(d, (list, tuple)) or len(d) != 2:
+    for i, dr in enumerate(dropouts or []):
+        if not isinstance(dr, (list, tuple)) or len(dr) != 2:
             raise InvalidParameterError(f"dropouts[{i}]: expected (timestamp, duration_ms)")
-        ts_d = _timestamps([d[0]], f"dropouts[{i}] timestamp")[0]
-        ms = d[1]
+        ts_d = _timestamps([dr[0]], f"dropouts[{i}] timestamp")[0]
+        ms = dr[1]
         if isinstance(ms, bool) or not isinstance(ms, (int, np.integer)) or not 0 <= int(ms) <= 65535:
             raise InvalidParameterError(f"dropouts[{i}]: the duration is integer milliseconds 0..65535, got {ms!r}")
         drops.append((int(ts_d), int(ms)))
@@ -735,11 +737,11 @@ def rate_loop(
     chans = [u, y] + ([sp] if sp is not None else [])
     med = []
     for c in chans:
-        d = np.diff(c[2])
-        d = d[d > 0]
-        if d.size == 0:
+        steps = np.diff(c[2])
+        steps = steps[steps > 0]
+        if steps.size == 0:
             raise TooShortError(f"rate_loop: {c[0]} has no two records at different times")
-        med.append(float(np.median(d)))
+        med.append(float(np.median(steps)))
     if rate is None:
         ts_us = max(med[0], med[1])
     else:
@@ -749,12 +751,12 @@ def rate_loop(
     spans = None
     for k, c in enumerate(chans):
         gap = 5.0 * med[k] if max_gap is None else positive(max_gap, "max_gap") * 1e6
-        s = _segments(c[2], int(min(gap, 2**62)))
-        spans = s if spans is None else _intersect(spans, s)
+        seg = _segments(c[2], int(min(gap, 2**62)))
+        spans = seg if spans is None else _intersect(spans, seg)
     assert spans is not None
-    for d in log.dropouts:
-        t0 = int(d.timestamp)
-        spans = _intersect(spans, [(-(2**62), t0), (t0 + 1000 * int(d.duration_ms), 2**62)])
+    for drop in log.dropouts:
+        td0 = int(drop.timestamp)
+        spans = _intersect(spans, [(-(2**62), td0), (td0 + 1000 * int(drop.duration_ms), 2**62)])
     arm = _armed_spans(log) if armed_only else None
     if arm is not None:
         spans = _intersect(spans, arm)
@@ -799,9 +801,10 @@ def rate_loop(
         units[names[1]] = "rad/s"
     ts = ts_us * 1e-6
     parts = [
-        IdData(yv, uv, ts, output_names=[f"{y[0]}.{y[1]}"], input_names=names, units=units, t_start=t0) for yv, uv, t0 in pieces
+        IdData(yv, uv, ts, output_names=[f"{y[0]}.{y[1]}"], input_names=names, units=units, t_start=t0 * 1e-6)
+        for yv, uv, t0 in pieces
     ]
-    data = IdData.merge(parts) if len(parts) > 1 else parts[0]
+    data = IdData.merge(*parts) if len(parts) > 1 else parts[0]
     data.units = units
     data.frame = "FLU"  # type: ignore[attr-defined]
     data.source_frame = "FRD"  # type: ignore[attr-defined]
