@@ -5,7 +5,7 @@
 use std::collections::HashMap;
 use std::io::Write;
 
-use numpy::{IntoPyArray, PyArrayMethods, PyUntypedArrayMethods};
+use numpy::{IntoPyArray, PyArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict, PyList, PyTuple};
 use quadcore::logs::ulog_writer::{UlogSpec, WField, WTopic};
@@ -247,6 +247,11 @@ fn field_column(a: &Bound<'_, PyAny>, ty: &str, what: &str) -> quadcore::Result<
     })
 }
 
+/// One field of a topic to write: (name, array length or 0, values, numpy dtype name).
+type FieldSpec<'py> = (String, usize, Bound<'py, PyAny>, String);
+/// One topic to write: (name, instance, timestamps, fields).
+type TopicSpec<'py> = (String, u32, numpy::PyReadonlyArray1<'py, u64>, Vec<FieldSpec<'py>>);
+
 /// Writes a ULog file atomically (temporary file in the same folder, then a rename).
 ///
 /// `topics`: list of `(name, instance, timestamps u64 array, [(field, len, array, dtype name)])`,
@@ -271,14 +276,12 @@ fn logs_write_ulog(
     spec.sync_every = sync_every;
     for t in topics.iter() {
         let t = t.cast::<PyTuple>().map_err(|_| err(Error::invalid("topics", "an entry", "a tuple")))?;
-        let (name, instance, ts, fields): (String, u32, numpy::PyReadonlyArray1<'_, u64>, Vec<(String, usize, Bound<'_, PyAny>, String)>) =
-            t.extract()?;
+        let (name, instance, ts, fields): TopicSpec<'_> = t.extract()?;
         let timestamps: Vec<u64> = ts.as_array().iter().copied().collect();
         let mut wf = Vec::with_capacity(fields.len());
         for (fname, len, arr, dt) in fields {
             let what = format!("{name}.{fname}");
             let (col, st) = field_column(&arr, &dt, &what).map_err(err)?;
-            let _ = arr.cast::<numpy::PyUntypedArray>().map(|a| a.ndim());
             wf.push(WField { name: fname, len, data: col, ty: st });
         }
         spec.topics.push(WTopic { name, instance, timestamps, fields: wf });

@@ -157,7 +157,7 @@ impl UlogSpec {
                     }
                     msg(&mut out, b'D', &rec);
                     n_rec += 1;
-                    if self.sync_every > 0 && n_rec % self.sync_every == 0 {
+                    if self.sync_every > 0 && n_rec.is_multiple_of(self.sync_every) {
                         msg(&mut out, b'S', &SYNC);
                     }
                 }
