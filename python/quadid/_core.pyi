@@ -47,6 +47,10 @@ __all__ = [
     "iv_fit",
     "loop_metrics",
     "norm_ppf",
+    "logs_detect",
+    "logs_read",
+    "logs_read_bytes",
+    "logs_write_ulog",
     "prbs",
     "prbs_design",
     "predict",
@@ -300,6 +304,25 @@ def excitation_order(u: NDArray[np.float64], max_order: int | None = None) -> in
 def fit_percent(y: NDArray[np.float64], yhat: NDArray[np.float64], t0: int) -> float: ...
 def chi2_sf(x: float, dof: float) -> float: ...
 def norm_ppf(p: float) -> float: ...
+
+# logs.rs
+def logs_read(
+    path: str, topics: Sequence[str] | None = None, fields: dict[str, Sequence[str]] | None = None
+) -> dict[str, Any]: ...
+def logs_read_bytes(
+    data: bytes, topics: Sequence[str] | None = None, fields: dict[str, Sequence[str]] | None = None
+) -> dict[str, Any]: ...
+def logs_detect(data: bytes) -> str | None: ...
+def logs_write_ulog(
+    path: str,
+    start_timestamp: int,
+    topics: list[Any],
+    parameters: Sequence[tuple[str, Any]],
+    info: Sequence[tuple[str, Any]],
+    messages: Sequence[tuple[int, int, int | None, str]],
+    dropouts: Sequence[tuple[int, int]],
+    sync_every: int,
+) -> int: ...
 
 # quadsim.rs
 def quadsim_limits() -> dict[str, int]: ...
