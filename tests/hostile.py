@@ -73,6 +73,13 @@ def _arrays_like(v: np.ndarray) -> List[Tuple[str, Any]]:
         out.append(("1e300", np.full(v.shape, 1e300)))
         out.append(("-1e300 alternating", np.where(np.arange(v.size).reshape(v.shape) % 2 == 0, 1e300, -1e300)))
         out.append(("1e-300", np.full(v.shape, 1e-300)))
+        out.append(("subnormal", np.full(v.shape, 5e-324)))
+        out.append(("1e308 and -1e308", np.where(np.arange(v.size).reshape(v.shape) % 3 == 0, 1e308, -1e308)))
+        alln = np.full(v.shape, np.nan)
+        out.append(("all nan", alln))
+        out.append(("nan first", np.concatenate([[np.nan], v.astype(float).reshape(-1)[1:]]).reshape(v.shape)))
+        out.append(("scaled by 1e150", v.astype(float) * 1e150))
+        out.append(("negated", -v.astype(float)))
         out.append(("zeros", np.zeros(v.shape)))
         out.append(("constant", np.ones(v.shape)))
     out.append(("empty", np.zeros((0,) + v.shape[1:])))
@@ -99,6 +106,8 @@ def _arrays_like(v: np.ndarray) -> List[Tuple[str, Any]]:
         ro.setflags(write=False)
         out.append(("read-only", ro))
         out.append(("float32", v.astype(np.float32)))
+        out.append(("int64", np.round(v.astype(float)).astype(np.int64)))
+        out.append(("Fortran order", np.asfortranarray(v.astype(float))))
         out.append(("big-endian", v.astype(">f8")))
         out.append(("list", v.tolist()))
     out.append(("ragged list", [[1.0, 2.0], [3.0]]))
@@ -113,6 +122,11 @@ _INTS: List[Tuple[str, Any]] = [
     ("10**12", 10**12),
     ("2**64", 2**64),
     ("-(2**63)", -(2**63)),
+    ("2**31", 2**31),
+    ("2**63", 2**63),
+    ("numpy int64 max", np.int64(2**63 - 1)),
+    ("numpy uint8", np.uint8(255)),
+    ("numpy float nan", np.float64("nan")),
     ("0.5", 0.5),
     ("True", True),
     ("nan", math.nan),
@@ -131,6 +145,12 @@ _FLOATS: List[Tuple[str, Any]] = [
     ("1e300", 1e300),
     ("-1e300", -1e300),
     ("1e-300", 1e-300),
+    ("subnormal", 5e-324),
+    ("-0.0", -0.0),
+    ("1e12", 1e12),
+    ("-1e12", -1e12),
+    ("numpy float32 inf", np.float32("inf")),
+    ("numpy int", np.int64(3)),
     ("string", "x"),
     ("None", None),
     ("list", [1.0]),
@@ -333,6 +353,9 @@ def run_matrix(entries: Sequence[Entry], tmp: str) -> Tuple[int, List[Failure]]:
 
 def assert_clean(entries: Sequence[Entry], tmp: str, min_cases: int = 0) -> int:
     n, failures = run_matrix(entries, tmp)
+    if os.environ.get("QUADID_FUZZ_COUNT"):
+        with open(os.environ["QUADID_FUZZ_COUNT"], "a") as f:
+            f.write(f"{n}\n")
     assert n >= min_cases, f"only {n} cases"
     if failures:
         listing = "\n".join(str(f) for f in failures[:60])

@@ -16,7 +16,7 @@ import scipy.signal as ss
 
 import quadid as qi
 import quadid.vibration as v
-from quadid.errors import InvalidParameterError, ResourceLimitError
+from quadid.errors import DataError, InvalidParameterError, ResourceLimitError
 
 BF_CSV = "betaflight-bbl-fc-blackbox/reference_decode/LOG00037_first2000_frames_orangebox-0.5.0.csv"
 PX4_LOGS = [
@@ -313,7 +313,7 @@ def test_sizes_are_refused_before_allocation():
 def test_huge_finite_inputs_give_finite_figures_or_typed_errors():
     """1e300 data: the strength figures are exact (ACC_xyz = sqrt(3) 1e300 for the constant
     record without mean removal, ~0 with it); a 1e150-scaled signal gives scipy's spectrum times
-    1e300; a spectrum beyond float64 (1e300 data -> 1e600 units^2/Hz) is refused naming x."""
+    1e300; a spectrum beyond float64 (1e300 data -> 1e600 units^2/Hz) is refused naming x (values beyond 1e300 already at the input)."""
     big = np.full((2048, 3), 1e300)
     s = v.strength(big, 1000.0, window=0.5)
     # the window mean of a constant carries the rounding of a sum of 500 values (~1e-14 relative)
@@ -330,9 +330,9 @@ def test_huge_finite_inputs_give_finite_figures_or_typed_errors():
     f, p = v.welch(y * 1e150, 1000.0)
     _, p_ref = ss.welch(y, 1000.0)
     assert np.all(np.isfinite(p)) and np.allclose(p, p_ref * 1e300, rtol=1e-10)
-    with pytest.raises(InvalidParameterError, match="x"):
+    with pytest.raises((InvalidParameterError, DataError), match="x"):
         v.welch(np.full(4096, 1e300) * np.sign(y), 1000.0)
-    with pytest.raises(InvalidParameterError, match="x"):
+    with pytest.raises((InvalidParameterError, DataError), match="x"):
         v.periodogram(y * 1e300, 1000.0)
     # filters are linear: scaled data give the scaled output exactly
     lp = v.lowpass(y * 2.0**900, 50.0, 1000.0)

@@ -13,13 +13,26 @@ from typing import Any, Optional
 
 import numpy as np
 
-from .errors import DTypeError, InvalidParameterError, NonFiniteError, ShapeError, TooShortError
+from .errors import DataError, DTypeError, InvalidParameterError, NonFiniteError, ShapeError, TooShortError
+
+#: The smallest normal float64 (about 2.2e-308).
+_TINY = float(np.finfo(np.float64).tiny)
+
+#: Largest magnitude accepted in a data array. No sensor, signal or parameter comes near it, and
+#: it leaves room for the sums, differences and 3-vector norms the kernels form
+#: (sqrt(3) x 1e300 and 2 x 1e300 stay finite), so finite input cannot overflow to inf.
+MAX_ABS_VALUE = 1e300
 
 
-def as_float_array(x: Any, name: str, ndim: Optional[int] = None, min_len: int = 0, finite: bool = True) -> np.ndarray:
+def as_float_array(
+    x: Any, name: str, ndim: Optional[int] = None, min_len: int = 0, finite: bool = True, max_abs: Optional[float] = MAX_ABS_VALUE
+) -> np.ndarray:
     """Returns a C-contiguous float64 copy of ``x``.
 
-    Integers and float32 are upcast; bool, complex, object and string arrays are refused.
+    Integers and float32 are upcast; bool, complex, object and string arrays are refused; with
+    ``finite`` (the default) NaN/Inf are refused, and magnitudes above ``max_abs`` (default
+    ``MAX_ABS_VALUE``) always; ``max_abs=None`` is for figures the core computed from accepted
+    data (a strength of 1e300 data is sqrt(3) x 1e300).
     """
     try:
         arr = np.asarray(x)
@@ -46,17 +59,29 @@ def as_float_array(x: Any, name: str, ndim: Optional[int] = None, min_len: int =
             )
             err.channel, err.index, err.count = name, int(flat[0]), int(flat.size)
             raise err
+    if out.size and max_abs is not None:
+        peak = float(np.max(np.abs(out)))
+        if not math.isfinite(peak):  # finite=False: the caller's kernel reports NaN/Inf itself
+            fin = out[np.isfinite(out)]
+            peak = float(np.max(np.abs(fin))) if fin.size else 0.0
+        if peak > max_abs:
+            err2 = DataError(
+                f"{name}: values up to {peak:.3g} exceed {max_abs:g} in magnitude; rescale the data (a change of unit)"
+            )
+            vars(err2).update(what=name, requested=peak, limit=max_abs)
+            raise err2
     return out
 
 
 def positive(value: Any, name: str) -> float:
-    """A finite, strictly positive float (NaN fails)."""
+    """A finite, strictly positive float (NaN fails). Subnormal values (below 2.2e-308) fail too:
+    their reciprocals overflow, and no physical parameter is that small."""
     try:
         v = float(value)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise InvalidParameterError(f"{name} = {value!r}: must be a positive number") from None
-    if not (math.isfinite(v) and v > 0.0):
-        raise InvalidParameterError(f"{name} = {value!r}: must be finite and > 0")
+    if not (math.isfinite(v) and v >= _TINY):
+        raise InvalidParameterError(f"{name} = {value!r}: must be finite and > 0 (a normal float, >= 2.2e-308)")
     return v
 
 

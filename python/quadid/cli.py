@@ -182,11 +182,15 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     return 0
 
 
+_VERB_MODULES = {"log": "logs"}
+
+
 def _delegate(module: str) -> Any:
     def run(args: argparse.Namespace) -> int:
         import importlib
 
-        mod = importlib.import_module(f"quadid.{module}")
+        # The verb is singular ("quadid log FILE"); the capability module is quadid.logs.
+        mod = importlib.import_module(f"quadid.{_VERB_MODULES.get(module, module)}")
         return int(mod.cli_main(list(args.rest)))
 
     return run
@@ -319,6 +323,7 @@ def build_parser() -> argparse.ArgumentParser:
     for verb, helptext in (
         ("vibration", "vibration spectra, strength and balancing reports"),
         ("tune", "tune controllers on an identified model"),
+        ("log", "summarise a flight log (format, duration, topics, damage) or export one topic as CSV"),
     ):
         v = sub.add_parser(verb, help=helptext, add_help=False, description=helptext + " (see 'quadid %s --help')" % verb)
         v.add_argument("rest", nargs=argparse.REMAINDER)
@@ -326,7 +331,7 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-_DELEGATED = ("vibration", "tune")
+_DELEGATED = ("vibration", "tune", "log")
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:

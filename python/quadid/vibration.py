@@ -400,12 +400,12 @@ class BinnedSpectrogram:
         fs = positive(fs, "fs")
         if not isinstance(outer, tuple) or not all(isinstance(k, (int, np.integer)) and k >= 0 for k in outer):
             raise InvalidParameterError(f"outer = {outer!r}: expected a tuple of dimensions")
-        self.freqs = as_float_array(res["freqs"], "res['freqs']", ndim=1)
-        self.edges = as_float_array(res["edges"], "res['edges']", ndim=1, min_len=2)
+        self.freqs = as_float_array(res["freqs"], "res['freqs']", ndim=1, max_abs=None)
+        self.edges = as_float_array(res["edges"], "res['edges']", ndim=1, min_len=2, max_abs=None)
         self.centers = 0.5 * (self.edges[1:] + self.edges[:-1])
         self.counts: np.ndarray = np.asarray(res["counts"], dtype=int)
         nb, nf = len(self.centers), len(self.freqs)
-        pxx = as_float_array(res["pxx"], "res['pxx']", finite=False)
+        pxx = as_float_array(res["pxx"], "res['pxx']", finite=False, max_abs=None)
         if pxx.size != int(np.prod(outer + (nb, nf))) or self.counts.shape != (nb,):
             raise ShapeError(f"res['pxx']: expected {outer + (nb, nf)} values and {nb} counts")
         #: NaN where a bin has no segment (counts 0), as documented
@@ -580,7 +580,7 @@ class StrengthResult:
         self.window_len = nonneg_int(res["window_len"], "res['window_len']")
         self.n_unused = nonneg_int(res["n_unused"], "res['n_unused']")
         for k in self._ARRAYS:
-            setattr(self, k, as_float_array(res[k], f"res[{k!r}]", ndim=1))
+            setattr(self, k, as_float_array(res[k], f"res[{k!r}]", ndim=1, max_abs=None))
         for k in ("overall_mean", "overall_rms"):
             if not math.isfinite(_float(res[k], f"res[{k!r}]")):
                 raise InvalidParameterError(f"res[{k!r}] = {res[k]!r}: must be finite")

@@ -112,11 +112,14 @@ pub fn check_finite(channel: &str, x: &[f64]) -> Result<()> {
 }
 
 /// Fails unless `x` is finite and strictly positive (NaN fails, unlike `x <= 0.0`).
+/// A finite, strictly positive parameter. Subnormal values (below `f64::MIN_POSITIVE`, about
+/// 2.2e-308) are refused too: their reciprocals overflow to inf, and no physical parameter
+/// (a sample time, a rate, a mass) is that small.
 pub fn check_positive(name: &str, x: f64) -> Result<()> {
-    if x.is_finite() && x > 0.0 {
+    if x.is_finite() && x >= f64::MIN_POSITIVE {
         Ok(())
     } else {
-        Err(Error::invalid(name, x, "must be finite and > 0"))
+        Err(Error::invalid(name, x, "must be finite and > 0 (a normal float, >= 2.2e-308)"))
     }
 }
 

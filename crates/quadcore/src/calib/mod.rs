@@ -241,7 +241,9 @@ pub fn barometric_altitude(p: &[f64], p0: f64, temperature: Option<f64>, h0: f64
     if let Some(i) = p.iter().position(|v| !(*v > 0.0)) {
         return Err(Error::invalid("pressure", format!("{} at index {i}", p[i]), "must be > 0"));
     }
-    Ok(p.iter().map(|v| h0 + scale * (p0 / v).ln()).collect())
+    // ln(p0 / p) as ln p0 - ln p: the ratio overflows for extreme pressures, the logarithms do not.
+    let ln_p0 = p0.ln();
+    Ok(p.iter().map(|v| h0 + scale * (ln_p0 - v.ln())).collect())
 }
 
 /// Affine correction `M (raw_i - offset)` of every row (`matrix` row-major 3x3): the `apply`

@@ -135,13 +135,7 @@ impl QuadParams {
 
     /// Fails with [`Error::InvalidParameter`] on any non-finite or out-of-domain parameter.
     pub fn validate(&self) -> Result<()> {
-        let pos = |n: &str, v: f64| -> Result<()> {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(Error::invalid(n, v, "must be finite and > 0"))
-            }
-        };
+        let pos = crate::error::check_positive;
         let nonneg = |n: &str, v: f64| -> Result<()> {
             if v.is_finite() && v >= 0.0 {
                 Ok(())
@@ -166,6 +160,16 @@ impl QuadParams {
         for k in 0..3 {
             nonneg("drag", self.drag[k])?;
             nonneg("rot_damping", self.rot_damping[k])?;
+        }
+        // Each parameter may be valid alone while the hover state they imply overflows
+        // (1e300 kg on a tiny kT): the derived figures must be finite too.
+        let derived = [self.hover_speed(), self.hover_pwm(), self.k_pwm(), self.h(), self.torque_per_us(0), self.torque_per_us(2)];
+        if let Some(v) = derived.iter().find(|v| !v.is_finite()) {
+            return Err(Error::invalid(
+                "params",
+                *v,
+                "imply a non-finite hover speed, PWM or torque gain (mass, g, kt, arm, w_max, pwm range)",
+            ));
         }
         Ok(())
     }
