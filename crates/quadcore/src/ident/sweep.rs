@@ -72,7 +72,7 @@ impl RowStatus {
 }
 
 /// Pivot ratio `max L_ii / min L_ii` of the scaled Gram's Cholesky factor up to which a
-/// structure's sub-block is solved directly; beyond it the structure is solved as [`super::arx`]
+/// structure's sub-block is solved directly; beyond it the structure is solved as [`super::arx()`]
 /// does (singular-value condition number, refinement, QR beyond
 /// [`crate::linalg::GRAM_COND_LIMIT`]). The pivot ratio is a lower bound of the regressor's
 /// condition number, so 100 leaves a wide margin below the QR hand-over at 1e5.
