@@ -14,7 +14,7 @@ except ImportError:  # pragma: no cover
     pass
 
 # The shared third-party data sits beside the repository (../shared/data); QUADID_SHARED_DATA
-# points elsewhere (a second checkout, a worktree).
+# points elsewhere (for example from a second checkout).
 DATA = Path(os.environ.get("QUADID_SHARED_DATA", Path(__file__).resolve().parents[2] / "shared" / "data"))
 
 

@@ -6,7 +6,6 @@ from __future__ import annotations
 import glob
 import os
 import struct
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,16 +16,6 @@ from quadid import logs
 pyulog = pytest.importorskip("pyulog")
 
 pytestmark = pytest.mark.data
-
-
-@pytest.fixture
-def shared_data():
-    """The shared data folder beside the repository, or beside the folder of worktrees."""
-    here = Path(__file__).resolve()
-    for cand in (here.parents[2] / "shared" / "data", here.parents[3] / "shared" / "data"):
-        if cand.is_dir():
-            return cand
-    pytest.skip("../shared/data is not present")
 
 
 def _ulogs(shared_data):

@@ -1,8 +1,8 @@
 //! Throughput of the flight-log readers in MB/s: every shared PX4 ULog read in full, a
 //! selection of 3 topics, and a synthetic 20 MB ULog written by the writer (always available).
 //!
-//! The shared logs are looked up in `$QUADID_SHARED_DATA`, then `../shared/data` beside the
-//! repository or beside its folder of worktrees; without them only the synthetic log runs.
+//! The shared logs are looked up in `$QUADID_SHARED_DATA`, then in `../shared/data` beside the
+//! repository; without them only the synthetic log runs.
 
 use std::path::PathBuf;
 
@@ -14,7 +14,6 @@ fn shared_ulogs() -> Vec<PathBuf> {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
     let mut cands: Vec<PathBuf> = std::env::var_os("QUADID_SHARED_DATA").map(PathBuf::from).into_iter().collect();
     cands.push(root.join("../../shared/data"));
-    cands.push(root.join("../../../shared/data"));
     for c in cands {
         let mut out = Vec::new();
         for sub in ["px4-ulog-pyulog-samples", "px4-ulog-robologs-fmuv5"] {
