@@ -820,7 +820,8 @@ mod tests {
                     || sign.is_some_and(|s| s != 1.0 && s != -1.0)
                     || fc.is_some_and(|f| !(f.is_finite() && f > 0.0))
                     || u_limit.is_some_and(|l| !(l.is_finite() && l > 0.0))
-                    || g.iter().any(|v| !v.is_finite())
+                    // state feedback reads k1, k2 only; the cascade all six gains
+                    || g.iter().take(if sf { 2 } else { 6 }).any(|v| !v.is_finite())
                     || reference.iter().any(|v| !v.is_finite())
                     || reference.len() < 2;
                 if bad {
