@@ -35,7 +35,7 @@ import math
 import os
 import sys
 from pathlib import Path
-from typing import Any, Dict, Iterator, List, Mapping, NamedTuple, Optional, Sequence, Tuple, Union
+from typing import Any, Callable, Dict, Iterator, List, Mapping, NamedTuple, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
@@ -666,48 +666,41 @@ def _intersect(a: List[Tuple[int, int]], b: List[Tuple[int, int]]) -> List[Tuple
     return sorted(out)
 
 
-def rate_loop(
-    log: FlightLog,
-    axis: str = "roll",
-    rate: Optional[float] = None,
-    max_gap: Optional[float] = None,
-    min_duration: float = 1.0,
-    armed_only: bool = True,
-    setpoint: bool = False,
-) -> IdData:
-    """Identification data of one axis of the rate loop of a PX4 log.
+class Channel(NamedTuple):
+    """One signal of a rate-loop preset: where it comes from and its samples."""
 
-    Input ``u``: the torque setpoint (``vehicle_torque_setpoint.xyz``, or
-    ``actuator_controls_0.control[0..2]`` in logs before it existed), normalised [-1, 1];
-    output ``y``: the angular rate in rad/s (``vehicle_angular_velocity.xyz``, or
-    ``sensor_combined.gyro_rad``); with ``setpoint=True`` the rate setpoint
-    (``vehicle_rates_setpoint``) becomes a second input. Components are in the FLU body frame
-    (PX4's FRD pitch and yaw negated); the result carries ``frame="FLU"``,
-    ``source_frame="FRD"``, ``sources`` (the topics and fields used) and ``method``.
+    topic: str
+    field: str
+    timestamp: np.ndarray  # int64 µs, the clock of the log
+    values: np.ndarray  # float64, already in the preset's units and in FLU
 
-    Resampling: a uniform grid at ``rate`` Hz (default: the slower of the input's and the
-    output's median logging rate, so no channel is interpolated beyond what it holds); the
-    input is sampled as a zero-order hold (the newest setpoint published at or before each grid
-    time, as the mixer receives it), the output by linear interpolation between samples.
-    Times are the records' publication ``timestamp``.
 
-    Experiments: the log is split wherever either channel has a gap longer than ``max_gap``
-    seconds (default 5 median sample intervals of that channel), at each logger dropout, and at
-    arming changes (with ``armed_only``, only armed spans are kept; logs without an arming
-    topic count as armed throughout). Spans shorter than ``min_duration`` seconds are dropped;
-    the rest are merged with :meth:`IdData.merge`, so no regressor crosses a gap. The grid of
-    experiment k starts at ``start_timestamps[k]`` µs (exact; ``t_start`` is in seconds).
+class Preset(NamedTuple):
+    """What a flight stack's preset hands to :func:`rate_loop` for one axis.
+
+    ``u``: the rate controller's output (torque setpoint, PID sum); ``y``: the measured rate;
+    ``sp``: the rate setpoint (only when asked for). ``armed``: armed spans [start, end) in µs, or
+    ``None`` when the log does not say. ``units`` maps ``"y"`` and each input name to its unit.
     """
-    if not isinstance(log, FlightLog):
-        raise InvalidParameterError(f"log: expected a FlightLog (qi.logs.open), got {type(log).__name__}")
-    if log.format != "ulog":
-        raise LogFormatError(f"rate_loop: no rate-loop preset for {log.format_name} logs yet")
-    if not isinstance(axis, str) or axis not in _AXES:
-        raise InvalidParameterError(f"axis: expected one of {list(_AXES)}, got {axis!r}")
-    if not isinstance(armed_only, bool) or not isinstance(setpoint, bool):
-        raise InvalidParameterError("armed_only and setpoint: expected True or False")
-    min_duration = positive(min_duration, "min_duration")
-    i = _AXES[axis]
+
+    u: Channel
+    y: Channel
+    sp: Optional[Channel]
+    armed: Optional[List[Tuple[int, int]]]
+    units: Dict[str, str]
+    frame: str
+    source_frame: str
+
+
+def _missing_rate_loop(log: FlightLog, missing: List[str]) -> MissingTopicError:
+    return MissingTopicError(
+        f"rate_loop: the log has no rate-loop data ({'; '.join(missing)}); topics present: {', '.join(log.topics()[:80])}",
+        missing=missing,
+    )
+
+
+def _preset_px4(log: FlightLog, i: int, setpoint: bool, armed_only: bool) -> Preset:
+    """PX4: torque setpoint (normalised) -> angular velocity (rad/s), FRD converted to FLU."""
     sign = _FLU_SIGN[i]
     u = _pick(log, PX4_INPUTS, i)
     y = _pick(log, PX4_OUTPUTS, i)
@@ -720,44 +713,98 @@ def rate_loop(
     if setpoint:
         if PX4_SETPOINT[0] in log and PX4_SETPOINT[1][i] in log[PX4_SETPOINT[0]]:
             td = log[PX4_SETPOINT[0]]
-            sp = (
-                PX4_SETPOINT[0],
-                PX4_SETPOINT[1][i],
-                td.timestamp.astype(np.int64),
-                np.asarray(td[PX4_SETPOINT[1][i]], dtype=np.float64),
-            )
+            f = PX4_SETPOINT[1][i]
+            sp = Channel(PX4_SETPOINT[0], f, td.timestamp.astype(np.int64), sign * np.asarray(td[f], dtype=np.float64))
         else:
             missing.append(f"setpoint: {PX4_SETPOINT[0]}")
     if missing:
-        raise MissingTopicError(
-            f"rate_loop: the log has no rate-loop data ({'; '.join(missing)}); topics present: {', '.join(log.topics()[:80])}",
-            missing=missing,
-        )
+        raise _missing_rate_loop(log, missing)
     assert u is not None and y is not None
+    uc = Channel(u[0], u[1], u[2], sign * u[3])
+    yc = Channel(y[0], y[1], y[2], sign * y[3])
+    units = {"y": "rad/s", f"{uc.topic}.{uc.field}": "normalised torque setpoint [-1, 1]"}
+    if sp is not None:
+        units[f"{sp.topic}.{sp.field}"] = "rad/s"
+    return Preset(uc, yc, sp, _armed_spans(log) if armed_only else None, units, "FLU", "FRD")
+
+
+#: Rate-loop presets by log format key (FlightLog.format).
+_PRESETS: Dict[str, Callable[[FlightLog, int, bool, bool], Preset]] = {"ulog": _preset_px4}
+
+
+def rate_loop(
+    log: FlightLog,
+    axis: str = "roll",
+    rate: Optional[float] = None,
+    max_gap: Optional[float] = None,
+    min_duration: float = 1.0,
+    armed_only: bool = True,
+    setpoint: bool = False,
+) -> IdData:
+    """Identification data of one axis of the rate loop of a flight log.
+
+    PX4 (ULog): input ``u`` the torque setpoint (``vehicle_torque_setpoint.xyz``, or
+    ``actuator_controls_0.control[0..2]`` in logs before it existed), normalised [-1, 1];
+    output ``y`` the angular rate in rad/s (``vehicle_angular_velocity.xyz``, or
+    ``sensor_combined.gyro_rad``); with ``setpoint=True`` the rate setpoint
+    (``vehicle_rates_setpoint``) becomes a second input. Components are in the FLU body frame
+    (PX4's FRD pitch and yaw negated). Other flight stacks: see their presets in this module.
+    The result carries ``frame="FLU"``, ``source_frame``, ``sources`` (the topics and fields
+    used) and ``method``.
+
+    Resampling: a uniform grid at ``rate`` Hz (default: the slower of the input's and the
+    output's median logging rate, so no channel is interpolated beyond what it holds); the
+    input is sampled as a zero-order hold (the newest setpoint published at or before each grid
+    time, as the mixer receives it), the output by linear interpolation between samples.
+    Times are the records' timestamps.
+
+    Experiments: the log is split wherever either channel has a gap longer than ``max_gap``
+    seconds (default 5 median sample intervals of that channel), at each logger dropout, and at
+    arming changes (with ``armed_only``, only armed spans are kept; logs without arming
+    information count as armed throughout). Spans shorter than ``min_duration`` seconds are
+    dropped; the rest are merged with :meth:`IdData.merge`, so no regressor crosses a gap. The
+    grid of experiment k starts at ``start_timestamps[k]`` µs (exact; ``t_start`` is in seconds).
+    """
+    if not isinstance(log, FlightLog):
+        raise InvalidParameterError(f"log: expected a FlightLog (qi.logs.open), got {type(log).__name__}")
+    preset_fn = _PRESETS.get(log.format or "")
+    if preset_fn is None:
+        raise LogFormatError(f"rate_loop: no rate-loop preset for {log.format_name} logs")
+    if not isinstance(axis, str) or axis not in _AXES:
+        raise InvalidParameterError(f"axis: expected one of {list(_AXES)}, got {axis!r}")
+    if not isinstance(armed_only, bool) or not isinstance(setpoint, bool):
+        raise InvalidParameterError("armed_only and setpoint: expected True or False")
+    min_duration = positive(min_duration, "min_duration")
+    if rate is not None:
+        rate = positive(rate, "rate")
+    if max_gap is not None:
+        max_gap = positive(max_gap, "max_gap")
+    pre = preset_fn(log, _AXES[axis], setpoint, armed_only)
+    u, y, sp = pre.u, pre.y, pre.sp
     chans = [u, y] + ([sp] if sp is not None else [])
     med = []
     for c in chans:
-        steps = np.diff(c[2])
+        steps = np.diff(c.timestamp)
         steps = steps[steps > 0]
         if steps.size == 0:
-            raise TooShortError(f"rate_loop: {c[0]} has no two records at different times")
+            raise TooShortError(f"rate_loop: {c.topic} has no two records at different times")
         med.append(float(np.median(steps)))
     if rate is None:
         ts_us = max(med[0], med[1])
     else:
-        ts_us = 1e6 / positive(rate, "rate")
+        ts_us = 1e6 / rate
         if ts_us < 1.0:
             raise InvalidParameterError(f"rate = {rate!r}: above 1 MHz, finer than the microsecond timestamps")
     spans = None
     for k, c in enumerate(chans):
-        gap = 5.0 * med[k] if max_gap is None else positive(max_gap, "max_gap") * 1e6
-        seg = _segments(c[2], int(min(gap, 2**62)))
+        gap = 5.0 * med[k] if max_gap is None else max_gap * 1e6
+        seg = _segments(c.timestamp, int(min(gap, 2**62)))
         spans = seg if spans is None else _intersect(spans, seg)
     assert spans is not None
     for drop in log.dropouts:
         td0 = int(drop.timestamp)
         spans = _intersect(spans, [(-(2**62), td0), (td0 + 1000 * int(drop.duration_ms), 2**62)])
-    arm = _armed_spans(log) if armed_only else None
+    arm = pre.armed
     if arm is not None:
         spans = _intersect(spans, arm)
     pieces = []
@@ -772,16 +819,16 @@ def rate_loop(
         grid = s + ts_us * np.arange(n)
         cols = []
         for k, c in enumerate(chans):
-            tc, vc = c[2].astype(np.float64), c[3]
+            tc, vc = c.timestamp.astype(np.float64), c.values
             if k == 1:
                 cols.append(np.interp(grid, tc, vc))  # output: linear interpolation
             else:
                 j = np.searchsorted(tc, grid, side="right") - 1  # input: zero-order hold
                 cols.append(vc[np.clip(j, 0, vc.size - 1)])
-        yv = sign * cols[1]
-        uv = np.column_stack([sign * cols[0]] + ([sign * cols[2]] if sp is not None else []))
+        yv = cols[1]
+        uv = np.column_stack([cols[0]] + ([cols[2]] if sp is not None else []))
         if not (np.all(np.isfinite(yv)) and np.all(np.isfinite(uv))):
-            # PX4 logs NaN for invalid samples: keep the finite runs only.
+            # Logs mark invalid samples with NaN: keep the finite runs only.
             ok = np.isfinite(yv) & np.all(np.isfinite(uv), axis=1)
             edges = np.flatnonzero(np.diff(np.concatenate([[0], ok.astype(np.int8), [0]])))
             for a, b in zip(edges[::2], edges[1::2]):
@@ -791,29 +838,27 @@ def rate_loop(
         pieces.append((yv, uv, int(s)))
     if not pieces:
         raise TooShortError(
-            f"rate_loop: no span of at least {min_duration} s with {u[0]} and {y[0]} both present"
+            f"rate_loop: no span of at least {min_duration} s with {u.topic} and {y.topic} both present"
             + (" while armed" if arm is not None else "")
             + f" ({len(spans)} candidate spans)"
         )
-    names = [f"{u[0]}.{u[1]}"] + ([f"{sp[0]}.{sp[1]}"] if sp is not None else [])
-    units = {"y": "rad/s", names[0]: "normalised torque setpoint [-1, 1]"}
-    if sp is not None:
-        units[names[1]] = "rad/s"
+    names = [f"{u.topic}.{u.field}"] + ([f"{sp.topic}.{sp.field}"] if sp is not None else [])
+    units = dict(pre.units)
     ts = ts_us * 1e-6
     parts = [
-        IdData(yv, uv, ts, output_names=[f"{y[0]}.{y[1]}"], input_names=names, units=units, t_start=t0 * 1e-6)
+        IdData(yv, uv, ts, output_names=[f"{y.topic}.{y.field}"], input_names=names, units=units, t_start=t0 * 1e-6)
         for yv, uv, t0 in pieces
     ]
     data = IdData.merge(*parts) if len(parts) > 1 else parts[0]
     data.units = units
-    data.frame = "FLU"  # type: ignore[attr-defined]
-    data.source_frame = "FRD"  # type: ignore[attr-defined]
+    data.frame = pre.frame  # type: ignore[attr-defined]
+    data.source_frame = pre.source_frame  # type: ignore[attr-defined]
     data.axis = axis  # type: ignore[attr-defined]
-    # Exact grid origins in µs since boot (t_start in seconds rounds for epoch-based clocks).
+    # Exact grid origins in µs of the log's clock (t_start in seconds rounds for epoch-based clocks).
     data.start_timestamps = [t0 for _, _, t0 in pieces]  # type: ignore[attr-defined]
-    data.sources = {"input": f"{u[0]}.{u[1]}", "output": f"{y[0]}.{y[1]}", "setpoint": names[1] if sp is not None else None}  # type: ignore[attr-defined]
+    data.sources = {"input": names[0], "output": f"{y.topic}.{y.field}", "setpoint": names[1] if sp is not None else None}  # type: ignore[attr-defined]
     data.method = (  # type: ignore[attr-defined]
-        f"uniform grid at {1.0 / ts:.6g} Hz from the publication timestamps; input(s) zero-order hold, "
+        f"uniform grid at {1.0 / ts:.6g} Hz from the record timestamps; input(s) zero-order hold, "
         f"output linear interpolation; split at gaps, dropouts" + (" and arming changes" if arm is not None else "")
     )
     return data
