@@ -11,7 +11,7 @@ RUST_ONLY = {"error", "linalg", "stats"}
 # Binding-layer helpers that are not capabilities.
 BINDING_HELPERS = {"lib", "convert", "errors"}
 # Python-only modules (orchestration over several capabilities, or reading a third-party format).
-PYTHON_ONLY = {"px4"}
+PYTHON_ONLY = {"px4", "plot", "report", "reproduce"}
 
 
 def rust_modules():

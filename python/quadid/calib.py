@@ -125,6 +125,12 @@ class _Affine:
         """Writes ``to_dict()`` as JSON (atomically)."""
         _save(self.to_dict(), path)
 
+    def _repr_html_(self) -> str:
+        """The summary table (notebooks)."""
+        from .report import summary_html
+
+        return summary_html(self)
+
     def to_dict(self) -> dict:  # pragma: no cover - overridden
         raise NotImplementedError
 
@@ -162,6 +168,12 @@ class StaticIntervals:
     def duration(self) -> np.ndarray:
         """Length of each interval in seconds."""
         return (self.stop - self.start) / self.fs
+
+    def _repr_html_(self) -> str:
+        """The summary table (notebooks)."""
+        from .report import summary_html
+
+        return summary_html(self)
 
     def to_dict(self) -> dict:
         d = {
@@ -354,6 +366,12 @@ class AccelCalibration(_Affine):
             "matrix": r,
             "unit": self.unit,
         }
+
+    def plot(self, raw: Any, ax: Any = None) -> Any:
+        """Norms of the raw and calibrated pose means ``raw`` (N, 3) against ``g`` (see :func:`quadid.plot.calibration`); returns the axes."""
+        from . import plot
+
+        return plot.calibration(self, raw, ax=ax)
 
     def to_dict(self) -> dict:
         return {
@@ -627,6 +645,18 @@ class MagCalibration(_Affine):
 
     def _matrix(self) -> np.ndarray:
         return self.matrix
+
+    def plot(self, raw: Any, ax: Any = None) -> Any:
+        """Norms of the raw and calibrated samples ``raw`` (N, 3) against the field norm (see :func:`quadid.plot.calibration`); returns the axes."""
+        from . import plot
+
+        return plot.calibration(self, raw, ax=ax)
+
+    def plot_ellipsoid(self, raw: Any, ax: Any = None) -> Any:
+        """The raw samples and the fitted ellipsoid in 3-D (see :func:`quadid.plot.ellipsoid`); returns the axes."""
+        from . import plot
+
+        return plot.ellipsoid(self, raw, ax=ax)
 
     def to_dict(self) -> dict:
         return {

@@ -324,6 +324,8 @@ def build_parser() -> argparse.ArgumentParser:
         ("vibration", "vibration spectra, strength and balancing reports"),
         ("tune", "tune controllers on an identified model"),
         ("log", "summarise a flight log (format, duration, topics, damage) or export one topic as CSV"),
+        ("report", "one self-contained HTML report of saved results (figures inlined)"),
+        ("reproduce", "the thesis' chapter-5 results beside quadid's, with the reason for each difference"),
     ):
         v = sub.add_parser(verb, help=helptext, add_help=False, description=helptext + " (see 'quadid %s --help')" % verb)
         v.add_argument("rest", nargs=argparse.REMAINDER)
@@ -331,7 +333,7 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-_DELEGATED = ("vibration", "tune", "log")
+_DELEGATED = ("vibration", "tune", "log", "report", "reproduce")
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:

@@ -302,6 +302,18 @@ class IdData:
         """Outputs and channel-major inputs (nu, N), C-contiguous, as the core expects."""
         return list(self._y), [np.ascontiguousarray(u.T) for u in self._u]
 
+    def plot(self, ax: Any = None) -> Any:
+        """Output and inputs over time, experiments and gaps marked (see :func:`quadid.plot.iddata`); returns the axes."""
+        from . import plot
+
+        return plot.iddata(self, ax=ax)
+
+    def _repr_html_(self) -> str:
+        """The summary table (notebooks)."""
+        from .report import summary_html
+
+        return summary_html(self)
+
     def to_dict(self) -> Dict[str, Any]:
         return {
             "schema": "quadid/1",

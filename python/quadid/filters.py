@@ -407,6 +407,18 @@ class CutoffProposal:
         self.freqs, self.psd = freqs, psd
         self.satisfied = bool(cutoff < fs / 2.0)
 
+    def plot(self, ax: Any = None) -> Any:
+        """The PSD with f_max and the cut-off marked (see :func:`quadid.plot.cutoff`); returns the axes."""
+        from . import plot
+
+        return plot.cutoff(self, ax=ax)
+
+    def _repr_html_(self) -> str:
+        """The summary table (notebooks)."""
+        from .report import summary_html
+
+        return summary_html(self)
+
     def to_dict(self) -> dict:
         return {
             "schema": "quadid/1",

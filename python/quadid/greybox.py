@@ -107,6 +107,18 @@ class CoefficientFit:
         self.n = int(raw["n"])
         self.x, self.y = x, y
 
+    def plot(self, ax: Any = None) -> Any:
+        """Data and the fitted line (see :func:`quadid.plot.coefficient_fit`); returns the axes."""
+        from . import plot
+
+        return plot.coefficient_fit(self, ax=ax)
+
+    def _repr_html_(self) -> str:
+        """The summary table (notebooks)."""
+        from .report import summary_html
+
+        return summary_html(self)
+
     def to_dict(self) -> Dict[str, Any]:
         return {
             "schema": SCHEMA,
@@ -143,6 +155,18 @@ class TestBedResult:
         self.kt, self.kt_std = kt.coef, kt.std
         self.ktau = ktau.coef if ktau else math.nan
         self.ktau_std = ktau.std if ktau else math.nan
+
+    def plot(self, ax: Any = None) -> Any:
+        """Thrust and torque against w^2 with the fits (see :func:`quadid.plot.test_bed`); returns the axes."""
+        from . import plot
+
+        return plot.test_bed(self, ax=ax)
+
+    def _repr_html_(self) -> str:
+        """The summary table (notebooks)."""
+        from .report import summary_html
+
+        return summary_html(self)
 
     def to_dict(self) -> Dict[str, Any]:
         return {
@@ -219,6 +243,12 @@ class PwmMap:
         p = as_float_array(pwm, "pwm")
         return np.maximum(self.intercept + self.slope * p, 0.0)
 
+    def _repr_html_(self) -> str:
+        """The summary table (notebooks)."""
+        from .report import summary_html
+
+        return summary_html(self)
+
     def to_dict(self) -> Dict[str, Any]:
         return {
             "schema": SCHEMA,
@@ -272,6 +302,12 @@ class StepResult:
             setattr(self, k, float(raw[k]))
         self.n_used = int(raw["n_used"])
 
+    def _repr_html_(self) -> str:
+        """The summary table (notebooks)."""
+        from .report import summary_html
+
+        return summary_html(self)
+
     def to_dict(self) -> Dict[str, Any]:
         return {
             "schema": SCHEMA,
@@ -309,6 +345,12 @@ class PeriodResult:
             setattr(self, k, float(raw[k]))
         self.n_crossings, self.n_rejected = int(raw["n_crossings"]), int(raw["n_rejected"])
         self.peaks, self.crossings = np.asarray(raw["peaks"]), np.asarray(raw["crossings"])
+
+    def _repr_html_(self) -> str:
+        """The summary table (notebooks)."""
+        from .report import summary_html
+
+        return summary_html(self)
 
     def to_dict(self) -> Dict[str, Any]:
         return {
@@ -366,6 +408,12 @@ class InertiaResult:
         self.contributions = dict(zip(("mass", "b", "length", "period", "g"), raw["contributions"]))
         self.period_estimate = est
         self.inputs = inputs
+
+    def _repr_html_(self) -> str:
+        """The summary table (notebooks)."""
+        from .report import summary_html
+
+        return summary_html(self)
 
     def to_dict(self) -> Dict[str, Any]:
         return {
@@ -445,6 +493,12 @@ class GravityCheck:
         self.deviation = (self.g - g_ref) / self.std if self.std > 0 else math.inf
         self.period_estimate = est
 
+    def _repr_html_(self) -> str:
+        """The summary table (notebooks)."""
+        from .report import summary_html
+
+        return summary_html(self)
+
     def to_dict(self) -> Dict[str, Any]:
         return {
             "schema": SCHEMA,
@@ -511,6 +565,12 @@ class HoverModel:
 
     def attitude(self) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         return self.A[:6, :6].copy(), self.B[:6, 1:].copy(), np.eye(6), np.zeros((6, 3))
+
+    def _repr_html_(self) -> str:
+        """The summary table (notebooks)."""
+        from .report import summary_html
+
+        return summary_html(self)
 
     def to_dict(self) -> Dict[str, Any]:
         return {

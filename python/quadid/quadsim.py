@@ -229,6 +229,12 @@ class QuadParams:
         d.update(changes)
         return QuadParams(**d)
 
+    def _repr_html_(self) -> str:
+        """The summary table (notebooks)."""
+        from .report import summary_html
+
+        return summary_html(self)
+
     def to_dict(self, plain: bool = False) -> Dict[str, Any]:
         d = {k: (list(getattr(self, k)) if k in _PARAM_VEC else getattr(self, k)) for k in _PARAM_KEYS}
         if plain:
@@ -301,6 +307,18 @@ class Experiment:
 
     def keys(self) -> KeysView[str]:
         return self.data.keys()
+
+    def plot(self, keys: Optional[Sequence[str]] = None, ax: Any = None) -> Any:
+        """Time series of the experiment (see :func:`quadid.plot.experiment`); returns the axes."""
+        from . import plot
+
+        return plot.experiment(self, keys, ax=ax)
+
+    def _repr_html_(self) -> str:
+        """The summary table (notebooks)."""
+        from .report import summary_html
+
+        return summary_html(self)
 
     def to_dict(self) -> Dict[str, Any]:
         return {

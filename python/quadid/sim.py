@@ -48,6 +48,18 @@ class RigRun(dict):
         except KeyError:
             raise AttributeError(k) from None
 
+    def plot(self, ax: Any = None) -> Any:
+        """Angle, rate and plant input over time (see :func:`quadid.plot.rig_run`); returns the axes."""
+        from . import plot
+
+        return plot.rig_run(self, ax=ax)
+
+    def _repr_html_(self) -> str:
+        """The summary table (notebooks)."""
+        from .report import summary_html
+
+        return summary_html(self)
+
     def __repr__(self) -> str:
         n = len(self["reference"]) if "reference" in self else 0
         return f"RigRun(n={n}, ts={self.get('ts')}, sign={self.get('sign')}, seed={self.get('seed')})"

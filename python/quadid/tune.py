@@ -507,6 +507,18 @@ class CascadeResponse:
         self.max_pole_radius = float(raw["max_pole_radius"])
         self.metrics = _flat_metrics(raw)
 
+    def plot(self, ax: Any = None) -> Any:
+        """Angle and rate against their references (see :func:`quadid.plot.response`); returns the axes."""
+        from . import plot
+
+        return plot.response(self, ax=ax)
+
+    def _repr_html_(self) -> str:
+        """The summary table (notebooks)."""
+        from .report import summary_html
+
+        return summary_html(self)
+
     def to_dict(self) -> Dict[str, Any]:
         d = {
             "schema": SCHEMA,
@@ -1018,6 +1030,27 @@ class TuneResult:
                 box[hit["gene"]] = [min(lo, slo), max(hi, shi)]
         return box
 
+    def plot(self, ax: Any = None) -> Any:
+        """Best and mean cost per generation (see :func:`quadid.plot.convergence`); returns the axes."""
+        from . import plot
+
+        return plot.convergence(self, ax=ax)
+
+    def plot_response(self, ax: Any = None) -> Any:
+        """The tuned loop's closed-loop run (see :func:`quadid.plot.response`); returns the axes."""
+        from . import plot
+        from .errors import InvalidParameterError
+
+        if self.response is None:
+            raise InvalidParameterError("this TuneResult has no response (a loaded result): simulate_cascade(plant, result.gains)")
+        return plot.response(self.response, ax=ax)
+
+    def _repr_html_(self) -> str:
+        """The summary table (notebooks)."""
+        from .report import summary_html
+
+        return summary_html(self)
+
     def to_dict(self) -> Dict[str, Any]:
         keys = (
             "controller",
@@ -1472,6 +1505,18 @@ class LqrResult:
 
     def __init__(self, **kw: Any) -> None:
         self.__dict__.update(kw)
+
+    def plot(self, ax: Any = None) -> Any:
+        """Closed-loop poles (see :func:`quadid.plot.poles`); returns the axes."""
+        from . import plot
+
+        return plot.poles(self, ax=ax)
+
+    def _repr_html_(self) -> str:
+        """The summary table (notebooks)."""
+        from .report import summary_html
+
+        return summary_html(self)
 
     def to_dict(self) -> Dict[str, Any]:
         d: Dict[str, Any] = {"schema": SCHEMA, "kind": "lqr_result", "ts": self.ts, "method": self.method}

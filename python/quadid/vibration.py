@@ -416,6 +416,18 @@ class BinnedSpectrogram:
         self.fs = fs
         self.by_name = by_name
 
+    def plot(self, ax: Any = None) -> Any:
+        """Mean spectrum per bin in dB (see :func:`quadid.plot.binned_spectrogram`); returns the axes."""
+        from . import plot
+
+        return plot.binned_spectrogram(self, ax=ax)
+
+    def _repr_html_(self) -> str:
+        """The summary table (notebooks)."""
+        from .report import summary_html
+
+        return summary_html(self)
+
     def to_dict(self) -> Dict[str, Any]:
         return {
             "schema": SCHEMA,
@@ -589,6 +601,18 @@ class StrengthResult:
         self.overall_rms = float(res["overall_rms"])
         self.n_windows = len(self.mean)
 
+    def plot(self, ax: Any = None) -> Any:
+        """Vibration strength per window (see :func:`quadid.plot.strength`); returns the axes."""
+        from . import plot
+
+        return plot.strength(self, ax=ax)
+
+    def _repr_html_(self) -> str:
+        """The summary table (notebooks)."""
+        from .report import summary_html
+
+        return summary_html(self)
+
     def to_dict(self) -> Dict[str, Any]:
         d = {
             "schema": SCHEMA,
@@ -713,6 +737,18 @@ class PeaksResult:
         lo = "0" if self.fmin is None else f"{self.fmin:g}"
         hi = "Nyquist" if self.fmax is None else f"{self.fmax:g}"
         return f"{lo}-{hi} Hz"
+
+    def plot(self, freqs: Any, psd: Any, ax: Any = None) -> Any:
+        """The spectrum ``(freqs, psd)`` the peaks were found in, peaks marked (see :func:`quadid.plot.spectrum`); returns the axes."""
+        from . import plot
+
+        return plot.spectrum(freqs, psd, peaks=self, ax=ax)
+
+    def _repr_html_(self) -> str:
+        """The summary table (notebooks)."""
+        from .report import summary_html
+
+        return summary_html(self)
 
     def to_dict(self) -> Dict[str, Any]:
         return {
@@ -892,6 +928,12 @@ class FilterAdvice:
         if self.lowpass_hz is not None:
             y = lowpass(y, self.lowpass_hz, self.fs, axis=axis)
         return as_float_array(y, "x")
+
+    def _repr_html_(self) -> str:
+        """The summary table (notebooks)."""
+        from .report import summary_html
+
+        return summary_html(self)
 
     def to_dict(self) -> Dict[str, Any]:
         return {
@@ -1094,6 +1136,12 @@ class ClippingResult:
         self.clipped = any(c["clipped"] for c in channels)
         self.n_clipped = int(sum(c["n_clipped"] for c in channels))
 
+    def _repr_html_(self) -> str:
+        """The summary table (notebooks)."""
+        from .report import summary_html
+
+        return summary_html(self)
+
     def to_dict(self) -> Dict[str, Any]:
         return {
             "schema": SCHEMA,
@@ -1187,6 +1235,18 @@ class BalanceReport:
         """100 (last - first) / first per motor and for the total."""
         first, last = self.table[0], self.table[-1]
         return {m: 100.0 * (last[m] - first[m]) / first[m] if first[m] else float("nan") for m in self.motors + ["total"]}
+
+    def plot(self, ax: Any = None) -> Any:
+        """Strength per motor and condition as grouped bars (see :func:`quadid.plot.balance`); returns the axes."""
+        from . import plot
+
+        return plot.balance(self, ax=ax)
+
+    def _repr_html_(self) -> str:
+        """The summary table (notebooks)."""
+        from .report import summary_html
+
+        return summary_html(self)
 
     def to_dict(self) -> Dict[str, Any]:
         return {

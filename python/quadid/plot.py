@@ -1,0 +1,762 @@
+"""Figures of quadid's results (matplotlib, the optional extra ``quadid[plot]``).
+
+One function per kind of result; each result object's ``plot`` method delegates here. Every
+function draws into ``ax`` (a matplotlib ``Axes``, or a sequence of them for figures with
+several panels) or, when ``ax`` is None, into a new figure, and returns the axes it drew on
+(one ``Axes``, or a list for several panels). Nothing here needs a display: figures are made
+without pyplot unless pyplot is already in use, so they render with the Agg, SVG or PDF
+backends on a headless machine.
+
+Style (the same in every figure): time in seconds, frequency in Hz, angles in degrees and rates
+in deg/s unless the data carry other units; every axis is labelled with its unit in square
+brackets; a definition that helps reading the figure (the fit %, the confidence bound, the
+vibration strength) is the figure's caption, returned by :func:`caption`.
+
+Importing quadid never imports matplotlib: this module is loaded on first use.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from typing import Any, List, Mapping, Optional, Sequence
+
+import numpy as np
+
+from ._arrays import as_float_array, positive
+from .errors import InvalidParameterError, ShapeError
+
+__all__ = [
+    "caption",
+    "iddata",
+    "compare",
+    "resid",
+    "sweep",
+    "poles",
+    "calibration",
+    "ellipsoid",
+    "spectrum",
+    "spectrogram",
+    "strength",
+    "balance",
+    "binned_spectrogram",
+    "response",
+    "convergence",
+    "coefficient_fit",
+    "test_bed",
+    "experiment",
+    "rig_run",
+    "attitude",
+    "cutoff",
+    "timeline",
+]
+
+#: points drawn per line at most (longer series are decimated for drawing, never for numbers)
+MAX_POINTS = 20000
+
+_CAPTION_ATTR = "_quadid_caption"
+
+
+def __dir__() -> List[str]:
+    return sorted(__all__)
+
+
+def _mpl() -> Any:
+    try:
+        import matplotlib
+    except ImportError:  # pragma: no cover - the test extra installs it
+        raise ImportError("quadid.plot needs matplotlib: pip install 'quadid[plot]'") from None
+    return matplotlib
+
+
+def _new_axes(n: int = 1, projection: Optional[str] = None, height: float = 3.2) -> List[Any]:
+    _mpl()
+    size = (7.0, height * n)
+    if "matplotlib.pyplot" in sys.modules:
+        import matplotlib.pyplot as plt
+
+        fig = plt.figure(figsize=size)
+    else:
+        from matplotlib.figure import Figure
+
+        fig = Figure(figsize=size)
+    axes = [fig.add_subplot(n, 1, k + 1, projection=projection) for k in range(n)]
+    fig.set_layout_engine("constrained")
+    return axes
+
+
+def _axes(ax: Any, n: int = 1, projection: Optional[str] = None, height: float = 3.2) -> List[Any]:
+    """``n`` axes to draw on: new ones for ``ax=None``, else ``ax`` checked."""
+    if ax is None:
+        return _new_axes(n, projection, height)
+    from matplotlib.axes import Axes
+
+    axs = [ax] if isinstance(ax, Axes) else ax
+    if isinstance(axs, np.ndarray):
+        axs = list(axs.ravel())
+    if not isinstance(axs, (list, tuple)) or len(axs) != n or not all(isinstance(a, Axes) for a in axs):
+        what = "a matplotlib Axes" if n == 1 else f"a sequence of {n} matplotlib Axes"
+        raise InvalidParameterError(f"ax = {ax!r}: expected None or {what}")
+    if projection == "3d" and getattr(axs[0], "name", "") != "3d":
+        raise InvalidParameterError("ax: this figure needs 3-D axes (projection='3d')")
+    return list(axs)
+
+
+def _ret(axs: List[Any], text: str) -> Any:
+    setattr(axs[0].figure, _CAPTION_ATTR, text)
+    return axs[0] if len(axs) == 1 else axs
+
+
+def caption(obj: Any) -> str:
+    """The caption (definitions, units) quadid attached to a figure, or to the figure of an
+    ``Axes`` or list of axes returned by a plot function; ``""`` when there is none."""
+    if isinstance(obj, (list, tuple)) and obj:
+        obj = obj[0]
+    fig = getattr(obj, "figure", obj)
+    fig = getattr(fig, "get_figure", lambda: fig)() or fig
+    text = getattr(fig, _CAPTION_ATTR, "")
+    return text if isinstance(text, str) else ""
+
+
+def _need(obj: Any, attrs: Sequence[str], what: str, name: str = "result") -> None:
+    missing = [a for a in attrs if not hasattr(obj, a)]
+    if missing:
+        raise InvalidParameterError(f"{name}: expected {what}, got {type(obj).__name__} (no {', '.join(missing)})")
+
+
+def _thin(*cols: np.ndarray) -> List[np.ndarray]:
+    n = len(cols[0])
+    if n <= MAX_POINTS:
+        return list(cols)
+    step = int(math.ceil(n / MAX_POINTS))
+    return [c[::step] for c in cols]
+
+
+def _unit(units: Mapping[str, str], name: str, default: str = "-") -> str:
+    u = units.get(name) if isinstance(units, Mapping) else None
+    return u if isinstance(u, str) and u else default
+
+
+# -- identification -------------------------------------------------------------------------
+
+
+def iddata(data: Any, ax: Any = None) -> Any:
+    """Output (top) and inputs (bottom) of an :class:`~quadid.IdData` over time; experiment
+    boundaries dashed, time between experiments (gaps) shaded. Two panels."""
+    from .data import IdData
+
+    if not isinstance(data, IdData):
+        raise InvalidParameterError(f"data: expected an IdData, got {type(data).__name__}")
+    a_y, a_u = _axes(ax, 2)
+    units = data.units or {}
+    yname = data.output_names[0]
+    prev_end = None
+    for k, (y, u, t0) in enumerate(zip(data._y, data._u, data._t_start)):
+        t = t0 + data.ts * np.arange(len(y))
+        tt, yy = _thin(t, y)
+        a_y.plot(tt, yy, color="C0", lw=0.8, label=yname if k == 0 else None)
+        for j, name in enumerate(data.input_names):
+            tt, uu = _thin(t, u[:, j])
+            a_u.plot(tt, uu, color=f"C{j + 1}", lw=0.8, label=name if k == 0 else None)
+        if k > 0:
+            for a in (a_y, a_u):
+                a.axvline(t0, color="k", ls="--", lw=0.8)
+                if prev_end is not None and t0 > prev_end + 1.5 * data.ts:
+                    a.axvspan(prev_end, t0, color="0.85", zorder=0)
+        prev_end = float(t[-1])
+    a_y.set_ylabel(f"{yname} [{_unit(units, yname)}]")
+    in_units = sorted({_unit(units, n) for n in data.input_names})
+    a_u.set_ylabel(f"input [{', '.join(in_units)}]")
+    a_u.set_xlabel("time [s]")
+    a_y.set_title(f"{data.n_experiments} experiment(s), {data.n_samples} samples, ts = {data.ts:g} s")
+    for a in (a_y, a_u):
+        a.legend(loc="upper right", fontsize=8)
+        a.grid(alpha=0.3)
+    return _ret([a_y, a_u], "Measured output and inputs; dashed lines separate experiments, shaded spans are time without data.")
+
+
+def compare(model: Any, data: Any, horizon: Optional[int] = None, ax: Any = None) -> Any:
+    """Measured output against the model's simulation (``horizon=None``) or ``horizon``-step
+    prediction, with the fit % of :func:`quadid.compare` in the legend."""
+    from .data import IdData
+    from .ident import PolyModel
+    from .ident import compare as _compare
+
+    if not isinstance(model, PolyModel):
+        raise InvalidParameterError(f"model: expected a PolyModel, got {type(model).__name__}")
+    if not isinstance(data, IdData):
+        raise InvalidParameterError(f"data: expected an IdData, got {type(data).__name__}")
+    fits = _compare(model, data, horizon=horizon)
+    preds = model.predict(data, horizon=horizon)
+    fits = fits if isinstance(fits, list) else [fits]
+    preds = preds if isinstance(preds, list) else [preds]
+    (a,) = _axes(ax)
+    how = "simulated" if horizon is None else f"{int(horizon)}-step predicted"
+    yname = data.output_names[0]
+    for k, (y, p, t0, fit) in enumerate(zip(data._y, preds, data._t_start, fits)):
+        t = t0 + data.ts * np.arange(len(y))
+        tt, yy, pp = _thin(t, y, np.asarray(p))
+        a.plot(tt, yy, color="0.3", lw=0.9, label="measured" if k == 0 else None)
+        label = f"{how} (fit {float(fit):.2f} %)" if len(fits) == 1 else f"{how}, experiment {k + 1} (fit {float(fit):.2f} %)"
+        a.plot(tt, pp, color=f"C{k % 9 + 1}", lw=0.9, label=label)
+    a.set_xlabel("time [s]")
+    a.set_ylabel(f"{yname} [{_unit(data.units or {}, yname)}]")
+    a.set_title(f"{model.method.upper()} na={model.na} nb={model.nb} nk={model.nk}")
+    a.legend(loc="upper right", fontsize=8)
+    a.grid(alpha=0.3)
+    return _ret([a], "fit = 100 (1 - |y - yhat| / |y - mean(y)|) % over t >= t0 (MATLAB's compare convention).")
+
+
+def resid(res: Any, ax: Any = None) -> Any:
+    """Residual auto-correlation (top) and input-residual cross-correlation (bottom) with the
+    confidence band ``+-z / sqrt(N)`` of a :class:`~quadid.ResidResult`. Two panels."""
+    _need(res, ("lags", "autocorr", "cross_lags", "crosscorr", "bound", "confidence"), "a ResidResult", "res")
+    a1, a2 = _axes(ax, 2)
+    lags, ac = np.asarray(res.lags), np.asarray(res.autocorr, dtype=float)
+    b = float(res.bound)
+    a1.vlines(lags, 0.0, ac, color="C0")
+    a1.plot(lags, ac, "o", color="C0", ms=3)
+    cl = np.asarray(res.cross_lags)
+    cc = np.atleast_2d(np.asarray(res.crosscorr, dtype=float))
+    for j, row in enumerate(cc):
+        a2.vlines(cl + 0.1 * j, 0.0, row, color=f"C{j + 1}")
+        a2.plot(cl + 0.1 * j, row, "o", color=f"C{j + 1}", ms=3, label=f"input {j}")
+    pct = f"{100 * float(res.confidence):g} %"
+    for a in (a1, a2):
+        a.axhspan(-b, b, color="C2", alpha=0.15, label=f"{pct} band +-{b:.3g}")
+        a.axhline(0.0, color="k", lw=0.6)
+        a.set_ylabel("correlation [-]")
+        a.set_xlabel("lag [samples]")
+        a.legend(loc="upper right", fontsize=8)
+        a.grid(alpha=0.3)
+    a1.set_title(f"residual auto-correlation: {'white' if res.white else 'NOT white'} (Ljung-Box p = {res.p_white:.3g})")
+    a2.set_title(
+        "input-residual cross-correlation: "
+        + ("independent" if res.independent else "NOT independent")
+        + f" (p = {', '.join(f'{p:.3g}' for p in res.p_indep)})"
+    )
+    return _ret(
+        [a1, a2],
+        "Normalised correlations of the one-step prediction errors; a good model keeps every lag "
+        f"except 0 of the auto-correlation, and every lag of the cross-correlation, inside the {pct} band "
+        f"+-z/sqrt(N) (N = {res.n}).",
+    )
+
+
+def sweep(sw: Any, ax: Any = None) -> Any:
+    """The sweep's criterion of every ranked structure against its number of parameters, the
+    chosen structure marked (:class:`~quadid.SweepResult`)."""
+    _need(sw, ("table", "best_index", "criterion"), "a SweepResult", "sw")
+    from .ident import _CRITERION_COLUMN
+
+    col = _CRITERION_COLUMN.get(sw.criterion)
+    if col is None:
+        raise InvalidParameterError(f"sw.criterion = {sw.criterion!r}: unknown")
+    (a,) = _axes(ax)
+    rows = [r for r in sw.table if r.get("status") == "ok" and r.get(col) is not None and math.isfinite(float(r[col]))]
+    x = np.array([r["n_params"] for r in rows], dtype=float)
+    y = np.array([float(r[col]) for r in rows])
+    a.plot(x, y, ".", color="C0", ms=4, label=f"{len(rows)} ranked structures")
+    best = sw.table[sw.best_index]
+    a.plot(
+        [best["n_params"]], [best[col]], "*", color="C3", ms=14, label=f"chosen na={best['na']} nb={best['nb']} nk={best['nk']}"
+    )
+    unit = "%" if sw.criterion == "val_fit" else "-"
+    a.set_xlabel("number of parameters d [-]")
+    a.set_ylabel(f"{col} [{unit}]")
+    a.set_title(f"{len(sw.table)} structures scored on {sw.n_obs} common rows, chosen by {sw.criterion}")
+    a.legend(loc="best", fontsize=8)
+    a.grid(alpha=0.3)
+    text = {
+        "aic": "AIC = N ln V + 2 d + N (ln 2 pi + 1), V = RSS / N, on the sweep's common rows; lower is better.",
+        "fpe": "FPE = V (1 + d/N) / (1 - d/N); lower is better.",
+        "val_fit": "Simulation fit % on the validation data; higher is better.",
+    }[sw.criterion]
+    return _ret([a], text)
+
+
+def poles(obj: Any, ax: Any = None) -> Any:
+    """Poles (x) and zeros (o) of a :class:`~quadid.PolyModel` in the z-plane with the unit
+    circle, or the closed-loop poles of an LQR design (:class:`~quadid.tune.LqrResult`: z-plane
+    for a discrete design, s-plane for a continuous one)."""
+    from .ident import PolyModel
+
+    (a,) = _axes(ax)
+    discrete = True
+    if isinstance(obj, PolyModel):
+        p = obj.poles()
+        zs = [obj.zeros(i) for i in range(obj.n_inputs)]
+        title = f"{obj.method.upper()} na={obj.na} nb={obj.nb} nk={obj.nk}, ts = {obj.ts:g} s"
+    elif hasattr(obj, "K") and hasattr(obj, "poles") and hasattr(obj, "ts"):
+        p = np.asarray(obj.poles, dtype=complex).ravel()
+        zs = []
+        discrete = obj.ts is not None
+        title = f"closed-loop poles of the LQR design, K = {np.round(np.asarray(obj.K, dtype=float).ravel(), 4).tolist()}"
+    else:
+        raise InvalidParameterError(f"obj: expected a PolyModel or an LqrResult, got {type(obj).__name__}")
+    if discrete:
+        th = np.linspace(0.0, 2.0 * np.pi, 361)
+        a.plot(np.cos(th), np.sin(th), color="0.5", lw=0.8, label="unit circle")
+        a.set_aspect("equal", adjustable="datalim")
+    else:
+        a.axvline(0.0, color="0.5", lw=0.8)
+    p = np.asarray(p, dtype=complex)
+    a.plot(p.real, p.imag, "x", color="C3", ms=8, mew=1.5, label=f"{p.size} poles")
+    for i, z in enumerate(zs):
+        z = np.asarray(z, dtype=complex)
+        if z.size:
+            a.plot(z.real, z.imag, "o", mfc="none", color=f"C{i}", ms=7, label=f"{z.size} zeros (input {i})")
+    plane = "z" if discrete else "s"
+    unit = "-" if discrete else "rad/s"
+    a.set_xlabel(f"Re {plane} [{unit}]")
+    a.set_ylabel(f"Im {plane} [{unit}]")
+    a.set_title(title, fontsize=9)
+    a.legend(loc="best", fontsize=8)
+    a.grid(alpha=0.3)
+    text = (
+        "Discrete-time: stable when every pole lies inside the unit circle."
+        if discrete
+        else "Continuous-time: stable when every pole has a negative real part."
+    )
+    return _ret([a], text)
+
+
+# -- calibration ----------------------------------------------------------------------------
+
+
+def _cal_kind(cal: Any) -> str:
+    from .calib import AccelCalibration, MagCalibration
+
+    if isinstance(cal, AccelCalibration):
+        return "acc"
+    if isinstance(cal, MagCalibration):
+        return "mag"
+    raise InvalidParameterError(f"cal: expected an AccelCalibration or a MagCalibration, got {type(cal).__name__}")
+
+
+def _raw3(raw: Any) -> np.ndarray:
+    r = as_float_array(raw, "raw")
+    if r.ndim != 2 or r.shape[1] != 3 or r.shape[0] < 1:
+        raise ShapeError(f"raw: expected samples of shape (N, 3) with N >= 1, got {r.shape}")
+    return r
+
+
+def calibration(cal: Any, raw: Any, ax: Any = None) -> Any:
+    """Norm of each raw and calibrated sample against the reference norm (``g`` for an
+    accelerometer calibration, ``field_norm`` for a magnetometer one)."""
+    kind = _cal_kind(cal)
+    r = _raw3(raw)
+    c = cal.apply(r)
+    (a,) = _axes(ax)
+    n_raw, n_cal = np.linalg.norm(r, axis=1), np.linalg.norm(c, axis=1)
+    k = np.arange(r.shape[0])
+    ref = float(cal.g) if kind == "acc" else float(cal.field_norm)
+    unit = cal.unit if kind == "acc" else "field unit"
+    marker = "o" if r.shape[0] <= 200 else "."
+    kk, nr, nc = _thin(k, n_raw, n_cal)
+    rms_raw = float(np.sqrt(np.mean((n_raw - ref) ** 2)))
+    rms_cal = float(np.sqrt(np.mean((n_cal - ref) ** 2)))
+    a.plot(kk, nr, marker, color="C1", ms=4, label=f"raw (RMS of |x| - ref {rms_raw:.3g})")
+    a.plot(kk, nc, marker, color="C0", ms=4, label=f"calibrated (RMS {rms_cal:.3g})")
+    a.axhline(ref, color="k", lw=0.8, ls="--", label=f"reference {ref:g} {unit}")
+    a.set_xlabel("orientation [-]" if kind == "acc" else "sample [-]")
+    a.set_ylabel(f"norm [{unit}]")
+    a.set_title(
+        "accelerometer calibration (eq 3.1)" if kind == "acc" else f"magnetometer calibration, coverage {cal.coverage:.2f}"
+    )
+    a.legend(loc="best", fontsize=8)
+    a.grid(alpha=0.3)
+    text = (
+        "RMSE = sqrt(mean((|a_f| - g)^2)) over the static orientations (eq 3.5); a_f = T S (a - b)."
+        if kind == "acc"
+        else "corrected = M (raw - b); a clean calibration puts every corrected sample on the field norm."
+    )
+    return _ret([a], text)
+
+
+def ellipsoid(cal: Any, raw: Any, ax: Any = None) -> Any:
+    """Raw samples and the fitted ellipsoid ``|M (x - b)| = H`` in 3-D (``H`` the field norm of
+    a magnetometer calibration, ``g`` of an accelerometer one), the coverage in the title."""
+    kind = _cal_kind(cal)
+    r = _raw3(raw)
+    (a,) = _axes(ax, 1, projection="3d", height=5.0)
+    m = np.asarray(cal.matrix, dtype=float)
+    ref = float(cal.field_norm) if kind == "mag" else float(cal.g)
+    try:
+        minv = np.linalg.inv(m)
+    except np.linalg.LinAlgError:
+        raise InvalidParameterError("cal: the calibration matrix is singular; no ellipsoid to draw") from None
+    uu, vv = np.meshgrid(np.linspace(0, 2 * np.pi, 37), np.linspace(0, np.pi, 19))
+    s = np.stack([np.cos(uu) * np.sin(vv), np.sin(uu) * np.sin(vv), np.cos(vv)], axis=-1) * ref
+    e = s @ minv.T + np.asarray(cal.offset, dtype=float)
+    a.plot_wireframe(e[..., 0], e[..., 1], e[..., 2], color="C0", lw=0.4, alpha=0.6)
+    (rr,) = _thin(r)
+    a.scatter(rr[:, 0], rr[:, 1], rr[:, 2], s=3, color="C1")
+    unit = "field unit" if kind == "mag" else cal.input_unit
+    for setter, n in ((a.set_xlabel, "x"), (a.set_ylabel, "y"), (a.set_zlabel, "z")):
+        setter(f"{n} [{unit}]")
+    cov = f", coverage {cal.coverage:.2f}" if kind == "mag" else ""
+    a.set_title(f"raw samples and the fitted ellipsoid{cov}", fontsize=9)
+    return _ret(
+        [a],
+        "(x - b)^T Q (x - b) = H^2 with Q = M^T M (eq 3.12-3.14); coverage = fraction of 100 equal-area cells "
+        "of the sphere visited by the corrected directions.",
+    )
+
+
+# -- vibration ------------------------------------------------------------------------------
+
+
+def spectrum(freqs: Any, psd: Any, peaks: Any = None, ax: Any = None, unit: str = "g", label: str = "PSD") -> Any:
+    """A (Welch) power spectral density on a log scale with the peaks of a
+    :class:`~quadid.vibration.PeaksResult` marked. Several spectra: ``psd`` of shape
+    ``(n_spectra, n_freqs)`` and ``label`` a list of names."""
+    f = as_float_array(freqs, "freqs", ndim=1, min_len=2)
+    p = as_float_array(psd, "psd")
+    p2 = np.atleast_2d(p)
+    if p.ndim > 2 or p2.shape[1] != f.size:
+        raise ShapeError(f"psd: expected ({f.size},) or (n, {f.size}) values, got {p.shape}")
+    if not isinstance(unit, str):
+        raise InvalidParameterError(f"unit = {unit!r}: expected a string")
+    labels = [label] if isinstance(label, str) else list(label) if isinstance(label, (list, tuple)) else None
+    if labels is None or len(labels) != p2.shape[0] or not all(isinstance(x, str) for x in labels):
+        raise InvalidParameterError(f"label = {label!r}: expected a string per spectrum ({p2.shape[0]})")
+    (a,) = _axes(ax)
+    floor = np.finfo(float).tiny
+    for k, (row, name) in enumerate(zip(p2, labels)):
+        a.semilogy(f, np.maximum(row, floor), color=f"C{k}", lw=0.9, label=name)
+    if peaks is not None:
+        _need(peaks, ("peaks",), "a PeaksResult", "peaks")
+        pf = [float(q["freq"]) for q in peaks.peaks]
+        pv = np.interp(pf, f, np.maximum(p2[0], floor)) if pf else []
+        a.plot(pf, pv, "v", color="C3", ms=7, label=f"{len(pf)} peaks")
+        for x, y in zip(pf, pv):
+            a.annotate(f"{x:.1f} Hz", (x, y), textcoords="offset points", xytext=(3, 6), fontsize=7)
+        if getattr(peaks, "rotor_hz", None):
+            a.axvline(peaks.rotor_hz, color="C2", ls="--", lw=0.8, label=f"rotor {peaks.rotor_hz:.1f} Hz")
+    a.set_xlabel("frequency [Hz]")
+    a.set_ylabel(f"PSD [{unit}^2/Hz]")
+    a.legend(loc="upper right", fontsize=8)
+    a.grid(alpha=0.3, which="both")
+    return _ret([a], "Welch estimate of the one-sided power spectral density; triangles mark the dominant peaks.")
+
+
+def spectrogram(freqs: Any, times: Any, sxx: Any, ax: Any = None, unit: str = "g") -> Any:
+    """Power over time and frequency (``sxx`` of shape ``(n_freqs, n_times)``, as
+    :func:`quadid.vibration.spectrogram` returns it) in dB."""
+    f = as_float_array(freqs, "freqs", ndim=1, min_len=1)
+    t = as_float_array(times, "times", ndim=1, min_len=1)
+    s = as_float_array(sxx, "sxx", ndim=2)
+    if s.shape != (f.size, t.size):
+        raise ShapeError(f"sxx: expected shape ({f.size}, {t.size}) (frequencies x times), got {s.shape}")
+    if not isinstance(unit, str):
+        raise InvalidParameterError(f"unit = {unit!r}: expected a string")
+    (a,) = _axes(ax)
+    db = 10.0 * np.log10(np.maximum(s, np.finfo(float).tiny))
+    mesh = a.pcolormesh(t, f, db, shading="nearest", cmap="viridis")
+    a.figure.colorbar(mesh, ax=a, label=f"power [dB re 1 {unit}^2/Hz]")
+    a.set_xlabel("time [s]")
+    a.set_ylabel("frequency [Hz]")
+    return _ret([a], "Spectrogram: power spectral density of consecutive segments, 10 log10 of the PSD.")
+
+
+def strength(res: Any, ax: Any = None) -> Any:
+    """Vibration strength per window (THESIS eq 3.33) of a
+    :class:`~quadid.vibration.StrengthResult`, with its overall mean."""
+    _need(res, ("t_start", "mean", "strength", "window"), "a StrengthResult", "res")
+    (a,) = _axes(ax)
+    t = np.asarray(res.t_start, dtype=float)
+    a.step(t, np.asarray(res.mean, dtype=float), where="post", color="C0", label="mean ACC_xyz per window")
+    a.plot(t, np.asarray(res.peak, dtype=float), ".", color="C1", ms=4, label="peak per window")
+    a.axhline(res.strength, color="C3", ls="--", lw=0.9, label=f"strength {res.strength:.3f} g")
+    a.set_xlabel("window start [s]")
+    a.set_ylabel("ACC_xyz [g]")
+    a.legend(loc="best", fontsize=8)
+    a.grid(alpha=0.3)
+    return _ret([a], f"ACC_xyz = sqrt(ax^2 + ay^2 + az^2) (eq 3.33), averaged over {res.window:g} s windows.")
+
+
+def balance(report: Any, ax: Any = None) -> Any:
+    """Vibration strength per motor and condition (THESIS tables 5.9-5.10) of a
+    :class:`~quadid.vibration.BalanceReport` as grouped bars."""
+    _need(report, ("motors", "conditions", "table"), "a BalanceReport", "report")
+    (a,) = _axes(ax)
+    names = list(report.motors) + ["total"]
+    x = np.arange(len(names))
+    w = 0.8 / max(1, len(report.table))
+    for k, row in enumerate(report.table):
+        vals = [float(row[m]) for m in names]
+        bars = a.bar(x + (k - (len(report.table) - 1) / 2) * w, vals, w, label=str(row["condition"]), color=f"C{k}")
+        a.bar_label(bars, fmt="%.2f", fontsize=7)
+    a.set_xticks(x, names)
+    a.set_xlabel("motor [-]")
+    a.set_ylabel("vibration strength [g]")
+    a.legend(loc="upper right", fontsize=8)
+    a.grid(alpha=0.3, axis="y")
+    return _ret([a], "Vibration strength = mean of ACC_xyz = sqrt(ax^2 + ay^2 + az^2) over 5 s windows (eq 3.33).")
+
+
+def binned_spectrogram(res: Any, ax: Any = None, unit: str = "g") -> Any:
+    """Segment spectra averaged per bin of a second signal (throttle, RPM) of a
+    :class:`~quadid.vibration.BinnedSpectrogram`, in dB; empty bins blank."""
+    _need(res, ("freqs", "centers", "pxx", "by_name"), "a BinnedSpectrogram", "res")
+    pxx = np.asarray(res.pxx, dtype=float)
+    if pxx.ndim != 2:
+        pxx = pxx.reshape(-1, *pxx.shape[-2:])[0]
+    (a,) = _axes(ax)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        db = 10.0 * np.log10(np.where(pxx > 0, pxx, np.nan))
+    mesh = a.pcolormesh(np.asarray(res.centers), np.asarray(res.freqs), db.T, shading="nearest", cmap="viridis")
+    a.figure.colorbar(mesh, ax=a, label=f"power [dB re 1 {unit}^2/Hz]")
+    a.set_xlabel(f"{res.by_name} [bin centre]")
+    a.set_ylabel("frequency [Hz]")
+    return _ret([a], f"Mean PSD of the segments falling in each bin of {res.by_name}; blank bins hold no segment.")
+
+
+# -- tuning ---------------------------------------------------------------------------------
+
+
+def response(resp: Any, ax: Any = None) -> Any:
+    """Closed-loop run of a :class:`~quadid.tune.CascadeResponse`: angle and reference (top),
+    rate and rate set-point (bottom). Two panels."""
+    _need(resp, ("t", "reference", "angle", "rate", "rate_ref", "metrics"), "a CascadeResponse", "resp")
+    a1, a2 = _axes(ax, 2)
+    t = np.asarray(resp.t, dtype=float)
+    for a, pairs in (
+        (a1, (("reference", resp.reference, "0.4"), ("angle", resp.angle, "C0"))),
+        (a2, (("rate set-point (C1 output)", resp.rate_ref, "0.4"), ("rate", resp.rate, "C1"))),
+    ):
+        for name, v, color in pairs:
+            tt, vv = _thin(t, np.asarray(v, dtype=float))
+            a.plot(tt, vv, color=color, lw=0.9, label=name)
+        a.legend(loc="upper right", fontsize=8)
+        a.grid(alpha=0.3)
+        a.set_xlabel("time [s]")
+    a1.set_ylabel("angle [deg]")
+    a2.set_ylabel("rate [deg/s]")
+    m = resp.metrics
+    parts = [f"ITAE {m['itae']:.3g}"] if "itae" in m else []
+    for k, fmt in (("overshoot", "overshoot {:.1f} %"), ("rise_time", "rise {:.3f} s"), ("settling_time", "settling {:.3f} s")):
+        v = m.get(k)
+        if isinstance(v, (int, float)) and math.isfinite(v):
+            parts.append(fmt.format(v))
+    a1.set_title(", ".join(parts), fontsize=9)
+    return _ret([a1, a2], "ITAE = integral of t |e(t)| dt (trapezoid rule); C1 + C2 for the cascade.")
+
+
+def convergence(result: Any, ax: Any = None) -> Any:
+    """Best and mean cost per generation of a GA tuning (:class:`~quadid.tune.TuneResult`)."""
+    _need(result, ("history", "cost_name"), "a TuneResult", "result")
+    hist = result.history
+    if not isinstance(hist, list) or not hist or not all(isinstance(h, Mapping) and "best" in h for h in hist):
+        raise InvalidParameterError("result.history: expected one dict per generation with 'best'")
+    (a,) = _axes(ax)
+    g = np.array([h.get("generation", k) for k, h in enumerate(hist)], dtype=float)
+    best = np.array([float(h["best"]) for h in hist])
+    a.plot(g, best, "o-", color="C0", ms=3, label="best")
+    if all("mean" in h and h["mean"] is not None and math.isfinite(float(h["mean"])) for h in hist):
+        a.plot(g, [float(h["mean"]) for h in hist], "s--", color="C1", ms=3, label="population mean")
+    a.set_xlabel("generation [-]")
+    a.set_ylabel(f"{result.cost_name} [cost unit]")
+    if np.all(best > 0):
+        a.set_yscale("log")
+    a.legend(loc="upper right", fontsize=8)
+    a.grid(alpha=0.3, which="both")
+    return _ret(
+        [a], f"Genetic algorithm: the cost ({result.cost_name}) of the best individual and the population mean per generation."
+    )
+
+
+# -- grey box -------------------------------------------------------------------------------
+
+_COEF_AXES = {
+    "kt": ("w^2 [(rad/s)^2]", "thrust [N]"),
+    "ktau": ("w^2 [(rad/s)^2]", "drag torque [N m]"),
+}
+
+
+def coefficient_fit(fit: Any, ax: Any = None) -> Any:
+    """Data and the line ``y = coef x`` of a :class:`~quadid.greybox.CoefficientFit`."""
+    _need(fit, ("x", "y", "coef", "std", "name"), "a CoefficientFit", "fit")
+    (a,) = _axes(ax)
+    x, y = np.asarray(fit.x, dtype=float), np.asarray(fit.y, dtype=float)
+    a.plot(x, y, "o", color="C1", ms=3, label="measured")
+    xs = np.linspace(0.0, float(np.max(x)) if x.size else 1.0, 50)
+    a.plot(xs, fit.coef * xs, color="C0", label=f"{fit.name} = {fit.coef:.5g} +- {fit.std:.2g}")
+    xl, yl = _COEF_AXES.get(fit.name, ("x [data unit]", "y [data unit]"))
+    a.set_xlabel(xl)
+    a.set_ylabel(yl)
+    a.legend(loc="upper left", fontsize=8)
+    a.grid(alpha=0.3)
+    return _ret([a], "Least squares through the origin y = k x; std = sqrt(s^2 / sum x^2), s^2 = RSS / (n - 1).")
+
+
+def test_bed(res: Any, ax: Any = None) -> Any:
+    """Thrust and torque against the squared speed of a
+    :class:`~quadid.greybox.TestBedResult` (one panel per fitted coefficient)."""
+    _need(res, ("kt_fit", "ktau_fit"), "a TestBedResult", "res")
+    fits = [f for f in (res.kt_fit, res.ktau_fit) if f is not None]
+    axs = _axes(ax, len(fits))
+    for a, f in zip(axs, fits):
+        coefficient_fit(f, ax=a)
+    return _ret(axs, "Thrust F = kT w^2 and drag torque = ktau w^2 (THESIS §6), fitted through the origin.")
+
+
+test_bed.__test__ = False  # type: ignore[attr-defined]  # a plot function, not a pytest test
+
+
+# -- simulation, filters, logs --------------------------------------------------------------
+
+
+def experiment(exp: Any, keys: Optional[Sequence[str]] = None, ax: Any = None) -> Any:
+    """Time series of a simulated experiment (:class:`~quadid.sim.Experiment` or
+    :class:`~quadid.sim.SimRun`) against ``data['t']``: the given ``keys`` (default: up to four
+    series with one value per time step)."""
+    _need(exp, ("data", "kind"), "an Experiment", "exp")
+    if "t" not in exp.data:
+        raise InvalidParameterError(f"exp: the {exp.kind} experiment has no time axis data['t'] to plot against")
+    t = np.asarray(exp.data["t"], dtype=float)
+    if keys is None:
+        keys = [
+            k for k, v in exp.data.items() if k != "t" and isinstance(v, np.ndarray) and v.ndim >= 1 and v.shape[0] == t.size
+        ][:4]
+    if isinstance(keys, str) or not isinstance(keys, (list, tuple)) or not keys or not all(isinstance(k, str) for k in keys):
+        raise InvalidParameterError(f"keys = {keys!r}: expected a non-empty list of data names")
+    bad = [k for k in keys if k not in exp.data or np.shape(exp.data[k])[:1] != (t.size,)]
+    if bad:
+        raise InvalidParameterError(f"keys: {bad} are not time series of this experiment ({sorted(exp.data)})")
+    axs = _axes(ax, len(keys), height=2.2)
+    for a, k in zip(axs, keys):
+        v = np.asarray(exp.data[k], dtype=float)
+        v2 = v.reshape(t.size, -1)
+        for j in range(v2.shape[1]):
+            tt, vv = _thin(t, v2[:, j])
+            a.plot(tt, vv, lw=0.8, color=f"C{j}", label=f"{k}[{j}]" if v2.shape[1] > 1 else k)
+        a.set_ylabel(f"{k} [{_SIM_UNITS.get(k, 'sim unit')}]")
+        a.legend(loc="upper right", fontsize=7)
+        a.grid(alpha=0.3)
+    axs[-1].set_xlabel("time [s]")
+    axs[0].set_title(f"{exp.kind} (seed {exp.seed})", fontsize=9)
+    return _ret(axs, "Simulated signals (see quadid.sim for the definition and unit of each series).")
+
+
+_SIM_UNITS = {
+    "euler": "rad",
+    "omega": "rad/s",
+    "w": "rad/s",
+    "pwm": "us",
+    "u": "us",
+    "force": "g",
+    "acc": "g",
+    "angle_est": "deg",
+    "rate": "deg/s",
+    "rate_raw": "deg/s",
+    "rate_sp": "deg/s",
+    "y": "deg/s",
+    "rate_true": "deg/s",
+    "angle_true": "deg",
+    "speed": "rad/s",
+    "thrust": "N",
+    "torque": "N m",
+    "angle": "rad",
+    "pos": "m",
+    "vel": "m/s",
+}
+
+
+def rig_run(run: Any, ax: Any = None) -> Any:
+    """A run of the single-axis identification rig (:func:`quadid.sim.rig`): angle and
+    reference (top), measured and true rate (middle), plant input (bottom). Three panels."""
+    if not isinstance(run, Mapping) or not all(k in run for k in ("reference", "angle", "rate", "u", "ts")):
+        raise InvalidParameterError(f"run: expected a RigRun (quadid.sim.rig), got {type(run).__name__}")
+    ts = positive(run["ts"], "run['ts']")
+    ref = np.asarray(run["reference"], dtype=float)
+    t = ts * np.arange(ref.size)
+    axs = _axes(ax, 3, height=2.2)
+    series = (
+        (("reference", run["reference"]), ("angle", run["angle"])),
+        (("rate (gyro)", run.get("rate_measured", run["rate"])), ("rate (true)", run["rate"])),
+        (("plant input u", run["u"]),),
+    )
+    for a, group, yl in zip(axs, series, ("angle [deg]", "rate [deg/s]", "u [us]")):
+        for k, (name, v) in enumerate(group):
+            tt, vv = _thin(t, np.asarray(v, dtype=float))
+            a.plot(tt, vv, lw=0.8, color=f"C{k}", label=name)
+        a.set_ylabel(yl)
+        a.legend(loc="upper right", fontsize=7)
+        a.grid(alpha=0.3)
+    axs[-1].set_xlabel("time [s]")
+    return _ret(axs, "Closed-loop rig (angle P, rate PID); the excitation is added at the plant input.")
+
+
+def attitude(angles: Any, ts: float, ax: Any = None, labels: Sequence[str] = ("roll", "pitch", "yaw")) -> Any:
+    """Attitude estimates over time: ``angles`` (N, k) in degrees (the Euler angles of
+    :func:`quadid.filters.quaternion_to_euler`, or the columns of a complementary filter),
+    sampled every ``ts`` seconds."""
+    x = as_float_array(angles, "angles")
+    if x.ndim == 1:
+        x = x[:, None]
+    if x.ndim != 2 or x.shape[0] < 1 or x.shape[1] > 8:
+        raise ShapeError(f"angles: expected shape (N,) or (N, k) with k <= 8, got {x.shape}")
+    step = positive(ts, "ts")
+    if isinstance(labels, str) or not isinstance(labels, (list, tuple)) or not all(isinstance(s, str) for s in labels):
+        raise InvalidParameterError(f"labels = {labels!r}: expected a list of names")
+    (a,) = _axes(ax)
+    t = step * np.arange(x.shape[0])
+    for j in range(x.shape[1]):
+        tt, vv = _thin(t, x[:, j])
+        a.plot(tt, vv, lw=0.8, color=f"C{j}", label=labels[j] if j < len(labels) else f"angle {j}")
+    a.set_xlabel("time [s]")
+    a.set_ylabel("angle [deg]")
+    a.legend(loc="upper right", fontsize=8)
+    a.grid(alpha=0.3)
+    return _ret([a], "Attitude estimate; complementary filter angle = beta (angle + rate ts) + (1 - beta) acc_angle (eq 5.2).")
+
+
+def cutoff(proposal: Any, ax: Any = None, unit: str = "signal unit") -> Any:
+    """The PSD a :class:`~quadid.filters.CutoffProposal` was made from, with ``f_max`` and the
+    proposed cut-off marked."""
+    _need(proposal, ("freqs", "psd", "f_max", "cutoff", "fs", "factor"), "a CutoffProposal", "proposal")
+    a = spectrum(proposal.freqs, proposal.psd, ax=ax, unit=unit)
+    a.axvline(proposal.f_max, color="C2", ls="--", lw=0.9, label=f"f_max {proposal.f_max:.3g} Hz")
+    a.axvline(proposal.cutoff, color="C3", ls="-.", lw=0.9, label=f"cut-off {proposal.cutoff:.3g} Hz")
+    a.legend(loc="upper right", fontsize=8)
+    return _ret(
+        [a],
+        f"Cut-off rule: f_cutoff = {proposal.factor:g} f_max, f_max the band holding {100 * proposal.energy:g} % of the power.",
+    )
+
+
+def timeline(log: Any, topics: Optional[Sequence[str]] = None, ax: Any = None, max_topics: int = 30) -> Any:
+    """Record times of each topic of a :class:`~quadid.logs.FlightLog` (one row per topic
+    instance), logger dropouts shaded red, damage (undecoded byte ranges) in the title."""
+    _need(log, ("topic_info", "dropouts", "damage", "start_timestamp"), "a FlightLog", "log")
+    rows = [r for r in log.topic_info() if r["rate"] or r["records"]]
+    if topics is not None:
+        if isinstance(topics, str) or not isinstance(topics, (list, tuple)) or not all(isinstance(t, str) for t in topics):
+            raise InvalidParameterError(f"topics = {topics!r}: expected a list of topic names")
+        rows = [r for r in rows if r["name"] in topics]
+    if isinstance(max_topics, bool) or not isinstance(max_topics, int) or not 1 <= max_topics <= 500:
+        raise InvalidParameterError(f"max_topics = {max_topics!r}: expected an integer in 1..500")
+    rows = rows[:max_topics]
+    (a,) = _axes(ax, 1, height=max(2.5, 0.28 * len(rows) + 1.2))
+    t_ref = log.start_timestamp * 1e-6
+    labels = []
+    for k, r in enumerate(rows):
+        labels.append(f"{r['name']}[{r['instance']}] {r['rate']:.0f} Hz")
+        try:
+            t = np.asarray(log[r["name"], r["instance"]].t, dtype=float) - t_ref
+        except Exception:  # noqa: BLE001 - a topic not decoded (not selected) has no times
+            continue
+        (tt,) = _thin(t)
+        a.plot(tt, np.full(tt.size, k), "|", color=f"C{k % 10}", ms=6)
+    for d in log.dropouts:
+        t0 = d.timestamp * 1e-6 - t_ref
+        a.axvspan(t0, t0 + d.duration, color="C3", alpha=0.3)
+    a.set_yticks(range(len(rows)), labels, fontsize=7)
+    a.set_xlabel("time since the log's start [s]")
+    a.set_ylabel("topic [-]")
+    dmg = f"{len(log.damage)} damaged byte range(s)" if log.damage else "no damage"
+    a.set_title(f"{len(rows)} topics, {len(log.dropouts)} dropout(s), {dmg}", fontsize=9)
+    a.grid(alpha=0.3, axis="x")
+    return _ret([a], "Each tick is one record; red spans are time the logger reported as lost (dropouts).")
