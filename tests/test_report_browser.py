@@ -10,6 +10,7 @@ non-zero size, and that a screenshot of the page is not blank.
 from __future__ import annotations
 
 import base64
+import fcntl
 import io
 import json
 import os
@@ -57,8 +58,10 @@ class Browser:
         ]
 
         def fds() -> None:
-            os.dup2(r_cmd, 3)
-            os.dup2(w_ev, 4)
+            # Move both ends above 4 first, so that placing one on 3 or 4 cannot overwrite the other.
+            hi_r, hi_w = fcntl.fcntl(r_cmd, fcntl.F_DUPFD, 10), fcntl.fcntl(w_ev, fcntl.F_DUPFD, 10)
+            os.dup2(hi_r, 3)
+            os.dup2(hi_w, 4)
 
         self.proc = subprocess.Popen(
             args, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, preexec_fn=fds, close_fds=False

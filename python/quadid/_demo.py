@@ -18,7 +18,8 @@
 7. checks the identification spine on the thesis' own published model (ARX10105 inside the
    identification cascade);
 8. writes every artefact (calibrations, models, gains, the firmware header, CSV data, a
-   summary) into the output folder, each file atomically.
+   summary and ``report.html``, a self-contained HTML report with the figures) into the output
+   folder, each file atomically.
 """
 
 from __future__ import annotations
@@ -59,7 +60,9 @@ def _write_csv(path: Path, header: List[str], cols: List[np.ndarray]) -> None:
 
 def _itae(t: np.ndarray, err: np.ndarray) -> float:
     """ITAE = integral of t |e(t)| dt (trapezoid rule) [deg s^2]."""
-    return float(np.trapezoid(t * np.abs(err), t))
+    # Written out: numpy >= 1.22 is supported, and np.trapezoid only exists from numpy 2.0.
+    f = t * np.abs(err)
+    return float(np.sum(0.5 * (f[1:] + f[:-1]) * np.diff(t)))
 
 
 def _flight_metrics(run: Any, ref: np.ndarray) -> Dict[str, float]:
@@ -340,6 +343,27 @@ def run(out_dir: str = "quadid-demo", seed: int = 2024, progress: bool = True) -
     save(rb, out / "thesis_rig_model.json")
     prog.step(f"thesis model check: the AIC sweep on the ARX10105 rig picks ARX({rb.na},{rb.nb},{rb.nk})")
 
+    # 8. Report and summary ---------------------------------------------------------------------
+    from .report import Section
+    from .report import report as write_report
+
+    write_report(
+        Section(acc_cal, title="1. Accelerometer calibration (24 poses, eq 3.1)", data=np.asarray(acc_ex.means)),
+        Section(mag_cal, title="1. Magnetometer calibration (eq 3.6-3.14)", data=np.asarray(mag_ex.mag)),
+        ("2. Balancing: vibration strength per motor", report),
+        ("3. Grey box: test bed", bed),
+        ("4. Identification data (estimation)", est_d),
+        ("4. ARX sweep", sweep),
+        Section(model, title="4. Chosen model on the validation data", data=val_d),
+        ("4. Residual analysis on the validation data", rr),
+        ("5. GA tuning of the cascade on the identified model", tuned),
+        ("5. LQR by Bryson's rule on the grey-box hover model", lqr_res),
+        ("7. Thesis model check: the identification rig around ARX10105", rig_runs["validation"]),
+        path=out / "report.html",
+        title="quadid demo: the thesis workflow on the simulated thesis aircraft",
+        settings={"ts [s]": TS, "u_limit [us]": U_LIMIT, "sweep grid": "na 1..10, nb 1..10, nk 1..9, AIC"},
+        seeds={"demo seed": seed},
+    )
     # 8. Summary -----------------------------------------------------------------------------
     summary["artefacts"] = sorted(p.name for p in out.iterdir() if not p.name.startswith(".")) + ["summary.json", "summary.txt"]
     summary["artefacts"] = sorted(set(summary["artefacts"]))

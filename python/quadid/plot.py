@@ -52,7 +52,7 @@ __all__ = [
 ]
 
 #: points drawn per line at most (longer series are decimated for drawing, never for numbers)
-MAX_POINTS = 20000
+MAX_POINTS = 5000
 
 _CAPTION_ATTR = "_quadid_caption"
 
@@ -165,6 +165,7 @@ def iddata(data: Any, ax: Any = None) -> Any:
                     a.axvspan(prev_end, t0, color="0.85", zorder=0)
         prev_end = float(t[-1])
     a_y.set_ylabel(f"{yname} [{_unit(units, yname)}]")
+    a_y.set_xlabel("time [s]")
     in_units = sorted({_unit(units, n) for n in data.input_names})
     a_u.set_ylabel(f"input [{', '.join(in_units)}]")
     a_u.set_xlabel("time [s]")
@@ -570,7 +571,7 @@ def convergence(result: Any, ax: Any = None) -> Any:
 # -- grey box -------------------------------------------------------------------------------
 
 _COEF_AXES = {
-    "kt": ("w^2 [(rad/s)^2]", "thrust [N]"),
+    "kT": ("w^2 [(rad/s)^2]", "thrust [N]"),
     "ktau": ("w^2 [(rad/s)^2]", "drag torque [N m]"),
 }
 
@@ -717,7 +718,12 @@ def cutoff(proposal: Any, ax: Any = None, unit: str = "signal unit") -> Any:
     """The PSD a :class:`~quadid.filters.CutoffProposal` was made from, with ``f_max`` and the
     proposed cut-off marked."""
     _need(proposal, ("freqs", "psd", "f_max", "cutoff", "fs", "factor"), "a CutoffProposal", "proposal")
-    a = spectrum(proposal.freqs, proposal.psd, ax=ax, unit=unit)
+    psd = np.asarray(proposal.psd, dtype=float)
+    f = np.asarray(proposal.freqs, dtype=float)
+    if psd.ndim == 2 and psd.shape[0] == f.size:  # one column per channel
+        psd = psd.T
+    names = "PSD" if psd.ndim == 1 or psd.shape[0] == 1 else [f"PSD, channel {k}" for k in range(psd.shape[0])]
+    a = spectrum(f, psd, ax=ax, unit=unit, label=names)
     a.axvline(proposal.f_max, color="C2", ls="--", lw=0.9, label=f"f_max {proposal.f_max:.3g} Hz")
     a.axvline(proposal.cutoff, color="C3", ls="-.", lw=0.9, label=f"cut-off {proposal.cutoff:.3g} Hz")
     a.legend(loc="upper right", fontsize=8)

@@ -491,7 +491,7 @@ def _section_html(s: Section, k: int, prov: Dict[str, Any]) -> str:
     title = s.title or (type(obj).__name__ if obj is not None else f"Section {k + 1}")
     if isinstance(obj, Mapping) and isinstance(obj.get("kind"), str) and s.title is None:
         title = obj["kind"]
-    out = [f"<section class='qi-section' id='s{k + 1}'><h2>{k + 1}. {html.escape(title)}</h2>"]
+    out = [f"<section class='qi-section' id='s{k + 1}'><h2>{html.escape(title)}</h2>"]
     extra: Dict[str, Any] = {}
     h = _handler(obj) if obj is not None else None
     if h is not None:

@@ -1042,7 +1042,9 @@ class TuneResult:
         from .errors import InvalidParameterError
 
         if self.response is None:
-            raise InvalidParameterError("this TuneResult has no response (a loaded result): simulate_cascade(plant, result.gains)")
+            raise InvalidParameterError(
+                "this TuneResult has no response (a loaded result): simulate_cascade(plant, result.gains)"
+            )
         return plot.response(self.response, ax=ax)
 
     def _repr_html_(self) -> str:
