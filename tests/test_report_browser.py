@@ -26,6 +26,7 @@ import pytest
 
 import quadid as qi
 from quadid.report import Section
+from test_report import demo_dir  # noqa: F401  (one demo run shared with test_report.py)
 
 CHROMIUM = next((p for p in (shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome")) if p), None)
 pytestmark = pytest.mark.skipif(CHROMIUM is None, reason="no Chromium binary found (Debian package 'chromium')")
@@ -221,9 +222,8 @@ def test_a_report_of_identification_results_renders_in_chromium(browser, tmp_pat
     assert out["height"] > 900  # several sections below the fold
 
 
-def test_the_demo_report_renders_in_chromium(browser, tmp_path):
-    qi.demo(str(tmp_path / "demo"), quiet=True)
-    path = tmp_path / "demo" / "report.html"
+def test_the_demo_report_renders_in_chromium(browser, demo_dir):  # noqa: F811
+    path = demo_dir[0] / "report.html"
     assert path.is_file()
     assert_renders(browser, path, min_figures=8)
 

@@ -3,9 +3,10 @@
 One function per kind of result; each result object's ``plot`` method delegates here. Every
 function draws into ``ax`` (a matplotlib ``Axes``, or a sequence of them for figures with
 several panels) or, when ``ax`` is None, into a new figure, and returns the axes it drew on
-(one ``Axes``, or a list for several panels). Nothing here needs a display: figures are made
-without pyplot unless pyplot is already in use, so they render with the Agg, SVG or PDF
-backends on a headless machine.
+(one ``Axes``, or a list for several panels). Nothing here needs a display: new figures are
+plain ``matplotlib.figure.Figure`` objects, never registered with pyplot, so they render with
+the Agg, SVG or PDF backends on a headless machine (``ax.figure.savefig(...)``); to draw into a
+pyplot or notebook figure, pass its axes: ``fig, ax = plt.subplots(); result.plot(ax=ax)``.
 
 Style (the same in every figure): time in seconds, frequency in Hz, angles in degrees and rates
 in deg/s unless the data carry other units; every axis is labelled with its unit in square
@@ -18,7 +19,6 @@ Importing quadid never imports matplotlib: this module is loaded on first use.
 from __future__ import annotations
 
 import math
-import sys
 from typing import Any, List, Mapping, Optional, Sequence
 
 import numpy as np
@@ -70,16 +70,13 @@ def _mpl() -> Any:
 
 
 def _new_axes(n: int = 1, projection: Optional[str] = None, height: float = 3.2) -> List[Any]:
+    # A plain Figure, never pyplot: nothing is kept in pyplot's global list of open figures
+    # (reports draw hundreds), and no GUI backend is touched. To draw into a pyplot figure,
+    # pass its axes as ``ax``.
     _mpl()
-    size = (7.0, height * n)
-    if "matplotlib.pyplot" in sys.modules:
-        import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
-        fig = plt.figure(figsize=size)
-    else:
-        from matplotlib.figure import Figure
-
-        fig = Figure(figsize=size)
+    fig = Figure(figsize=(7.0, height * n))
     axes = [fig.add_subplot(n, 1, k + 1, projection=projection) for k in range(n)]
     fig.set_layout_engine("constrained")
     return axes
@@ -335,8 +332,12 @@ def _cal_kind(cal: Any) -> str:
     raise InvalidParameterError(f"cal: expected an AccelCalibration or a MagCalibration, got {type(cal).__name__}")
 
 
+#: largest raw sample magnitude a calibration figure accepts (its norms are squared)
+MAX_RAW = 1e150
+
+
 def _raw3(raw: Any) -> np.ndarray:
-    r = as_float_array(raw, "raw")
+    r = as_float_array(raw, "raw", max_abs=MAX_RAW)
     if r.ndim != 2 or r.shape[1] != 3 or r.shape[0] < 1:
         raise ShapeError(f"raw: expected samples of shape (N, 3) with N >= 1, got {r.shape}")
     return r
@@ -348,6 +349,8 @@ def calibration(cal: Any, raw: Any, ax: Any = None) -> Any:
     kind = _cal_kind(cal)
     r = _raw3(raw)
     c = cal.apply(r)
+    if not np.all(np.isfinite(c)) or float(np.max(np.abs(c))) > MAX_RAW:
+        raise InvalidParameterError("raw: the calibrated samples are beyond the drawable range; pass samples of the sensor's own scale")
     (a,) = _axes(ax)
     n_raw, n_cal = np.linalg.norm(r, axis=1), np.linalg.norm(c, axis=1)
     k = np.arange(r.shape[0])
@@ -417,6 +420,8 @@ def spectrum(freqs: Any, psd: Any, peaks: Any = None, ax: Any = None, unit: str 
     p2 = np.atleast_2d(p)
     if p.ndim > 2 or p2.shape[1] != f.size:
         raise ShapeError(f"psd: expected ({f.size},) or (n, {f.size}) values, got {p.shape}")
+    if np.any(p2 < 0):
+        raise InvalidParameterError("psd: a power spectral density is >= 0; got negative values")
     if not isinstance(unit, str):
         raise InvalidParameterError(f"unit = {unit!r}: expected a string")
     labels = [label] if isinstance(label, str) else list(label) if isinstance(label, (list, tuple)) else None

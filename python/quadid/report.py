@@ -411,9 +411,9 @@ def _svg(fig: Any) -> str:
 
 
 def _close(fig: Any) -> None:
-    if "matplotlib.pyplot" in sys.modules:
-        import matplotlib.pyplot as plt
-
+    # Figures a caller drew through pyplot are released once they are in the report.
+    plt = sys.modules.get("matplotlib.pyplot")
+    if plt is not None:
         plt.close(fig)
 
 
@@ -661,6 +661,8 @@ def _read_result(path: str) -> Any:
 
 def cli_main(argv: Sequence[str]) -> int:
     """``quadid report RESULT.json... -o report.html``."""
+    if isinstance(argv, (str, bytes)) or not isinstance(argv, (list, tuple)) or not all(isinstance(a, str) for a in argv):
+        raise InvalidParameterError(f"argv = {argv!r}: expected a list of strings")
     try:
         args = _parser().parse_args(list(argv))
     except SystemExit as exc:  # --help

@@ -30,7 +30,7 @@ from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from .errors import InvalidParameterError, QuadidWarning
+from .errors import InvalidParameterError, PathError, QuadidWarning
 
 __all__ = ["Row", "Context", "Entry", "register", "entries", "run", "format_table", "cli_main", "TS"]
 
@@ -65,15 +65,40 @@ class Row:
         return d
 
 
+def _real(v: Any, name: str, open_end: bool = False) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+        raise InvalidParameterError(f"{name} = {v!r}: expected a real number")
+    x = float(v)
+    if math.isnan(x) or (math.isinf(x) and not open_end) or abs(x) > 1e300 and not math.isinf(x):
+        raise InvalidParameterError(f"{name} = {v!r}: expected a finite number" + (" or +-inf" if open_end else ""))
+    return x
+
+
+def _text(v: Any, name: str) -> str:
+    if not isinstance(v, str):
+        raise InvalidParameterError(f"{name} = {v!r}: expected a string")
+    return v
+
+
 def close(quantity: str, unit: str, thesis: float, ours: float, tol: float, why: str, rel: bool = False) -> Row:
-    """A row accepted within ``tol`` of the thesis (relative to it when ``rel``)."""
-    t = abs(thesis) * tol if rel else tol
-    return Row(quantity, unit, float(thesis), float(ours), float(thesis) - t, float(thesis) + t, why)
+    """A row accepted within ``tol`` (>= 0) of the thesis (relative to it when ``rel``)."""
+    th, t = _real(thesis, "thesis"), _real(tol, "tol")
+    if t < 0:
+        raise InvalidParameterError(f"tol = {tol!r}: must be >= 0")
+    if not isinstance(rel, bool):
+        raise InvalidParameterError(f"rel = {rel!r}: expected True or False")
+    half = abs(th) * t if rel else t
+    return bounded(quantity, unit, th, ours, th - half, th + half, why)
 
 
 def bounded(quantity: str, unit: str, thesis: float, ours: float, lo: float, hi: float, why: str) -> Row:
-    """A row accepted in ``[lo, hi]`` for the reason ``why``."""
-    return Row(quantity, unit, float(thesis), float(ours), float(lo), float(hi), why)
+    """A row accepted in ``[lo, hi]`` for the reason ``why`` (``lo = -inf`` or ``hi = inf``: an
+    open end)."""
+    lo_f, hi_f = _real(lo, "lo", open_end=True), _real(hi, "hi", open_end=True)
+    if not lo_f <= hi_f:
+        raise InvalidParameterError(f"lo = {lo!r}, hi = {hi!r}: expected lo <= hi")
+    q, u, w = _text(quantity, "quantity"), _text(unit, "unit"), _text(why, "why")
+    return Row(q, u, _real(thesis, "thesis"), _real(ours, "ours"), lo_f, hi_f, w)
 
 
 class Context:
@@ -470,8 +495,18 @@ def _num(v: float) -> str:
     return f"{v:.6g}" if math.isfinite(v) else str(v)
 
 
+def _check_summary(summary: Any) -> None:
+    ok = isinstance(summary, dict) and summary.get("kind") == "reproduce" and isinstance(summary.get("results"), list)
+    if ok:
+        for r in summary["results"]:
+            ok = ok and isinstance(r, dict) and isinstance(r.get("rows"), list)
+    if not ok or not all(k in summary for k in ("seed", "rows", "agree", "seconds")):
+        raise InvalidParameterError(f"summary: expected the dict returned by quadid.reproduce.run(), got {type(summary).__name__}")
+
+
 def format_table(summary: Dict[str, Any]) -> str:
     """The terminal table of :func:`run`'s summary."""
+    _check_summary(summary)
     lines = [f"quadid reproduce: thesis chapter 5 on the simulated thesis aircraft (seed {summary['seed']})", ""]
     for r in summary["results"]:
         lines.append(f"{r['key']}  {r['title']}")
@@ -524,9 +559,10 @@ def write(summary: Dict[str, Any], out_dir: Any) -> Dict[str, str]:
     from .io import _as_path, write_json_atomic, write_text_atomic
     from .report import report
 
+    _check_summary(summary)
     folder = _as_path(out_dir, "out_dir")
     if folder.exists() and not folder.is_dir():
-        raise InvalidParameterError(f"out_dir = {str(out_dir)!r}: exists and is not a folder")
+        raise PathError(f"out_dir = {str(out_dir)!r}: exists and is not a folder")
     payload = {k: v for k, v in summary.items() if k != "objects"}
     paths = {
         "json": str(write_json_atomic(Path(folder) / "reproduce.json", payload)),
@@ -548,6 +584,8 @@ class _Parser(argparse.ArgumentParser):
 
 def cli_main(argv: Sequence[str]) -> int:
     """``quadid reproduce [--seed N] [--only KEY ...] [--out DIR] [--json]``."""
+    if isinstance(argv, (str, bytes)) or not isinstance(argv, (list, tuple)) or not all(isinstance(a, str) for a in argv):
+        raise InvalidParameterError(f"argv = {argv!r}: expected a list of strings")
     p = _Parser(
         prog="quadid reproduce",
         description="Regenerates the thesis' chapter-5 results quadid computes, each beside the thesis' value with the "

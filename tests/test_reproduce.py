@@ -1,0 +1,129 @@
+"""quadid reproduce: every reproduced chapter-5 number in its accepted range, beside the thesis."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from quadid import cli, reproduce
+
+# The thesis' values, copied here from the thesis (chapter 5) independently of quadid.reproduce.
+THESIS = {
+    "accelerometer RMSE of |a| - g before": 0.015470,
+    "accelerometer RMSE of |a| - g after": 0.000426,
+    "M1 before balancing": (1.09, 1.99),  # (Table 5.9, Table 5.10)
+    "total after balancing": (0.43, 1.09),
+    "thrust coefficient kT": 1.075e-5,
+    "drag coefficient ktau": 9.7e-6,
+    "Ix (roll)": 0.0124,
+    "Iy (pitch)": 0.0128,
+    "Iz (yaw)": 0.0281,
+    "ARX10105 fit, validation PRBS": 75.84,
+    "a1": -0.579,
+    "a10": 0.055,
+    "b5": -0.005,
+    "b14": -0.0007,
+    "GA c1_kp": 2.82,
+    "GA c2_kp": 0.523,
+    "GA c2_ki": 0.0289,
+    "GA c2_kd": 0.0254,
+    "K1[1]": 6.2724,
+    "K1[2]": 3.3090,
+    "K2[1]": 4.9891,
+    "K3[1]": 35.2289,
+    "K4[2]": 3.5831,
+    "Bryson Q11 = 1/0.35^2": 8.16,
+    "Bryson R = 1/u_max^2": 0.0025,
+}
+
+
+@pytest.fixture(scope="module")
+def summary():
+    return reproduce.run(seed=2024)
+
+
+def _rows(summary, key=None):
+    return [row for r in summary["results"] if key is None or r["key"] == key for row in r["rows"]]
+
+
+def test_every_registered_result_is_computed(summary):
+    keys = [r["key"] for r in summary["results"]]
+    assert keys == ["5.5", "5.9", "5.10", "5.11-5.13", "5.15", "5.16", "5.18", "5.20"]
+    assert summary["rows"] == sum(len(r["rows"]) for r in summary["results"]) >= 60
+
+
+@pytest.mark.parametrize("key", ["5.5", "5.9", "5.10", "5.11-5.13", "5.15", "5.16", "5.18", "5.20"])
+def test_each_number_lies_in_its_accepted_range(summary, key):
+    rows = _rows(summary, key)
+    assert rows
+    for row in rows:
+        assert math.isfinite(row["thesis"]) and row["why"], row
+        assert row["lo"] <= row["ours"] <= row["hi"], row
+        assert row["agrees"]
+
+
+def test_the_thesis_values_are_the_published_ones(summary):
+    by_name = {}
+    for r in summary["results"]:
+        for row in r["rows"]:
+            by_name.setdefault(row["quantity"], []).append(row["thesis"])
+    for name, want in THESIS.items():
+        want = list(want) if isinstance(want, tuple) else [want]
+        assert by_name[name] == pytest.approx(want, rel=1e-12), name
+
+
+def test_tolerances_are_tight_where_the_simulation_is_built_to_reproduce(summary):
+    rows = {row["quantity"]: row for row in _rows(summary)}
+    # LQR on the printed realisation: to the 4th decimal the table prints.
+    for k in ("K1[1]", "K1[2]"):
+        assert rows[k]["hi"] - rows[k]["lo"] <= 4e-4
+        assert abs(rows[k]["ours"] - rows[k]["thesis"]) <= 2e-4
+    # Inertias within 1 %, coefficients within their 3-sigma band of 0.1 % of the value.
+    for k in ("Ix (roll)", "Iy (pitch)", "Iz (yaw)"):
+        assert abs(rows[k]["ours"] / rows[k]["thesis"] - 1.0) <= 0.01
+    assert abs(rows["thrust coefficient kT"]["ours"] / 1.075e-5 - 1.0) < 1e-3
+    # Vibration: each motor 0-12 % above the thesis' value (the simulated rotor harmonics).
+    for k in ("M1 before balancing", "M3 after balancing"):
+        for row in [r for r in _rows(summary) if r["quantity"] == k]:
+            assert 1.0 <= row["ours"] / row["thesis"] <= 1.12
+
+
+def test_the_chosen_structure_and_coefficients(summary):
+    rows = {row["quantity"]: row for row in _rows(summary, "5.16")}
+    assert rows["chosen na (AIC)"]["ours"] == 10 and rows["chosen nk (AIC)"]["ours"] == 5
+    a = np.array([rows[f"a{i}"]["ours"] for i in range(1, 11)])
+    a_thesis = np.array([-0.579, -0.115, -0.571, -0.010, 0.0728, 0.035, -0.012, 0.075, 0.052, 0.055])
+    assert np.max(np.abs(a - a_thesis)) < 0.03
+
+
+def test_terminal_table_json_and_html(tmp_path, capsys):
+    assert cli.main(["reproduce", "--only", "5.20", "5.11-5.13", "--out", str(tmp_path), "--json"]) == 0
+    payload = json.loads(capsys.readouterr().out)
+    assert [r["key"] for r in payload["results"]] == ["5.11-5.13", "5.20"]
+    assert payload["agree"] == payload["rows"]
+    saved = json.loads((tmp_path / "reproduce.json").read_text())
+    assert saved["rows"] == payload["rows"] and saved["kind"] == "reproduce"
+    text = (tmp_path / "reproduce.txt").read_text()
+    assert "K1[1]" in text and "6.2724" in text and f"{payload['agree']} of {payload['rows']}" in text
+    html = (tmp_path / "reproduce.html").read_text()
+    assert "<table class='qi-summary qi-grid'>" in html and "35.2289" in html
+    assert html.count("<figure class='qi-figure'") >= 2  # the test bed and the LQR poles
+    assert cli.main(["reproduce", "--only", "9.99"]) == 2
+    assert "unknown result" in capsys.readouterr().err
+
+
+def test_a_result_is_added_with_a_few_lines():
+    def compute(ctx):
+        return [reproduce.close("one plus one", "-", 2.0, 1.0 + 1.0, 0.0, "arithmetic")], []
+
+    reproduce.register("9.1", "an added result", compute)
+    try:
+        s = reproduce.run(only=["9.1"])
+        assert s["results"][0]["rows"][0]["agrees"] and s["agree"] == 1
+    finally:
+        reproduce._ENTRIES.pop("9.1")
+    with pytest.raises(Exception, match="callable"):
+        reproduce.register("9.2", "x", None)
