@@ -123,7 +123,9 @@ def _entries(o):
         Entry("report.summary_html", report.summary_html, (o["tr"],)),
         # A Section holds what it is given (it is checked when rendered): a NaN object stays NaN.
         Entry("report.Section", Section, (o["lq"],), {"title": "t", "text": "x"}, nan_ok=("obj",)),
-        Entry("report.render", report.render, (NOTE,), {"title": "t", "settings": {"a": 1}, "seeds": {"s": 1}}, extra=_bad_objects()),
+        Entry(
+            "report.render", report.render, (NOTE,), {"title": "t", "settings": {"a": 1}, "seeds": {"s": 1}}, extra=_bad_objects()
+        ),
         Entry(
             "report.render(Section)",
             report.render,
@@ -139,7 +141,9 @@ def _entries(o):
             ],
         ),
         Entry("report.report", report.report, (NOTE,), {"path": Path_("r.html"), "title": "t"}),
-        Entry("qi.report(...)", qi.report, (o["sw"],), {"path": Path_("q.html")}, skip={"arg0": "drawn in report.render's cases"}),
+        Entry(
+            "qi.report(...)", qi.report, (o["sw"],), {"path": Path_("q.html")}, skip={"arg0": "drawn in report.render's cases"}
+        ),
         Entry("report.register_section", report.register_section, ("fuzz.Kind", lambda s: {})),
         Entry("report.cli_main", report.cli_main, (["--help"],), extra=[("arg0", [1]), ("arg0", ["nope.json"]), ("arg0", "x")]),
         # reproduce
@@ -147,10 +151,19 @@ def _entries(o):
         Entry("reproduce.close", reproduce.close, ("q", "-", 1.0, 1.0, 0.1, "why"), {"rel": True}),
         # An open accepted range is documented as lo = -inf or hi = inf.
         Entry("reproduce.bounded", reproduce.bounded, ("q", "-", 1.0, 1.0, 0.0, 2.0, "why"), nan_ok=("lo", "hi")),
-        Entry("reproduce.register", reproduce.register, ("5.20", reproduce._ENTRIES["5.20"].title, reproduce._ENTRIES["5.20"].compute)),
+        Entry(
+            "reproduce.register",
+            reproduce.register,
+            ("5.20", reproduce._ENTRIES["5.20"].title, reproduce._ENTRIES["5.20"].compute),
+        ),
         Entry("reproduce.entries", reproduce.entries, ()),
         Entry("reproduce.run", reproduce.run, (5,), {"only": ["fuzz"]}, extra=[("only", ["nope"]), ("only", "5.20")]),
-        Entry("reproduce.format_table", reproduce.format_table, (reproduce.run(only=["fuzz"]),), extra=[("arg0", {"kind": "reproduce"})]),
+        Entry(
+            "reproduce.format_table",
+            reproduce.format_table,
+            (reproduce.run(only=["fuzz"]),),
+            extra=[("arg0", {"kind": "reproduce"})],
+        ),
         Entry("reproduce.write", reproduce.write, (reproduce.run(only=["fuzz"]), Path_("out"))),
         Entry("reproduce.cli_main", reproduce.cli_main, (["--only", "fuzz"],), extra=[("arg0", [1]), ("arg0", ["--seed", "-3"])]),
     ]

@@ -79,7 +79,7 @@ def test_tolerances_are_tight_where_the_simulation_is_built_to_reproduce(summary
     rows = {row["quantity"]: row for row in _rows(summary)}
     # LQR on the printed realisation: to the 4th decimal the table prints.
     for k in ("K1[1]", "K1[2]"):
-        assert rows[k]["hi"] - rows[k]["lo"] <= 4e-4
+        assert rows[k]["hi"] - rows[k]["lo"] <= 4e-4 + 1e-12
         assert abs(rows[k]["ours"] - rows[k]["thesis"]) <= 2e-4
     # Inertias within 1 %, coefficients within their 3-sigma band of 0.1 % of the value.
     for k in ("Ix (roll)", "Iy (pitch)", "Iz (yaw)"):

@@ -350,7 +350,9 @@ def calibration(cal: Any, raw: Any, ax: Any = None) -> Any:
     r = _raw3(raw)
     c = cal.apply(r)
     if not np.all(np.isfinite(c)) or float(np.max(np.abs(c))) > MAX_RAW:
-        raise InvalidParameterError("raw: the calibrated samples are beyond the drawable range; pass samples of the sensor's own scale")
+        raise InvalidParameterError(
+            "raw: the calibrated samples are beyond the drawable range; pass samples of the sensor's own scale"
+        )
     (a,) = _axes(ax)
     n_raw, n_cal = np.linalg.norm(r, axis=1), np.linalg.norm(c, axis=1)
     k = np.arange(r.shape[0])

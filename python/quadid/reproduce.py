@@ -501,7 +501,9 @@ def _check_summary(summary: Any) -> None:
         for r in summary["results"]:
             ok = ok and isinstance(r, dict) and isinstance(r.get("rows"), list)
     if not ok or not all(k in summary for k in ("seed", "rows", "agree", "seconds")):
-        raise InvalidParameterError(f"summary: expected the dict returned by quadid.reproduce.run(), got {type(summary).__name__}")
+        raise InvalidParameterError(
+            f"summary: expected the dict returned by quadid.reproduce.run(), got {type(summary).__name__}"
+        )
 
 
 def format_table(summary: Dict[str, Any]) -> str:
