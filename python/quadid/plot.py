@@ -19,7 +19,7 @@ Importing quadid never imports matplotlib: this module is loaded on first use.
 from __future__ import annotations
 
 import math
-from typing import Any, List, Mapping, Optional, Sequence
+from typing import Any, List, Mapping, Optional, Sequence, Union
 
 import numpy as np
 
@@ -413,7 +413,9 @@ def ellipsoid(cal: Any, raw: Any, ax: Any = None) -> Any:
 # -- vibration ------------------------------------------------------------------------------
 
 
-def spectrum(freqs: Any, psd: Any, peaks: Any = None, ax: Any = None, unit: str = "g", label: str = "PSD") -> Any:
+def spectrum(
+    freqs: Any, psd: Any, peaks: Any = None, ax: Any = None, unit: str = "g", label: Union[str, Sequence[str]] = "PSD"
+) -> Any:
     """A (Welch) power spectral density on a log scale with the peaks of a
     :class:`~quadid.vibration.PeaksResult` marked. Several spectra: ``psd`` of shape
     ``(n_spectra, n_freqs)`` and ``label`` a list of names."""
@@ -729,7 +731,9 @@ def cutoff(proposal: Any, ax: Any = None, unit: str = "signal unit") -> Any:
     f = np.asarray(proposal.freqs, dtype=float)
     if psd.ndim == 2 and psd.shape[0] == f.size:  # one column per channel
         psd = psd.T
-    names = "PSD" if psd.ndim == 1 or psd.shape[0] == 1 else [f"PSD, channel {k}" for k in range(psd.shape[0])]
+    names: Union[str, List[str]] = (
+        "PSD" if psd.ndim == 1 or psd.shape[0] == 1 else [f"PSD, channel {k}" for k in range(psd.shape[0])]
+    )
     a = spectrum(f, psd, ax=ax, unit=unit, label=names)
     a.axvline(proposal.f_max, color="C2", ls="--", lw=0.9, label=f"f_max {proposal.f_max:.3g} Hz")
     a.axvline(proposal.cutoff, color="C3", ls="-.", lw=0.9, label=f"cut-off {proposal.cutoff:.3g} Hz")

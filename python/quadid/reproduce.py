@@ -271,8 +271,15 @@ def _rig_data(ctx: Context) -> Dict[str, Any]:
     return ctx.once("rig", make)
 
 
+def _fit(model: Any, data: Any, horizon: Optional[int] = None) -> float:
+    from .ident import compare
+
+    r = compare(model, data, horizon=horizon)
+    return float(r[0] if isinstance(r, list) else r)
+
+
 def _identification(ctx: Context) -> Tuple[List[Row], List[Any]]:
-    from .ident import arx, compare
+    from .ident import arx
     from .report import Section
 
     d = _rig_data(ctx)
@@ -284,14 +291,14 @@ def _identification(ctx: Context) -> Tuple[List[Row], List[Any]]:
     rows = []
     for name, m in models.items():
         t_val, t_est = FIT_515[name]
-        f_val = float(compare(m, val))
+        f_val = _fit(m, val)
         if name == "ARX221":
             why = (
                 f"a 2nd-order model of a 10th-order plant, unstable here (pole radius {m.max_pole_radius:.4f}): "
                 "it loses to ARX10105 as in the thesis"
             )
             lo = -math.inf
-            hi = float(compare(models["ARX10105"], val))
+            hi = _fit(models["ARX10105"], val)
         else:
             why = (
                 "the simulated plant is ARX10105 itself, without the unmodelled dynamics of flight data: at least the thesis' fit"
@@ -301,7 +308,7 @@ def _identification(ctx: Context) -> Tuple[List[Row], List[Any]]:
         why_e = (
             "one-step fit on the estimation data; the rig's 0.5 deg/s gyro noise keeps ours within 10 points below the thesis'"
         )
-        f1 = float(compare(m, est, horizon=1))
+        f1 = _fit(m, est, 1)
         rows.append(bounded(f"{name} fit, training (1-step)", "%", t_est, f1, t_est - 10.0, 100.0, why_e))
     return rows, [Section(models["ARX10105"], title="ARX10105 on the validation PRBS", data=val)]
 
@@ -333,7 +340,7 @@ def _chosen(ctx: Context) -> Tuple[List[Row], List[Any]]:
     best = sw.best
     why_s = "AIC over the thesis' grid (na, nb 1..10, nk 1..9) on the noisy rig data: within 2 of (10, 10, 5)"
     rows.append(bounded("chosen na (AIC)", "-", 10, best.na, 8, 10, why_s))
-    rows.append(bounded("chosen nk (AIC)", "-", 5, best.nk, 3, 7, why_s))
+    rows.append(bounded("chosen nk (AIC)", "-", 5, int(np.atleast_1d(best.nk)[0]), 3, 7, why_s))
     return rows, [sw]
 
 
@@ -343,7 +350,7 @@ def _tuning(ctx: Context) -> Tuple[List[Row], List[Any]]:
 
     a, b = qsim.thesis_arx10105()
     plant = (a, b, TS)
-    kw = dict(t_end=10.0, amplitude=20.0, period=5.0)
+    kw: Dict[str, Any] = dict(t_end=10.0, amplitude=20.0, period=5.0)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", QuadidWarning)
         res = tune.pid_cascade(plant, population=25, generations=20, seed=ctx.seed, **kw)
@@ -462,7 +469,8 @@ def run(seed: int = 2024, only: Optional[Sequence[str]] = None) -> Dict[str, Any
         if unknown:
             raise InvalidParameterError(f"only: unknown result(s) {unknown}; known: {list(_ENTRIES)}")
     chosen = [e for e in entries() if only is None or e.key in only]
-    results, objects = [], {}
+    results: List[Dict[str, Any]] = []
+    objects: Dict[str, List[Any]] = {}
     t_all = time.perf_counter()
     for e in chosen:
         t0 = time.perf_counter()
