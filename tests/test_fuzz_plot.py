@@ -57,7 +57,7 @@ def objs(tmp_path_factory):
     return dict(
         d=d, val=val, sw=sw, rr=qi.resid(sw.best, val, max_lag=10), cal=cal, means=np.asarray(acc.means), mcal=mcal,
         mag=np.asarray(mag.mag), bal=bal_rep, f=f, pxx=pxx, pk=pk, ff=ff, tt=tt, sxx=sxx, st=st, tr=tr, lq=lq, bed=bed,
-        bif=bif, rig=rig, prop=prop, log=lg,
+        bif=bif, rig=rig, prop=prop, log=lg, cmp=qi.compare(sw.best, val),
     )  # fmt: skip
 
 
@@ -116,6 +116,27 @@ def _entries(o):
         Entry("Experiment.plot", o["bif"].plot, (["angle", "rate"],)),
         Entry("RigRun.plot", o["rig"].plot, ()),
         Entry("CutoffProposal.plot", o["prop"].plot, ()),
+        Entry("PolyModel.plot", o["sw"].best.plot, ()),
+        Entry("PolyModel.plot_compare", o["sw"].best.plot_compare, (o["val"],), {"horizon": 2}, extra=_bad_objects()),
+        Entry("SweepResult.plot", o["sw"].plot, (), extra=[("ax", ax.figure), ("ax", 3)]),
+        Entry("ResidResult.plot", o["rr"].plot, (two,), extra=[("ax", ax), ("ax", [ax])]),
+        Entry("CompareResult.plot", o["cmp"].plot, (), extra=[("ax", 3)]),
+        Entry("FlightLog.plot", o["log"].plot, ()),
+        Entry("PolyModel._repr_html_", o["sw"].best._repr_html_, ()),
+        Entry("SweepResult._repr_html_", o["sw"]._repr_html_, ()),
+        Entry("ResidResult._repr_html_", o["rr"]._repr_html_, ()),
+        Entry("CompareResult._repr_html_", o["cmp"]._repr_html_, ()),
+        Entry("FlightLog._repr_html_", o["log"]._repr_html_, ()),
+        Entry("IdData._repr_html_", o["d"]._repr_html_, ()),
+        # dispatch
+        Entry("plot.draw", plot.draw, (o["rr"],), {"ax": two}, extra=_bad_objects() + [("ax", ax)]),
+        Entry("plot.figures", plot.figures, (o["mcal"],), {"data": o["mag"]}, extra=_bad_objects()),
+        Entry("plot.register", plot.register, ("fuzz.Kind", plot.sweep), {"data": False}, extra=[("fn", 3)]),
+        Entry("plot.kinds", plot.kinds, ()),
+        Entry("plot.has_figures", plot.has_figures, (o["sw"],)),
+        Entry("plot.compare_result", plot.compare_result, (o["cmp"],), extra=_bad_objects() + [("res", [])]),
+        Entry("plot.peaks", plot.peaks, (o["pk"], (o["f"], o["pxx"])), extra=[("data", (o["f"],)), ("data", 3)]),
+        Entry("reproduce.pending", reproduce.pending, ()),
         Entry("_repr_html_", o["cal"]._repr_html_, ()),
         Entry("BalanceReport._repr_html_", o["bal"]._repr_html_, ()),
         # report

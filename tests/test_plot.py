@@ -244,3 +244,149 @@ def test_figures_render_with_the_agg_backend(ident):
     canvas.draw()
     rgba = np.asarray(canvas.buffer_rgba())
     assert rgba.shape[2] == 4 and rgba[..., :3].std() > 10
+
+
+@pytest.fixture(scope="module")
+def flight_log(tmp_path_factory):
+    from quadid import logs
+
+    t = np.arange(0, 2_000_000, 10_000, dtype=np.uint64)  # 100 Hz for 2 s
+    path = tmp_path_factory.mktemp("log") / "t.ulg"
+    logs.write_ulog(path, {"sensor_x": {"v": np.sin(np.arange(t.size) / 9.0)}}, t, dropouts=[(500_000, 20)])
+    return logs.open(str(path))
+
+
+def test_compare_result_plots_the_series_its_fit_was_computed_from(ident):
+    d, est, val, sw = ident
+    r = qi.compare(sw.best, val, horizon=3)
+    ax = r.plot()
+    measured, predicted = ax.get_lines()[:2]
+    np.testing.assert_array_equal(measured.get_ydata(), val.y)
+    np.testing.assert_allclose(measured.get_xdata(), val.time)
+    yhat = sw.best.predict(val, horizon=3)
+    np.testing.assert_array_equal(predicted.get_ydata(), yhat)
+    # The legend's fit is recomputed here from its definition, over t >= t0.
+    t0 = sw.best.t0
+    y = np.asarray(val.y)
+    fit = 100.0 * (1.0 - np.linalg.norm(y[t0:] - yhat[t0:]) / np.linalg.norm(y[t0:] - np.mean(y[t0:])))
+    assert float(r) == pytest.approx(fit, abs=1e-9)
+    assert ax.get_legend().get_texts()[1].get_text() == f"3-step predicted (fit {fit:.2f} %)"
+    # A fit rebuilt from its numbers (as loaded) has no series to draw.
+    bare = qi.CompareResult(r.fit, r.rms, r.n, r.horizon)
+    with pytest.raises(qi.InvalidParameterError, match="no series"):
+        bare.plot()
+
+
+def test_every_identification_and_log_result_has_plot_and_a_summary_table(ident, flight_log):
+    d, est, val, sw = ident
+    m = sw.best
+    rr = qi.resid(m, val, max_lag=15)
+    cmp = qi.compare(m, val)
+    # plot(ax=None): the same figure as the module function, data equal to the result's numbers.
+    ax = m.plot()
+    p = [ln for ln in ax.get_lines() if ln.get_marker() == "x"][0]
+    np.testing.assert_allclose(np.sort_complex(p.get_xdata() + 1j * p.get_ydata()), np.sort_complex(np.roots(m.a)))
+    ax = sw.plot()
+    star = ax.get_lines()[1]
+    assert star.get_xdata()[0] == sw.best_row["n_params"]
+    a1, a2 = rr.plot()
+    np.testing.assert_array_equal(a1.get_lines()[0].get_ydata(), rr.autocorr)
+    ay, au = d.plot()
+    np.testing.assert_array_equal(ay.get_lines()[0].get_ydata(), d.y)
+    ax = m.plot_compare(val)
+    np.testing.assert_array_equal(ax.get_lines()[1].get_ydata(), m.predict(val, horizon=None))
+    ax = flight_log.plot()
+    ticks = ax.get_lines()[0]
+    assert ticks.get_xdata().size == flight_log["sensor_x"].t.size
+    np.testing.assert_allclose(ticks.get_xdata(), flight_log["sensor_x"].t - flight_log.start_timestamp * 1e-6)
+    # _repr_html_: the summary table with the result's own numbers.
+    for obj, name, value in (
+        (m, "aic", m.aic),
+        (cmp, "fit", cmp.fit),
+        (rr, "p_white", rr.p_white),
+        (sw, "criterion", sw.criterion),
+        (d, "ts", d.ts),
+        (flight_log, "duration_s", flight_log.duration),
+    ):
+        text = obj._repr_html_()
+        assert text.startswith("<div class='qi-repr'>") and f"<strong>{type(obj).__name__}</strong>" in text
+        want = f"{value:.6g}" if isinstance(value, float) else str(value)
+        assert f"<th scope='row'>{name}</th><td>{want}</td>" in text, (name, text[:400])
+
+
+class _Gauge:
+    """A result kind unknown to quadid, as a later module would add one."""
+
+    def __init__(self) -> None:
+        self.level = np.array([1.0, 3.0, 2.0])
+        self.warnings = ["the gauge saturated once"]
+
+    def to_dict(self):
+        return {"schema": "quadid/1", "kind": "gauge", "peak": 3.0}
+
+
+def _gauge_figure(g, ax=None):
+    (a,) = plot._axes(ax)
+    a.plot(np.arange(g.level.size), g.level)
+    a.set_xlabel("sample [-]")
+    a.set_ylabel("level [m]")
+    return plot._ret([a], "Gauge level.")
+
+
+def test_a_new_result_kind_is_one_figure_function_and_one_registration(tmp_path):
+    name = f"{_Gauge.__module__}.{_Gauge.__qualname__}"
+    g = _Gauge()
+    assert not plot.has_figures(g)
+    with pytest.raises(qi.InvalidParameterError, match="no registered figure"):
+        plot.draw(g)
+    plot.register(name, _gauge_figure)
+    try:
+        assert name in plot.kinds() and plot.has_figures(g)
+        ax = plot.draw(g)
+        np.testing.assert_array_equal(ax.get_lines()[0].get_ydata(), g.level)
+        assert [f.get_lines()[0].get_ydata().tolist() for f in plot.figures(g)] == [[1.0, 3.0, 2.0]]
+        # The report draws it, lists its warnings and tabulates its to_dict(), with no handler.
+        text = qi.report.render(("gauge", g))
+        assert text.count("<figure class='qi-figure'") == 1 and "Gauge level." in text
+        assert "the gauge saturated once" in text and "<th scope='row'>peak</th><td>3</td>" in text
+        plot.register(name, _gauge_figure)  # again: moved, not drawn twice
+        assert len(plot.figures(g)) == 1
+    finally:
+        plot._FIGURES.pop(name)
+    with pytest.raises(qi.InvalidParameterError):
+        plot.register("", _gauge_figure)
+    with pytest.raises(qi.InvalidParameterError):
+        plot.register(name, "not callable")
+
+
+def test_the_registry_covers_every_result_kind_with_a_figure():
+    have = set(plot.kinds())
+    want = {
+        "quadid.data.IdData",
+        "quadid.ident.PolyModel",
+        "quadid.ident.SweepResult",
+        "quadid.ident.ResidResult",
+        "quadid.ident.CompareResult",
+        "quadid.calib.AccelCalibration",
+        "quadid.calib.MagCalibration",
+        "quadid.vibration.StrengthResult",
+        "quadid.vibration.BalanceReport",
+        "quadid.vibration.PeaksResult",
+        "quadid.vibration.BinnedSpectrogram",
+        "quadid.tune.CascadeResponse",
+        "quadid.tune.TuneResult",
+        "quadid.tune.LqrResult",
+        "quadid.greybox.TestBedResult",
+        "quadid.greybox.CoefficientFit",
+        "quadid.quadsim.Experiment",
+        "quadid.sim.RigRun",
+        "quadid.filters.CutoffProposal",
+        "quadid.logs.FlightLog",
+    }
+    assert want <= have, want - have
+    # Every registered name is a real class of quadid (a misspelt name would never match).
+    import importlib
+
+    for n in want:
+        mod, cls = n.rsplit(".", 1)
+        assert isinstance(getattr(importlib.import_module(mod), cls), type), n

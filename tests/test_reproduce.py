@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -127,3 +128,21 @@ def test_a_result_is_added_with_a_few_lines():
         reproduce._ENTRIES.pop("9.1")
     with pytest.raises(Exception, match="callable"):
         reproduce.register("9.2", "x", None)
+
+
+def test_results_waiting_for_a_method_are_listed_with_the_thesis_numbers(tmp_path):
+    s = reproduce.run(only=["5.20"])
+    pend = {p["key"]: p for p in s["pending"]}
+    assert set(pend) == {"5.7.3", "5.15-pem"}
+    assert "1.4977" in pend["5.7.3"]["thesis"] and "anfis" in pend["5.7.3"]["needs"]
+    assert "ARMAX4342 57.38" in pend["5.15-pem"]["thesis"] and "BJ23221 58.33" in pend["5.15-pem"]["thesis"]
+    text = reproduce.format_table(s)
+    assert "5.7.3  ANFIS input selection" in text and "not computed yet" in text
+    html = (Path(reproduce.write(s, tmp_path)["html"])).read_text()
+    assert "Not computed yet" in html and "1.5074" in html
+    # Registering the result takes it off the list.
+    reproduce.register("5.7.3", "ANFIS", lambda ctx: ([], []))
+    try:
+        assert "5.7.3" not in {p["key"] for p in reproduce.pending()}
+    finally:
+        reproduce._ENTRIES.pop("5.7.3")

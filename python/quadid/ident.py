@@ -503,6 +503,26 @@ class PolyModel:
             return control.tf(nums[0], den, self.ts)
         return control.tf([nums], [[den] * self.n_inputs], self.ts)
 
+    def plot(self, ax: Any = None) -> Any:
+        """Poles and zeros in the z-plane with the unit circle (see :func:`quadid.plot.poles`);
+        returns the axes."""
+        from . import plot
+
+        return plot.draw(self, ax=ax)
+
+    def plot_compare(self, data: IdData, horizon: Optional[int] = None, ax: Any = None) -> Any:
+        """Measured output of ``data`` against the simulation (``horizon=None``) or the
+        ``horizon``-step prediction, fit % in the legend (see :func:`quadid.plot.compare`)."""
+        from . import plot
+
+        return plot.compare(self, data, horizon=horizon, ax=ax)
+
+    def _repr_html_(self) -> str:
+        """The summary table (notebooks)."""
+        from .report import summary_html
+
+        return summary_html(self)
+
     def to_dict(self) -> Dict[str, Any]:
         return {
             "schema": "quadid/1",
@@ -846,6 +866,19 @@ class SweepResult:
             lines.append(f"Warning: {_edge_text(e)}")
         return "\n".join(lines)
 
+    def plot(self, ax: Any = None) -> Any:
+        """The criterion of every ranked structure against its number of parameters, the
+        chosen one marked (see :func:`quadid.plot.sweep`); returns the axes."""
+        from . import plot
+
+        return plot.draw(self, ax=ax)
+
+    def _repr_html_(self) -> str:
+        """The summary table (notebooks)."""
+        from .report import summary_html
+
+        return summary_html(self)
+
     def to_dict(self) -> Dict[str, Any]:
         return {
             "schema": "quadid/1",
@@ -1032,6 +1065,7 @@ class CompareResult(float):
     n: int
     mode: str
     horizon: Optional[int]
+    _trace: Optional[Dict[str, Any]]
 
     def __new__(cls, fit: float, rms: float, n: int, horizon: Optional[int]) -> "CompareResult":
         for name, v in (("fit", fit), ("rms", rms)):
@@ -1048,6 +1082,7 @@ class CompareResult(float):
         obj.n = int(n)
         obj.horizon = horizon
         obj.mode = "simulation" if horizon is None else "prediction"
+        obj._trace = None  # set by compare(): the series behind the fit, for plot()
         return obj
 
     def __repr__(self) -> str:
@@ -1059,6 +1094,19 @@ class CompareResult(float):
         """``fit 89.33 % (simulation), RMS error 0.012 over 500 samples``."""
         how = "simulation" if self.horizon is None else f"{self.horizon}-step prediction"
         return f"fit {float(self):.2f} % ({how}), RMS error {self.rms:.4g} over {self.n} samples"
+
+    def plot(self, ax: Any = None) -> Any:
+        """Measured output and the simulated or predicted one this fit was computed from, the
+        fit % in the legend (see :func:`quadid.plot.compare_result`); returns the axes."""
+        from . import plot
+
+        return plot.draw(self, ax=ax)
+
+    def _repr_html_(self) -> str:
+        """The summary table (notebooks)."""
+        from .report import summary_html
+
+        return summary_html(self)
 
     def to_dict(self) -> Dict[str, Any]:
         return {"fit": self.fit, "rms": self.rms, "n": self.n, "mode": self.mode, "horizon": self.horizon}
@@ -1092,9 +1140,23 @@ def compare(model: PolyModel, data: IdData, horizon: Optional[int] = None) -> Un
     t0 = model.t0
     h = None if horizon is None else int(horizon)
     fits = []
-    for y, p in zip(data._y, preds):
+    yname = data.output_names[0]
+    unit = (data.units or {}).get(yname) or "-"
+    title = f"{model.method.upper()} na={model.na} nb={model.nb} nk={model.nk}"
+    for y, p, t_start in zip(data._y, preds, data._t_start):
         fit = float(_core.fit_percent(y, np.ascontiguousarray(p), t0))
-        fits.append(CompareResult(fit, _rms(y[t0:] - p[t0:]), len(y) - t0, h))
+        r = CompareResult(fit, _rms(y[t0:] - p[t0:]), len(y) - t0, h)
+        # The series the fit was computed from, for r.plot(); views of the data, not copies.
+        r._trace = {
+            "t": t_start + data.ts * np.arange(len(y)),
+            "y": y,
+            "yhat": np.asarray(p),
+            "horizon": h,
+            "name": yname,
+            "unit": unit,
+            "title": title,
+        }
+        fits.append(r)
     return fits[0] if len(fits) == 1 else fits
 
 
@@ -1162,6 +1224,19 @@ class ResidResult:
                 f"{', '.join(str(n) for n in self.n_outside_cross)}/{2 * self.max_lag + 1} lags outside -> {'pass' if self.independent else 'FAIL'}",
             ]
         )
+
+    def plot(self, ax: Any = None) -> Any:
+        """Auto-correlation and input cross-correlation with the confidence band (see
+        :func:`quadid.plot.resid`); two panels, returns their axes."""
+        from . import plot
+
+        return plot.draw(self, ax=ax)
+
+    def _repr_html_(self) -> str:
+        """The summary table (notebooks)."""
+        from .report import summary_html
+
+        return summary_html(self)
 
     def to_dict(self) -> Dict[str, Any]:
         return {

@@ -324,6 +324,19 @@ class FlightLog:
             "topics": [{k: v for k, v in r.items() if k != "fields"} for r in self.topic_info()],
         }
 
+    def plot(self, ax: Any = None) -> Any:
+        """Record times of each topic, dropouts and damage marked (see
+        :func:`quadid.plot.timeline`); returns the axes."""
+        from . import plot
+
+        return plot.draw(self, ax=ax)
+
+    def _repr_html_(self) -> str:
+        """The summary table (notebooks)."""
+        from .report import summary_html
+
+        return summary_html(self)
+
     def __repr__(self) -> str:
         return (
             f"FlightLog({self.format_name}, {self.duration:.1f} s, {len(self._topics)} topic instances, "

@@ -19,7 +19,7 @@ Importing quadid never imports matplotlib: this module is loaded on first use.
 from __future__ import annotations
 
 import math
-from typing import Any, List, Mapping, Optional, Sequence, Union
+from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Union
 
 import numpy as np
 
@@ -28,6 +28,13 @@ from .errors import InvalidParameterError, ShapeError
 
 __all__ = [
     "caption",
+    "draw",
+    "figures",
+    "register",
+    "kinds",
+    "has_figures",
+    "compare_result",
+    "peaks",
     "iddata",
     "compare",
     "resid",
@@ -175,7 +182,8 @@ def iddata(data: Any, ax: Any = None) -> Any:
 
 def compare(model: Any, data: Any, horizon: Optional[int] = None, ax: Any = None) -> Any:
     """Measured output against the model's simulation (``horizon=None``) or ``horizon``-step
-    prediction, with the fit % of :func:`quadid.compare` in the legend."""
+    prediction, with the fit % of :func:`quadid.compare` in the legend
+    (:func:`compare_result` of ``quadid.compare(model, data, horizon)``)."""
     from .data import IdData
     from .ident import PolyModel
     from .ident import compare as _compare
@@ -184,25 +192,7 @@ def compare(model: Any, data: Any, horizon: Optional[int] = None, ax: Any = None
         raise InvalidParameterError(f"model: expected a PolyModel, got {type(model).__name__}")
     if not isinstance(data, IdData):
         raise InvalidParameterError(f"data: expected an IdData, got {type(data).__name__}")
-    fits = _compare(model, data, horizon=horizon)
-    preds = model.predict(data, horizon=horizon)
-    fits = fits if isinstance(fits, list) else [fits]
-    preds = preds if isinstance(preds, list) else [preds]
-    (a,) = _axes(ax)
-    how = "simulated" if horizon is None else f"{int(horizon)}-step predicted"
-    yname = data.output_names[0]
-    for k, (y, p, t0, fit) in enumerate(zip(data._y, preds, data._t_start, fits)):
-        t = t0 + data.ts * np.arange(len(y))
-        tt, yy, pp = _thin(t, y, np.asarray(p))
-        a.plot(tt, yy, color="0.3", lw=0.9, label="measured" if k == 0 else None)
-        label = f"{how} (fit {float(fit):.2f} %)" if len(fits) == 1 else f"{how}, experiment {k + 1} (fit {float(fit):.2f} %)"
-        a.plot(tt, pp, color=f"C{k % 9 + 1}", lw=0.9, label=label)
-    a.set_xlabel("time [s]")
-    a.set_ylabel(f"{yname} [{_unit(data.units or {}, yname)}]")
-    a.set_title(f"{model.method.upper()} na={model.na} nb={model.nb} nk={model.nk}")
-    a.legend(loc="upper right", fontsize=8)
-    a.grid(alpha=0.3)
-    return _ret([a], "fit = 100 (1 - |y - yhat| / |y - mean(y)|) % over t >= t0 (MATLAB's compare convention).")
+    return compare_result(_compare(model, data, horizon=horizon), ax=ax)
 
 
 def resid(res: Any, ax: Any = None) -> Any:
@@ -777,3 +767,163 @@ def timeline(log: Any, topics: Optional[Sequence[str]] = None, ax: Any = None, m
     a.set_title(f"{len(rows)} topics, {len(log.dropouts)} dropout(s), {dmg}", fontsize=9)
     a.grid(alpha=0.3, axis="x")
     return _ret([a], "Each tick is one record; red spans are time the logger reported as lost (dropouts).")
+
+
+# -- compare results ------------------------------------------------------------------------
+
+
+def compare_result(res: Any, ax: Any = None) -> Any:
+    """Measured output and the simulated or predicted one of a :class:`~quadid.CompareResult`
+    (or of the list :func:`quadid.compare` returns for several experiments), the fit % in the
+    legend. The result carries the series it was computed from."""
+    from .ident import CompareResult
+
+    items = list(res) if isinstance(res, (list, tuple)) else [res]
+    if not items or not all(isinstance(r, CompareResult) for r in items):
+        raise InvalidParameterError(f"res: expected a CompareResult or a list of them, got {type(res).__name__}")
+    traces = [getattr(r, "_trace", None) for r in items]
+    if any(tr is None for tr in traces):
+        raise InvalidParameterError(
+            "res: this CompareResult carries no series (it was loaded or built by hand); draw plot.compare(model, data)"
+        )
+    (a,) = _axes(ax)
+    first = traces[0]
+    how = "simulated" if first["horizon"] is None else f"{int(first['horizon'])}-step predicted"
+    for k, (r, tr) in enumerate(zip(items, traces)):
+        tt, yy, pp = _thin(tr["t"], tr["y"], tr["yhat"])
+        a.plot(tt, yy, color="0.3", lw=0.9, label="measured" if k == 0 else None)
+        label = f"{how} (fit {float(r):.2f} %)" if len(items) == 1 else f"{how}, experiment {k + 1} (fit {float(r):.2f} %)"
+        a.plot(tt, pp, color=f"C{k % 9 + 1}", lw=0.9, label=label)
+    a.set_xlabel("time [s]")
+    a.set_ylabel(f"{first['name']} [{first['unit']}]")
+    a.set_title(first["title"])
+    a.legend(loc="upper right", fontsize=8)
+    a.grid(alpha=0.3)
+    return _ret([a], "fit = 100 (1 - |y - yhat| / |y - mean(y)|) % over t >= t0 (MATLAB's compare convention).")
+
+
+def peaks(res: Any, data: Any, ax: Any = None) -> Any:
+    """The spectrum ``data = (freqs, psd)`` a :class:`~quadid.vibration.PeaksResult` was found
+    in, its peaks marked (:func:`spectrum`)."""
+    if not isinstance(data, (list, tuple)) or len(data) != 2:
+        raise InvalidParameterError(
+            f"data: expected the spectrum (freqs, psd) the peaks were found in, got {type(data).__name__}"
+        )
+    return spectrum(data[0], data[1], peaks=res, ax=ax)
+
+
+# -- dispatch: the figures of each kind of result ---------------------------------------------
+#
+# A kind of result is a class, named "module.Class" (base classes count), or the "kind" of a
+# saved JSON dict. Each kind has an ordered list of figure functions: fn(result, ax=None) or,
+# registered with data=True, fn(result, data, ax=None) for figures that need what the result
+# does not hold (the raw samples of a calibration, the validation data of a model). A result's
+# ``plot(ax=None)`` method draws the first figure that needs no data (:func:`draw`); a report
+# section draws every figure it has the data for (:func:`figures`). Adding a kind of result is
+# one figure function and one ``register`` call.
+
+
+class _Figure:
+    __slots__ = ("fn", "data")
+
+    def __init__(self, fn: Callable[..., Any], data: bool) -> None:
+        self.fn, self.data = fn, data
+
+
+_FIGURES: Dict[str, List[_Figure]] = {}
+
+
+def register(name: str, fn: Callable[..., Any], data: bool = False) -> None:
+    """Adds ``fn`` to the figures of results of class ``name`` (``"quadid.ident.PolyModel"``:
+    the class's module and qualified name) or of saved JSON ``kind`` ``name``. ``fn(result,
+    ax=None)`` draws and returns its axes; with ``data=True`` it is ``fn(result, data,
+    ax=None)`` and is drawn only where data are given. Registering the same function again for
+    the same name moves it to the end instead of drawing it twice."""
+    if not isinstance(name, str) or not name:
+        raise InvalidParameterError(f"name = {name!r}: expected a class name such as 'quadid.ident.PolyModel' or a kind")
+    if not callable(fn):
+        raise InvalidParameterError(f"fn = {fn!r}: must be callable")
+    if not isinstance(data, bool):
+        raise InvalidParameterError(f"data = {data!r}: expected True or False")
+    lst = [f for f in _FIGURES.get(name, []) if f.fn is not fn]
+    lst.append(_Figure(fn, data))
+    _FIGURES[name] = lst
+
+
+def kinds() -> List[str]:
+    """The names (classes and JSON kinds) that have registered figures, sorted."""
+    return sorted(_FIGURES)
+
+
+def _registered(obj: Any) -> List[_Figure]:
+    if isinstance(obj, Mapping) and isinstance(obj.get("kind"), str) and obj["kind"] in _FIGURES:
+        return _FIGURES[obj["kind"]]
+    for cls in type(obj).__mro__:
+        lst = _FIGURES.get(f"{cls.__module__}.{cls.__qualname__}")
+        if lst:
+            return lst
+    return []
+
+
+def has_figures(obj: Any) -> bool:
+    """Whether ``obj``'s kind has registered figures."""
+    return bool(_registered(obj))
+
+
+def draw(obj: Any, ax: Any = None) -> Any:
+    """The default figure of ``obj`` (the first registered one that needs no data); returns its
+    axes. This is what every result's ``plot(ax=None)`` method calls."""
+    for f in _registered(obj):
+        if not f.data:
+            return f.fn(obj, ax=ax)
+    what = "needs data besides the result (see its plot method)" if _registered(obj) else "has no registered figure"
+    raise InvalidParameterError(f"obj: a {type(obj).__name__} {what}")
+
+
+def figures(obj: Any, data: Any = None) -> List[Any]:
+    """Every registered figure of ``obj`` (new figures; their axes), those that need data only
+    when ``data`` is given, in registration order."""
+    out = []
+    for f in _registered(obj):
+        if f.data:
+            if data is not None:
+                out.append(f.fn(obj, data, ax=None))
+        else:
+            out.append(f.fn(obj, ax=None))
+    return out
+
+
+def _sweep_best_poles(sw: Any, ax: Any = None) -> Any:
+    return poles(sw.best, ax=ax)
+
+
+def _model_compare(model: Any, data: Any, ax: Any = None) -> Any:
+    return compare(model, data, ax=ax)
+
+
+for _name, _fn, _data in (
+    ("quadid.data.IdData", iddata, False),
+    ("quadid.ident.PolyModel", _model_compare, True),
+    ("quadid.ident.PolyModel", poles, False),
+    ("quadid.ident.SweepResult", sweep, False),
+    ("quadid.ident.SweepResult", _sweep_best_poles, False),
+    ("quadid.ident.ResidResult", resid, False),
+    ("quadid.ident.CompareResult", compare_result, False),
+    ("quadid.calib.AccelCalibration", calibration, True),
+    ("quadid.calib.MagCalibration", calibration, True),
+    ("quadid.calib.MagCalibration", ellipsoid, True),
+    ("quadid.vibration.StrengthResult", strength, False),
+    ("quadid.vibration.BalanceReport", balance, False),
+    ("quadid.vibration.PeaksResult", peaks, True),
+    ("quadid.vibration.BinnedSpectrogram", binned_spectrogram, False),
+    ("quadid.tune.CascadeResponse", response, False),
+    ("quadid.tune.TuneResult", convergence, False),
+    ("quadid.tune.LqrResult", poles, False),
+    ("quadid.greybox.TestBedResult", test_bed, False),
+    ("quadid.greybox.CoefficientFit", coefficient_fit, False),
+    ("quadid.quadsim.Experiment", experiment, False),
+    ("quadid.sim.RigRun", rig_run, False),
+    ("quadid.filters.CutoffProposal", cutoff, False),
+    ("quadid.logs.FlightLog", timeline, False),
+):
+    register(_name, _fn, data=_data)

@@ -8,8 +8,11 @@ it means) and its text summary; a provenance block at the end records the quadid
 versions of the numeric libraries, a SHA-256 of every result and data set, the settings and the
 seeds. The file is written atomically (:func:`quadid.io.write_text_atomic`).
 
-Sections are built by handlers registered per result class (:func:`register_section`), so a new
-kind of result joins the reports with one call.
+A section draws the figures :mod:`quadid.plot` registers for the result's kind
+(:func:`quadid.plot.register`), lists the result's own ``warnings`` and tabulates its
+``to_dict()``; a handler registered per result class (:func:`register_section`) adds warnings
+in plain words and rows of its own. A new kind of result joins the reports with its figure's
+registration alone.
 """
 
 from __future__ import annotations
@@ -138,10 +141,23 @@ def _to_dict(obj: Any) -> Optional[Dict[str, Any]]:
     return None
 
 
+def _summary_dict(obj: Any) -> Optional[Dict[str, Any]]:
+    # to_dict() first; a result that is not saved (a flight log) has its summary() as plain data.
+    d = _to_dict(obj)
+    if d is None and callable(getattr(obj, "summary", None)):
+        try:
+            sm = obj.summary()
+        except (QuadidError, TypeError):
+            return None
+        d = dict(sm) if isinstance(sm, Mapping) else None
+    return d
+
+
 def summary_rows(obj: Any) -> List[Tuple[str, str]]:
     """The (name, formatted value) rows of ``obj``'s summary table: the short entries of its
-    ``to_dict()`` (numbers, flags, names and lists of up to 12 numbers), schema and kind left out."""
-    d = _to_dict(obj)
+    ``to_dict()`` (or ``summary()`` dict: numbers, flags, names and lists of up to 12 numbers),
+    the schema left out."""
+    d = _summary_dict(obj)
     rows: List[Tuple[str, str]] = []
     if d is None:
         if isinstance(obj, float):
@@ -175,25 +191,19 @@ def summary_html(obj: Any) -> str:
 
 
 # -- handlers ---------------------------------------------------------------------------------
+#
+# A section's figures come from quadid.plot's registry (plot.figures: every figure registered
+# for the result's kind, those that need data when the section has data); its warnings from the
+# result's own ``warnings`` (a list of str) when it has them; its table from its to_dict() (or
+# summary() dict). A section handler adds what those cannot say: warnings in plain words, rows of
+# its own, or (a "figures" entry) figures that replace the registered ones. A new kind of result
+# therefore appears in reports as soon as it has a registered figure (quadid.plot.register).
 
 
 def _p() -> Any:
     from . import plot
 
     return plot
-
-
-def _h_iddata(s: Section) -> Dict[str, Any]:
-    return {"figures": [_p().iddata(s.obj)]}
-
-
-def _h_model(s: Section) -> Dict[str, Any]:
-    from .data import IdData
-
-    figs = [_p().poles(s.obj)]
-    if isinstance(s.data, IdData):
-        figs.insert(0, _p().compare(s.obj, s.data))
-    return {"figures": figs, "warnings": list(s.obj.warnings)}
 
 
 def _h_sweep(s: Section) -> Dict[str, Any]:
@@ -206,7 +216,7 @@ def _h_sweep(s: Section) -> Dict[str, Any]:
         )
     r = sw.best_row
     table = [("chosen structure", f"na={r['na']} nb={r['nb']} nk={r['nk']}"), ("structures", len(sw.table))]
-    return {"figures": [_p().sweep(sw), _p().poles(sw.best)], "warnings": warn + list(sw.best.warnings), "table": table}
+    return {"warnings": warn + list(sw.best.warnings), "table": table}
 
 
 def _h_resid(s: Section) -> Dict[str, Any]:
@@ -224,16 +234,18 @@ def _h_resid(s: Section) -> Dict[str, Any]:
             "depend on the input, so the input-output dynamics are not fully captured (or the data were taken in "
             "closed loop, where feedback correlates input and noise)"
         )
-    return {"figures": [_p().resid(r)], "warnings": warn, "table": [("verdict", r.verdict)]}
+    return {"warnings": warn, "table": [("verdict", r.verdict)]}
 
 
 def _h_compare(s: Section) -> Dict[str, Any]:
-    return {"table": [("description", s.obj.describe())]}
+    out: Dict[str, Any] = {"table": [("description", s.obj.describe())]}
+    if getattr(s.obj, "_trace", None) is None:
+        out["figures"] = []  # a loaded fit carries no series: its section is the table alone
+    return out
 
 
 def _h_cal(s: Section) -> Dict[str, Any]:
     c = s.obj
-    figs: List[Any] = []
     warn = []
     if not getattr(c, "converged", True):
         warn.append(f"the calibration fit did not converge ({getattr(c, 'termination', '')}); do not use it")
@@ -242,15 +254,7 @@ def _h_cal(s: Section) -> Dict[str, Any]:
             f"only {100 * c.coverage:.0f} % of the sphere of directions was visited: the ellipsoid is poorly constrained "
             "in the missing directions; rotate the sensor through more orientations"
         )
-    if s.data is not None:
-        figs.append(_p().calibration(c, s.data))
-        if type(c).__name__ == "MagCalibration":
-            figs.append(_p().ellipsoid(c, s.data))
-    return {"figures": figs, "warnings": warn}
-
-
-def _h_strength(s: Section) -> Dict[str, Any]:
-    return {"figures": [_p().strength(s.obj)]}
+    return {"warnings": warn}
 
 
 def _h_balance(s: Section) -> Dict[str, Any]:
@@ -261,23 +265,12 @@ def _h_balance(s: Section) -> Dict[str, Any]:
         for m in b.motors
         if math.isfinite(ch[m]) and ch[m] > 0
     ]
-    return {"figures": [_p().balance(b)], "warnings": warn}
-
-
-def _h_peaks(s: Section) -> Dict[str, Any]:
-    figs = []
-    if isinstance(s.data, (tuple, list)) and len(s.data) == 2:
-        figs.append(_p().spectrum(s.data[0], s.data[1], peaks=s.obj))
-    return {"figures": figs}
-
-
-def _h_binned(s: Section) -> Dict[str, Any]:
-    return {"figures": [_p().binned_spectrogram(s.obj)]}
+    return {"warnings": warn}
 
 
 def _h_response(s: Section) -> Dict[str, Any]:
     warn = [] if s.obj.stable else [f"the closed loop is unstable (largest pole radius {s.obj.max_pole_radius:.4f})"]
-    return {"figures": [_p().response(s.obj)], "warnings": warn}
+    return {"warnings": warn}
 
 
 def _h_tune(s: Section) -> Dict[str, Any]:
@@ -296,31 +289,22 @@ def _h_tune(s: Section) -> Dict[str, Any]:
 
 
 def _h_lqr(s: Section) -> Dict[str, Any]:
-    return {"figures": [_p().poles(s.obj)], "table": [("K", _fmt(np.asarray(s.obj.K)))]}
-
-
-def _h_testbed(s: Section) -> Dict[str, Any]:
-    return {"figures": [_p().test_bed(s.obj)]}
-
-
-def _h_coef(s: Section) -> Dict[str, Any]:
-    return {"figures": [_p().coefficient_fit(s.obj)]}
+    return {"table": [("K", _fmt(np.asarray(s.obj.K)))]}
 
 
 def _h_experiment(s: Section) -> Dict[str, Any]:
-    if "t" not in s.obj.data:
-        return {}
-    return {"figures": [_p().experiment(s.obj)]}
+    # An experiment without a time axis (a static session) has no time-series figure.
+    return {} if "t" in s.obj.data else {"figures": []}
 
 
 def _h_rig(s: Section) -> Dict[str, Any]:
-    return {"figures": [_p().rig_run(s.obj)], "table": [("samples", len(s.obj["reference"])), ("seed", s.obj.get("seed"))]}
+    return {"table": [("samples", len(s.obj["reference"])), ("seed", s.obj.get("seed"))]}
 
 
 def _h_cutoff(s: Section) -> Dict[str, Any]:
     c = s.obj
     warn = [] if c.satisfied else [f"the proposed cut-off {c.cutoff:.3g} Hz is above Nyquist ({c.fs / 2:g} Hz): sample faster"]
-    return {"figures": [_p().cutoff(c)], "warnings": warn}
+    return {"warnings": warn}
 
 
 def _h_log(s: Section) -> Dict[str, Any]:
@@ -333,29 +317,20 @@ def _h_log(s: Section) -> Dict[str, Any]:
         warn.append(f"the logger reported {len(lg.dropouts)} dropout(s), {lost:.3f} s of data lost")
     if not lg.complete:
         warn.append("the log is incomplete (the file ends inside a record)")
-    sm = lg.summary()
-    table = [(k, _fmt(v)) for k, v in sm.items() if k not in ("topics", "damage")]
-    return {"figures": [_p().timeline(lg)], "warnings": warn, "table": table}
+    return {"warnings": warn}
 
 
 for _name, _h in (
-    ("quadid.data.IdData", _h_iddata),
-    ("quadid.ident.PolyModel", _h_model),
     ("quadid.ident.SweepResult", _h_sweep),
     ("quadid.ident.ResidResult", _h_resid),
     ("quadid.ident.CompareResult", _h_compare),
     ("quadid.calib.AccelCalibration", _h_cal),
     ("quadid.calib.MagCalibration", _h_cal),
     ("quadid.calib.GyroCalibration", _h_cal),
-    ("quadid.vibration.StrengthResult", _h_strength),
     ("quadid.vibration.BalanceReport", _h_balance),
-    ("quadid.vibration.PeaksResult", _h_peaks),
-    ("quadid.vibration.BinnedSpectrogram", _h_binned),
     ("quadid.tune.CascadeResponse", _h_response),
     ("quadid.tune.TuneResult", _h_tune),
     ("quadid.tune.LqrResult", _h_lqr),
-    ("quadid.greybox.TestBedResult", _h_testbed),
-    ("quadid.greybox.CoefficientFit", _h_coef),
     ("quadid.quadsim.Experiment", _h_experiment),
     ("quadid.sim.RigRun", _h_rig),
     ("quadid.filters.CutoffProposal", _h_cutoff),
@@ -480,7 +455,13 @@ def _check_section(s: Section, k: int) -> None:
         raise InvalidParameterError(f"results[{k}].grid: expected rows of {len(s.grid[0])} values (the header's length)")
     if s.obj is None and not s.figures and not s.table and not s.text and not s.grid:
         raise InvalidParameterError(f"results[{k}]: nothing to report (no result, figure, table or text)")
-    if s.obj is not None and _handler(s.obj) is None and _to_dict(s.obj) is None and not isinstance(s.obj, float):
+    if (
+        s.obj is not None
+        and _handler(s.obj) is None
+        and _to_dict(s.obj) is None
+        and not isinstance(s.obj, float)
+        and not _p().has_figures(s.obj)
+    ):
         raise InvalidParameterError(
             f"results[{k}]: cannot report a {type(s.obj).__name__} (no registered section handler and no to_dict())"
         )
@@ -495,7 +476,12 @@ def _section_html(s: Section, k: int, prov: Dict[str, Any]) -> str:
     extra: Dict[str, Any] = {}
     h = _handler(obj) if obj is not None else None
     if h is not None:
-        extra = h(s) or {}
+        extra = dict(h(s) or {})
+    if obj is not None and "figures" not in extra:
+        extra["figures"] = _p().figures(obj, s.data) if _p().has_figures(obj) else []
+    if obj is not None and "warnings" not in extra:
+        own = getattr(obj, "warnings", None)
+        extra["warnings"] = list(own) if isinstance(own, list) and all(isinstance(w, str) for w in own) else []
     rows = list(s.table) + list(extra.get("table", []))
     if obj is not None:
         rows += summary_rows(obj)

@@ -32,7 +32,7 @@ import numpy as np
 
 from .errors import InvalidParameterError, PathError, QuadidWarning
 
-__all__ = ["Row", "Context", "Entry", "register", "entries", "run", "format_table", "cli_main", "TS"]
+__all__ = ["Row", "Context", "Entry", "register", "entries", "pending", "PENDING", "run", "format_table", "cli_main", "TS"]
 
 TS = 0.004  # 250 Hz, the thesis' loop rate
 
@@ -142,6 +142,30 @@ def register(key: str, title: str, compute: Callable[[Context], Tuple[List[Row],
 def entries() -> List[Entry]:
     """The registered results in registration order."""
     return list(_ENTRIES.values())
+
+
+#: chapter-5 results quadid cannot compute yet: key -> (title, the thesis' numbers, what it needs).
+#: Each is listed in the table, the JSON and the report, and leaves this list when its method lands
+#: and its entry is registered.
+PENDING: Dict[str, Tuple[str, str, str]] = {
+    "5.7.3": (
+        "ANFIS input selection (§5.7.3)",
+        "sequential forward search over u(k-1..k-6), y(k-1..k-4) picks [y(k-1), y(k-2), u(k-1)], 2 Gaussian MFs each, "
+        "8 rules; RMSE training 1.4977, checking 1.5074",
+        "the ANFIS model (quadid.anfis: hybrid learning and forward input search)",
+    ),
+    "5.15-pem": (
+        "Identification comparison, prediction-error rows (Table 5.15)",
+        "fit % PRBS / square / training: ARMAX4342 57.38 / 79.18 / 98.27, ARMAX3331 62.09 / 75.2 / 98.23, "
+        "BJ23221 58.33 / 65.25 / 98.09",
+        "the prediction-error models (quadid.armax, quadid.bj) and compare_models",
+    ),
+}
+
+
+def pending() -> List[Dict[str, str]]:
+    """The chapter-5 results not computed yet (:data:`PENDING` less any registered since)."""
+    return [{"key": k, "title": t, "thesis": th, "needs": need} for k, (t, th, need) in PENDING.items() if k not in _ENTRIES]
 
 
 # -- the thesis' numbers (THESIS.md; chapter 5 of the thesis) ----------------------------------
@@ -495,6 +519,7 @@ def run(seed: int = 2024, only: Optional[Sequence[str]] = None) -> Dict[str, Any
         "agree": agree,
         "seconds": time.perf_counter() - t_all,
         "results": results,
+        "pending": pending(),
         "objects": objects,
     }
 
@@ -530,6 +555,10 @@ def format_table(summary: Dict[str, Any]) -> str:
         if r["note"]:
             lines.append(f"  ({r['note']})")
         lines.append("")
+    for p in summary.get("pending", []):
+        lines.append(f"{p['key']}  {p['title']}: not computed yet, needs {p['needs']}")
+        lines.append(f"  thesis: {p['thesis']}")
+        lines.append("")
     lines.append(f"{summary['agree']} of {summary['rows']} numbers in their accepted range, {summary['seconds']:.1f} s")
     return "\n".join(lines)
 
@@ -560,6 +589,10 @@ def _sections(summary: Dict[str, Any]) -> List[Any]:
         out.append(Section(title=f"{r['key']} {r['title']}", grid=grid, warnings=warn, text=r["note"]))
         for obj in summary["objects"].get(r["key"], []):
             out.append(obj if isinstance(obj, Section) else Section(obj, title=f"{r['key']}: {type(obj).__name__}"))
+    pend = summary.get("pending", [])
+    if pend:
+        grid = [["result", "thesis", "needs"]] + [[f"{p['key']} {p['title']}", p["thesis"], p["needs"]] for p in pend]
+        out.append(Section(title="Not computed yet", grid=grid, text="These results join when the methods they need land."))
     return out
 
 
