@@ -781,8 +781,8 @@ def compare_result(res: Any, ax: Any = None) -> Any:
     items = list(res) if isinstance(res, (list, tuple)) else [res]
     if not items or not all(isinstance(r, CompareResult) for r in items):
         raise InvalidParameterError(f"res: expected a CompareResult or a list of them, got {type(res).__name__}")
-    traces = [getattr(r, "_trace", None) for r in items]
-    if any(tr is None for tr in traces):
+    traces: List[Dict[str, Any]] = [r._trace for r in items if r._trace is not None]
+    if len(traces) != len(items):
         raise InvalidParameterError(
             "res: this CompareResult carries no series (it was loaded or built by hand); draw plot.compare(model, data)"
         )
