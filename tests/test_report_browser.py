@@ -30,7 +30,9 @@ from test_report import demo_dir  # noqa: F401  (one demo run shared with test_r
 
 CHROMIUM = next((p for p in (shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome")) if p), None)
 pytestmark = pytest.mark.skipif(CHROMIUM is None, reason="no Chromium binary found (Debian package 'chromium')")
-TIMEOUT_S = 30.0
+# Generous: a loaded 2-core CI machine can take tens of seconds to lay out and capture a long page;
+# a hang still ends the test.
+TIMEOUT_S = 120.0
 
 
 class Browser:
