@@ -492,17 +492,6 @@ class PolyModel:
             f"{self.output_name!r} <- {self.input_names!r}{stats})"
         )
 
-    def to_control(self) -> Any:
-        """A python-control discrete TransferFunction ``B(z)/A(z)`` (MISO: one column per input)."""
-        import control
-
-        L = max(len(self.a), self._b.shape[1])
-        den = list(np.pad(self.a, (0, L - len(self.a))))
-        nums = [list(np.pad(r, (0, L - len(r)))) for r in self._b]
-        if self.n_inputs == 1:
-            return control.tf(nums[0], den, self.ts)
-        return control.tf([nums], [[den] * self.n_inputs], self.ts)
-
     def to_dict(self) -> Dict[str, Any]:
         return {
             "schema": "quadid/1",
@@ -566,6 +555,38 @@ class PolyModel:
             output_name=d.get("output_name", "y"),
             info=d.get("info"),
         )
+
+    # -- frequency domain -----------------------------------------------------------------
+    def freqresp(self, w: Any = None, *, mc: Optional[int] = None, seed: int = 0) -> "FrequencyResponse":
+        """Response per input on ``w`` (rad/s) with first-order bands; see :func:`freqresp`."""
+        return freqresp(self, w, mc=mc, seed=seed)
+
+    def bode(self, w: Any = None, k: float = 3.0) -> Dict[str, Any]:
+        """Bode data with ``+-k`` sd bands; see :meth:`FrequencyResponse.bode`."""
+        return freqresp(self, w).bode(k)
+
+    def margins(self, controller: Any = 1.0, input: int = 0) -> Dict[str, Any]:
+        """Gain and phase margins of the negative-feedback loop ``L = C G_i`` with ``controller``
+        a gain or a discrete control.TransferFunction at ``ts``: ``w_gain_crossover`` (rad/s,
+        the first ``|L| = 1``), ``phase_margin_deg``, ``w_phase_crossover`` (the first
+        ``arg L = -180 deg``), ``gain_margin`` and ``gain_margin_db``; ``None`` where the crossing
+        does not exist. ``all_gain_crossovers`` / ``all_phase_crossovers`` list every crossing
+        found on a 4000-point log grid over five decades below the Nyquist frequency."""
+        return _margins(self, controller, input)
+
+    def crossover(self, input: int = 0) -> Optional[float]:
+        """First frequency (rad/s) where ``|G_i| = 1`` (0 dB), ``None`` if there is none."""
+        return _margins(self, 1.0, input)["w_gain_crossover"]
+
+    def to_control(self) -> Any:
+        """A python-control discrete TransferFunction ``B(z)/(A(z) F(z))`` (``dt = ts``; MISO: one
+        column per input)."""
+        return _to_control(self)
+
+    def d2c(self, method: str = "zoh", input: int = 0) -> Any:
+        """Continuous transfer function of input ``input``; see :func:`c2d` for the inverse and
+        ``_d2c`` for the methods (``"zoh"``, ``"tustin"``)."""
+        return _d2c(self, method, input)
 
 
 def _build_model(fit: Dict[str, Any], data: IdData, na: int, nb: List[int], nk: List[int], method: str) -> PolyModel:
@@ -1261,3 +1282,1143 @@ def excitation_order(u: Any, max_order: Optional[int] = None) -> int:
     x = as_float_array(u, "u", ndim=1, min_len=1)
     mo = None if max_order is None else _order(max_order, "max_order", MAX_ORDER)
     return int(_core.excitation_order(x, mo))
+
+
+# -- frequency domain -------------------------------------------------------------------------
+# Responses of identified models with their uncertainty, non-parametric estimates from data,
+# continuous/discrete conversion, loop margins and the model-comparison table. Frequencies are
+# in rad/s throughout (``w``); the core works in rad/sample (``w * ts``).
+
+#: Largest number of frequencies of one evaluation (the core's limit).
+MAX_FREQS = 1_000_000
+
+#: Largest number of Monte Carlo draws of :meth:`PolyModel.freqresp`.
+MAX_DRAWS = 100_000
+
+#: Coefficients below this fraction of a polynomial's largest one are dropped at its leading end
+#: by :func:`c2d` and :meth:`PolyModel.d2c` (rounding left by a zero at z = -1 or a delay).
+POLY_RTOL = 1e-12
+
+
+def _freq_grid(w: Any, ts: float) -> np.ndarray:
+    """The grid in rad/s: ``None`` gives 200 log-spaced points from 1e-3 of the Nyquist
+    frequency ``pi / ts`` to it; otherwise 0 <= w <= pi / ts (1-D, finite)."""
+    nyq = math.pi / ts
+    if w is None:
+        return np.logspace(math.log10(nyq) - 3.0, math.log10(nyq), 200)
+    arr = as_float_array(w, "w", ndim=1, min_len=1)
+    if arr.size > MAX_FREQS:
+        err = ResourceLimitError(f"w: {arr.size} frequencies, at most {MAX_FREQS} are supported")
+        err.what, err.requested, err.limit = "w", arr.size, MAX_FREQS
+        raise err
+    if float(arr.min()) < 0.0 or float(arr.max()) > nyq * (1.0 + 1e-12):
+        raise InvalidParameterError(
+            f"w: frequencies must lie in [0, pi/ts] = [0, {nyq:.6g}] rad/s, got {arr.min():.6g}..{arr.max():.6g}"
+        )
+    return arr
+
+
+def _norm_w(w: np.ndarray, ts: float) -> np.ndarray:
+    return np.ascontiguousarray(np.minimum(w * ts, math.pi))
+
+
+def _model_parts(model: "PolyModel") -> Dict[str, Any]:
+    """The polynomials of ``G_i = B_i / (A F_i)`` and where their coefficients sit in
+    ``model.params`` (order a, b, c, d, f); a model without ``f`` has ``F_i = 1``."""
+    na = model.na
+    nbl, nkl = list(model._nb), list(model._nk)
+    b_off, off = [], na
+    for n in nbl:
+        b_off.append(off)
+        off += n
+    for name in ("c", "d"):
+        poly = getattr(model, name, None)
+        if poly is not None:
+            off += max(len(np.atleast_1d(poly)) - 1, 0)
+    f = getattr(model, "f", None)
+    if f is None:
+        f_rows = [np.ones(1) for _ in nbl]
+        f_off = [off] * len(nbl)
+    else:
+        f2 = np.atleast_2d(np.asarray(f, dtype=float))
+        nf = getattr(model, "nf", None)
+        if nf is None:
+            nfl = [f2.shape[1] - 1] * f2.shape[0]
+        else:
+            nfl = [int(v) for v in (nf if isinstance(nf, (list, tuple, np.ndarray)) else [nf] * f2.shape[0])]
+        f_rows, f_off = [], []
+        for i, n in enumerate(nfl):
+            f_rows.append(np.ascontiguousarray(f2[i, : n + 1]))
+            f_off.append(off)
+            off += n
+    return {
+        "a": np.ascontiguousarray(model.a, dtype=float),
+        "b": [np.ascontiguousarray(r, dtype=float) for r in model._b],
+        "nb": nbl,
+        "nk": nkl,
+        "f": f_rows,
+        "b_offset": b_off,
+        "f_offset": f_off,
+        "n_params": off,
+    }
+
+
+def _complex_rows(d: Dict[str, Any], key: str) -> np.ndarray:
+    return np.asarray(d[f"{key}_re"]) + 1j * np.asarray(d[f"{key}_im"])
+
+
+def _check_complex(x: Any, name: str, shape: Optional[Tuple[int, ...]] = None) -> np.ndarray:
+    try:
+        arr = np.array(x)
+    except Exception:
+        raise InvalidParameterError(f"{name}: expected a numeric array") from None
+    if arr.dtype.kind not in "fciu" or arr.dtype == bool:
+        raise InvalidParameterError(f"{name}: expected a numeric array, got dtype {arr.dtype}")
+    arr = arr.astype(complex)
+    if arr.ndim == 1:
+        arr = arr[None, :]
+    if arr.ndim != 2 or arr.size == 0:
+        raise ShapeError(f"{name}: expected shape (n_w,) or (n_inputs, n_w), got {np.shape(x)}")
+    if shape is not None and arr.shape != shape:
+        raise ShapeError(f"{name}: expected shape {shape}, got {arr.shape}")
+    if np.isinf(arr.real).any() or np.isinf(arr.imag).any():
+        raise InvalidParameterError(f"{name} must be finite (NaN where not known)")
+    if np.nanmax(np.abs(arr), initial=0.0) > MAX_ABS:
+        raise InvalidParameterError(f"{name}: magnitudes beyond {MAX_ABS:g} (MAX_ABS) are refused")
+    return arr
+
+
+def _check_real_rows(x: Any, name: str, shape: Tuple[int, ...]) -> np.ndarray:
+    arr = as_float_array(x, name, finite=False)
+    if arr.ndim == 1 and len(shape) == 2 and shape[0] == 1:
+        arr = arr[None, :]
+    if arr.shape != shape:
+        raise ShapeError(f"{name}: expected shape {shape}, got {arr.shape}")
+    if np.isinf(arr).any():
+        raise InvalidParameterError(f"{name} must be finite (NaN where not known)")
+    if (arr < 0).any():
+        raise InvalidParameterError(f"{name}: standard deviations must be >= 0")
+    return arr
+
+
+def _unwrap(ph: np.ndarray) -> np.ndarray:
+    """Phase unwrapped along the grid, NaN entries skipped."""
+    out = np.full(ph.shape, np.nan)
+    for i in range(ph.shape[0]):
+        ok = np.isfinite(ph[i])
+        if ok.any():
+            out[i, ok] = np.unwrap(ph[i, ok])
+    return out
+
+
+def _nan_list(a: np.ndarray) -> Any:
+    return [None if not math.isfinite(v) else float(v) for v in a.reshape(-1)] if a.ndim == 1 else [_nan_list(r) for r in a]
+
+
+def _from_nan_list(v: Any, name: str) -> Any:
+    if v is None:
+        return None
+    if not isinstance(v, list):
+        raise InvalidParameterError(f"{name}: expected a list of numbers (null for not known)")
+    return np.array(
+        [[np.nan if x is None else x for x in r] if isinstance(r, list) else (np.nan if r is None else r) for r in v], dtype=float
+    )
+
+
+class FrequencyResponse:
+    """A frequency response with its uncertainty, from a model or estimated from data.
+
+    ``w`` (n_w,) in rad/s; ``response`` complex, one row per input (1-D for one input);
+    ``sd`` the standard deviation of the complex estimate ``sqrt(E|G - G0|^2)``; ``sd_mag``
+    (units of G) and ``sd_phase`` (rad) those of ``|G|`` and ``arg G``. For a model they come
+    from the parameter covariance by first-order propagation (NaN when the covariance is not
+    known); for the non-parametric estimates the error is taken as circular complex Gaussian,
+    ``sd_mag = sd / sqrt 2`` and ``sd_phase = sd / (sqrt 2 |G|)``. ``coherence`` (0..1) and
+    ``noise_spectrum`` (units of y^2 per rad/sample) come with the estimates from data.
+    Frequencies where the input carried no power hold NaN (``valid`` is False there).
+    ``method`` says where it came from (``model``, ``spa``, ``etfe``, ``h1``, ``indirect``);
+    ``mc_sd_mag`` / ``mc_sd_phase`` hold a Monte Carlo check when one was asked for.
+    """
+
+    def __init__(
+        self,
+        w: Any,
+        response: Any,
+        ts: float,
+        *,
+        method: str = "model",
+        sd: Any = None,
+        sd_mag: Any = None,
+        sd_phase: Any = None,
+        coherence: Any = None,
+        noise_spectrum: Any = None,
+        mc_sd_mag: Any = None,
+        mc_sd_phase: Any = None,
+        input_names: Optional[Sequence[str]] = None,
+        output_name: str = "y",
+        info: Optional[Dict[str, Any]] = None,
+    ) -> None:
+        self.ts = positive(ts, "ts")
+        self.w = as_float_array(w, "w", ndim=1, min_len=1)
+        if (self.w < 0).any():
+            raise InvalidParameterError("w: frequencies must be >= 0 rad/s")
+        nw = self.w.size
+        g = _check_complex(response, "response")
+        if g.shape[1] != nw:
+            raise ShapeError(f"response: {g.shape[1]} frequencies for {nw} values of w")
+        self._g = g
+        shape = g.shape
+        if not isinstance(method, str) or method not in ("model", "spa", "etfe", "h1", "indirect"):
+            raise InvalidParameterError(f"method = {method!r}: must be one of 'model', 'spa', 'etfe', 'h1', 'indirect'")
+        self.method = method
+        nan = np.full(shape, np.nan)
+        self._sd = nan.copy() if sd is None else _check_real_rows(sd, "sd", shape)
+        mag = np.abs(g)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            self._sd_mag = self._sd / math.sqrt(2.0) if sd_mag is None else _check_real_rows(sd_mag, "sd_mag", shape)
+            if sd_phase is None:
+                self._sd_phase = np.where(mag > 0, self._sd / (math.sqrt(2.0) * np.where(mag > 0, mag, 1.0)), np.nan)
+            else:
+                self._sd_phase = _check_real_rows(sd_phase, "sd_phase", shape)
+        if sd is None and sd_mag is not None:
+            with np.errstate(invalid="ignore"):
+                self._sd = math.sqrt(2.0) * self._sd_mag
+        self.coherence = None if coherence is None else _check_real_rows(coherence, "coherence", (1, nw))[0]
+        if self.coherence is not None and (self.coherence > 1.0 + 1e-12).any():
+            raise InvalidParameterError("coherence must lie in [0, 1]")
+        self.noise_spectrum = None if noise_spectrum is None else _check_real_rows(noise_spectrum, "noise_spectrum", (1, nw))[0]
+        self._mc_sd_mag = None if mc_sd_mag is None else _check_real_rows(mc_sd_mag, "mc_sd_mag", shape)
+        self._mc_sd_phase = None if mc_sd_phase is None else _check_real_rows(mc_sd_phase, "mc_sd_phase", shape)
+        nu = shape[0]
+        if input_names is None:
+            self.input_names = [f"u{i}" for i in range(nu)]
+        else:
+            if isinstance(input_names, str) or not isinstance(input_names, (list, tuple)):
+                raise InvalidParameterError(f"input_names = {input_names!r}: expected a list of {nu} names")
+            names = list(input_names)
+            if len(names) != nu or not all(isinstance(x, str) and x for x in names):
+                raise ShapeError(f"input_names: {nu} non-empty strings expected, got {names!r}")
+            self.input_names = names
+        if not isinstance(output_name, str) or not output_name:
+            raise InvalidParameterError(f"output_name = {output_name!r}: must be a non-empty string")
+        self.output_name = output_name
+        if info is not None and not isinstance(info, dict):
+            raise InvalidParameterError(f"info = {info!r}: must be a dict")
+        self.info: Dict[str, Any] = dict(info or {})
+
+    def _out(self, a: Optional[np.ndarray]) -> Any:
+        if a is None:
+            return None
+        return a[0].copy() if a.shape[0] == 1 else a.copy()
+
+    @property
+    def n_inputs(self) -> int:
+        return int(self._g.shape[0])
+
+    @property
+    def response(self) -> np.ndarray:
+        return self._out(self._g)
+
+    @property
+    def sd(self) -> np.ndarray:
+        return self._out(self._sd)
+
+    @property
+    def sd_mag(self) -> np.ndarray:
+        return self._out(self._sd_mag)
+
+    @property
+    def sd_phase(self) -> np.ndarray:
+        return self._out(self._sd_phase)
+
+    @property
+    def mc_sd_mag(self) -> Optional[np.ndarray]:
+        return self._out(self._mc_sd_mag)
+
+    @property
+    def mc_sd_phase(self) -> Optional[np.ndarray]:
+        return self._out(self._mc_sd_phase)
+
+    @property
+    def valid(self) -> np.ndarray:
+        """True where the estimate exists (the input carried power there)."""
+        return self._out(np.isfinite(self._g.real) & np.isfinite(self._g.imag))
+
+    @property
+    def mag(self) -> np.ndarray:
+        return self._out(np.abs(self._g))
+
+    @property
+    def mag_db(self) -> np.ndarray:
+        """``20 log10 |G|``; |G| = 0 reads as the float64 floor (about -6400 dB), never -inf."""
+        return self._out(20.0 * np.log10(np.maximum(np.abs(self._g), 5e-324)))
+
+    @property
+    def phase_deg(self) -> np.ndarray:
+        """Phase in degrees, unwrapped along the grid."""
+        return self._out(np.degrees(_unwrap(np.angle(self._g))))
+
+    def _sd_mag_db(self) -> np.ndarray:
+        mag = np.abs(self._g)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.where(mag > 0, (20.0 / math.log(10.0)) * self._sd_mag / np.where(mag > 0, mag, 1.0), np.nan)
+
+    @property
+    def sd_mag_db(self) -> np.ndarray:
+        """Linearised standard deviation of the magnitude in dB, ``(20 / ln 10) sd_mag / |G|``."""
+        return self._out(self._sd_mag_db())
+
+    def bode(self, k: float = 3.0) -> Dict[str, Any]:
+        """Bode data with ``+-k`` standard-deviation bands: ``w`` (rad/s), ``mag_db``,
+        ``phase_deg`` and ``mag_db_lo/hi`` (``mag_db -+ k sd_mag_db``, the linearised band in dB),
+        ``phase_deg_lo/hi`` (``phase_deg -+ k sd_phase`` in degrees)."""
+        kk = float(k) if isinstance(k, (int, float, np.integer, np.floating)) and not isinstance(k, bool) else -1.0
+        if not (math.isfinite(kk) and kk >= 0.0):
+            raise InvalidParameterError(f"k = {k!r}: must be a finite number >= 0")
+        mdb = 20.0 * np.log10(np.maximum(np.abs(self._g), 5e-324))
+        ph = np.degrees(_unwrap(np.angle(self._g)))
+        smdb = self._sd_mag_db()
+        sph = np.degrees(self._sd_phase)
+        return {
+            "w": self.w.copy(),
+            "mag_db": self._out(mdb),
+            "phase_deg": self._out(ph),
+            "mag_db_lo": self._out(mdb - kk * smdb),
+            "mag_db_hi": self._out(mdb + kk * smdb),
+            "phase_deg_lo": self._out(ph - kk * sph),
+            "phase_deg_hi": self._out(ph + kk * sph),
+            "k": kk,
+        }
+
+    def __repr__(self) -> str:
+        return (
+            f"FrequencyResponse({self.method}, {self.w.size} frequencies {self.w.min():.4g}..{self.w.max():.4g} rad/s, "
+            f"{self.output_name!r} <- {self.input_names!r})"
+        )
+
+    def to_dict(self) -> Dict[str, Any]:
+        def opt(a: Optional[np.ndarray]) -> Any:
+            return None if a is None else _nan_list(a)
+
+        return {
+            "schema": "quadid/1",
+            "kind": "frequency_response",
+            "method": self.method,
+            "ts": self.ts,
+            "w": self.w.tolist(),
+            "response_re": _nan_list(self._g.real),
+            "response_im": _nan_list(self._g.imag),
+            "sd": _nan_list(self._sd),
+            "sd_mag": _nan_list(self._sd_mag),
+            "sd_phase": _nan_list(self._sd_phase),
+            "coherence": opt(self.coherence),
+            "noise_spectrum": opt(self.noise_spectrum),
+            "mc_sd_mag": opt(self._mc_sd_mag),
+            "mc_sd_phase": opt(self._mc_sd_phase),
+            "input_names": self.input_names,
+            "output_name": self.output_name,
+            "info": self.info,
+        }
+
+    @classmethod
+    def from_dict(cls, d: Dict[str, Any]) -> "FrequencyResponse":
+        """Rebuilds a response from :meth:`to_dict`, validated like the constructor."""
+        if not isinstance(d, dict):
+            raise InvalidParameterError(f"d: expected a dict from FrequencyResponse.to_dict(), got {type(d).__name__}")
+        for key in ("w", "ts", "response_re", "response_im"):
+            if key not in d:
+                raise InvalidParameterError(f"d: missing key {key!r} (not a FrequencyResponse.to_dict())")
+        re, im = _from_nan_list(d["response_re"], "response_re"), _from_nan_list(d["response_im"], "response_im")
+        if re is None or im is None or re.shape != im.shape:
+            raise ShapeError("response_re and response_im must have the same shape")
+        return cls(
+            d["w"],
+            re + 1j * im,
+            d["ts"],
+            method=d.get("method", "model"),
+            sd=_from_nan_list(d.get("sd"), "sd"),
+            sd_mag=_from_nan_list(d.get("sd_mag"), "sd_mag"),
+            sd_phase=_from_nan_list(d.get("sd_phase"), "sd_phase"),
+            coherence=_from_nan_list(d.get("coherence"), "coherence"),
+            noise_spectrum=_from_nan_list(d.get("noise_spectrum"), "noise_spectrum"),
+            mc_sd_mag=_from_nan_list(d.get("mc_sd_mag"), "mc_sd_mag"),
+            mc_sd_phase=_from_nan_list(d.get("mc_sd_phase"), "mc_sd_phase"),
+            input_names=d.get("input_names"),
+            output_name=d.get("output_name", "y"),
+            info=d.get("info"),
+        )
+
+
+def _cov_known(model: "PolyModel") -> bool:
+    return bool(np.isfinite(model.cov).all())
+
+
+def _model_response(model: "PolyModel", wn: np.ndarray, with_cov: bool) -> Dict[str, Any]:
+    p = _model_parts(model)
+    cov = np.ascontiguousarray(model.cov) if with_cov else None
+    return _core.freq_poly_response(
+        p["a"], p["b"], p["nb"], p["nk"], p["f"], p["b_offset"], p["f_offset"], int(p["n_params"]), wn, cov
+    )
+
+
+def freqresp(model: "PolyModel", w: Any = None, *, mc: Optional[int] = None, seed: int = 0) -> FrequencyResponse:
+    """Response ``G_i(e^{i w ts}) = B_i / (A F_i)`` of every input on ``w`` (rad/s, default 200
+    log-spaced points up to the Nyquist frequency ``pi / ts``) with first-order standard
+    deviations from the parameter covariance (NaN when the model has none). ``mc = n`` also
+    draws ``n`` parameter vectors from ``N(params, cov)`` with a generator seeded by ``seed``
+    (echoed in ``info["mc_seed"]``) and reports their spread as ``mc_sd_mag`` / ``mc_sd_phase``.
+    A pole on the unit circle at a grid frequency is refused (the response is infinite there)."""
+    model = _check_model(model)
+    wg = _freq_grid(w, model.ts)
+    wn = _norm_w(wg, model.ts)
+    known = _cov_known(model)
+    d = _model_response(model, wn, known)
+    g = _complex_rows(d, "g")
+    info: Dict[str, Any] = {"cov_known": known}
+    kw: Dict[str, Any] = {}
+    if known:
+        kw = {"sd": np.sqrt(np.asarray(d["var_re"]) + np.asarray(d["var_im"])), "sd_mag": d["sd_mag"], "sd_phase": d["sd_phase"]}
+    if mc is not None:
+        n = _order(mc, "mc", MAX_DRAWS)
+        s = nonneg_int(seed, "seed")
+        if s >= 2**64:
+            raise InvalidParameterError(f"seed = {seed!r}: must be < 2**64")
+        if not known:
+            raise InvalidParameterError("mc: the model has no parameter covariance to draw from")
+        p = _model_parts(model)
+        r = _core.freq_poly_response_mc(
+            p["a"],
+            p["b"],
+            p["nb"],
+            p["nk"],
+            p["f"],
+            p["b_offset"],
+            p["f_offset"],
+            model.params.copy(),
+            wn,
+            np.ascontiguousarray(model.cov),
+            n,
+            s,
+        )
+        kw.update(mc_sd_mag=r["sd_mag"], mc_sd_phase=r["sd_phase"])
+        info.update(mc_draws=int(r["n_draws"]), mc_seed=int(r["seed"]))
+    return FrequencyResponse(
+        wg, g, model.ts, method="model", input_names=model.input_names, output_name=model.output_name, info=info, **kw
+    )
+
+
+def _single_record(data: IdData, what: str) -> Tuple[np.ndarray, np.ndarray]:
+    data = _check_data(data)
+    _check_magnitude(data)
+    if data.n_experiments != 1:
+        raise ShapeError(f"{what} works on one experiment; this data has {data.n_experiments} (use data.experiment(i))")
+    return data._y[0], data._u[0]
+
+
+def spa(data: IdData, gamma: Optional[int] = None, window: str = "hann", w: Any = None) -> FrequencyResponse:
+    """Blackman-Tukey spectral analysis of one experiment (SISO or MISO): covariances of the
+    mean-removed signals, a lag window of width ``gamma`` (default ``min(N // 10, 30)``, at
+    least 2; ``window`` ``"hann"``, ``"bartlett"`` or ``"parzen"``), ``G = Phi_yu Phi_uu^-1``
+    on ``w`` (rad/s, default 128 points linearly up to ``pi / ts``), the noise spectrum and the
+    multiple coherence, and the asymptotic band ``E|G_i - G_i0|^2 = (C_W / N) Phi_v
+    [Phi_uu^-1]_ii`` with ``C_W = sum W(tau)^2`` (valid for ``gamma << N``; the lag window also
+    biases the estimate by smoothing over about ``2 pi / gamma`` rad/sample)."""
+    y, u = _single_record(data, "spa")
+    n = y.size
+    if gamma is None:
+        g = max(2, min(n // 10, 30))
+    else:
+        g = _order(gamma, "gamma", 100_000)
+    if not isinstance(window, str):
+        raise InvalidParameterError(f"window = {window!r}: must be 'hann', 'bartlett' or 'parzen'")
+    wg = np.linspace(math.pi / data.ts / 128, math.pi / data.ts, 128) if w is None else _freq_grid(w, data.ts)
+    d = _core.freq_spa(y, np.ascontiguousarray(u.T), _norm_w(wg, data.ts), g, window)
+    return FrequencyResponse(
+        wg,
+        _complex_rows(d, "g"),
+        data.ts,
+        method="spa",
+        sd=d["sd"],
+        coherence=d["coherence"],
+        noise_spectrum=d["phi_v"],
+        input_names=data.input_names,
+        output_name=data.output_names[0],
+        info={"gamma": int(d["gamma"]), "window": window, "c_w": float(d["c_w"]), "n": int(n)},
+    )
+
+
+def etfe(data: IdData, smoothing: Optional[int] = None) -> FrequencyResponse:
+    """Empirical transfer-function estimate ``Y_k / U_k`` of one single-input experiment on the
+    DFT frequencies ``2 pi k / (N ts)``, k = 1..N/2 (means removed), smoothed over ``2M + 1``
+    neighbouring bins with Hann weights (``smoothing = M``, default ``min(16, N // 8)``) as a
+    weighted least-squares fit; its band comes from the weighted residual with its exact degrees
+    of freedom (NaN where there are none, e.g. a single-tone input)."""
+    y, u = _single_record(data, "etfe")
+    if u.shape[1] != 1:
+        raise ShapeError(f"etfe: one input expected, the data has {u.shape[1]} (use spa for several inputs)")
+    m = max(1, min(16, y.size // 8)) if smoothing is None else _order(smoothing, "smoothing", MAX_HORIZON)
+    d = _core.freq_etfe(y, np.ascontiguousarray(u[:, 0]), m)
+    return FrequencyResponse(
+        np.asarray(d["w"]) / data.ts,
+        _complex_rows(d, "g"),
+        data.ts,
+        method="etfe",
+        sd=d["sd"],
+        noise_spectrum=d["phi_v"],
+        input_names=data.input_names,
+        output_name=data.output_names[0],
+        info={"smoothing": m, "n": int(y.size)},
+    )
+
+
+def _welch_frf(
+    r: np.ndarray,
+    u: np.ndarray,
+    y: np.ndarray,
+    ts: float,
+    nperseg: Optional[int],
+    window: str,
+    noverlap: Optional[int],
+    detrend: str,
+) -> Dict[str, Any]:
+    n = y.size
+    ps = max(8, min(256, n // 8)) if nperseg is None else _order(nperseg, "nperseg", 1 << 26)
+    no = None if noverlap is None else _order(noverlap, "noverlap", 1 << 26)
+    if not isinstance(window, str):
+        raise InvalidParameterError(f"window = {window!r}: must be a window name such as 'hann'")
+    if not isinstance(detrend, str):
+        raise InvalidParameterError(f"detrend = {detrend!r}: must be 'constant', 'linear' or 'none'")
+    return _core.freq_reference(r, u, y, 1.0 / ts, window, ps, no, None, detrend)
+
+
+def h1(
+    data: IdData, nperseg: Optional[int] = None, window: str = "hann", noverlap: Optional[int] = None, detrend: str = "constant"
+) -> FrequencyResponse:
+    """H1 estimate ``G = P_uy / P_uu`` of one single-input open-loop experiment from Welch cross
+    spectra (segments of ``nperseg`` samples, default ``min(256, N // 8)``, half overlap, window
+    and detrending as :func:`quadid.vibration.welch`), with the coherence
+    ``|P_uy|^2 / (P_uu P_yy)`` and the band ``E|G - G0|^2 = P_vv / (n_eff P_uu)``
+    (``n_eff`` the equivalent number of averages). Biased in closed loop, where the input is
+    correlated with the noise: use :func:`closed_loop_frf` there."""
+    y, u = _single_record(data, "h1")
+    if u.shape[1] != 1:
+        raise ShapeError(f"h1: one input expected, the data has {u.shape[1]}")
+    uc = np.ascontiguousarray(u[:, 0])
+    d = _welch_frf(uc, uc, y, data.ts, nperseg, window, noverlap, detrend)
+    return FrequencyResponse(
+        2.0 * math.pi * np.asarray(d["freqs"]),
+        _complex_rows(d, "g"),
+        data.ts,
+        method="h1",
+        sd=d["sd"],
+        coherence=d["coh_ry"],
+        input_names=data.input_names,
+        output_name=data.output_names[0],
+        info={"n_segments": int(d["n_segments"]), "n_eff": float(d["n_eff"]), "nperseg": int(d["nperseg"]), "window": window},
+    )
+
+
+def closed_loop_frf(
+    data: IdData,
+    reference: Any,
+    nperseg: Optional[int] = None,
+    window: str = "hann",
+    noverlap: Optional[int] = None,
+    detrend: str = "constant",
+) -> FrequencyResponse:
+    """Indirect estimate of the plant ``G = P_ry / P_ru`` of a closed-loop experiment with a
+    known reference or excitation ``reference`` (N,) uncorrelated with the noise, ``data`` the
+    plant input ``u`` and output ``y``. The band ``E|G - G0|^2 = P_rr P_vv / (n_eff |P_ru|^2)``
+    with ``P_vv`` the spectrum of ``y - G u``; ``coherence`` is ``|P_ry|^2 / (P_rr P_yy)`` and
+    ``info["coherence_ru"]`` the reference-to-input one. Welch options as :func:`h1`."""
+    y, u = _single_record(data, "closed_loop_frf")
+    if u.shape[1] != 1:
+        raise ShapeError(f"closed_loop_frf: one input expected, the data has {u.shape[1]}")
+    r = as_float_array(reference, "reference", ndim=1)
+    if r.size != y.size:
+        raise ShapeError(f"reference: {y.size} samples expected (as the data), got {r.size}")
+    d = _welch_frf(r, np.ascontiguousarray(u[:, 0]), y, data.ts, nperseg, window, noverlap, detrend)
+    return FrequencyResponse(
+        2.0 * math.pi * np.asarray(d["freqs"]),
+        _complex_rows(d, "g"),
+        data.ts,
+        method="indirect",
+        sd=d["sd"],
+        coherence=d["coh_ry"],
+        input_names=data.input_names,
+        output_name=data.output_names[0],
+        info={
+            "n_segments": int(d["n_segments"]),
+            "n_eff": float(d["n_eff"]),
+            "nperseg": int(d["nperseg"]),
+            "window": window,
+            "coherence_ru": [float(v) for v in d["coh_ru"]],
+        },
+    )
+
+
+def _input_index(model: "PolyModel", input: Any) -> int:
+    i = nonneg_int(input, "input")
+    if i >= model.n_inputs:
+        raise InvalidParameterError(f"input = {input!r}: the model has {model.n_inputs} input(s)")
+    return i
+
+
+def _tf_z(model: "PolyModel", i: int) -> Tuple[np.ndarray, np.ndarray]:
+    """Numerator and denominator of input i in positive powers of z, of equal length:
+    ``B_i(z^-1) / (A(z^-1) F_i(z^-1))`` multiplied through by ``z^(L-1)``."""
+    p = _model_parts(model)
+    den = np.convolve(p["a"], p["f"][i])
+    num = np.asarray(p["b"][i], dtype=float)
+    L = max(len(den), len(num))
+    return np.pad(num, (0, L - len(num))), np.pad(den, (0, L - len(den)))
+
+
+def _to_control(model: "PolyModel") -> Any:
+    """A python-control discrete TransferFunction (``dt = ts``) of ``B_i / (A F_i)``, one column
+    per input for MISO."""
+    import control
+
+    model = _check_model(model)
+    cols = [_tf_z(model, i) for i in range(model.n_inputs)]
+    if model.n_inputs == 1:
+        return control.tf(list(cols[0][0]), list(cols[0][1]), model.ts)
+    return control.tf([[list(c[0]) for c in cols]], [[list(c[1]) for c in cols]], model.ts)
+
+
+def _trim_leading(c: np.ndarray) -> np.ndarray:
+    c = np.asarray(c, dtype=float)
+    peak = float(np.max(np.abs(c))) if c.size else 0.0
+    k = 0
+    while k < c.size - 1 and abs(c[k]) <= POLY_RTOL * peak:
+        k += 1
+    return c[k:]
+
+
+def _check_method(method: Any) -> str:
+    if not isinstance(method, str) or method not in ("zoh", "tustin"):
+        raise InvalidParameterError(f"method = {method!r}: must be 'zoh' or 'tustin'")
+    return method
+
+
+def _d2c(model: "PolyModel", method: str = "zoh", input: int = 0) -> Any:
+    """Continuous transfer function of input ``input`` (a python-control TransferFunction).
+
+    ``zoh``: the inverse of a zero-order-hold discretisation through the matrix logarithm of the
+    augmented state-space matrix ``[[A_d, B_d], [0, I]] = expm([[A_c, B_c], [0, 0]] ts)``; poles on
+    the negative real axis or at z = 0 (a delay beyond the hold's one sample) have no real
+    logarithm and are refused. ``tustin``: ``z = (1 + s ts/2) / (1 - s ts/2)`` substituted
+    exactly (delays included); a pole at z = -1 is refused. Leading coefficients below
+    ``POLY_RTOL`` of the largest are dropped (a zero at z = -1 maps to infinity)."""
+    import control
+    from scipy import linalg, signal
+
+    model = _check_model(model)
+    method = _check_method(method)
+    i = _input_index(model, input)
+    num, den = _tf_z(model, i)
+    ts = model.ts
+    if not np.any(num):
+        return control.tf([0.0], [1.0])
+    if method == "zoh":
+        # strip common factors z (trailing zeros of both in positive powers)
+        while len(den) > 1 and den[-1] == 0.0 and num[-1] == 0.0:
+            num, den = num[:-1], den[:-1]
+        poles = np.roots(den) if len(den) > 1 else np.array([])
+        bad = [p for p in poles if abs(p.imag) <= 1e-12 * max(1.0, abs(p)) and p.real <= 0.0]
+        if bad:
+            raise InvalidParameterError(
+                f"d2c(method='zoh'): pole {complex(bad[0]).real:.6g} of the discrete model lies on the non-positive real axis "
+                "(a delay of more than one sample, or a pole with no real logarithm); use method='tustin' or remove the delay"
+            )
+        a_d, b_d, c_d, d_d = signal.tf2ss(num, den)
+        n = a_d.shape[0]
+        if n == 0:
+            return control.tf([float(d_d[0, 0])], [1.0])
+        m = np.zeros((n + 1, n + 1))
+        m[:n, :n], m[:n, n:] = a_d, b_d
+        m[n, n] = 1.0
+        lg = linalg.logm(m)
+        if np.iscomplexobj(lg):
+            if np.max(np.abs(lg.imag)) > 1e-9 * max(1.0, float(np.max(np.abs(lg.real)))):
+                raise InvalidParameterError("d2c(method='zoh'): the model has no real continuous-time equivalent")
+            lg = lg.real
+        lg = lg / ts
+        nc, dc = signal.ss2tf(lg[:n, :n], lg[:n, n:], c_d, d_d)
+        nc, dc = _trim_leading(np.atleast_2d(nc)[0]), np.asarray(dc, dtype=float)
+    else:
+        # z = (1 + h s) / (1 - h s): multiply through by (1 - h s)^(L-1)
+        h = ts / 2.0
+        L = len(den) - 1
+        P = np.poly1d([h, 1.0])
+        M = np.poly1d([-h, 1.0])
+
+        def sub(c: np.ndarray) -> np.ndarray:
+            acc = np.poly1d([0.0])
+            for k, ck in enumerate(c):
+                acc = acc + P ** (L - k) * M**k * float(ck)
+            return np.atleast_1d(acc.coeffs).astype(float)
+
+        nc, dc = sub(num), sub(den)
+        L2 = max(len(nc), len(dc))
+        nc, dc = np.pad(nc, (L2 - len(nc), 0)), np.pad(dc, (L2 - len(dc), 0))
+        dc = _trim_leading(dc)
+        if len(dc) < L2 and np.polyval(den, -1.0) == 0.0:
+            raise InvalidParameterError("d2c(method='tustin'): a pole at z = -1 maps to infinity")
+        nc = _trim_leading(nc)
+    lead = dc[0]
+    if not (math.isfinite(lead) and lead != 0.0):
+        raise InvalidParameterError("d2c: the continuous denominator is degenerate")
+    nc, dc = nc / lead, dc / lead
+    if not (np.isfinite(nc).all() and np.isfinite(dc).all()):
+        raise InvalidParameterError("d2c: the continuous coefficients exceed the float64 range")
+    return control.tf(list(nc), list(dc))
+
+
+def c2d(sys: Any, ts: float, method: str = "zoh", *, input_name: str = "u0", output_name: str = "y") -> "PolyModel":
+    """Discretises a continuous SISO transfer function (a python-control TransferFunction with
+    ``dt = 0``, or a ``(num, den)`` pair of coefficient lists in descending powers of s) at
+    sample time ``ts`` by ``method`` ``"zoh"`` or ``"tustin"`` (scipy's ``cont2discrete``, the
+    bilinear transform for tustin) into a :class:`PolyModel` ``A(q) y = B(q) u`` (no noise
+    statistics; ``info["c2d"]`` records the method). Leading numerator coefficients below
+    ``POLY_RTOL`` of the largest become delay zeros ``nk``."""
+    from scipy import signal
+
+    ts = positive(ts, "ts")
+    method = _check_method(method)
+    if isinstance(sys, tuple) and len(sys) == 2:
+        num = as_float_array(sys[0], "num", ndim=1, min_len=1)
+        den = as_float_array(sys[1], "den", ndim=1, min_len=1)
+    elif hasattr(sys, "num") and hasattr(sys, "den") and hasattr(sys, "dt"):
+        if getattr(sys, "ninputs", 1) != 1 or getattr(sys, "noutputs", 1) != 1:
+            raise ShapeError("sys: a SISO transfer function is expected")
+        if sys.dt not in (0, None):
+            raise InvalidParameterError(f"sys: a continuous system (dt = 0) is expected, got dt = {sys.dt!r}")
+        num = as_float_array(np.asarray(sys.num[0][0], dtype=float), "num", ndim=1, min_len=1)
+        den = as_float_array(np.asarray(sys.den[0][0], dtype=float), "den", ndim=1, min_len=1)
+    else:
+        raise InvalidParameterError(
+            f"sys: expected a continuous control.TransferFunction or a (num, den) pair, got {type(sys).__name__}"
+        )
+    den = np.trim_zeros(den, "f")
+    num = np.trim_zeros(num, "f")
+    if den.size == 0:
+        raise InvalidParameterError("den: the denominator is zero")
+    if num.size > den.size:
+        raise InvalidParameterError(f"sys: improper (numerator degree {num.size - 1} > denominator degree {den.size - 1})")
+    if num.size == 0:
+        num = np.zeros(1)
+    nd, dd, _ = signal.cont2discrete((num, den), ts, method="bilinear" if method == "tustin" else "zoh")
+    nd = np.atleast_2d(np.asarray(nd, dtype=float))[0]
+    dd = np.asarray(dd, dtype=float)
+    if not (np.isfinite(nd).all() and np.isfinite(dd).all()) or dd[0] == 0.0:
+        raise InvalidParameterError("sys: the discretised coefficients are not finite (rescale the system or ts)")
+    L = max(nd.size, dd.size)
+    nd = np.pad(nd, (L - nd.size, 0)) / dd[0]
+    dd = np.pad(dd, (L - dd.size, 0)) / dd[0]
+    a = dd.copy()
+    a[0] = 1.0
+    peak = float(np.max(np.abs(nd)))
+    nk = 0
+    while nk < nd.size - 1 and abs(nd[nk]) <= POLY_RTOL * peak:
+        nk += 1
+    b = nd.copy()
+    b[:nk] = 0.0
+    nb = nd.size - nk if peak > 0 else 0
+    if nb == 0:
+        b[:] = 0.0
+    return PolyModel(
+        a,
+        b,
+        ts,
+        na=a.size - 1,
+        nb=[nb],
+        nk=[nk if nb else 0],
+        method="arx",
+        input_names=[input_name],
+        output_name=output_name,
+        info={"c2d": method, "continuous_num": num.tolist(), "continuous_den": den.tolist()},
+    )
+
+
+def _controller_at(controller: Any, z: np.ndarray, ts: float) -> np.ndarray:
+    if isinstance(controller, (int, float, np.integer, np.floating)) and not isinstance(controller, bool):
+        c = float(controller)
+        if not math.isfinite(c) or c == 0.0 or abs(c) > MAX_ABS:
+            raise InvalidParameterError(f"controller = {controller!r}: a gain must be finite, non-zero and at most {MAX_ABS:g}")
+        return np.full(z.shape, c, dtype=complex)
+    if hasattr(controller, "num") and hasattr(controller, "den") and hasattr(controller, "dt"):
+        if getattr(controller, "ninputs", 1) != 1 or getattr(controller, "noutputs", 1) != 1:
+            raise ShapeError("controller: a SISO transfer function is expected")
+        dt = controller.dt
+        if dt in (0, None) or dt is True or not same_ts(float(dt), ts):
+            raise InvalidParameterError(
+                f"controller: a discrete transfer function with dt = ts = {ts:g} s is expected (discretise it with control.c2d), got dt = {dt!r}"
+            )
+        num = np.asarray(controller.num[0][0], dtype=float)
+        den = np.asarray(controller.den[0][0], dtype=float)
+        with np.errstate(all="ignore"):
+            v = np.polyval(num, z) / np.polyval(den, z)
+        if not np.isfinite(v).all():
+            raise InvalidParameterError("controller: its response is not finite on the grid (a pole on the unit circle)")
+        return v
+    raise InvalidParameterError(f"controller = {controller!r}: expected a gain or a discrete control.TransferFunction")
+
+
+def _margins(model: "PolyModel", controller: Any = 1.0, input: int = 0, n_grid: int = 4000) -> Dict[str, Any]:
+    """Crossovers and margins of the loop ``L = C G_i`` (negative feedback, see
+    :meth:`PolyModel.margins`)."""
+    model = _check_model(model)
+    i = _input_index(model, input)
+    ts = model.ts
+    nyq = math.pi / ts
+
+    def loop(wv: np.ndarray) -> np.ndarray:
+        d = _model_response(model, _norm_w(wv, ts), False)
+        g = _complex_rows(d, "g")[i]
+        return g * _controller_at(controller, np.exp(1j * wv * ts), ts)
+
+    wg = np.logspace(math.log10(nyq) - 5.0, math.log10(nyq), n_grid)
+    L = loop(wg)
+    lm = np.log(np.maximum(np.abs(L), 1e-300))
+    ph = np.unwrap(np.angle(L))
+
+    def refine(fun: Any, lo: float, hi: float) -> float:
+        flo = fun(lo)
+        for _ in range(60):
+            mid = math.sqrt(lo * hi)
+            fm = fun(mid)
+            if (fm > 0) == (flo > 0):
+                lo, flo = mid, fm
+            else:
+                hi = mid
+        return math.sqrt(lo * hi)
+
+    def mag_f(x: float) -> float:
+        return float(np.log(max(abs(loop(np.array([x]))[0]), 1e-300)))
+
+    gc = [refine(mag_f, wg[k], wg[k + 1]) for k in np.nonzero(np.diff(np.sign(lm)) != 0)[0]]
+    # phase crossovers: the unwrapped phase passes -180 deg + j 360 deg
+    shifted = (ph + math.pi) / (2.0 * math.pi)
+    pc = []
+    for k in np.nonzero(np.floor(shifted[:-1]) != np.floor(shifted[1:]))[0]:
+        target = math.floor(max(shifted[k], shifted[k + 1])) * 2.0 * math.pi - math.pi
+        base = ph[k]
+
+        def ph_f(x: float, target: float = target, base: float = base, ref: complex = L[k]) -> float:
+            val = loop(np.array([x]))[0]
+            return base + float(np.angle(val / ref)) - target
+
+        pc.append(refine(ph_f, wg[k], wg[k + 1]))
+    out: Dict[str, Any] = {
+        "w_gain_crossover": None,
+        "phase_margin_deg": None,
+        "w_phase_crossover": None,
+        "gain_margin": None,
+        "gain_margin_db": None,
+    }
+    if gc:
+        wc = gc[0]
+        out["w_gain_crossover"] = wc
+        ang = math.degrees(float(np.angle(loop(np.array([wc]))[0])))
+        out["phase_margin_deg"] = (ang + 180.0 + 180.0) % 360.0 - 180.0
+    if pc:
+        wp = pc[0]
+        mag = abs(loop(np.array([wp]))[0])
+        if mag > 0:
+            out["w_phase_crossover"] = wp
+            out["gain_margin"] = 1.0 / mag
+            out["gain_margin_db"] = -20.0 * math.log10(mag)
+    out["all_gain_crossovers"] = gc
+    out["all_phase_crossovers"] = pc
+    return out
+
+
+def _model_label(m: "PolyModel") -> str:
+    """The thesis' model names: the method and its orders in MATLAB's order, ARX ``na nb nk``,
+    ARMAX ``na nb nc nk``, OE ``nb nf nk``, BJ ``nb nc nd nf nk`` (e.g. ARX10105)."""
+
+    def o(v: Any) -> str:
+        return str(v) if isinstance(v, (int, np.integer)) else "(" + ",".join(str(x) for x in v) + ")"
+
+    parts: List[str] = []
+    if m.method not in ("oe", "bj"):
+        parts.append(o(m.na))
+    parts.append(o(m.nb))
+    for name in ("nc", "nd", "nf"):
+        v = getattr(m, name, None)
+        if v is not None and (v if isinstance(v, (int, np.integer)) else any(v)):
+            parts.append(o(v))
+    parts.append(o(m.nk))
+    return m.method.upper() + "".join(parts)
+
+
+class ModelComparison:
+    """Models fitted to the same system, compared on several data sets (THESIS Table 5.15).
+
+    Rows are models (``names``), columns data sets (``data_names``): ``fit`` (%) from
+    :func:`compare` (simulation, or ``horizon``-step prediction), ``white`` / ``independent``
+    and their p-values ``p_white`` / ``p_indep`` (the smallest over inputs) from :func:`resid`
+    with ``max_lag`` and ``confidence``; per model ``aic`` (its own estimation AIC) and
+    ``n_params``. Data with several experiments score the mean fit over them. ``table`` gives
+    one plain dict per model; ``str()`` prints the table; ``best(data_name)`` the model with the
+    highest fit on that data."""
+
+    def __init__(
+        self,
+        names: Sequence[str],
+        data_names: Sequence[str],
+        fit: Any,
+        white: Any,
+        independent: Any,
+        p_white: Any,
+        p_indep: Any,
+        aic: Any,
+        n_params: Sequence[int],
+        *,
+        horizon: Optional[int] = None,
+        max_lag: int = 25,
+        confidence: float = 0.99,
+    ) -> None:
+        for what, seq in (("names", names), ("data_names", data_names)):
+            if (
+                isinstance(seq, str)
+                or not isinstance(seq, (list, tuple))
+                or not seq
+                or not all(isinstance(s, str) and s for s in seq)
+            ):
+                raise InvalidParameterError(f"{what}: expected a non-empty list of non-empty strings")
+            if len(set(seq)) != len(seq):
+                raise InvalidParameterError(f"{what}: names must be unique, got {list(seq)}")
+        self.names, self.data_names = list(names), list(data_names)
+        shape = (len(self.names), len(self.data_names))
+        self.fit = as_float_array(fit, "fit", ndim=2)
+        self.p_white = as_float_array(p_white, "p_white", ndim=2)
+        self.p_indep = as_float_array(p_indep, "p_indep", ndim=2)
+        for what, arr in (("fit", self.fit), ("p_white", self.p_white), ("p_indep", self.p_indep)):
+            if arr.shape != shape:
+                raise ShapeError(f"{what}: expected shape {shape} (models x data sets), got {arr.shape}")
+        for what, arr in (("p_white", self.p_white), ("p_indep", self.p_indep)):
+            if (arr < 0).any() or (arr > 1).any():
+                raise InvalidParameterError(f"{what}: p-values must lie in [0, 1]")
+        self.white = self._bools(white, "white", shape)
+        self.independent = self._bools(independent, "independent", shape)
+        self.aic = as_float_array(aic, "aic", ndim=1, finite=False)
+        if self.aic.shape != (shape[0],) or np.isinf(self.aic).any():
+            raise ShapeError(f"aic: {shape[0]} finite values (NaN when not known) expected")
+        if isinstance(n_params, (str, bytes)) or not isinstance(n_params, (list, tuple, np.ndarray)) or len(n_params) != shape[0]:
+            raise ShapeError(f"n_params: {shape[0]} integers expected")
+        self.n_params = [nonneg_int(v, "n_params") for v in n_params]
+        self.horizon = None if horizon is None else _order(horizon, "horizon", MAX_HORIZON)
+        ml = _order(max_lag, "max_lag", MAX_HORIZON)
+        if ml == 0:
+            raise InvalidParameterError("max_lag = 0: must be >= 1")
+        self.max_lag = ml
+        conf = positive(confidence, "confidence")
+        if not conf < 1.0:
+            raise InvalidParameterError(f"confidence = {confidence!r}: must be in (0, 1)")
+        self.confidence = conf
+
+    @staticmethod
+    def _bools(x: Any, name: str, shape: Tuple[int, int]) -> np.ndarray:
+        arr = np.asarray(x)
+        if arr.shape != shape or arr.dtype != bool:
+            raise ShapeError(f"{name}: expected a boolean array of shape {shape}")
+        return arr.copy()
+
+    @property
+    def mode(self) -> str:
+        return "simulation" if self.horizon is None else f"{self.horizon}-step prediction"
+
+    @property
+    def table(self) -> List[Dict[str, Any]]:
+        rows = []
+        for i, name in enumerate(self.names):
+            r: Dict[str, Any] = {
+                "model": name,
+                "n_params": self.n_params[i],
+                "aic": None if math.isnan(self.aic[i]) else float(self.aic[i]),
+            }
+            for j, dn in enumerate(self.data_names):
+                r[f"fit[{dn}]"] = float(self.fit[i, j])
+                r[f"white[{dn}]"] = bool(self.white[i, j])
+                r[f"independent[{dn}]"] = bool(self.independent[i, j])
+            rows.append(r)
+        return rows
+
+    def best(self, data_name: Optional[str] = None) -> str:
+        """Name of the model with the highest fit on ``data_name`` (default: the first data set)."""
+        dn = self.data_names[0] if data_name is None else data_name
+        if dn not in self.data_names:
+            raise InvalidParameterError(f"data_name = {data_name!r}: one of {self.data_names}")
+        j = self.data_names.index(dn)
+        return self.names[int(np.argmax(self.fit[:, j]))]
+
+    def summary(self) -> str:
+        w = max(8, max(len(n) for n in self.names) + 2)
+        cols = [max(10, len(d) + 2) for d in self.data_names]
+        head = (
+            f"{'model':<{w}}"
+            + "".join(f"{d:>{c}}" for d, c in zip(self.data_names, cols))
+            + f"{'AIC':>14}{'d':>5}  residuals (W = white, I = independent)"
+        )
+        lines = [
+            f"Model comparison: fit % ({self.mode}); residual tests at {100 * self.confidence:g} %, {self.max_lag} lags",
+            head,
+            "-" * len(head),
+        ]
+        for i, name in enumerate(self.names):
+            verdict = " ".join(
+                f"{d}:{'W' if self.white[i, j] else '-'}{'I' if self.independent[i, j] else '-'}"
+                for j, d in enumerate(self.data_names)
+            )
+            aic = "" if math.isnan(self.aic[i]) else f"{self.aic[i]:.6g}"
+            lines.append(
+                f"{name:<{w}}"
+                + "".join(f"{self.fit[i, j]:>{c}.2f}" for j, c in enumerate(cols))
+                + f"{aic:>14}{self.n_params[i]:>5}  {verdict}"
+            )
+        return "\n".join(lines)
+
+    __str__ = summary
+
+    def __repr__(self) -> str:
+        return f"ModelComparison({len(self.names)} models x {len(self.data_names)} data sets, {self.mode})"
+
+    def to_dict(self) -> Dict[str, Any]:
+        return {
+            "schema": "quadid/1",
+            "kind": "model_comparison",
+            "names": self.names,
+            "data_names": self.data_names,
+            "fit": self.fit.tolist(),
+            "white": self.white.tolist(),
+            "independent": self.independent.tolist(),
+            "p_white": self.p_white.tolist(),
+            "p_indep": self.p_indep.tolist(),
+            "aic": [None if math.isnan(v) else float(v) for v in self.aic],
+            "n_params": self.n_params,
+            "horizon": self.horizon,
+            "max_lag": self.max_lag,
+            "confidence": self.confidence,
+        }
+
+    @classmethod
+    def from_dict(cls, d: Dict[str, Any]) -> "ModelComparison":
+        """Rebuilds a comparison from :meth:`to_dict`, validated like the constructor."""
+        if not isinstance(d, dict):
+            raise InvalidParameterError(f"d: expected a dict from ModelComparison.to_dict(), got {type(d).__name__}")
+        keys = ("names", "data_names", "fit", "white", "independent", "p_white", "p_indep", "aic", "n_params")
+        for key in keys:
+            if key not in d:
+                raise InvalidParameterError(f"d: missing key {key!r} (not a ModelComparison.to_dict())")
+        aic = d["aic"]
+        if isinstance(aic, list):
+            aic = [float("nan") if v is None else v for v in aic]
+        return cls(
+            d["names"],
+            d["data_names"],
+            d["fit"],
+            d["white"],
+            d["independent"],
+            d["p_white"],
+            d["p_indep"],
+            aic,
+            d["n_params"],
+            horizon=d.get("horizon"),
+            max_lag=d.get("max_lag", 25),
+            confidence=d.get("confidence", 0.99),
+        )
+
+
+def compare_models(
+    models: Union[Sequence["PolyModel"], Dict[str, "PolyModel"]],
+    datasets: Union[Sequence[IdData], Dict[str, IdData]],
+    *,
+    horizon: Optional[int] = None,
+    max_lag: int = 25,
+    confidence: float = 0.99,
+) -> ModelComparison:
+    """Fits every model to every data set (THESIS Table 5.15): ``models`` a list (named by
+    structure, e.g. ``ARX10105``) or a dict name -> model; ``datasets`` a dict name -> IdData
+    (e.g. ``{"PRBS": val, "square": val_sq, "estimation": est}``) or a list (``data0``, ...).
+    Each cell is :func:`compare` (``horizon=None`` simulation) and :func:`resid`
+    (``max_lag``, ``confidence``); data that do not belong to a model are refused as
+    :func:`check_compatible` refuses them."""
+    if isinstance(models, dict):
+        mnames, mlist = [str(k) for k in models], list(models.values())
+    elif isinstance(models, (list, tuple)):
+        mlist = list(models)
+        mnames = []
+        for m in mlist:
+            base = _model_label(_check_model(m))
+            name, k = base, 2
+            while name in mnames:
+                name, k = f"{base}#{k}", k + 1
+            mnames.append(name)
+    else:
+        raise InvalidParameterError(f"models: expected a list or dict of PolyModel, got {type(models).__name__}")
+    if isinstance(datasets, dict):
+        dnames, dlist = [str(k) for k in datasets], list(datasets.values())
+    elif isinstance(datasets, (list, tuple)):
+        dlist = list(datasets)
+        dnames = [f"data{j}" for j in range(len(dlist))]
+    else:
+        raise InvalidParameterError(f"datasets: expected a list or dict of IdData, got {type(datasets).__name__}")
+    if not mlist or not dlist:
+        raise InvalidParameterError("models and datasets must not be empty")
+    if len(mlist) * len(dlist) > 10_000:
+        raise ResourceLimitError(f"{len(mlist)} models x {len(dlist)} data sets: at most 10000 cells")
+    for m in mlist:
+        _check_model(m)
+    for d in dlist:
+        _check_data(d)
+    shape = (len(mlist), len(dlist))
+    fit, pw, pi_ = np.zeros(shape), np.zeros(shape), np.zeros(shape)
+    white, indep = np.zeros(shape, dtype=bool), np.zeros(shape, dtype=bool)
+    for i, m in enumerate(mlist):
+        for j, d in enumerate(dlist):
+            c = compare(m, d, horizon=horizon)
+            fit[i, j] = float(np.mean([float(v) for v in c])) if isinstance(c, list) else float(c)
+            r = resid(m, d, max_lag=max_lag, confidence=confidence)
+            white[i, j], indep[i, j] = r.white, r.independent
+            pw[i, j], pi_[i, j] = r.p_white, min(r.p_indep)
+    return ModelComparison(
+        mnames,
+        dnames,
+        fit,
+        white,
+        indep,
+        pw,
+        pi_,
+        [m.aic for m in mlist],
+        [int(m.params.size) for m in mlist],
+        horizon=horizon,
+        max_lag=max_lag,
+        confidence=confidence,
+    )
+
+
+def _register_kinds() -> None:
+    from .io import register_kind
+
+    register_kind("frequency_response", FrequencyResponse.from_dict)
+    register_kind("model_comparison", ModelComparison.from_dict)
+
+
+_register_kinds()
+
+__all__ += [
+    "FrequencyResponse",
+    "ModelComparison",
+    "freqresp",
+    "spa",
+    "etfe",
+    "h1",
+    "closed_loop_frf",
+    "c2d",
+    "compare_models",
+    "MAX_FREQS",
+    "MAX_DRAWS",
+    "POLY_RTOL",
+]

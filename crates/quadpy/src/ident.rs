@@ -292,5 +292,204 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(fit_percent, m)?)?;
     m.add_function(wrap_pyfunction!(chi2_sf, m)?)?;
     m.add_function(wrap_pyfunction!(norm_ppf, m)?)?;
+    register_freq(m)?;
+    Ok(())
+}
+
+// -- frequency domain --
+
+use quadcore::ident::freq::{self, Complex64, LagWindow, PolyParts};
+use quadcore::vibration::{Detrend, SegmentOptions, Window};
+
+fn cplx_dict<'py>(py: Python<'py>, d: &Bound<'py, PyDict>, key: &str, rows: &[Vec<Complex64>]) -> PyResult<()> {
+    let re: Vec<Vec<f64>> = rows.iter().map(|r| r.iter().map(|c| c.re).collect()).collect();
+    let im: Vec<Vec<f64>> = rows.iter().map(|r| r.iter().map(|c| c.im).collect()).collect();
+    d.set_item(format!("{key}_re"), arr2_rows(py, &re))?;
+    d.set_item(format!("{key}_im"), arr2_rows(py, &im))?;
+    Ok(())
+}
+
+/// Polynomial-model pieces copied from numpy (coefficient rows are short).
+struct PolyOwned {
+    a: Vec<f64>,
+    b: Vec<Vec<f64>>,
+    f: Vec<Vec<f64>>,
+}
+
+impl PolyOwned {
+    fn parts(&self, nb: Vec<usize>, nk: Vec<usize>, b_offset: Vec<usize>, f_offset: Vec<usize>, n_params: usize) -> PolyParts<'_> {
+        PolyParts {
+            a: &self.a,
+            b: self.b.iter().map(|r| r.as_slice()).collect(),
+            nb,
+            nk,
+            f: self.f.iter().map(|r| r.as_slice()).collect(),
+            b_offset,
+            f_offset,
+            n_params,
+        }
+    }
+}
+
+/// Response of a polynomial model on `w` (rad/sample), with first-order bands when `cov` is given.
+#[pyfunction]
+#[pyo3(signature = (a, b, nb, nk, f, b_offset, f_offset, n_params, w, cov=None))]
+#[allow(clippy::too_many_arguments)]
+fn freq_poly_response<'py>(
+    py: Python<'py>,
+    a: PyReadonlyArray1<'py, f64>,
+    b: Vec<PyReadonlyArray1<'py, f64>>,
+    nb: Vec<usize>,
+    nk: Vec<usize>,
+    f: Vec<PyReadonlyArray1<'py, f64>>,
+    b_offset: Vec<usize>,
+    f_offset: Vec<usize>,
+    n_params: usize,
+    w: PyReadonlyArray1<'py, f64>,
+    cov: Option<PyReadonlyArray2<'py, f64>>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let po = PolyOwned { a: vec1(&a), b: b.iter().map(vec1).collect(), f: f.iter().map(vec1).collect() };
+    let w = vec1(&w);
+    let cov = cov.map(|c| flat2(&c).0.into_owned());
+    let r = guarded(py, || {
+        let p = po.parts(nb, nk, b_offset, f_offset, n_params);
+        freq::poly_response(&p, &w, cov.as_deref())
+    })?;
+    let d = PyDict::new(py);
+    cplx_dict(py, &d, "g", &r.g)?;
+    if !r.var_re.is_empty() {
+        d.set_item("var_re", arr2_rows(py, &r.var_re))?;
+        d.set_item("var_im", arr2_rows(py, &r.var_im))?;
+        d.set_item("cov_reim", arr2_rows(py, &r.cov_reim))?;
+        d.set_item("sd_mag", arr2_rows(py, &r.sd_mag))?;
+        d.set_item("sd_phase", arr2_rows(py, &r.sd_phase))?;
+    }
+    Ok(d)
+}
+
+/// Seeded Monte Carlo spread of a polynomial model's response.
+#[pyfunction]
+#[allow(clippy::too_many_arguments)]
+fn freq_poly_response_mc<'py>(
+    py: Python<'py>,
+    a: PyReadonlyArray1<'py, f64>,
+    b: Vec<PyReadonlyArray1<'py, f64>>,
+    nb: Vec<usize>,
+    nk: Vec<usize>,
+    f: Vec<PyReadonlyArray1<'py, f64>>,
+    b_offset: Vec<usize>,
+    f_offset: Vec<usize>,
+    theta: PyReadonlyArray1<'py, f64>,
+    w: PyReadonlyArray1<'py, f64>,
+    cov: PyReadonlyArray2<'py, f64>,
+    n_draws: usize,
+    seed: u64,
+) -> PyResult<Bound<'py, PyDict>> {
+    let po = PolyOwned { a: vec1(&a), b: b.iter().map(vec1).collect(), f: f.iter().map(vec1).collect() };
+    let (w, theta) = (vec1(&w), vec1(&theta));
+    let cov = flat2(&cov).0.into_owned();
+    let n_params = theta.len();
+    let r = guarded(py, || {
+        let p = po.parts(nb, nk, b_offset, f_offset, n_params);
+        freq::poly_response_mc(&p, &theta, &w, &cov, n_draws, seed)
+    })?;
+    let d = PyDict::new(py);
+    d.set_item("sd_mag", arr2_rows(py, &r.sd_mag))?;
+    d.set_item("sd_phase", arr2_rows(py, &r.sd_phase))?;
+    d.set_item("n_draws", r.n_draws)?;
+    d.set_item("seed", r.seed)?;
+    Ok(d)
+}
+
+/// Blackman-Tukey spectral analysis; `u` is (nu, N).
+#[pyfunction]
+fn freq_spa<'py>(
+    py: Python<'py>,
+    y: PyReadonlyArray1<'py, f64>,
+    u: PyReadonlyArray2<'py, f64>,
+    w: PyReadonlyArray1<'py, f64>,
+    gamma: usize,
+    window: &str,
+) -> PyResult<Bound<'py, PyDict>> {
+    let (y, w) = (slice1(&y), vec1(&w));
+    let (flat, nu, n) = flat2(&u);
+    let win = LagWindow::from_name(window).map_err(|e| crate::errors::to_pyerr(py, &e))?;
+    let r = guarded(py, || {
+        let us: Vec<&[f64]> = (0..nu).map(|i| &flat[i * n..(i + 1) * n]).collect();
+        freq::spa(&y, &us, &w, gamma, win)
+    })?;
+    let d = PyDict::new(py);
+    cplx_dict(py, &d, "g", &r.g)?;
+    d.set_item("sd", arr2_rows(py, &r.sd))?;
+    d.set_item("phi_v", arr1(py, r.phi_v))?;
+    d.set_item("coherence", arr1(py, r.coherence))?;
+    d.set_item("gamma", r.gamma)?;
+    d.set_item("c_w", r.c_w)?;
+    Ok(d)
+}
+
+/// Smoothed empirical transfer-function estimate of a single-input record.
+#[pyfunction]
+fn freq_etfe<'py>(
+    py: Python<'py>,
+    y: PyReadonlyArray1<'py, f64>,
+    u: PyReadonlyArray1<'py, f64>,
+    smoothing: usize,
+) -> PyResult<Bound<'py, PyDict>> {
+    let (y, u) = (slice1(&y), slice1(&u));
+    let r = guarded(py, || freq::etfe(&y, &u, smoothing))?;
+    let d = PyDict::new(py);
+    d.set_item("w", arr1(py, r.w))?;
+    cplx_dict(py, &d, "g", &[r.g])?;
+    d.set_item("sd", arr1(py, r.sd))?;
+    d.set_item("phi_v", arr1(py, r.phi_v))?;
+    Ok(d)
+}
+
+/// Welch cross-spectral estimate G = P_ry / P_ru (H1 with r = u, indirect with a reference r).
+#[pyfunction]
+#[pyo3(signature = (r, u, y, fs, window="hann", nperseg=None, noverlap=None, nfft=None, detrend="constant"))]
+#[allow(clippy::too_many_arguments)]
+fn freq_reference<'py>(
+    py: Python<'py>,
+    r: PyReadonlyArray1<'py, f64>,
+    u: PyReadonlyArray1<'py, f64>,
+    y: PyReadonlyArray1<'py, f64>,
+    fs: f64,
+    window: &str,
+    nperseg: Option<usize>,
+    noverlap: Option<usize>,
+    nfft: Option<usize>,
+    detrend: &str,
+) -> PyResult<Bound<'py, PyDict>> {
+    let (r, u, y) = (slice1(&r), slice1(&u), slice1(&y));
+    let to = |e: quadcore::Error| crate::errors::to_pyerr(py, &e);
+    let opts = SegmentOptions {
+        window: Window::from_name(window, None).map_err(to)?,
+        nperseg,
+        noverlap,
+        nfft,
+        detrend: Detrend::from_name(detrend).map_err(to)?,
+        ..Default::default()
+    };
+    let o = guarded(py, || freq::reference_frf(&r, &u, &y, fs, &opts))?;
+    let d = PyDict::new(py);
+    d.set_item("freqs", arr1(py, o.freqs))?;
+    cplx_dict(py, &d, "g", &[o.g])?;
+    d.set_item("sd", arr1(py, o.sd))?;
+    d.set_item("coh_ry", arr1(py, o.coh_ry))?;
+    d.set_item("coh_ru", arr1(py, o.coh_ru))?;
+    d.set_item("n_segments", o.n_segments)?;
+    d.set_item("n_eff", o.n_eff)?;
+    d.set_item("nperseg", o.nperseg)?;
+    Ok(d)
+}
+
+fn register_freq(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(freq_poly_response, m)?)?;
+    m.add_function(wrap_pyfunction!(freq_poly_response_mc, m)?)?;
+    m.add_function(wrap_pyfunction!(freq_spa, m)?)?;
+    m.add_function(wrap_pyfunction!(freq_etfe, m)?)?;
+    m.add_function(wrap_pyfunction!(freq_reference, m)?)?;
     Ok(())
 }

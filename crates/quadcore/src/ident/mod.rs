@@ -17,6 +17,7 @@
 //! reaches across the boundary between two records.
 
 pub mod arx;
+pub mod freq;
 pub mod iv;
 pub mod prbs;
 pub mod resid;
