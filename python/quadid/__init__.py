@@ -43,17 +43,26 @@ from .errors import (
 )
 from .ident import (
     CompareResult,
+    FrequencyResponse,
+    ModelComparison,
     PolyModel,
     ResidResult,
     SweepResult,
     arx,
     arx_sweep,
+    c2d,
+    closed_loop_frf,
     compare,
+    compare_models,
+    etfe,
     excitation_order,
+    freqresp,
+    h1,
     iv,
     prbs,
     prbs_design,
     resid,
+    spa,
 )
 from .io import load, register_kind, save
 
@@ -130,6 +139,15 @@ __all__ = [
     "PathError",
     "MissingFileError",
     "CompareResult",
+    "FrequencyResponse",
+    "ModelComparison",
+    "freqresp",
+    "spa",
+    "etfe",
+    "h1",
+    "closed_loop_frf",
+    "c2d",
+    "compare_models",
 ]
 
 

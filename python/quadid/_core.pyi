@@ -36,6 +36,11 @@ __all__ = [
     "filters_madgwick",
     "filters_mahony",
     "fit_percent",
+    "freq_etfe",
+    "freq_poly_response",
+    "freq_poly_response_mc",
+    "freq_reference",
+    "freq_spa",
     "ga_minimize",
     "greybox_affine",
     "greybox_bifilar",
@@ -304,6 +309,45 @@ def excitation_order(u: NDArray[np.float64], max_order: int | None = None) -> in
 def fit_percent(y: NDArray[np.float64], yhat: NDArray[np.float64], t0: int) -> float: ...
 def chi2_sf(x: float, dof: float) -> float: ...
 def norm_ppf(p: float) -> float: ...
+def freq_poly_response(
+    a: NDArray[np.float64],
+    b: Sequence[NDArray[np.float64]],
+    nb: Sequence[int],
+    nk: Sequence[int],
+    f: Sequence[NDArray[np.float64]],
+    b_offset: Sequence[int],
+    f_offset: Sequence[int],
+    n_params: int,
+    w: NDArray[np.float64],
+    cov: NDArray[np.float64] | None = None,
+) -> dict[str, Any]: ...
+def freq_poly_response_mc(
+    a: NDArray[np.float64],
+    b: Sequence[NDArray[np.float64]],
+    nb: Sequence[int],
+    nk: Sequence[int],
+    f: Sequence[NDArray[np.float64]],
+    b_offset: Sequence[int],
+    f_offset: Sequence[int],
+    theta: NDArray[np.float64],
+    w: NDArray[np.float64],
+    cov: NDArray[np.float64],
+    n_draws: int,
+    seed: int,
+) -> dict[str, Any]: ...
+def freq_spa(y: NDArray[np.float64], u: NDArray[np.float64], w: NDArray[np.float64], gamma: int, window: str) -> dict[str, Any]: ...
+def freq_etfe(y: NDArray[np.float64], u: NDArray[np.float64], smoothing: int) -> dict[str, Any]: ...
+def freq_reference(
+    r: NDArray[np.float64],
+    u: NDArray[np.float64],
+    y: NDArray[np.float64],
+    fs: float,
+    window: str = "hann",
+    nperseg: int | None = None,
+    noverlap: int | None = None,
+    nfft: int | None = None,
+    detrend: str = "constant",
+) -> dict[str, Any]: ...
 
 # logs.rs
 def logs_read(

@@ -1483,7 +1483,9 @@ class FrequencyResponse:
         if sd is None and sd_mag is not None:
             with np.errstate(invalid="ignore"):
                 self._sd = math.sqrt(2.0) * self._sd_mag
-        self.coherence = None if coherence is None else _check_real_rows(coherence, "coherence", (1, nw))[0]
+        self.coherence = (
+            None if coherence is None else _check_real_rows(as_float_array(coherence, "coherence"), "coherence", (1, nw))[0]
+        )
         if self.coherence is not None and (self.coherence > 1.0 + 1e-12).any():
             raise InvalidParameterError("coherence must lie in [0, 1]")
         self.noise_spectrum = None if noise_spectrum is None else _check_real_rows(noise_spectrum, "noise_spectrum", (1, nw))[0]
@@ -2008,7 +2010,13 @@ def c2d(sys: Any, ts: float, method: str = "zoh", *, input_name: str = "u0", out
         raise InvalidParameterError(f"sys: improper (numerator degree {num.size - 1} > denominator degree {den.size - 1})")
     if num.size == 0:
         num = np.zeros(1)
-    nd, dd, _ = signal.cont2discrete((num, den), ts, method="bilinear" if method == "tustin" else "zoh")
+    try:
+        with np.errstate(all="ignore"):
+            nd, dd, _ = signal.cont2discrete((num, den), ts, method="bilinear" if method == "tustin" else "zoh")
+    except (ValueError, np.linalg.LinAlgError, OverflowError):
+        raise InvalidParameterError(
+            f"ts = {ts!r}: the system cannot be discretised at this sample time (its exponential is not finite)"
+        ) from None
     nd = np.atleast_2d(np.asarray(nd, dtype=float))[0]
     dd = np.asarray(dd, dtype=float)
     if not (np.isfinite(nd).all() and np.isfinite(dd).all()) or dd[0] == 0.0:
@@ -2221,7 +2229,10 @@ class ModelComparison:
 
     @staticmethod
     def _bools(x: Any, name: str, shape: Tuple[int, int]) -> np.ndarray:
-        arr = np.asarray(x)
+        try:
+            arr = np.asarray(x)
+        except (ValueError, TypeError):
+            raise ShapeError(f"{name}: expected a boolean array of shape {shape}") from None
         if arr.shape != shape or arr.dtype != bool:
             raise ShapeError(f"{name}: expected a boolean array of shape {shape}")
         return arr.copy()
