@@ -196,6 +196,58 @@ def test_c2d_matches_scipy_and_round_trips(method):
     assert m.nk == (1 if method == "zoh" else 0)
 
 
+# THESIS §3: the flight controller samples at 250 Hz
+TS_THESIS = 1.0 / 250.0
+
+
+@pytest.mark.parametrize("method", ["zoh", "tustin"])
+def test_thesis_yaw_model_round_trips_at_the_flown_sample_time(method):
+    """The thesis printed its yaw-rate model in continuous time; c2d at the flown 250 Hz and
+    d2c back give it again to 1e-8 (poles at z = exp(-0.47 ts), exp(-2.98 ts), near 1)."""
+    m = ident.c2d((YAW_NUM, YAW_DEN), TS_THESIS, method)
+    nd, dd, _ = signal.cont2discrete((YAW_NUM, YAW_DEN), TS_THESIS, method="bilinear" if method == "tustin" else "zoh")
+    np.testing.assert_allclose(m.a, dd / dd[0], rtol=1e-13, atol=1e-15)
+    back = m.d2c(method)
+    np.testing.assert_allclose(np.asarray(back.den[0][0], float), YAW_DEN, rtol=1e-8, atol=1e-8)
+    np.testing.assert_allclose(np.trim_zeros(np.asarray(back.num[0][0], float), "f"), YAW_NUM, rtol=1e-8, atol=1e-8)
+
+
+def _continuous_crossover(num, den):
+    """|N(jw)| = |D(jw)| as a polynomial in x = w^2, |P(jw)|^2 = sum_k x^k (sum_{i+j=2k} ...),
+    solved by numpy: the positive real root's square root (rad/s)."""
+
+    def sq(c):
+        # |P(jw)|^2 = P(jw) P(-jw), a polynomial in s^2 = -x
+        p = np.polymul(c, [v * (-1) ** (len(c) - 1 - i) for i, v in enumerate(c)])
+        ev = p[::-1][0::2]  # coefficients of s^0, s^2, s^4, ...
+        return np.array([v * (-1) ** k for k, v in enumerate(ev)])[::-1]  # in x = w^2, descending
+
+    r = np.roots(np.polysub(sq(num), sq(den)))
+    pos = [v.real for v in r if abs(v.imag) < 1e-12 and v.real > 0]
+    assert len(pos) == 1
+    return math.sqrt(pos[0])
+
+
+@pytest.mark.parametrize(
+    "num,den,published",
+    [(YAW_NUM, YAW_DEN, 0.91), ([7.685, -189.6], [1.0, 19.91, 75.0], 10.2)],
+    ids=["yaw", "roll-pitch"],
+)
+def test_crossover_of_the_thesis_models_at_250_hz(num, den, published):
+    """THESIS §7: crossover about 10.2 rad/s (roll, pitch) and 0.91 rad/s (yaw). The discrete
+    model at 250 Hz crosses 0 dB where the continuous one does (the hold changes |G| by
+    O((w ts)^2)), and near the published figures."""
+    m = ident.c2d((num, den), TS_THESIS, "zoh")
+    wc = m.crossover()
+    exact = _continuous_crossover(num, den)
+    # the hold scales |G| by sinc(w ts / 2) = 1 - (w ts)^2 / 24 + ...: within (w_c ts)^2
+    assert wc == pytest.approx(exact, rel=(exact * TS_THESIS) ** 2)
+    assert wc == pytest.approx(published, rel=0.02)
+    # the same crossing from python-control on the continuous model
+    _, _, _, _, wgc, _ = control.stability_margins(control.tf(num, den))
+    assert wgc == pytest.approx(exact, rel=1e-6)
+
+
 def test_zoh_d2c_refuses_extra_delay():
     m = _model([1.0, -0.5], [0.0, 0.0, 1.0], [1], [2])
     with pytest.raises(qi.InvalidParameterError, match="delay"):

@@ -584,8 +584,11 @@ class PolyModel:
         return _to_control(self)
 
     def d2c(self, method: str = "zoh", input: int = 0) -> Any:
-        """Continuous transfer function of input ``input``; see :func:`c2d` for the inverse and
-        ``_d2c`` for the methods (``"zoh"``, ``"tustin"``)."""
+        """Continuous python-control TransferFunction of input ``input`` (the inverse of
+        :func:`c2d`). ``"zoh"``: matrix logarithm of the hold's augmented state matrix; a delay
+        beyond one sample (a pole at z = 0) or a pole on the negative real axis is refused.
+        ``"tustin"``: ``z = (1 + s ts/2) / (1 - s ts/2)`` substituted exactly (delays included);
+        a pole at z = -1 is refused."""
         return _d2c(self, method, input)
 
 
@@ -1933,7 +1936,11 @@ def _d2c(model: "PolyModel", method: str = "zoh", input: int = 0) -> Any:
                 f"d2c(method='zoh'): pole {complex(bad[0]).real:.6g} of the discrete model lies on the non-positive real axis "
                 "(a delay of more than one sample, or a pole with no real logarithm); use method='tustin' or remove the delay"
             )
-        a_d, b_d, c_d, d_d = signal.tf2ss(num, den)
+        # a delay of one sample is a zero leading numerator coefficient, which scipy's
+        # normalisation warns about; it is exact here (and the result is trimmed by POLY_RTOL)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", signal.BadCoefficients)
+            a_d, b_d, c_d, d_d = signal.tf2ss(num, den)
         n = a_d.shape[0]
         if n == 0:
             return control.tf([float(d_d[0, 0])], [1.0])
@@ -1946,7 +1953,9 @@ def _d2c(model: "PolyModel", method: str = "zoh", input: int = 0) -> Any:
                 raise InvalidParameterError("d2c(method='zoh'): the model has no real continuous-time equivalent")
             lg = lg.real
         lg = lg / ts
-        nc, dc = signal.ss2tf(lg[:n, :n], lg[:n, n:], c_d, d_d)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", signal.BadCoefficients)
+            nc, dc = signal.ss2tf(lg[:n, :n], lg[:n, n:], c_d, d_d)
         nc, dc = _trim_leading(np.atleast_2d(nc)[0]), np.asarray(dc, dtype=float)
     else:
         # z = (1 + h s) / (1 - h s): multiply through by (1 - h s)^(L-1)
@@ -2011,7 +2020,10 @@ def c2d(sys: Any, ts: float, method: str = "zoh", *, input_name: str = "u0", out
     if num.size == 0:
         num = np.zeros(1)
     try:
-        with np.errstate(all="ignore"):
+        # scipy's normalisation warns about the ZOH numerator's rounding-level leading term
+        # (exactly zero in theory); it is dropped below by POLY_RTOL, so the warning says nothing
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", signal.BadCoefficients)
             nd, dd, _ = signal.cont2discrete((num, den), ts, method="bilinear" if method == "tustin" else "zoh")
     except (ValueError, np.linalg.LinAlgError, OverflowError):
         raise InvalidParameterError(
