@@ -17,6 +17,9 @@ __all__ = [
     "__version__",
     "_trigger_panic",
     "arx_fit",
+    "batch_arx",
+    "batch_sweep",
+    "batch_worker_count",
     "arx_sweep",
     "calib_accelerometer",
     "calib_apply_affine",
@@ -651,3 +654,28 @@ def vib_apply_sos(x: NDArray[np.float64], sos: Sequence[Sequence[float]]) -> NDA
 def vib_detect_clipping(
     x: NDArray[np.float64], limit: float | None = None, rel_tol: float = 1e-9, min_run: int = 3
 ) -> list[Any]: ...
+
+# batch.rs
+def batch_arx(
+    ys: Sequence[Sequence[NDArray[np.float64]]],
+    us: Sequence[Sequence[NDArray[np.float64]]],
+    na: int,
+    nb: Sequence[int],
+    nk: Sequence[int],
+    check_excitation: bool = True,
+    force_qr: bool = False,
+    workers: int = 0,
+) -> list[Any]: ...
+def batch_sweep(
+    ys: Sequence[Sequence[NDArray[np.float64]]],
+    us: Sequence[Sequence[NDArray[np.float64]]],
+    na: Sequence[int],
+    nb: Sequence[int],
+    nk: Sequence[int],
+    val_ys: Sequence[Sequence[NDArray[np.float64]]] | None = None,
+    val_us: Sequence[Sequence[NDArray[np.float64]]] | None = None,
+    criterion: str = "aic",
+    require_stable: bool = True,
+    workers: int = 0,
+) -> list[Any]: ...
+def batch_worker_count(requested: int, n_sets: int) -> int: ...

@@ -182,7 +182,7 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     return 0
 
 
-_VERB_MODULES = {"log": "logs"}
+_VERB_MODULES = {"log": "logs", "batch": "batch"}
 
 
 def _delegate(module: str) -> Any:
@@ -324,6 +324,7 @@ def build_parser() -> argparse.ArgumentParser:
         ("vibration", "vibration spectra, strength and balancing reports"),
         ("tune", "tune controllers on an identified model"),
         ("log", "summarise a flight log (format, duration, topics, damage) or export one topic as CSV"),
+        ("batch", "identify many logs into an SQLite catalogue; fleet summaries (--summary)"),
     ):
         v = sub.add_parser(verb, help=helptext, add_help=False, description=helptext + " (see 'quadid %s --help')" % verb)
         v.add_argument("rest", nargs=argparse.REMAINDER)
@@ -331,7 +332,7 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-_DELEGATED = ("vibration", "tune", "log")
+_DELEGATED = ("vibration", "tune", "log", "batch")
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:

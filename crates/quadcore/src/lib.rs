@@ -21,6 +21,8 @@
 //!   test benches (`qi.quadsim`).
 //! - [`greybox`]: physical coefficients from test-bench data (`qi.greybox`).
 //! - [`logs`]: flight-log readers (PX4 ULog) with damage reports, and the ULog writer (`qi.logs`).
+//! - [`batch`]: ARX fits and structure sweeps over many record sets in parallel, deterministic
+//!   for any worker count (`qi.batch`).
 //!
 //! Shared foundations, with no Python module of their own:
 //!
@@ -40,6 +42,7 @@
 // do (`y[t] - a[i] y[t - i]`); iterator chains over zipped slices would obscure the formula.
 #![allow(clippy::needless_range_loop)]
 
+pub mod batch;
 pub mod calib;
 pub mod error;
 pub mod filters;
