@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 import quadid as qi
+import quadid.cli
 from test_batch_fleet import FAULT_AT, FAULT_VEHICLE, dc_gain, make_fleet
 
 GRID = {"na": range(1, 5), "nb": range(1, 4), "nk": range(1, 3)}
@@ -39,8 +40,8 @@ def reference(fleet, tmp_path_factory):
 
 def _table(cat):
     with qi.batch.open(cat) as c:
-        rows = c.rows()
-        fails = c.failures()
+        rows = c.rows(SPEC)
+        fails = [f for f in c.failures() if f["spec_hash"] == SPEC.hash]
     key = lambda r: (r["path"], r["axis"])  # noqa: E731
     strip = lambda r: {k: v for k, v in r.items() if k != "run_id"}  # noqa: E731
     return sorted((strip(r) for r in rows), key=key), sorted(((f["path"], f["stage"], f["error_type"]) for f in fails))
@@ -183,7 +184,7 @@ def test_sigkill_part_way_then_resume_equals_an_uninterrupted_run(fleet, referen
         assert db.execute("SELECT count(*) FROM results").fetchone()[0] == n_ok
     res = qi.batch.run([fleet["root"]], SPEC, catalog=cat, workers=2, progress=False)
     assert res.n_skipped == n_kept and res.n_done + res.n_failed == total - n_kept
-    assert _table(cat) == _table(reference[0])
+    assert _table(cat) == _table(reference[0]), _diff(_table(cat), _table(reference[0]))
 
 
 def test_two_batches_at_once_on_one_catalogue(fleet, reference, tmp_path):
@@ -196,7 +197,7 @@ def test_two_batches_at_once_on_one_catalogue(fleet, reference, tmp_path):
         assert db.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
         n = db.execute("SELECT count(*) FROM results").fetchone()[0]
         assert n == len(fleet["good"])
-    assert _table(cat) == _table(reference[0])
+    assert _table(cat) == _table(reference[0]), _diff(_table(cat), _table(reference[0]))
 
 
 def test_cli_end_to_end_and_summary(fleet, tmp_path, capsys):
@@ -280,3 +281,17 @@ def test_spec_round_trip_and_hash():
             qi.batch.Spec(**bad)
     with pytest.raises(qi.ResourceLimitError):
         qi.batch.Spec(na=range(200), nb=range(200), nk=range(200))
+
+
+def _diff(a, b):
+    ra, fa = a
+    rb, fb = b
+    out = [fa == fb, len(ra), len(rb)]
+    for x, y in zip(ra, rb):
+        for k in x:
+            if x[k] != y[k]:
+                out.append((k, x[k], y[k]))
+                break
+        if len(out) > 6:
+            break
+    return out

@@ -50,8 +50,8 @@ def test_processes_isolate_timeouts_crashes_and_raising_jobs(small_fleet, tmp_pa
     d.mkdir()
     for i, p in enumerate(good[:6]):
         shutil.copy(p, d / f"ok_{i}.ulg")
-    for tag in ("slow", "crash", "raise"):
-        shutil.copy(good[6 + len(tag)], d / f"{tag}.ulg")
+    for i, tag in enumerate(("slow", "crash", "raise")):
+        shutil.copy(good[6 + i], d / f"{tag}.ulg")
     spec = qi.batch.Spec(job=slow_or_crash_job, **SPEC_KW)
     t0 = time.monotonic()
     res = qi.batch.run([str(d)], spec, catalog=str(tmp_path / "p.sqlite"), workers=2, timeout_per_log=4.0, progress=False)

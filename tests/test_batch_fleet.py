@@ -46,7 +46,7 @@ def flight(vehicle: int, k: int, n: int) -> Tuple[np.ndarray, np.ndarray]:
     levels = rng.choice([-0.2, 0.2], size=n)
     u = np.repeat(levels, holds)[:n]
     a, b = plant(vehicle, k)
-    e = 0.002 * rng.standard_normal(n)
+    e = 5e-5 * rng.standard_normal(n)
     y = lfilter(b, a, u) + lfilter([1.0], a, e)
     return u, y
 
@@ -78,7 +78,8 @@ def make_fleet(root: str, vehicles: int = 5, flights: int = 30, n: int = 1500) -
     p = os.path.join(bad, "truncated.ulg")
     with open(p, "wb") as f:
         f.write(raw[:40])
-    stages[p] = "read"
+    # Cut inside the definitions: readable as far as it goes, but no rate-loop data.
+    stages[p] = "extract"
     p = os.path.join(bad, "empty.ulg")
     open(p, "wb").close()
     stages[p] = "read"

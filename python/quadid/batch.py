@@ -531,7 +531,7 @@ def _freq_figures(a: np.ndarray, b: np.ndarray, ts: float) -> Tuple[Optional[flo
 def model_figures(m: Any) -> Dict[str, Any]:
     """Poles, dominant pole, DC gain, bandwidth and crossover of a SISO PolyModel (see the module
     conventions)."""
-    poles = np.asarray(m.poles, dtype=complex)
+    poles = np.asarray(m.poles(), dtype=complex)
     dom_r = dom_hz = dom_z = None
     if poles.size:
         zd = poles[int(np.argmax(np.abs(poles)))]
@@ -1357,6 +1357,9 @@ def _proc_worker(conn: Any) -> None:  # pragma: no cover - runs in the child pro
         if msg is None:
             return
         idx, job, path, spec_d = msg
+        # The parent's clock for timeout_per_log starts here, not at the send: a worker that
+        # is still importing does not eat into the log's time.
+        conn.send((idx, None))
         try:
             out = _run_job(job, path, spec_d)
         except BaseException as exc:  # noqa: BLE001 - reported as this log's failure
@@ -1438,13 +1441,15 @@ def _iter_processes(tasks: List[Tuple[int, str]], job: Any, spec_d: Dict[str, An
                     except Exception as exc:  # noqa: BLE001 - e.g. an unpicklable job
                         yield idx, {"ok": False, "meta": {}, "results": [], "failure": _failure("job", exc)}
                         continue
-                    slot[2], slot[3] = idx, time.monotonic()
+                    slot[2], slot[3] = idx, math.inf
             busy = [s for s in pool.procs if s[2] is not None]
             if not busy:
                 continue
             wait_s = 0.5
             if timeout is not None:
-                wait_s = max(0.01, min(wait_s, min(s[3] + timeout - time.monotonic() for s in busy)))
+                started = [s[3] for s in busy if s[3] != math.inf]
+                if started:
+                    wait_s = max(0.01, min(wait_s, min(t + timeout - time.monotonic() for t in started)))
             ready = mp_wait([s[1] for s in busy] + [s[0].sentinel for s in busy], timeout=wait_s)
             now = time.monotonic()
             for slot in busy:
@@ -1452,6 +1457,9 @@ def _iter_processes(tasks: List[Tuple[int, str]], job: Any, spec_d: Dict[str, An
                 if conn in ready:
                     try:
                         idx, out = conn.recv()
+                        if out is None:  # the worker took the log: its clock starts now
+                            slot[3] = time.monotonic()
+                            continue
                     except (EOFError, OSError):
                         code = proc.exitcode if proc.exitcode is not None else proc.join(1) or proc.exitcode
                         idx = slot[2]
