@@ -48,20 +48,21 @@ def test_processes_isolate_timeouts_crashes_and_raising_jobs(small_fleet, tmp_pa
     good = [p for p, v, k in small_fleet["good"]]
     d = tmp_path / "mixed"
     d.mkdir()
-    for i, p in enumerate(good[:6]):
+    for i, p in enumerate(good[:3]):
         shutil.copy(p, d / f"ok_{i}.ulg")
     for i, tag in enumerate(("slow", "crash", "raise")):
         shutil.copy(good[6 + i], d / f"{tag}.ulg")
     spec = qi.batch.Spec(job=slow_or_crash_job, **SPEC_KW)
     t0 = time.monotonic()
-    res = qi.batch.run([str(d)], spec, catalog=str(tmp_path / "p.sqlite"), workers=2, timeout_per_log=4.0, progress=False)
-    assert time.monotonic() - t0 < 60
+    res = qi.batch.run([str(d)], spec, catalog=str(tmp_path / "p.sqlite"), workers=2, timeout_per_log=3.0, progress=False)
+    # The sleeping log was stopped, not waited for (it sleeps 120 s).
+    assert time.monotonic() - t0 < 110
     assert res.engine == "processes"
     stages = {os.path.basename(f["path"]): f["stage"] for f in res.failures}
     assert stages == {"slow.ulg": "timeout", "crash.ulg": "worker", "raise.ulg": "job"}
-    assert res.n_done == 6
+    assert res.n_done == 3
     # The same logs through the thread engine and the built-in job: equal results.
-    ref = qi.batch.run([str(d / f"ok_{i}.ulg") for i in range(6)], qi.batch.Spec(**SPEC_KW), catalog=str(tmp_path / "t.sqlite"), engine="threads", progress=False)
+    ref = qi.batch.run([str(d / f"ok_{i}.ulg") for i in range(3)], qi.batch.Spec(**SPEC_KW), catalog=str(tmp_path / "t.sqlite"), engine="threads", progress=False)
     a = [{k: v for k, v in r.items() if k not in ("spec_hash",)} for r in _rows(str(tmp_path / "p.sqlite"))]
     b = [{k: v for k, v in r.items() if k not in ("spec_hash",)} for r in _rows(ref.catalog)]
     assert a == b

@@ -1375,7 +1375,13 @@ class _ProcessPool:
     worker); each runs one log at a time with its numeric libraries on one thread."""
 
     def __init__(self, n: int) -> None:
-        self.ctx = multiprocessing.get_context("spawn")
+        # forkserver: workers fork from a clean server process that has imported quadid once,
+        # so a replaced worker starts in milliseconds and no parent thread is forked.
+        if "forkserver" in multiprocessing.get_all_start_methods():
+            self.ctx = multiprocessing.get_context("forkserver")
+            self.ctx.set_forkserver_preload(["quadid.batch"])
+        else:
+            self.ctx = multiprocessing.get_context("spawn")
         self.n = n
         self.procs: List[Any] = []
         for _ in range(n):
