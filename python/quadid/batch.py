@@ -531,6 +531,10 @@ def _freq_figures(a: np.ndarray, b: np.ndarray, ts: float) -> Tuple[Optional[flo
 def model_figures(m: Any) -> Dict[str, Any]:
     """Poles, dominant pole, DC gain, bandwidth and crossover of a SISO PolyModel (see the module
     conventions)."""
+    from .ident import PolyModel
+
+    if not isinstance(m, PolyModel):
+        raise InvalidParameterError(f"m: expected a qi.PolyModel, got {type(m).__name__}")
     poles = np.asarray(m.poles(), dtype=complex)
     dom_r = dom_hz = dom_z = None
     if poles.size:
@@ -728,7 +732,13 @@ def identify_log(path: str, spec: Mapping[str, Any]) -> Dict[str, Any]:
     """
     from . import logs as qlogs
 
-    spec = dict(spec)
+    if not isinstance(path, (str, os.PathLike)) or not str(path):
+        raise InvalidParameterError(f"path = {path!r}: expected the path of a log file")
+    path = os.fspath(path)
+    if not isinstance(spec, Mapping):
+        raise InvalidParameterError(f"spec: expected a dict from Spec.to_dict(), got {type(spec).__name__}")
+    # Checked and normalised as a Spec would be (a bad field is the caller's error, not the log's).
+    spec = Spec.from_dict({k: v for k, v in spec.items() if k != "job"}).to_dict()
     meta: Dict[str, Any] = {}
     try:
         if str(path).lower().endswith(".csv"):
