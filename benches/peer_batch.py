@@ -23,19 +23,26 @@ side by side (peer time / quadid time).
 
 from __future__ import annotations
 
-import argparse
-import json
 import os
-import shutil
-import tempfile
-import time
-import warnings
 
-import numpy as np
-from scipy.signal import lfilter
+# One BLAS thread: numpy's lstsq on tall thin matrices only loses to thread start-up and, on a
+# shared 2-core machine, to oversubscription; quadid's workers are sized explicitly.
+for _k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_k, "1")
 
-import quadid as qi
-from quadid import batch as qb
+import argparse  # noqa: E402
+import json  # noqa: E402
+import shutil  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+import warnings  # noqa: E402
+
+import numpy as np  # noqa: E402
+from scipy.signal import lfilter  # noqa: E402
+
+import quadid as qi  # noqa: E402
+from quadid import _core  # noqa: E402
+from quadid import batch as qb  # noqa: E402
 
 TS = 0.004  # 250 Hz
 
@@ -86,7 +93,16 @@ def bench_records(rep):
     t_np = median_time(lambda: [numpy_arx(y, u) for y, u in recs], rep)
     t1 = median_time(lambda: qb.fit_records(recs, 4, 4, 1, workers=1), rep)
     t2 = median_time(lambda: qb.fit_records(recs, 4, 4, 1, workers=2), rep)
+    # The Rust kernel alone (no PolyModel objects built in Python).
+    ys = [[y] for y, _ in recs]
+    us = [[u[None, :]] for _, u in recs]
+    k1 = median_time(lambda: _core.batch_arx(ys, us, 4, [4], [1], True, False, 1), rep)
+    k2 = median_time(lambda: _core.batch_arx(ys, us, 4, [4], [1], True, False, 2), rep)
     return {
+        "kernel_1_worker_s": k1,
+        "kernel_2_workers_s": k2,
+        "ratio_numpy_over_kernel_2": t_np / k2,
+        "ratio_kernel_1_over_2": k1 / k2,
         "records": len(recs),
         "samples": recs[0][0].size,
         "numpy_lstsq_s": t_np,
@@ -119,7 +135,9 @@ def write_logs(root, n_logs, n):
         uu = np.column_stack([u, 0.5 * u, 0.1 * u]).astype(np.float32)
         yy = np.column_stack([y, -0.5 * y, -0.1 * y]).astype(np.float32)
         p = os.path.join(root, f"flight_{k:03d}.ulg")
-        qi.logs.write_ulog(p, {"vehicle_torque_setpoint": {"xyz": uu}, "vehicle_angular_velocity": {"xyz": yy}}, t, info={"sys_uuid": "bench"})
+        qi.logs.write_ulog(
+            p, {"vehicle_torque_setpoint": {"xyz": uu}, "vehicle_angular_velocity": {"xyz": yy}}, t, info={"sys_uuid": "bench"}
+        )
         paths.append(p)
     return paths
 
@@ -251,13 +269,21 @@ def main() -> None:
         f"  ratios: numpy/quadid(1) {r1['ratio_numpy_over_1']:.1f}x  numpy/quadid(2) {r1['ratio_numpy_over_2']:.1f}x  "
         f"quadid 1/2 workers {r1['ratio_1_over_2']:.2f}x"
     )
-    print(f"End to end, {r2['logs']} ULogs x {r2['samples_per_log']} samples, {r2['structures']} structures (same structure chosen: {r2['same_structure']}):")
+    print(
+        f"  Rust kernel alone: 1 worker {r1['kernel_1_worker_s']:.4f}  2 workers {r1['kernel_2_workers_s']:.4f}  "
+        f"numpy/kernel(2) {r1['ratio_numpy_over_kernel_2']:.1f}x  kernel 1/2 workers {r1['ratio_kernel_1_over_2']:.2f}x"
+    )
+    print(
+        f"End to end, {r2['logs']} ULogs x {r2['samples_per_log']} samples, {r2['structures']} structures (same structure chosen: {r2['same_structure']}):"
+    )
     print(
         f"  pyulog+numpy {r2['peer_logs_per_s']:.2f} logs/s  quadid 1 worker {r2['quadid_1_logs_per_s']:.1f} logs/s  "
         f"2 workers {r2['quadid_2_logs_per_s']:.1f} logs/s"
     )
     print(f"  ratios: peer/quadid(1) {r2['ratio_peer_over_1']:.1f}x  peer/quadid(2) {r2['ratio_peer_over_2']:.1f}x")
-    print(f"Catalogue overhead per log (stat + hash + one transaction): median {r2['catalog_ms_per_log_median']:.3f} ms, p90 {r2['catalog_ms_per_log_p90']:.3f} ms")
+    print(
+        f"Catalogue overhead per log (stat + hash + one transaction): median {r2['catalog_ms_per_log_median']:.3f} ms, p90 {r2['catalog_ms_per_log_p90']:.3f} ms"
+    )
 
 
 if __name__ == "__main__":

@@ -62,7 +62,13 @@ def test_processes_isolate_timeouts_crashes_and_raising_jobs(small_fleet, tmp_pa
     assert stages == {"slow.ulg": "timeout", "crash.ulg": "worker", "raise.ulg": "job"}
     assert res.n_done == 3
     # The same logs through the thread engine and the built-in job: equal results.
-    ref = qi.batch.run([str(d / f"ok_{i}.ulg") for i in range(3)], qi.batch.Spec(**SPEC_KW), catalog=str(tmp_path / "t.sqlite"), engine="threads", progress=False)
+    ref = qi.batch.run(
+        [str(d / f"ok_{i}.ulg") for i in range(3)],
+        qi.batch.Spec(**SPEC_KW),
+        catalog=str(tmp_path / "t.sqlite"),
+        engine="threads",
+        progress=False,
+    )
     a = [{k: v for k, v in r.items() if k not in ("spec_hash",)} for r in _rows(str(tmp_path / "p.sqlite"))]
     b = [{k: v for k, v in r.items() if k not in ("spec_hash",)} for r in _rows(ref.catalog)]
     assert a == b
@@ -80,7 +86,9 @@ def test_dask_equals_local_bit_for_bit(small_fleet, cluster, tmp_path):
     _, client = cluster
     spec = qi.batch.Spec(**SPEC_KW)
     loc = qi.batch.run([small_fleet["root"]], spec, catalog=str(tmp_path / "l.sqlite"), workers=2, progress=False)
-    dk = qi.batch.run([small_fleet["root"]], spec, catalog=str(tmp_path / "d.sqlite"), engine="dask", client=client, progress=False)
+    dk = qi.batch.run(
+        [small_fleet["root"]], spec, catalog=str(tmp_path / "d.sqlite"), engine="dask", client=client, progress=False
+    )
     assert dk.n_done == loc.n_done == len(small_fleet["good"])
     assert sorted((f["path"], f["stage"]) for f in dk.failures) == sorted((f["path"], f["stage"]) for f in loc.failures)
     assert _rows(dk.catalog) == _rows(loc.catalog)
@@ -92,7 +100,9 @@ def test_dask_survives_a_worker_killed_mid_run(small_fleet, cluster, tmp_path):
     out = {}
 
     def go():
-        out["res"] = qi.batch.run([small_fleet["root"]], spec, catalog=str(tmp_path / "k.sqlite"), engine="dask", client=client, progress=False)
+        out["res"] = qi.batch.run(
+            [small_fleet["root"]], spec, catalog=str(tmp_path / "k.sqlite"), engine="dask", client=client, progress=False
+        )
 
     th = threading.Thread(target=go)
     th.start()

@@ -88,7 +88,9 @@ def make_fleet(root: str, vehicles: int = 5, flights: int = 30, n: int = 1500) -
         f.write("these are flight notes, not a log\n" * 20)
     stages[p] = "read"
     p = os.path.join(bad, "battery_only.ulg")
-    qi.logs.write_ulog(p, {"battery_status": {"voltage_v": np.full(500, 16.0, np.float32)}}, 1_000_000 + 4000 * np.arange(500, dtype=np.uint64))
+    qi.logs.write_ulog(
+        p, {"battery_status": {"voltage_v": np.full(500, 16.0, np.float32)}}, 1_000_000 + 4000 * np.arange(500, dtype=np.uint64)
+    )
     stages[p] = "extract"
     p = os.path.join(bad, "no_excitation.ulg")
     write_flight(p, np.zeros(n), np.zeros(n), {"sys_uuid": "bench"})

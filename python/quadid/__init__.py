@@ -97,6 +97,7 @@ __all__ = [
     "register_kind",
     "demo",
     "errors",
+    "batch",
     "calib",
     "filters",
     "greybox",

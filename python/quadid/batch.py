@@ -61,15 +61,12 @@ import json
 import math
 import multiprocessing
 import os
-import signal
 import sqlite3
 import sys
-import threading
 import time
-import traceback
 import warnings
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
-from typing import Any, Callable, Dict, Iterable, Iterator, List, Mapping, Optional, Sequence, Tuple, Union
+from typing import Any, Callable, Dict, Iterable, Iterator, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -273,7 +270,11 @@ class Spec:
         """The spec as plain JSON-able data (``job`` as ``"module:qualname"``)."""
         d = {k: getattr(self, k) for k in self._FIELDS if k != "job"}
         d["axes"] = list(self.axes)
-        d["job"] = None if self.job is None else f"{getattr(self.job, '__module__', '?')}:{getattr(self.job, '__qualname__', repr(self.job))}"
+        d["job"] = (
+            None
+            if self.job is None
+            else f"{getattr(self.job, '__module__', '?')}:{getattr(self.job, '__qualname__', repr(self.job))}"
+        )
         d["schema"] = _SCHEMA
         return d
 
@@ -321,7 +322,7 @@ def _resolve(ref: str) -> Callable[..., Any]:
         raise InvalidParameterError(f"job = {ref!r}: cannot import it (expected 'module:qualname' of a function)") from None
     if not callable(obj):
         raise InvalidParameterError(f"job = {ref!r}: is not callable")
-    return obj  # type: ignore[no-any-return]
+    return obj
 
 
 def _spec(spec: Any) -> Spec:
@@ -397,7 +398,9 @@ def _raise_or(v: Any) -> Any:
     return v
 
 
-def fit_records(records: Any, na: int, nb: Any, nk: Any, *, workers: Optional[int] = None, check_excitation: bool = True) -> List[Any]:
+def fit_records(
+    records: Any, na: int, nb: Any, nk: Any, *, workers: Optional[int] = None, check_excitation: bool = True
+) -> List[Any]:
     """ARX(na, nb, nk) fitted to every record set of ``records`` in parallel (``quadcore::batch``).
 
     ``records``: a list of :class:`~quadid.IdData` or of ``(y, u)`` pairs (``u`` (N,) or
@@ -689,7 +692,9 @@ def _log_meta(log: Any) -> Dict[str, Any]:
         "firmware": s("ver_sw") or s("firmware"),
         "hardware": s("ver_hw"),
         "duration_s": float(log.duration),
-        "flight_time": float(flight_time) if isinstance(flight_time, (int, float)) and not isinstance(flight_time, bool) else None,
+        "flight_time": float(flight_time)
+        if isinstance(flight_time, (int, float)) and not isinstance(flight_time, bool)
+        else None,
     }
 
 
@@ -743,8 +748,16 @@ def identify_log(path: str, spec: Mapping[str, Any]) -> Dict[str, Any]:
     try:
         if str(path).lower().endswith(".csv"):
             data = _stage("read", _csv_data, path, spec)
-            meta = {"format": "csv", "complete": True, "damage": 0, "vehicle": None, "firmware": None, "hardware": None,
-                    "duration_s": float(data.n_samples * data.ts), "flight_time": None}
+            meta = {
+                "format": "csv",
+                "complete": True,
+                "damage": 0,
+                "vehicle": None,
+                "firmware": None,
+                "hardware": None,
+                "duration_s": float(data.n_samples * data.ts),
+                "flight_time": None,
+            }
             per_axis = [("csv", data)]
             log = None
         else:
@@ -818,9 +831,13 @@ def _run_job(job: Optional[Callable[..., Any]], path: str, spec_d: Dict[str, Any
             "ok": False,
             "meta": {},
             "results": [],
-            "failure": {"stage": "job", "error_type": "InvalidParameterError", "message": f"job returned {type(out).__name__}, expected a dict with 'ok'"},
+            "failure": {
+                "stage": "job",
+                "error_type": "InvalidParameterError",
+                "message": f"job returned {type(out).__name__}, expected a dict with 'ok'",
+            },
         }
-    return _jsonable(out)  # type: ignore[no-any-return]
+    return _jsonable(out)
 
 
 # -- the catalogue --------------------------------------------------------------------------------
@@ -942,7 +959,9 @@ class Catalog:
         )
 
     def _known_hash(self, path: str, size: int, mtime_ns: int) -> Optional[str]:
-        row = self._db.execute("SELECT content_hash FROM logs WHERE path=? AND size=? AND mtime_ns=?", (path, size, mtime_ns)).fetchone()
+        row = self._db.execute(
+            "SELECT content_hash FROM logs WHERE path=? AND size=? AND mtime_ns=?", (path, size, mtime_ns)
+        ).fetchone()
         return None if row is None else str(row[0])
 
     def _done(self, spec_hash: str) -> set:
@@ -952,7 +971,9 @@ class Catalog:
         )
         return {r[0] for r in rows}
 
-    def _record(self, run_id: int, spec_hash: str, path: str, st: Tuple[int, int], content_hash: str, out: Mapping[str, Any]) -> None:
+    def _record(
+        self, run_id: int, spec_hash: str, path: str, st: Tuple[int, int], content_hash: str, out: Mapping[str, Any]
+    ) -> None:
         """One log's outcome in one transaction."""
         meta = out.get("meta") or {}
         db = self._db
@@ -1012,10 +1033,7 @@ class Catalog:
         """The results as a list of dicts (JSON columns decoded), ordered by path and axis."""
         where, args = self._spec_filter(spec)
         cols = ", ".join(("r." + c if c not in ("vehicle", "flight_time") else "l." + c) for c in RESULT_COLUMNS)
-        q = (
-            f"SELECT {cols} FROM results r LEFT JOIN logs l ON l.path = r.path{where} "
-            "ORDER BY r.path, r.axis, r.spec_hash"
-        )
+        q = f"SELECT {cols} FROM results r LEFT JOIN logs l ON l.path = r.path{where} ORDER BY r.path, r.axis, r.spec_hash"
         out = []
         for row in self._db.execute(q, args):
             d = dict(zip(RESULT_COLUMNS, row))
@@ -1116,7 +1134,12 @@ def open(catalog: Any) -> Catalog:
 
 
 def fleet_summary(
-    rows: Any, figures: Sequence[str] = DEVIATION_FIGURES, threshold: float = 6.0, window: int = 20, min_history: int = 5, rel_floor: float = 0.05
+    rows: Any,
+    figures: Sequence[str] = DEVIATION_FIGURES,
+    threshold: float = 6.0,
+    window: int = 20,
+    min_history: int = 5,
+    rel_floor: float = 0.05,
 ) -> Dict[str, Any]:
     """Distributions of the identified figures per vehicle and axis, and the logs that deviate
     from their vehicle's own history (see the module conventions).
@@ -1148,9 +1171,23 @@ def fleet_summary(
     vehicles: Dict[str, Dict[str, Any]] = {}
     flagged: List[Dict[str, Any]] = []
     for (veh, ax), rs in sorted(groups.items()):
-        rs = sorted(rs, key=lambda r: (r.get("flight_time") if r.get("flight_time") is not None else math.inf, str(r.get("path"))))
+        rs = sorted(
+            rs, key=lambda r: (r.get("flight_time") if r.get("flight_time") is not None else math.inf, str(r.get("path")))
+        )
         stats: Dict[str, Any] = {}
-        for fig in sorted(set(figures) | {"dc_gain", "bandwidth_hz", "dominant_hz", "dominant_zeta", "dominant_radius", "crossover_hz", "vib_strength", "fit_percent"}):
+        for fig in sorted(
+            set(figures)
+            | {
+                "dc_gain",
+                "bandwidth_hz",
+                "dominant_hz",
+                "dominant_zeta",
+                "dominant_radius",
+                "crossover_hz",
+                "vib_strength",
+                "fit_percent",
+            }
+        ):
             v = np.array([float(r[fig]) for r in rs if r.get(fig) is not None and math.isfinite(float(r[fig]))])
             if v.size:
                 med = float(np.median(v))
@@ -1255,7 +1292,21 @@ class BatchResult:
     """What :func:`run` did: counts, failures with their reasons, wall time, logs/s, and the
     table of this spec's results (:meth:`results`)."""
 
-    def __init__(self, catalog: str, spec: Spec, run_id: int, n_logs: int, done: int, failed: int, skipped: int, wall_s: float, status: str, failures: List[Dict[str, Any]], engine: str, workers: int) -> None:
+    def __init__(
+        self,
+        catalog: str,
+        spec: Spec,
+        run_id: int,
+        n_logs: int,
+        done: int,
+        failed: int,
+        skipped: int,
+        wall_s: float,
+        status: str,
+        failures: List[Dict[str, Any]],
+        engine: str,
+        workers: int,
+    ) -> None:
         self.catalog = catalog
         self.spec = spec
         self.run_id = run_id
@@ -1387,6 +1438,7 @@ class _ProcessPool:
     def __init__(self, n: int) -> None:
         # forkserver: workers fork from a clean server process that has imported quadid once,
         # so a replaced worker starts in milliseconds and no parent thread is forked.
+        self.ctx: Any
         if "forkserver" in multiprocessing.get_all_start_methods():
             self.ctx = multiprocessing.get_context("forkserver")
             self.ctx.set_forkserver_preload(["quadid.batch"])
@@ -1442,7 +1494,9 @@ class _ProcessPool:
                 pass
 
 
-def _iter_processes(tasks: List[Tuple[int, str]], job: Any, spec_d: Dict[str, Any], workers: int, timeout: Optional[float]) -> Iterator[Tuple[int, Dict[str, Any]]]:
+def _iter_processes(
+    tasks: List[Tuple[int, str]], job: Any, spec_d: Dict[str, Any], workers: int, timeout: Optional[float]
+) -> Iterator[Tuple[int, Dict[str, Any]]]:
     from multiprocessing.connection import wait as mp_wait
 
     pool = _ProcessPool(workers)
@@ -1479,7 +1533,16 @@ def _iter_processes(tasks: List[Tuple[int, str]], job: Any, spec_d: Dict[str, An
                     except (EOFError, OSError):
                         code = proc.exitcode if proc.exitcode is not None else proc.join(1) or proc.exitcode
                         idx = slot[2]
-                        out = {"ok": False, "meta": {}, "results": [], "failure": {"stage": "worker", "error_type": "WorkerCrash", "message": f"the worker process died while on this log (exit code {code})"}}
+                        out = {
+                            "ok": False,
+                            "meta": {},
+                            "results": [],
+                            "failure": {
+                                "stage": "worker",
+                                "error_type": "WorkerCrash",
+                                "message": f"the worker process died while on this log (exit code {code})",
+                            },
+                        }
                         pool.replace(slot)
                     slot[2] = None
                     yield idx, out
@@ -1487,16 +1550,42 @@ def _iter_processes(tasks: List[Tuple[int, str]], job: Any, spec_d: Dict[str, An
                     idx = slot[2]
                     code = proc.exitcode
                     pool.replace(slot)
-                    yield idx, {"ok": False, "meta": {}, "results": [], "failure": {"stage": "worker", "error_type": "WorkerCrash", "message": f"the worker process died while on this log (exit code {code})"}}
+                    yield (
+                        idx,
+                        {
+                            "ok": False,
+                            "meta": {},
+                            "results": [],
+                            "failure": {
+                                "stage": "worker",
+                                "error_type": "WorkerCrash",
+                                "message": f"the worker process died while on this log (exit code {code})",
+                            },
+                        },
+                    )
                 elif timeout is not None and now - slot[3] > timeout:
                     idx = slot[2]
                     pool.replace(slot)
-                    yield idx, {"ok": False, "meta": {}, "results": [], "failure": {"stage": "timeout", "error_type": "TimeoutError", "message": f"the log ran past timeout_per_log = {timeout:g} s and its worker was stopped"}}
+                    yield (
+                        idx,
+                        {
+                            "ok": False,
+                            "meta": {},
+                            "results": [],
+                            "failure": {
+                                "stage": "timeout",
+                                "error_type": "TimeoutError",
+                                "message": f"the log ran past timeout_per_log = {timeout:g} s and its worker was stopped",
+                            },
+                        },
+                    )
     finally:
         pool.close()
 
 
-def _iter_threads(tasks: List[Tuple[int, str]], job: Any, spec_d: Dict[str, Any], workers: int) -> Iterator[Tuple[int, Dict[str, Any]]]:
+def _iter_threads(
+    tasks: List[Tuple[int, str]], job: Any, spec_d: Dict[str, Any], workers: int
+) -> Iterator[Tuple[int, Dict[str, Any]]]:
     it = iter(tasks)
     with ThreadPoolExecutor(max_workers=workers, thread_name_prefix="quadid-batch") as ex:
         running: Dict[Any, int] = {}
@@ -1529,7 +1618,9 @@ def _dask_job(job_ref: Any, path: str, spec_d: Dict[str, Any]) -> Dict[str, Any]
     return _run_job(job_ref, path, spec_d)
 
 
-def _iter_dask(tasks: List[Tuple[int, str]], job: Any, spec_d: Dict[str, Any], client: Any, retries: int) -> Iterator[Tuple[int, Dict[str, Any]]]:
+def _iter_dask(
+    tasks: List[Tuple[int, str]], job: Any, spec_d: Dict[str, Any], client: Any, retries: int
+) -> Iterator[Tuple[int, Dict[str, Any]]]:
     from distributed import as_completed
 
     key0 = hashlib.sha1(f"{time.time()}-{os.getpid()}".encode()).hexdigest()[:10]
@@ -1543,7 +1634,12 @@ def _iter_dask(tasks: List[Tuple[int, str]], job: Any, spec_d: Dict[str, Any], c
             try:
                 out = f.result()
             except Exception as exc:  # noqa: BLE001 - a lost task (KilledWorker...) is this log's failure
-                out = {"ok": False, "meta": {}, "results": [], "failure": {"stage": "worker", "error_type": type(exc).__name__, "message": (str(exc) or repr(exc))[:2000]}}
+                out = {
+                    "ok": False,
+                    "meta": {},
+                    "results": [],
+                    "failure": {"stage": "worker", "error_type": type(exc).__name__, "message": (str(exc) or repr(exc))[:2000]},
+                }
             yield idx, out
     finally:
         for f in futs:
@@ -1590,7 +1686,9 @@ def run(
         timeout_per_log = positive(timeout_per_log, "timeout_per_log")
     if engine == "dask":
         if timeout_per_log is not None:
-            raise InvalidParameterError("timeout_per_log: not available with engine='dask' (a running Dask task cannot be stopped); use a local engine")
+            raise InvalidParameterError(
+                "timeout_per_log: not available with engine='dask' (a running Dask task cannot be stopped); use a local engine"
+            )
         if client is None and dask is None:
             raise InvalidParameterError("engine='dask' needs client=dask.distributed.Client(...) or dask='tcp://scheduler:8786'")
         if dask is not None and (not isinstance(dask, str) or not dask):
@@ -1604,7 +1702,9 @@ def run(
             pickle.dumps(sp.job)
         except Exception:
             if engine != "threads":
-                raise InvalidParameterError(f"job = {sp.job!r}: must be picklable (a module-level function) to leave the process") from None
+                raise InvalidParameterError(
+                    f"job = {sp.job!r}: must be picklable (a module-level function) to leave the process"
+                ) from None
     cpath = _catalog_path(catalog, must_exist=False)
     files = _expand(sources, [cpath, cpath + "-wal", cpath + "-shm", cpath + "-journal"])
     if engine == "local":
@@ -1697,7 +1797,10 @@ def run(
 def _parser() -> argparse.ArgumentParser:
     from .cli import _int_grid
 
-    p = argparse.ArgumentParser(prog="quadid batch", description="Identify the rate loop of many logs into an SQLite catalogue; --summary for fleet figures.")
+    p = argparse.ArgumentParser(
+        prog="quadid batch",
+        description="Identify the rate loop of many logs into an SQLite catalogue; --summary for fleet figures.",
+    )
     p.add_argument("sources", nargs="*", help="log files, directories (searched recursively) or globs")
     p.add_argument("--axis", action="append", choices=list(_AXES), help="axis to identify (repeatable; default roll)")
     p.add_argument("--na", type=_int_grid, default=list(range(1, 11)), help="A orders, e.g. 1:10 (default 1:10)")
@@ -1755,7 +1858,9 @@ def cli_main(argv: Optional[Sequence[str]] = None) -> int:
         if args.json:
             print(json.dumps(res.to_dict(), indent=1))
         else:
-            print(f"{res.n_logs} logs: {res.n_done} done, {res.n_failed} failed, {res.n_skipped} already in {res.catalog}; {res.wall_s:.1f} s, {res.logs_per_s:.1f} logs/s")
+            print(
+                f"{res.n_logs} logs: {res.n_done} done, {res.n_failed} failed, {res.n_skipped} already in {res.catalog}; {res.wall_s:.1f} s, {res.logs_per_s:.1f} logs/s"
+            )
             for f in res.failures[:50]:
                 print(f"  failed [{f['stage']}] {f['path']}: {f['error_type']}: {f['message'][:160]}")
         return 0
@@ -1770,8 +1875,14 @@ def cli_main(argv: Optional[Sequence[str]] = None) -> int:
 def _print_summary(s: Mapping[str, Any]) -> None:
     for veh, axes in s["vehicles"].items():
         for ax, figs in axes.items():
-            parts = [f"{k} {v['median']:.4g} (MAD {v['mad']:.2g}, n {v['n']})" for k, v in figs.items() if k in ("dc_gain", "bandwidth_hz", "dominant_hz", "vib_strength")]
+            parts = [
+                f"{k} {v['median']:.4g} (MAD {v['mad']:.2g}, n {v['n']})"
+                for k, v in figs.items()
+                if k in ("dc_gain", "bandwidth_hz", "dominant_hz", "vib_strength")
+            ]
             print(f"{veh} {ax}: " + "; ".join(parts))
     print(f"{len(s['flagged'])} deviating figure(s)")
     for f in s["flagged"][:100]:
-        print(f"  {f['vehicle']} {f['axis']} {f['path']}: {f['figure']} = {f['value']:.4g} vs median {f['median']:.4g} (z {f['z']:+.1f})")
+        print(
+            f"  {f['vehicle']} {f['axis']} {f['path']}: {f['figure']} = {f['value']:.4g} vs median {f['median']:.4g} (z {f['z']:+.1f})"
+        )
