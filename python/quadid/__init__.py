@@ -43,14 +43,21 @@ from .errors import (
 )
 from .ident import (
     CompareResult,
+    PemSweepResult,
     PolyModel,
     ResidResult,
     SweepResult,
+    armax,
     arx,
     arx_sweep,
+    bj,
     compare,
     excitation_order,
     iv,
+    iv4,
+    oe,
+    pem,
+    pem_sweep,
     prbs,
     prbs_design,
     resid,
@@ -130,6 +137,13 @@ __all__ = [
     "PathError",
     "MissingFileError",
     "CompareResult",
+    "armax",
+    "oe",
+    "bj",
+    "pem",
+    "iv4",
+    "pem_sweep",
+    "PemSweepResult",
 ]
 
 

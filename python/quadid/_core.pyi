@@ -44,9 +44,13 @@ __all__ = [
     "greybox_pendulum_g",
     "greybox_period",
     "greybox_step",
+    "iv4_fit",
     "iv_fit",
     "loop_metrics",
     "norm_ppf",
+    "pem_fit",
+    "pem_sweep",
+    "poly_predict",
     "logs_detect",
     "logs_read",
     "logs_read_bytes",
@@ -288,6 +292,41 @@ def arx_sweep(
 def simulate(
     a: NDArray[np.float64], b: Sequence[NDArray[np.float64]], u: NDArray[np.float64], init: NDArray[np.float64]
 ) -> NDArray[np.float64]: ...
+def pem_fit(
+    ys: Sequence[NDArray[np.float64]],
+    us: Sequence[NDArray[np.float64]],
+    na: int,
+    nb: Sequence[int],
+    nc: int,
+    nd: int,
+    nf: Sequence[int],
+    nk: Sequence[int],
+    init: NDArray[np.float64] | None = None,
+    max_iter: int = 100,
+    tol: float = 1e-12,
+    tol_step: float = 1e-10,
+) -> dict[str, Any]: ...
+def iv4_fit(
+    ys: Sequence[NDArray[np.float64]], us: Sequence[NDArray[np.float64]], na: int, nb: Sequence[int], nk: Sequence[int]
+) -> dict[str, Any]: ...
+def poly_predict(
+    a: NDArray[np.float64],
+    b: Sequence[NDArray[np.float64]],
+    c: NDArray[np.float64],
+    d: NDArray[np.float64],
+    f: Sequence[NDArray[np.float64]],
+    y: NDArray[np.float64],
+    u: NDArray[np.float64],
+    horizon: int | None = None,
+) -> NDArray[np.float64]: ...
+def pem_sweep(
+    ys: Sequence[NDArray[np.float64]],
+    us: Sequence[NDArray[np.float64]],
+    structures: Sequence[tuple[int, int, int, int, int, int]],
+    val_ys: Sequence[NDArray[np.float64]] | None = None,
+    val_us: Sequence[NDArray[np.float64]] | None = None,
+    max_iter: int = 100,
+) -> dict[str, Any]: ...
 def predict(
     a: NDArray[np.float64],
     b: Sequence[NDArray[np.float64]],

@@ -18,6 +18,7 @@ from . import _core
 from ._arrays import as_float_array, nonneg_int, positive
 from .data import TS_RTOL, IdData, same_ts
 from .errors import (
+    ConvergenceError,
     DataError,
     IllConditionedWarning,
     InvalidParameterError,
@@ -35,6 +36,17 @@ __all__ = [
     "PrbsDesign",
     "arx",
     "iv",
+    "iv4",
+    "armax",
+    "oe",
+    "bj",
+    "pem",
+    "pem_sweep",
+    "PemSweepResult",
+    "METHODS",
+    "MAX_ITER",
+    "MAX_PEM_SWEEP",
+    "PEM_SWEEP_STATUSES",
     "arx_sweep",
     "compare",
     "resid",
@@ -77,6 +89,9 @@ MAX_SAMPLES = 100_000_000
 
 #: Largest number of values in one axis of a sweep grid (the core bounds the product by 1e6).
 MAX_GRID = 1_000_000
+
+#: Estimation methods a :class:`PolyModel` records.
+METHODS = ("arx", "iv", "armax", "oe", "bj", "iv4", "pem")
 
 #: Status values of a sweep row (``SweepResult.table[i]["status"]``).
 SWEEP_STATUSES = ("ok", "empty", "rank_deficient", "not_excited", "ill_conditioned", "unstable", "unstable_on_validation")
@@ -193,19 +208,33 @@ def _check_data(data: Any, name: str = "data") -> IdData:
 
 
 class PolyModel:
-    """A discrete polynomial model ``A(q) y(t) = sum_i B_i(q) u_i(t) + e(t)``.
+    """A discrete polynomial model of the general form (MATLAB's idpoly)
+
+    ``A(q) y(t) = sum_i B_i(q) / F_i(q) u_i(t) + C(q) / D(q) e(t)``;
+
+    ARX (``C = D = F = 1``), IV and IV4 models are the special case ``A y = B u + e``. The
+    deterministic transfer function of input ``i`` is ``B_i(q) / (A(q) F_i(q))``, the noise model
+    ``C(q) / (A(q) D(q))``.
 
     Attributes
     ----------
     a : ndarray, ``[1, a1, ..., a_na]``
     b : ndarray (nu, nk + nb) for MISO or (nk + nb,) for SISO: ``nk`` zeros, then the coefficients
-    params, param_names : estimated parameters ``[a1..a_na, b...]`` and their names
-    cov, std : parameter covariance ``sigma2 (X'X)^-1`` and standard deviations
+    c, d : ndarray, monic ``[1, c1, ..., c_nc]``, ``[1, d1, ..., d_nd]`` (``[1.0]`` when absent)
+    f : ndarray (n_inputs, max(nf) + 1), each row monic ``[1, f1, ..., f_nf_i, 0, ...]``
+        (rows ``[1, 0, ...]`` when absent); ``nc``, ``nd`` ints, ``nf`` a list per input
+    params, param_names : estimated parameters in MATLAB's order a, b, c, d, f
+        (``[a1..a_na, b (per input, lags nk..nk+nb-1), c1..c_nc, d1..d_nd, f (per input)]``) and
+        their names (``a1``, ``b2`` or ``b2[input]``, ``c1``, ``d1``, ``f1`` or ``f1[input]``)
+    cov, std : parameter covariance (same order) and standard deviations; ``sigma2 (X'X)^-1``
+        for ARX, ``sigma2 (J'J)^-1`` at the minimum for prediction-error fits (``J`` the
+        Jacobian of the prediction errors, ``sigma2 = RSS / (N - d)``)
     noise_variance : ``V = RSS / N`` (maximum-likelihood innovation variance)
     aic, fpe : ``N ln V + 2 d + N (ln 2 pi + 1)`` and ``V (1 + d/N) / (1 - d/N)``
     n_obs : number of regressor rows N; ts : sample time
-    method : "arx" or "iv"; solver : "cholesky", "qr" or "lu"; cond : condition number of the
-    column-scaled regressor (or instrument matrix)
+    method : "arx", "iv", "armax", "oe", "bj", "iv4" or "pem"; solver : "cholesky", "qr", "lu"
+    or "lm" (Levenberg-Marquardt); cond : condition number of the column-scaled regressor
+    (instrument matrix, or Jacobian of the prediction errors)
 
     The constructor (and :meth:`from_dict`) validates everything, so no model exists in a state
     its methods cannot handle: orders and delays are integers in 0..``MAX_ORDER`` (2000) with
@@ -239,6 +268,10 @@ class PolyModel:
         input_names: Optional[Sequence[str]] = None,
         output_name: str = "y",
         info: Optional[Dict[str, Any]] = None,
+        c: Union[None, Sequence[float], np.ndarray] = None,
+        d: Union[None, Sequence[float], np.ndarray] = None,
+        f: Union[None, Sequence[Sequence[float]], np.ndarray] = None,
+        nf: Optional[Sequence[int]] = None,
     ) -> None:
         self.ts = positive(ts, "ts")
         self.na = _order(na, "na")
@@ -267,40 +300,48 @@ class PolyModel:
             if np.any(outside != 0.0):
                 raise InvalidParameterError(f"b[{i}]: entries outside lags nk..nk+nb-1 = {k}..{k + n - 1} must be zero")
         self._b = b2
-        d = self.na + sum(self._nb)
-        if d == 0:
-            raise InvalidParameterError("na + sum(nb) = 0: the model needs at least one parameter")
-        if d > MAX_PARAMS:
-            err = ResourceLimitError(f"na + sum(nb) = {d}: at most {MAX_PARAMS} parameters are supported")
-            err.what, err.requested, err.limit = "parameters", d, MAX_PARAMS
+        self.c = self._monic(c, "c")
+        self.d = self._monic(d, "d")
+        self._f, self._nf = self._f_rows(f, nf, b2.shape[0])
+        for i, (nbi, nfi) in enumerate(zip(self._nb, self._nf)):
+            if nfi > 0 and nbi == 0:
+                raise InvalidParameterError(f"nf[{i}] = {nfi}: an input with nb = 0 cannot have an F polynomial")
+        npar = self.na + sum(self._nb) + self.nc + self.nd + sum(self._nf)
+        if npar == 0:
+            raise InvalidParameterError("na + sum(nb) + nc + nd + sum(nf) = 0: the model needs at least one parameter")
+        if npar > MAX_PARAMS:
+            err = ResourceLimitError(f"na + sum(nb) + nc + nd + sum(nf) = {npar}: at most {MAX_PARAMS} parameters are supported")
+            err.what, err.requested, err.limit = "parameters", npar, MAX_PARAMS
             raise err
         own = self._params_from_polys()
         if params is not None:
             pv = as_float_array(params, "params", ndim=1)
             if pv.shape != own.shape or not np.array_equal(pv, own):
-                raise InvalidParameterError(f"params must equal [a1..a_na, b coefficients] of a and b ({own.size} values)")
+                raise InvalidParameterError(
+                    f"params must equal the coefficients of a, b, c, d, f in that order ({own.size} values)"
+                )
         self.params = own
         if cov is None:
-            self.cov = np.full((d, d), np.nan)
+            self.cov = np.full((npar, npar), np.nan)
         else:
-            c = as_float_array(cov, "cov", ndim=2, finite=False)
-            if c.shape != (d, d):
-                raise ShapeError(f"cov: expected shape ({d}, {d}), got {c.shape}")
-            if np.isinf(c).any() or (np.isnan(c).any() and not np.isnan(c).all()):
+            cm = as_float_array(cov, "cov", ndim=2, finite=False)
+            if cm.shape != (npar, npar):
+                raise ShapeError(f"cov: expected shape ({npar}, {npar}), got {cm.shape}")
+            if np.isinf(cm).any() or (np.isnan(cm).any() and not np.isnan(cm).all()):
                 raise InvalidParameterError("cov must be finite (or all NaN when not known)")
-            if not np.allclose(c, c.T, rtol=1e-9, atol=0.0, equal_nan=True):
+            if not np.allclose(cm, cm.T, rtol=1e-9, atol=0.0, equal_nan=True):
                 raise InvalidParameterError("cov must be symmetric")
-            self.cov = c
+            self.cov = cm
         self.noise_variance = _stat(noise_variance, "noise_variance", nonneg=True)
         if isinstance(n_obs, (float, np.floating)) and math.isnan(n_obs):
             raise InvalidParameterError("n_obs = nan: must be an integer >= 0")
         self.n_obs = nonneg_int(n_obs, "n_obs")
         self.aic = _stat(aic, "aic")
         self.fpe = _stat(fpe, "fpe", nonneg=True)
-        if method not in ("arx", "iv"):
-            raise InvalidParameterError(f"method = {method!r}: must be 'arx' or 'iv'")
-        if solver not in ("", "cholesky", "qr", "lu"):
-            raise InvalidParameterError(f"solver = {solver!r}: must be '', 'cholesky', 'qr' or 'lu'")
+        if method not in METHODS:
+            raise InvalidParameterError(f"method = {method!r}: must be one of {METHODS}")
+        if solver not in ("", "cholesky", "qr", "lu", "lm"):
+            raise InvalidParameterError(f"solver = {solver!r}: must be '', 'cholesky', 'qr', 'lu' or 'lm'")
         self.method = method
         self.solver = solver
         self.cond = _stat(cond, "cond", nonneg=True)
@@ -321,10 +362,74 @@ class PolyModel:
             raise InvalidParameterError(f"info = {info!r}: must be a dict")
         self.info: Dict[str, Any] = dict(info or {})
 
+    @staticmethod
+    def _monic(v: Any, name: str) -> np.ndarray:
+        if v is None:
+            return np.ones(1)
+        arr = as_float_array(v, name, ndim=1)
+        if arr.size == 0 or arr[0] != 1.0:
+            raise InvalidParameterError(f"{name} must be monic: [1, {name}1, ..., {name}_n{name}]")
+        _order(arr.size - 1, f"n{name}")
+        return arr
+
+    @staticmethod
+    def _f_rows(f: Any, nf: Any, nu: int) -> Tuple[np.ndarray, List[int]]:
+        if nf is not None:
+            if isinstance(nf, str) or not isinstance(nf, (list, tuple, np.ndarray)):
+                raise InvalidParameterError(f"nf = {nf!r}: expected one integer per input (a list)")
+            nfl = [_order(v, "nf") for v in nf]
+            if len(nfl) != nu:
+                raise ShapeError(f"nf: one entry per input ({nu}) expected, got {len(nfl)}")
+        if f is None:
+            if nf is not None and any(nfl):
+                raise InvalidParameterError("nf > 0 needs the F polynomials (f=...)")
+            return np.ones((nu, 1)), [0] * nu
+        f2 = as_float_array(f, "f")
+        if f2.ndim == 1:
+            f2 = f2[None, :]
+        if f2.ndim != 2 or f2.shape[0] != nu or f2.shape[1] == 0:
+            raise ShapeError(f"f: expected shape (nf + 1,) or ({nu}, max(nf) + 1), got {as_float_array(f, 'f').shape}")
+        _order(f2.shape[1] - 1, "nf")
+        if np.any(f2[:, 0] != 1.0):
+            raise InvalidParameterError("f: every row must be monic, [1, f1, ..., f_nf, 0, ...]")
+        if nf is None:
+            nz = [np.flatnonzero(row[1:]) for row in f2]
+            nfl = [int(z[-1]) + 1 if z.size else 0 for z in nz]
+        for i, n in enumerate(nfl):
+            if n + 1 > f2.shape[1]:
+                raise ShapeError(f"f[{i}]: nf = {n} needs {n + 1} entries, got {f2.shape[1]}")
+            if np.any(f2[i, n + 1 :] != 0.0):
+                raise InvalidParameterError(f"f[{i}]: entries beyond f_nf (nf = {n}) must be zero")
+        width = max(nfl) + 1
+        return np.ascontiguousarray(f2[:, :width]), nfl
+
     # -- structure ------------------------------------------------------------------------
     @property
     def n_inputs(self) -> int:
         return self._b.shape[0]
+
+    @property
+    def nc(self) -> int:
+        return int(self.c.size - 1)
+
+    @property
+    def nd(self) -> int:
+        return int(self.d.size - 1)
+
+    @property
+    def nf(self) -> List[int]:
+        """Order of each input's F polynomial (a list per input)."""
+        return list(self._nf)
+
+    @property
+    def f(self) -> np.ndarray:
+        """F polynomials, (n_inputs, max(nf) + 1), each row ``[1, f1, ..., f_nf_i, 0, ...]``."""
+        return self._f.copy()
+
+    @property
+    def is_arx_form(self) -> bool:
+        """Whether ``C = D = F = 1`` (ARX, IV and IV4 models): ``A y = B u + e``."""
+        return self.nc == 0 and self.nd == 0 and not any(self._nf)
 
     @property
     def nb(self) -> Union[int, Tuple[int, ...]]:
@@ -340,8 +445,9 @@ class PolyModel:
 
     @property
     def t0(self) -> int:
-        """First sample with a full set of past values, ``max(na, nk + nb - 1)``."""
-        t0 = self.na
+        """First sample with a full set of past values, ``max(na, nc, nd, nf_i, nk_i + nb_i - 1)``
+        (``max(na, nk + nb - 1)`` for ARX)."""
+        t0 = max(self.na, self.nc, self.nd, *self._nf)
         for nb, nk in zip(self._nb, self._nk):
             if nb > 0:
                 t0 = max(t0, nk + nb - 1)
@@ -353,6 +459,11 @@ class PolyModel:
         for i, (nb, nk) in enumerate(zip(self._nb, self._nk)):
             suffix = "" if self.n_inputs == 1 else f"[{self.input_names[i]}]"
             names += [f"b{l}{suffix}" for l in range(nk, nk + nb)]
+        names += [f"c{i}" for i in range(1, self.nc + 1)]
+        names += [f"d{i}" for i in range(1, self.nd + 1)]
+        for i, nf in enumerate(self._nf):
+            suffix = "" if self.n_inputs == 1 else f"[{self.input_names[i]}]"
+            names += [f"f{l}{suffix}" for l in range(1, nf + 1)]
         return names
 
     @property
@@ -363,12 +474,21 @@ class PolyModel:
         p = list(self.a[1:])
         for row, nb, nk in zip(self._b, self._nb, self._nk):
             p += list(row[nk : nk + nb])
+        p += list(self.c[1:]) + list(self.d[1:])
+        for row, nf in zip(self._f, self._nf):
+            p += list(row[1 : nf + 1])
         return np.asarray(p, dtype=float)
+
+    def _f_tails(self) -> List[np.ndarray]:
+        return [np.ascontiguousarray(row[1 : nf + 1]) for row, nf in zip(self._f, self._nf)]
 
     # -- dynamics -------------------------------------------------------------------------
     def poles(self) -> np.ndarray:
-        """Roots of ``z^na A(z^-1)``."""
-        return np.roots(self.a) if self.na > 0 else np.array([], dtype=complex)
+        """Poles of the deterministic part: the roots of ``z^na A(z^-1)`` and of every
+        ``F_i`` (for ARX models the roots of A alone)."""
+        parts = [np.roots(self.a)] if self.na > 0 else []
+        parts += [np.roots(row[: nf + 1]) for row, nf in zip(self._f, self._nf) if nf > 0]
+        return np.concatenate(parts) if parts else np.array([], dtype=complex)
 
     def zeros(self, input: int = 0) -> np.ndarray:
         """Roots of input ``input``'s B polynomial (delay zeros removed)."""
@@ -389,8 +509,8 @@ class PolyModel:
 
     @property
     def dc_gain(self) -> Union[float, np.ndarray]:
-        """Steady-state gain ``B(1) / A(1)`` per input."""
-        g = self._b.sum(axis=1) / self.a.sum()
+        """Steady-state gain ``B_i(1) / (A(1) F_i(1))`` per input."""
+        g = self._b.sum(axis=1) / (self.a.sum() * self._f.sum(axis=1))
         return float(g[0]) if self.n_inputs == 1 else g
 
     def _u_channels(self, u: Any) -> np.ndarray:
@@ -417,7 +537,13 @@ class PolyModel:
                 raise DataError(f"{what}: values beyond {MAX_ABS:g} (MAX_ABS) are refused; rescale the data")
         if init.size > uc.shape[1]:
             raise ShapeError(f"y0 has {init.size} values for {uc.shape[1]} samples")
-        return _core.simulate(self.a[1:].copy(), [r.copy() for r in self._b], uc, init)
+        if not any(self._nf):
+            return _core.simulate(self.a[1:].copy(), [r.copy() for r in self._b], uc, init)
+        # w_i = B_i/F_i u_i (F_i w_i = B_i u_i, from rest), then A y = sum_i w_i.
+        w = np.zeros(uc.shape[1])
+        for i, ft in enumerate(self._f_tails()):
+            w += _core.simulate(ft, [self._b[i].copy()], np.ascontiguousarray(uc[i : i + 1]), np.zeros(0))
+        return _core.simulate(self.a[1:].copy(), [np.ones(1)], w[None, :], init)
 
     def predict(self, data: IdData, horizon: Optional[int] = 1) -> Union[np.ndarray, List[np.ndarray]]:
         """``horizon``-step-ahead prediction (``None``: simulation) of every experiment; the first
@@ -429,7 +555,11 @@ class PolyModel:
         if h == 0:
             raise InvalidParameterError("horizon = 0: must be >= 1 or None (simulation)")
         ys, us = data._channels()
-        out = [_core.predict(self.a[1:].copy(), [r.copy() for r in self._b], y, u, h) for y, u in zip(ys, us)]
+        if self.is_arx_form:
+            out = [_core.predict(self.a[1:].copy(), [r.copy() for r in self._b], y, u, h) for y, u in zip(ys, us)]
+        else:
+            a, b, c, dd, f = self.a[1:].copy(), [r.copy() for r in self._b], self.c[1:].copy(), self.d[1:].copy(), self._f_tails()
+            out = [_core.poly_predict(a, b, c, dd, f, y, u, h) for y, u in zip(ys, us)]
         return out[0] if len(out) == 1 else out
 
     def residuals(self, data: IdData) -> Union[np.ndarray, List[np.ndarray]]:
@@ -462,7 +592,7 @@ class PolyModel:
     def summary(self) -> str:
         """statsmodels-like table of the estimate."""
         lines = []
-        title = f"{self.method.upper()} model  na={self.na} nb={self.nb} nk={self.nk}"
+        title = f"{self.method.upper()} model  {self._orders()}"
         lines.append(title)
         lines.append("=" * 72)
         lines.append(f"{'output':<18}{self.output_name:<18}{'ts [s]':<18}{self.ts:<.6g}")
@@ -488,9 +618,19 @@ class PolyModel:
     def __repr__(self) -> str:
         stats = f", n_obs={self.n_obs}, aic={self.aic:.6g}" if self.n_obs else ""
         return (
-            f"PolyModel({self.method.upper()} na={self.na} nb={self.nb} nk={self.nk}, ts={self.ts:g} s, "
+            f"PolyModel({self.method.upper()} {self._orders()}, ts={self.ts:g} s, "
             f"{self.output_name!r} <- {self.input_names!r}{stats})"
         )
+
+    def _orders(self) -> str:
+        txt = f"na={self.na} nb={self.nb}"
+        if self.nc:
+            txt += f" nc={self.nc}"
+        if self.nd:
+            txt += f" nd={self.nd}"
+        if any(self._nf):
+            txt += f" nf={self._nf[0] if self.n_inputs == 1 else tuple(self._nf)}"
+        return txt + f" nk={self.nk}"
 
     def to_control(self) -> Any:
         """A python-control discrete TransferFunction ``B(z)/A(z)`` (MISO: one column per input)."""
@@ -514,6 +654,10 @@ class PolyModel:
             "nk": list(self._nk),
             "a": self.a.tolist(),
             "b": self._b.tolist(),
+            "c": self.c.tolist(),
+            "d": self.d.tolist(),
+            "f": self._f.tolist(),
+            "nf": list(self._nf),
             "params": self.params.tolist(),
             "param_names": self.param_names,
             "cov": self.cov.tolist(),
@@ -565,6 +709,11 @@ class PolyModel:
             input_names=d.get("input_names"),
             output_name=d.get("output_name", "y"),
             info=d.get("info"),
+            # Files written before the general form hold ARX models only.
+            c=d.get("c"),
+            d=d.get("d"),
+            f=d.get("f"),
+            nf=d.get("nf"),
         )
 
 
@@ -657,6 +806,417 @@ def iv(data: IdData, na: int, nb: IntOrSeq, nk: IntOrSeq, *, iterations: int = 1
     ys, us = data._channels()
     fit = _core.iv_fit(ys, us, na, nbl, nkl, it)
     return _build_model(fit, data, na, nbl, nkl, "iv")
+
+
+#: Largest number of Gauss-Newton / Levenberg-Marquardt iterations a fit accepts.
+MAX_ITER = 10_000
+
+#: Largest number of structures in one :func:`pem_sweep`.
+MAX_PEM_SWEEP = 10_000
+
+
+def iv4(data: IdData, na: int, nb: IntOrSeq, nk: IntOrSeq) -> PolyModel:
+    """Four-stage optimal instrumental-variable estimate of the ARX structure ``A y = B u + v``.
+
+    Stage 1: ARX least squares; stage 2: IV with instruments simulated from the stage-1 model
+    (``x = B/A u``, zero initial conditions); stage 3: an AR model ``L(q)`` of order
+    ``na + sum(nb)`` fitted to the stage-2 equation error; stage 4: IV on ``L``-prefiltered
+    ``y``, ``u`` and instruments regenerated from the stage-2 model. Consistent for coloured
+    ``v`` and suited to closed-loop data when the instruments come from the reference (here the
+    inputs). The covariance is ``sigma2 M^-1 Z'Z M^-T`` on the prefiltered signals, ``sigma2``
+    the variance of the prefiltered equation error; ``aic``, ``fpe`` and ``noise_variance`` come
+    from the unfiltered one-step errors, like ARX.
+    """
+    data = _check_data(data)
+    _check_magnitude(data)
+    na = _order(na, "na")
+    nbl = _per_input(nb, data.n_inputs, "nb")
+    nkl = _per_input(nk, data.n_inputs, "nk")
+    ys, us = data._channels()
+    fit = _core.iv4_fit(ys, us, na, nbl, nkl)
+    return _build_model(fit, data, na, nbl, nkl, "iv4")
+
+
+def _iter_opts(max_iter: Any, tol: Any) -> Tuple[int, float]:
+    it = _order(max_iter, "max_iter", MAX_ITER)
+    if isinstance(tol, bool) or not isinstance(tol, (int, float, np.integer, np.floating)) or not math.isfinite(tol) or tol < 0:
+        raise InvalidParameterError(f"tol = {tol!r}: must be a finite number >= 0")
+    return it, float(tol)
+
+
+def _poly_from_params(
+    params: np.ndarray, na: int, nb: List[int], nc: int, nd: int, nf: List[int], nk: List[int]
+) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    o = 0
+
+    def take(n: int) -> np.ndarray:
+        nonlocal o
+        v = params[o : o + n]
+        o += n
+        return v
+
+    a = np.concatenate([[1.0], take(na)])
+    width = max(k + n for k, n in zip(nk, nb))
+    b = np.zeros((len(nb), width))
+    for i, (n, k) in enumerate(zip(nb, nk)):
+        b[i, k : k + n] = take(n)
+    c = np.concatenate([[1.0], take(nc)])
+    d = np.concatenate([[1.0], take(nd)])
+    f = np.zeros((len(nf), max(nf) + 1))
+    f[:, 0] = 1.0
+    for i, n in enumerate(nf):
+        f[i, 1 : n + 1] = take(n)
+    return a, b, c, d, f
+
+
+def _pem_model(
+    fit: Dict[str, Any],
+    data: IdData,
+    structure: Tuple[int, List[int], int, int, List[int], List[int]],
+    method: str,
+    with_cov: bool = True,
+) -> PolyModel:
+    na, nb, nc, nd, nf, nk = structure
+    params = np.asarray(fit["params"], dtype=float)
+    a, b, c, d, f = _poly_from_params(params, na, nb, nc, nd, nf, nk)
+    cov = np.asarray(fit["cov"], dtype=float) if with_cov else None
+    if cov is not None and not np.isfinite(cov).all():
+        cov = None
+    elif cov is not None:
+        cov = 0.5 * (cov + cov.T)
+    hist = fit["history"]
+    return PolyModel(
+        a,
+        b,
+        data.ts,
+        na=na,
+        nb=nb,
+        nk=nk,
+        c=c,
+        d=d,
+        f=f,
+        nf=nf,
+        params=params,
+        cov=cov,
+        noise_variance=fit["noise_variance"],
+        n_obs=fit["n_obs"],
+        aic=fit["aic"],
+        fpe=fit["fpe"],
+        method=method,
+        solver="lm",
+        cond=fit["cond"],
+        input_names=data.input_names,
+        output_name=data.output_names[0],
+        info={
+            "rss": fit["rss"],
+            "sigma2": fit["sigma2"],
+            "n_experiments": data.n_experiments,
+            "termination": fit["termination"],
+            "iterations": int(fit["iterations"]),
+            "init_params": np.asarray(fit["init"]).tolist(),
+            "init_reflected": bool(fit["init_reflected"]),
+            "history": {k: list(map(float, v)) if k != "reflected" else list(map(bool, v)) for k, v in hist.items()},
+        },
+    )
+
+
+def _run_pem(
+    data: IdData,
+    structure: Tuple[int, List[int], int, int, List[int], List[int]],
+    method: str,
+    init: Optional[np.ndarray],
+    max_iter: int,
+    tol: float,
+) -> PolyModel:
+    na, nb, nc, nd, nf, nk = structure
+    ys, us = data._channels()
+    fit = _core.pem_fit(ys, us, na, nb, nc, nd, nf, nk, init, max_iter, tol)
+    m = _pem_model(fit, data, structure, method)
+    if not fit["converged"]:
+        err = ConvergenceError(
+            f"{method} did not converge: {fit['iterations']} iterations (max_iter) without meeting tol = {tol:g}; "
+            f"the last iterate is err.model (loss {m.noise_variance:.6g}), the iterations err.history"
+        )
+        err.what, err.reason = method, "iteration limit"
+        err.model, err.params, err.history = m, m.params.copy(), m.info["history"]
+        raise err
+    if not m.is_stable:
+        warnings.warn(
+            f"identified model is unstable (largest pole radius {m.max_pole_radius:.4f})", UnstableModelWarning, stacklevel=3
+        )
+    return m
+
+
+def armax(data: IdData, na: int, nb: IntOrSeq, nc: int, nk: IntOrSeq, *, max_iter: int = 100, tol: float = 1e-12) -> PolyModel:
+    """Prediction-error estimate of the ARMAX model ``A(q) y = B(q) u + C(q) e``.
+
+    Minimises ``V = (1/N) sum e(t)^2`` of the one-step errors ``e = (A y - B u) / C`` over
+    ``t >= t0 = max(na, nc, nk + nb - 1)`` by damped Gauss-Newton (Levenberg-Marquardt) with the
+    gradient obtained by filtering (exact derivatives, no finite differences). Initial
+    conditions are zero (every signal and filter at rest before sample 0). The initial
+    estimate is Hannan-Rissanen: a high-order ARX model's residuals stand in for ``e`` in a
+    linear regression for A, B, C. Roots of C outside the unit circle are reflected at every
+    step. The fit stops when the expected relative improvement of a Gauss-Newton step is below
+    ``tol`` (``info["termination"] == "gradient"``), the step is negligible (``"step"``) or no
+    damped step decreases V (``"no_progress"``); ``max_iter`` iterations without that raise
+    :class:`~quadid.errors.ConvergenceError` with the last iterate in ``err.model`` and the
+    history in ``err.history``. ``cov = sigma2 (J'J)^-1`` at the minimum, ``sigma2 = RSS/(N-d)``.
+    """
+    data = _check_data(data)
+    _check_magnitude(data)
+    s = (_order(na, "na"), _per_input(nb, data.n_inputs, "nb"), _order(nc, "nc"), 0, [0] * data.n_inputs, _per_input(nk, data.n_inputs, "nk"))
+    it, tl = _iter_opts(max_iter, tol)
+    return _run_pem(data, s, "armax", None, it, tl)
+
+
+def oe(data: IdData, nb: IntOrSeq, nf: IntOrSeq, nk: IntOrSeq, *, max_iter: int = 100, tol: float = 1e-12) -> PolyModel:
+    """Prediction-error estimate of the output-error model ``y = sum_i B_i(q)/F_i(q) u_i + e``.
+
+    As :func:`armax` (same criterion, iteration, termination and covariance). Initial estimate:
+    for each input, instrumental variables (instruments simulated from an ARX model) for
+    ``B_i/F_i`` on the output less the other inputs' contributions, two passes over the inputs.
+    Roots of every ``F_i`` outside the unit circle are reflected at every step.
+    """
+    data = _check_data(data)
+    _check_magnitude(data)
+    nu = data.n_inputs
+    s = (0, _per_input(nb, nu, "nb"), 0, 0, _per_input(nf, nu, "nf"), _per_input(nk, nu, "nk"))
+    it, tl = _iter_opts(max_iter, tol)
+    return _run_pem(data, s, "oe", None, it, tl)
+
+
+def bj(
+    data: IdData, nb: IntOrSeq, nc: int, nd: int, nf: IntOrSeq, nk: IntOrSeq, *, max_iter: int = 100, tol: float = 1e-12
+) -> PolyModel:
+    """Prediction-error estimate of the Box-Jenkins model ``y = sum_i B_i/F_i u_i + C/D e``.
+
+    As :func:`armax`. Initial estimate: ``B_i/F_i`` as for :func:`oe`, then ``C`` and ``D`` by
+    Hannan-Rissanen on the output-error residual (a long AR model's residuals as innovations,
+    then linear regression for the ARMA model). Roots of C and of every F_i outside the unit
+    circle are reflected at every step.
+    """
+    data = _check_data(data)
+    _check_magnitude(data)
+    nu = data.n_inputs
+    s = (0, _per_input(nb, nu, "nb"), _order(nc, "nc"), _order(nd, "nd"), _per_input(nf, nu, "nf"), _per_input(nk, nu, "nk"))
+    it, tl = _iter_opts(max_iter, tol)
+    return _run_pem(data, s, "bj", None, it, tl)
+
+
+def pem(data: IdData, init_model: PolyModel, *, max_iter: int = 100, tol: float = 1e-12) -> PolyModel:
+    """Refines any :class:`PolyModel` (its structure and parameters as the starting point) by
+    minimising the prediction-error criterion, as :func:`armax` does. The data must belong to
+    the model (:func:`check_compatible`). An initial model whose C or F has a root on or
+    outside the unit circle is refused (:class:`~quadid.errors.InvalidParameterError`: its
+    predictor is unstable). The result's ``method`` is the initial model's for ARMAX, OE and
+    BJ models and ``"pem"`` otherwise."""
+    data = _check_data(data)
+    model = _check_model(init_model)
+    check_compatible(model, data)
+    s = (model.na, list(model._nb), model.nc, model.nd, list(model._nf), list(model._nk))
+    it, tl = _iter_opts(max_iter, tol)
+    method = model.method if model.method in ("armax", "oe", "bj") else "pem"
+    return _run_pem(data, s, method, np.ascontiguousarray(model.params, dtype=float), it, tl)
+
+
+#: Orders each family of :func:`pem_sweep` takes.
+_FAMILY_ORDERS = {"armax": ("na", "nb", "nc", "nk"), "oe": ("nb", "nf", "nk"), "bj": ("nb", "nc", "nd", "nf", "nk")}
+
+#: Status values of a :func:`pem_sweep` row.
+PEM_SWEEP_STATUSES = ("ok", "unstable", "not_converged", "unstable_on_validation", "failed")
+
+
+class PemSweepResult:
+    """Every structure of a prediction-error sweep with its scores, ranked like
+    :class:`SweepResult`. ``table`` rows: ``na, nb, nc, nd, nf, nk, n_params, loss, aic, fpe,
+    n_obs, val_fit, status, termination, reason``; each structure is scored on its own
+    criterion rows (``n_obs``, ``t >= t0`` of that structure). ``status`` is one of
+    :data:`PEM_SWEEP_STATUSES` (``failed`` with the error in ``reason``). ``best`` is the chosen
+    structure refitted by its family's function (with its covariance)."""
+
+    def __init__(self, table: List[Dict[str, Any]], best: PolyModel, best_index: int, family: str, criterion: str, require_stable: bool) -> None:
+        self.table = table
+        self.best = best
+        self.best_index = best_index
+        self.best_row = table[best_index]
+        self.family = family
+        self.criterion = criterion
+        self.require_stable = require_stable
+
+    def _rankable(self, r: Dict[str, Any]) -> bool:
+        ok = r["status"] == "ok" or (not self.require_stable and r["status"] == "unstable")
+        return ok and r.get(_CRITERION_COLUMN_PEM[self.criterion]) is not None
+
+    def top(self, k: int = 10) -> List[Dict[str, Any]]:
+        """The ``k`` best rows by the sweep's criterion (rankable rows only)."""
+        k = nonneg_int(k, "k")
+        return _rank(self.table, self.criterion, self._rankable)[:k]
+
+    def status_counts(self) -> Dict[str, int]:
+        out: Dict[str, int] = {}
+        for r in self.table:
+            out[r["status"]] = out.get(r["status"], 0) + 1
+        return out
+
+    def __repr__(self) -> str:
+        st = ", ".join(f"{n} {k}" for k, n in self.status_counts().items())
+        return f"PemSweepResult({self.family}, {len(self.table)} structures ({st}), criterion={self.criterion!r}, best {self.best._orders()})"
+
+    def summary(self, k: int = 10) -> str:
+        orders = _FAMILY_ORDERS[self.family]
+        lines = [f"{self.family.upper()} sweep: {len(self.table)} structures, criterion {self.criterion}"]
+        lines.append("".join(f"{o:>4}" for o in orders) + f"{'d':>5}{'loss':>14}{'aic':>16}{'fpe':>14}{'val fit %':>11}{'N':>8}")
+        for r in self.top(k):
+            vf = "" if r.get("val_fit") is None else f"{r['val_fit']:.2f}"
+            lines.append(
+                "".join(f"{r[o]:>4}" for o in orders)
+                + f"{r['n_params']:>5}{r['loss']:>14.6g}{r['aic']:>16.6f}{r['fpe']:>14.6g}{vf:>11}{r['n_obs']:>8}"
+            )
+        lines.append("status: " + ", ".join(f"{n} {s}" for s, n in self.status_counts().items()))
+        lines.append(f"chosen: {self.best._orders()}")
+        return "\n".join(lines)
+
+    def to_dict(self) -> Dict[str, Any]:
+        return {
+            "schema": "quadid/1",
+            "kind": "pem_sweep_result",
+            "family": self.family,
+            "criterion": self.criterion,
+            "require_stable": self.require_stable,
+            "best_index": self.best_index,
+            "table": self.table,
+            "best": self.best.to_dict(),
+        }
+
+
+_CRITERION_COLUMN_PEM = {"aic": "aic", "fpe": "fpe", "val_fit": "val_fit"}
+
+
+def _rank(table: List[Dict[str, Any]], criterion: str, rankable: Any) -> List[Dict[str, Any]]:
+    col = _CRITERION_COLUMN_PEM[criterion]
+    ok = [r for r in table if rankable(r)]
+    if criterion == "val_fit":
+        ok.sort(key=lambda r: (-r[col], r["n_params"]))
+    else:
+        ok.sort(key=lambda r: (r[col], r["n_params"]))
+    return ok
+
+
+def pem_sweep(
+    est: IdData,
+    val: Optional[IdData] = None,
+    family: str = "armax",
+    *,
+    na: Iterable[int] = range(1, 5),
+    nb: Iterable[int] = range(1, 5),
+    nc: Iterable[int] = range(1, 5),
+    nd: Iterable[int] = range(1, 3),
+    nf: Iterable[int] = range(1, 5),
+    nk: Iterable[int] = (1,),
+    criterion: str = "aic",
+    require_stable: bool = True,
+    max_iter: int = 100,
+) -> PemSweepResult:
+    """Fits every structure of a grid of one family (``"armax"``: na x nb x nc x nk, ``"oe"``:
+    nb x nf x nk, ``"bj"``: nb x nc x nd x nf x nk; ``nb``, ``nf``, ``nk`` shared by the inputs)
+    by the prediction-error method, in parallel in the core, and ranks them by ``criterion``
+    (``"aic"``, ``"fpe"`` or ``"val_fit"``, the simulation fit % on ``val``) as
+    :func:`arx_sweep` does: ties go to fewer parameters, and with ``require_stable`` only
+    structures whose A and F are stable can be chosen. A structure that does not converge within
+    ``max_iter`` is listed as ``not_converged`` and not ranked. At most ``MAX_PEM_SWEEP``
+    structures."""
+    est = _check_data(est, "est")
+    _check_magnitude(est, "est")
+    if val is not None:
+        val = _check_data(val, "val")
+        _check_magnitude(val, "val")
+        if val.n_inputs != est.n_inputs or not same_ts(val.ts, est.ts):
+            raise ShapeError(
+                f"val does not match est: {val.n_inputs} vs {est.n_inputs} input(s), ts {val.ts:g} vs {est.ts:g} s"
+            )
+    if not isinstance(family, str) or family not in _FAMILY_ORDERS:
+        raise InvalidParameterError(f"family = {family!r}: must be one of {tuple(_FAMILY_ORDERS)}")
+    if not isinstance(criterion, str) or criterion not in _CRITERION_COLUMN_PEM:
+        raise InvalidParameterError(f"criterion = {criterion!r}: must be 'aic', 'fpe' or 'val_fit'")
+    if criterion == "val_fit" and val is None:
+        raise InvalidParameterError("criterion 'val_fit' needs validation data (val=...)")
+    if not isinstance(require_stable, (bool, np.bool_)):
+        raise InvalidParameterError(f"require_stable = {require_stable!r}: must be True or False")
+    it, _ = _iter_opts(max_iter, 0.0)
+    given = {"na": na, "nb": nb, "nc": nc, "nd": nd, "nf": nf, "nk": nk}
+    grids = {k: (_grid(given[k], k) if k in _FAMILY_ORDERS[family] else [0]) for k in given}
+    count = 1
+    for k in _FAMILY_ORDERS[family]:
+        count *= len(grids[k])
+    if count > MAX_PEM_SWEEP:
+        err = ResourceLimitError(f"{count} structures: at most {MAX_PEM_SWEEP} per prediction-error sweep")
+        err.what, err.requested, err.limit = "structures", count, MAX_PEM_SWEEP
+        raise err
+    structs = []
+    for a_ in grids["na"]:
+        for b_ in grids["nb"]:
+            for c_ in grids["nc"]:
+                for d_ in grids["nd"]:
+                    for f_ in grids["nf"]:
+                        for k_ in grids["nk"]:
+                            structs.append((a_, b_, c_, d_, f_, k_))
+    ys, us = est._channels()
+    if val is not None:
+        vys, vus = val._channels()
+        out = _core.pem_sweep(ys, us, structs, vys, vus, it)
+    else:
+        out = _core.pem_sweep(ys, us, structs, None, None, it)
+    nu = est.n_inputs
+
+    def fin(x: Optional[float]) -> Optional[float]:
+        return None if x is None or not math.isfinite(x) else float(x)
+
+    table = []
+    for i, (a_, b_, c_, d_, f_, k_) in enumerate(structs):
+        st = out["status"][i]
+        table.append(
+            {
+                "na": a_,
+                "nb": b_,
+                "nc": c_,
+                "nd": d_,
+                "nf": f_,
+                "nk": k_,
+                "n_params": a_ + nu * b_ + c_ + d_ + nu * f_,
+                "loss": fin(out["loss"][i]),
+                "aic": fin(out["aic"][i]),
+                "fpe": fin(out["fpe"][i]),
+                "n_obs": int(out["n_obs"][i]),
+                "val_fit": fin(out["val_fit"][i]),
+                "status": "failed" if st.startswith("failed") else st,
+                "reason": st[len("failed: ") :] if st.startswith("failed") else "",
+                "termination": out["termination"][i],
+            }
+        )
+    probe = PemSweepResult.__new__(PemSweepResult)
+    probe.require_stable, probe.criterion = bool(require_stable), criterion
+    ranked = _rank(table, criterion, probe._rankable)
+    if not ranked:
+        counts: Dict[str, int] = {}
+        for r in table:
+            counts[r["status"]] = counts.get(r["status"], 0) + 1
+        raise ConvergenceError(
+            "no structure of the grid can be chosen (" + ", ".join(f"{n} {k}" for k, n in counts.items()) + ")"
+        )
+    row = ranked[0]
+    bi = table.index(row)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UnstableModelWarning)
+        if family == "armax":
+            best = armax(est, row["na"], row["nb"], row["nc"], row["nk"], max_iter=it)
+        elif family == "oe":
+            best = oe(est, row["nb"], row["nf"], row["nk"], max_iter=it)
+        else:
+            best = bj(est, row["nb"], row["nc"], row["nd"], row["nf"], row["nk"], max_iter=it)
+    best.info["sweep"] = {"family": family, "criterion": criterion, "val_fit": row["val_fit"]}
+    result = PemSweepResult(table, best, bi, family, criterion, bool(require_stable))
+    result._params = [np.asarray(p, dtype=float) for p in out["params"]]  # type: ignore[attr-defined]
+    return result
 
 
 def _grid(v: Any, name: str) -> List[int]:

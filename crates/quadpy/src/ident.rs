@@ -292,5 +292,158 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(fit_percent, m)?)?;
     m.add_function(wrap_pyfunction!(chi2_sf, m)?)?;
     m.add_function(wrap_pyfunction!(norm_ppf, m)?)?;
+    register_pem(m)?;
+    Ok(())
+}
+
+// ---- prediction-error models (ARMAX, OE, BJ, PEM, IV4) ----------------------------------
+
+use quadcore::ident::{PemOptions, PolyStructure, Polys};
+
+fn pem_dict<'py>(py: Python<'py>, f: &ident::PemFit) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("params", arr1(py, f.params.clone()))?;
+    d.set_item("cov", arr2(py, row_major(&f.cov)))?;
+    d.set_item("rss", f.rss)?;
+    d.set_item("n_obs", f.n_obs)?;
+    d.set_item("t0", f.t0)?;
+    d.set_item("noise_variance", f.noise_variance())?;
+    d.set_item("sigma2", f.sigma2())?;
+    d.set_item("aic", f.aic())?;
+    d.set_item("fpe", f.fpe())?;
+    d.set_item("cond", f.cond)?;
+    d.set_item("termination", f.termination.as_str())?;
+    d.set_item("converged", f.termination.converged())?;
+    d.set_item("iterations", f.iterations)?;
+    d.set_item("init", arr1(py, f.init.clone()))?;
+    d.set_item("init_reflected", f.init_reflected)?;
+    let h = PyDict::new(py);
+    h.set_item("loss", f.history.iter().map(|r| r.loss).collect::<Vec<_>>())?;
+    h.set_item("lambda", f.history.iter().map(|r| r.lambda).collect::<Vec<_>>())?;
+    h.set_item("step", f.history.iter().map(|r| r.step).collect::<Vec<_>>())?;
+    h.set_item("expected", f.history.iter().map(|r| r.expected).collect::<Vec<_>>())?;
+    h.set_item("reflected", f.history.iter().map(|r| r.reflected).collect::<Vec<_>>())?;
+    d.set_item("history", h)?;
+    Ok(d)
+}
+
+/// Prediction-error fit of the general structure; `init` = starting parameters (a, b, c, d, f)
+/// or None for the built-in initial estimate.
+#[pyfunction]
+#[pyo3(signature = (ys, us, na, nb, nc, nd, nf, nk, init=None, max_iter=100, tol=1e-12, tol_step=1e-10))]
+#[allow(clippy::too_many_arguments)]
+fn pem_fit<'py>(
+    py: Python<'py>,
+    ys: Vec<PyReadonlyArray1<'py, f64>>,
+    us: Vec<PyReadonlyArray2<'py, f64>>,
+    na: usize,
+    nb: Vec<usize>,
+    nc: usize,
+    nd: usize,
+    nf: Vec<usize>,
+    nk: Vec<usize>,
+    init: Option<PyReadonlyArray1<'py, f64>>,
+    max_iter: usize,
+    tol: f64,
+    tol_step: f64,
+) -> PyResult<Bound<'py, PyDict>> {
+    let data = owned(&ys, &us)?;
+    let s = PolyStructure { na, nb, nc, nd, nf, nk };
+    let init = init.as_ref().map(vec1);
+    let opts = PemOptions { max_iter, tol, tol_step };
+    let fit = guarded(py, || ident::pem(&records(&data), &s, init.as_deref(), &opts))?;
+    pem_dict(py, &fit)
+}
+
+/// Four-stage IV of an ARX structure.
+#[pyfunction]
+fn iv4_fit<'py>(
+    py: Python<'py>,
+    ys: Vec<PyReadonlyArray1<'py, f64>>,
+    us: Vec<PyReadonlyArray2<'py, f64>>,
+    na: usize,
+    nb: Vec<usize>,
+    nk: Vec<usize>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let data = owned(&ys, &us)?;
+    let s = Structure { na, nb, nk };
+    let fit = guarded(py, || ident::iv4(&records(&data), &s))?;
+    fit_dict(py, &fit)
+}
+
+/// k-step prediction (horizon None = simulation) of the general model; `a`, `c`, `d`, `f[i]`
+/// without their leading 1, `b[i]` with its delay zeros.
+#[pyfunction]
+#[pyo3(signature = (a, b, c, d, f, y, u, horizon=None))]
+#[allow(clippy::too_many_arguments)]
+fn poly_predict<'py>(
+    py: Python<'py>,
+    a: PyReadonlyArray1<'py, f64>,
+    b: Vec<PyReadonlyArray1<'py, f64>>,
+    c: PyReadonlyArray1<'py, f64>,
+    d: PyReadonlyArray1<'py, f64>,
+    f: Vec<PyReadonlyArray1<'py, f64>>,
+    y: PyReadonlyArray1<'py, f64>,
+    u: PyReadonlyArray2<'py, f64>,
+    horizon: Option<usize>,
+) -> PyResult<Bound<'py, numpy::PyArray1<f64>>> {
+    let p = Polys { a: vec1(&a), b: b.iter().map(vec1).collect(), c: vec1(&c), d: vec1(&d), f: f.iter().map(vec1).collect() };
+    let y = vec1(&y);
+    let u = rows2(&u);
+    let out = guarded(py, || {
+        let rec = Record::new(&y, u.iter().map(|c| c.as_slice()).collect());
+        ident::poly_predict(&p, &rec, horizon)
+    })?;
+    Ok(arr1(py, out))
+}
+
+/// Structure sweep of prediction-error models, fitted in parallel. `structures` lists
+/// `(na, nb, nc, nd, nf, nk)` with nb, nf, nk shared by every input.
+#[pyfunction]
+#[pyo3(signature = (ys, us, structures, val_ys=None, val_us=None, max_iter=100))]
+#[allow(clippy::too_many_arguments)]
+fn pem_sweep<'py>(
+    py: Python<'py>,
+    ys: Vec<PyReadonlyArray1<'py, f64>>,
+    us: Vec<PyReadonlyArray2<'py, f64>>,
+    structures: Vec<(usize, usize, usize, usize, usize, usize)>,
+    val_ys: Option<Vec<PyReadonlyArray1<'py, f64>>>,
+    val_us: Option<Vec<PyReadonlyArray2<'py, f64>>>,
+    max_iter: usize,
+) -> PyResult<Bound<'py, PyDict>> {
+    let est = owned(&ys, &us)?;
+    let val = match (&val_ys, &val_us) {
+        (Some(y), Some(u)) => Some(owned(y, u)?),
+        (None, None) => None,
+        _ => return Err(pyo3::exceptions::PyValueError::new_err("val_ys and val_us go together")),
+    };
+    let opts = PemOptions { max_iter, ..Default::default() };
+    let rows = guarded(py, || {
+        let e = records(&est);
+        let v = val.as_ref().map(|v| records(v));
+        ident::pem::pem_sweep(&e, &structures, v.as_deref(), &opts)
+    })?;
+    let d = PyDict::new(py);
+    let col = |f: &dyn Fn(&ident::pem::PemSweepRow) -> f64| rows.iter().map(f).collect::<Vec<f64>>();
+    d.set_item("loss", col(&|r| r.loss))?;
+    d.set_item("aic", col(&|r| r.aic))?;
+    d.set_item("fpe", col(&|r| r.fpe))?;
+    d.set_item("n_obs", rows.iter().map(|r| r.n_obs).collect::<Vec<_>>())?;
+    d.set_item("val_fit", rows.iter().map(|r| r.val_fit).collect::<Vec<_>>())?;
+    d.set_item("status", rows.iter().map(|r| r.status.clone()).collect::<Vec<_>>())?;
+    d.set_item("termination", rows.iter().map(|r| r.termination.map(|t| t.as_str())).collect::<Vec<_>>())?;
+    let params = PyList::empty(py);
+    for r in &rows {
+        params.append(arr1(py, r.params.clone()))?;
+    }
+    d.set_item("params", params)?;
+    Ok(d)
+}
+
+pub fn register_pem(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(pem_fit, m)?)?;
+    m.add_function(wrap_pyfunction!(iv4_fit, m)?)?;
+    m.add_function(wrap_pyfunction!(poly_predict, m)?)?;
+    m.add_function(wrap_pyfunction!(pem_sweep, m)?)?;
     Ok(())
 }

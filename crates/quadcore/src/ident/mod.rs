@@ -18,6 +18,8 @@
 
 pub mod arx;
 pub mod iv;
+pub mod iv4;
+pub mod pem;
 pub mod prbs;
 pub mod resid;
 pub mod simulate;
@@ -30,6 +32,8 @@ use crate::linalg::dot;
 
 pub use arx::{arx, ArxFit};
 pub use iv::iv;
+pub use iv4::iv4;
+pub use pem::{pem, poly_predict, PemFit, PemOptions, PolyStructure, Polys, Termination};
 pub use prbs::{excitation_order, prbs, prbs_design, PrbsDesign};
 pub use resid::{analyse as resid, ResidAnalysis};
 pub use simulate::{fit_percent, predict, simulate};
