@@ -64,11 +64,11 @@ def _fit(kind, data):
 
 @pytest.mark.parametrize("kind,truth", [("armax", ARMAX_TRUE), ("oe", OE_TRUE), ("bj", BJ_TRUE)])
 def test_monte_carlo_covers_the_truth_and_the_reported_sd_matches_the_spread(kind, truth):
-    # 50 seeded realisations of N = 600: every estimate lies within 3 reported sd of the truth
+    # 50 seeded realisations of N = 1000: every estimate lies within 3 reported sd of the truth
     # (allowing the 0.3 % that a normal law puts outside, i.e. at most 2 of the 50 x d cases),
     # and the mean reported sd agrees with the Monte-Carlo standard deviation within 30 %.
     tp = _truth_params(truth)
-    runs, n = 50, 600
+    runs, n = 50, 1000
     est, sds = [], []
     for k in range(runs):
         rng = np.random.default_rng(1000 + k)

@@ -303,7 +303,7 @@ def pem_fit(
     nk: Sequence[int],
     init: NDArray[np.float64] | None = None,
     max_iter: int = 100,
-    tol: float = 1e-12,
+    tol: float = 1e-18,
     tol_step: float = 1e-10,
 ) -> dict[str, Any]: ...
 def iv4_fit(

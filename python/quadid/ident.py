@@ -839,6 +839,8 @@ def iv4(data: IdData, na: int, nb: IntOrSeq, nk: IntOrSeq) -> PolyModel:
 
 def _iter_opts(max_iter: Any, tol: Any) -> Tuple[int, float]:
     it = _order(max_iter, "max_iter", MAX_ITER)
+    if it == 0:
+        raise InvalidParameterError("max_iter = 0: must be >= 1")
     if isinstance(tol, bool) or not isinstance(tol, (int, float, np.integer, np.floating)) or not math.isfinite(tol) or tol < 0:
         raise InvalidParameterError(f"tol = {tol!r}: must be a finite number >= 0")
     return it, float(tol)
@@ -947,7 +949,7 @@ def _run_pem(
     return m
 
 
-def armax(data: IdData, na: int, nb: IntOrSeq, nc: int, nk: IntOrSeq, *, max_iter: int = 100, tol: float = 1e-12) -> PolyModel:
+def armax(data: IdData, na: int, nb: IntOrSeq, nc: int, nk: IntOrSeq, *, max_iter: int = 100, tol: float = 1e-18) -> PolyModel:
     """Prediction-error estimate of the ARMAX model ``A(q) y = B(q) u + C(q) e``.
 
     Minimises ``V = (1/N) sum e(t)^2`` of the one-step errors ``e = (A y - B u) / C`` over
@@ -969,7 +971,7 @@ def armax(data: IdData, na: int, nb: IntOrSeq, nc: int, nk: IntOrSeq, *, max_ite
     return _run_pem(data, s, "armax", None, it, tl)
 
 
-def oe(data: IdData, nb: IntOrSeq, nf: IntOrSeq, nk: IntOrSeq, *, max_iter: int = 100, tol: float = 1e-12) -> PolyModel:
+def oe(data: IdData, nb: IntOrSeq, nf: IntOrSeq, nk: IntOrSeq, *, max_iter: int = 100, tol: float = 1e-18) -> PolyModel:
     """Prediction-error estimate of the output-error model ``y = sum_i B_i(q)/F_i(q) u_i + e``.
 
     As :func:`armax` (same criterion, iteration, termination and covariance). Initial estimate:
@@ -986,7 +988,7 @@ def oe(data: IdData, nb: IntOrSeq, nf: IntOrSeq, nk: IntOrSeq, *, max_iter: int 
 
 
 def bj(
-    data: IdData, nb: IntOrSeq, nc: int, nd: int, nf: IntOrSeq, nk: IntOrSeq, *, max_iter: int = 100, tol: float = 1e-12
+    data: IdData, nb: IntOrSeq, nc: int, nd: int, nf: IntOrSeq, nk: IntOrSeq, *, max_iter: int = 100, tol: float = 1e-18
 ) -> PolyModel:
     """Prediction-error estimate of the Box-Jenkins model ``y = sum_i B_i/F_i u_i + C/D e``.
 
@@ -1003,7 +1005,7 @@ def bj(
     return _run_pem(data, s, "bj", None, it, tl)
 
 
-def pem(data: IdData, init_model: PolyModel, *, max_iter: int = 100, tol: float = 1e-12) -> PolyModel:
+def pem(data: IdData, init_model: PolyModel, *, max_iter: int = 100, tol: float = 1e-18) -> PolyModel:
     """Refines any :class:`PolyModel` (its structure and parameters as the starting point) by
     minimising the prediction-error criterion, as :func:`armax` does. The data must belong to
     the model (:func:`check_compatible`). An initial model whose C or F has a root on or

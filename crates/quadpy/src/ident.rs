@@ -330,7 +330,7 @@ fn pem_dict<'py>(py: Python<'py>, f: &ident::PemFit) -> PyResult<Bound<'py, PyDi
 /// Prediction-error fit of the general structure; `init` = starting parameters (a, b, c, d, f)
 /// or None for the built-in initial estimate.
 #[pyfunction]
-#[pyo3(signature = (ys, us, na, nb, nc, nd, nf, nk, init=None, max_iter=100, tol=1e-12, tol_step=1e-10))]
+#[pyo3(signature = (ys, us, na, nb, nc, nd, nf, nk, init=None, max_iter=100, tol=1e-18, tol_step=1e-10))]
 #[allow(clippy::too_many_arguments)]
 fn pem_fit<'py>(
     py: Python<'py>,

@@ -459,7 +459,7 @@ pub struct PemOptions {
 
 impl Default for PemOptions {
     fn default() -> Self {
-        PemOptions { max_iter: 100, tol: 1e-12, tol_step: 1e-10 }
+        PemOptions { max_iter: 100, tol: 1e-18, tol_step: 1e-10 }
     }
 }
 
@@ -703,7 +703,10 @@ pub fn initial_estimate(records: &[Record<'_>], s: &PolyStructure) -> Result<Pol
             let q = Polys { c: vec![], d: vec![], ..p.clone() };
             vs.push(forward(&q, rec)?.v);
         }
-        let (c, d) = arma_init(&vs, if c_done { 0 } else { s.nc }, s.nd)?;
+        // A residual that no ARMA model describes (for example noise-free data) leaves the
+        // noise polynomials at 1; the minimisation starts from there.
+        let (c, d) =
+            arma_init(&vs, if c_done { 0 } else { s.nc }, s.nd).unwrap_or((vec![0.0; if c_done { 0 } else { s.nc }], vec![0.0; s.nd]));
         if !c_done {
             p.c = c;
         }
@@ -777,9 +780,17 @@ pub fn pem(records: &[Record<'_>], s: &PolyStructure, init: Option<&[f64]>, opts
     let mut iterations = 0;
     while iterations < opts.max_iter {
         // Expected relative improvement of the undamped step, g' H^-1 g / e'e.
-        let expected = match GramFactor::new_cholesky_only(&h, rows) {
-            Ok(f) => g.dot(&f.solve(&g)) / ee.max(f64::MIN_POSITIVE),
-            Err(_) => f64::INFINITY,
+        // A relative ridge of 1e-10 keeps it finite where J'J is singular (over-parameterised
+        // structures, whose valley floor is flat); elsewhere it changes nothing that matters.
+        let expected = {
+            let mut m = h.clone();
+            for i in 0..d {
+                m[(i, i)] += 1e-10 * h[(i, i)] + f64::MIN_POSITIVE;
+            }
+            match nalgebra::Cholesky::new(m) {
+                Some(c) => g.dot(&c.solve(&g)) / ee.max(f64::MIN_POSITIVE),
+                None => f64::INFINITY,
+            }
         };
         if expected.is_finite() && expected <= opts.tol {
             termination = Termination::Gradient;

@@ -1,0 +1,113 @@
+"""Peer comparison of the prediction-error fits: quadid vs a numpy + scipy ``least_squares``
+PEM of the same criterion (and SIPPY's ARMAX where it is installed), on the same data, in the
+same process, medians of repeated runs, reported as ratios.
+
+    python benches/peer_pem.py            # ARMAX(3,3,3,1) on N = 10000, ARMAX sweep of 100 structures
+    python benches/peer_pem.py --quick    # fewer repeats
+
+scipy reference: the one-step errors ``e = (A y - B u) / C`` from rest by ``scipy.signal.lfilter``
+over the same rows ``t >= t0``, minimised by ``scipy.optimize.least_squares`` (method "lm",
+finite-difference Jacobian) from quadid's own starting point, so both reach the same minimum
+(the parameter difference is printed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+from scipy.optimize import least_squares
+from scipy.signal import lfilter
+
+import quadid as qi
+
+
+def data(n: int, seed: int = 1):
+    rng = np.random.default_rng(seed)
+    u = np.sign(rng.standard_normal(n))
+    e = 0.3 * rng.standard_normal(n)
+    a, b, c = [1, -1.5, 0.7, -0.1], [0, 1.0, 0.5, 0.2], [1, -0.5, 0.2, 0.1]
+    y = lfilter(b, a, u) + lfilter(c, a, e)
+    return y, u
+
+
+def scipy_armax(y, u, na, nb, nc, nk, x0, t0):
+    def res(th):
+        a = np.r_[1.0, th[:na]]
+        b = np.r_[np.zeros(nk), th[na : na + nb]]
+        c = np.r_[1.0, th[na + nb :]]
+        return lfilter([1.0], c, lfilter(a, [1.0], y) - lfilter(b, [1.0], u))[t0:]
+
+    return least_squares(res, x0, method="lm", xtol=1e-12, ftol=1e-12, gtol=1e-12).x
+
+
+def median_time(f, repeats):
+    ts = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        f()
+        ts.append(time.perf_counter() - t)
+    return float(np.median(ts))
+
+
+def bench_armax(repeats):
+    y, u = data(10_000)
+    d = qi.IdData(y, u, 0.01)
+    m = qi.armax(d, 3, 3, 3, 1)
+    x0 = np.asarray(m.info["init_params"])
+    th = scipy_armax(y, u, 3, 3, 3, 1, x0, m.t0)
+    rel = float(np.max(np.abs(m.params - th) / np.maximum(np.abs(th), 1e-12)))
+    tq = median_time(lambda: qi.armax(d, 3, 3, 3, 1), repeats)
+    ts = median_time(lambda: scipy_armax(y, u, 3, 3, 3, 1, x0, m.t0), max(1, repeats // 3))
+    out = {"case": "ARMAX(3,3,3,1), N=10000", "quadid_s": tq, "scipy_s": ts, "ratio": ts / tq, "max_rel_param_diff": rel}
+    try:
+        from sippy import system_identification  # type: ignore[import-not-found]
+
+        tsp = median_time(lambda: system_identification(y, u, "ARMAX", ARMAX_orders=[3, 3, 3, 1]), 1)
+        out["sippy_s"] = tsp
+        out["ratio_sippy"] = tsp / tq
+    except ImportError:
+        out["sippy_s"] = None
+    return out
+
+
+def bench_sweep(repeats):
+    y, u = data(10_000, 2)
+    d = qi.IdData(y, u, 0.01)
+    grid = dict(na=range(1, 6), nb=range(1, 6), nc=range(1, 5), nk=[1])
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        t = median_time(lambda: qi.pem_sweep(d, None, "armax", **grid), repeats)
+        sw = qi.pem_sweep(d, None, "armax", **grid)
+    return {"case": "ARMAX sweep, 100 structures, N=10000", "quadid_s": t, "structures": len(sw.table), "best": sw.best._orders()}
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args()
+    reps = 3 if args.quick else 9
+    results = [bench_armax(reps), bench_sweep(max(1, reps // 3))]
+    if args.json:
+        print(json.dumps(results, indent=1))
+        return
+    r = results[0]
+    print(
+        f"{r['case']:<38} quadid {r['quadid_s'] * 1e3:9.2f} ms   scipy {r['scipy_s'] * 1e3:10.2f} ms   "
+        f"ratio {r['ratio']:7.1f}x   max rel param diff {r['max_rel_param_diff']:.1e}"
+    )
+    if r.get("sippy_s") is None:
+        print("SIPPY is not installed: no SIPPY comparison")
+    else:
+        print(f"{'SIPPY ARMAX':<38} {r['sippy_s'] * 1e3:10.2f} ms   ratio {r['ratio_sippy']:7.1f}x")
+    s = results[1]
+    print(f"{s['case']:<38} quadid {s['quadid_s'] * 1e3:9.2f} ms   ({s['structures']} structures, best {s['best']})")
+
+
+if __name__ == "__main__":
+    main()
