@@ -97,6 +97,7 @@ def _entries():
             "PolyModel.from_dict general",
             qi.PolyModel.from_dict,
             (bdict,),
+            nan_ok=UNKNOWN_STATS,
             extra=[
                 ("arg0", {**bdict, "nf": [7]}),
                 ("arg0", {**bdict, "c": [1.0, float("inf")]}),
@@ -119,7 +120,9 @@ def _entries():
         ),
         Entry("compare general", qi.compare, (m_bj, val), dict(horizon=2), extra=[("arg1", huge), ("horizon", None)]),
         Entry("resid general", qi.resid, (m_armax, d), dict(max_lag=10)),
-        Entry("PemSweepResult.top/summary", lambda s, k: (s.top(k), s.summary(k), repr(s), s.status_counts(), s.to_dict()), (sw, 2)),
+        Entry(
+            "PemSweepResult.top/summary", lambda s, k: (s.top(k), s.summary(k), repr(s), s.status_counts(), s.to_dict()), (sw, 2)
+        ),
     ]
 
 

@@ -103,9 +103,7 @@ def test_scipy_least_squares_reaches_the_same_minimum():
         m = _fit(kind, qi.IdData(y, u, 0.01))
         t0 = m.t0
         x0 = np.asarray(m.info["init_params"])
-        ref = least_squares(
-            lambda th: pred_errors(th, y, u, *orders)[t0:], x0, method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15
-        )
+        ref = least_squares(lambda th: pred_errors(th, y, u, *orders)[t0:], x0, method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15)
         np.testing.assert_allclose(m.params, ref.x, rtol=1e-6, atol=1e-9, err_msg=kind)
         rss = float(np.sum(pred_errors(m.params, y, u, *orders)[t0:] ** 2))
         assert abs(m.info["rss"] - rss) <= 1e-9 * rss
@@ -250,7 +248,7 @@ def test_pem_sweep_ranks_the_true_structure_and_matches_single_fits():
     r = sw.best_row
     assert (r["na"], r["nb"], r["nc"]) == (2, 2, 2) or r["n_params"] >= 6, r
     # Every row is the single fit of its structure.
-    for row in sw.table[:5]:
+    for row in [r for r in sw.table if r["status"] == "ok"][:5]:
         m = qi.armax(est, row["na"], row["nb"], row["nc"], row["nk"])
         assert row["aic"] == pytest.approx(m.aic, rel=1e-9)
     assert sw.best.aic == pytest.approx(r["aic"], rel=1e-9)

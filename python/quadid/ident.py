@@ -966,7 +966,14 @@ def armax(data: IdData, na: int, nb: IntOrSeq, nc: int, nk: IntOrSeq, *, max_ite
     """
     data = _check_data(data)
     _check_magnitude(data)
-    s = (_order(na, "na"), _per_input(nb, data.n_inputs, "nb"), _order(nc, "nc"), 0, [0] * data.n_inputs, _per_input(nk, data.n_inputs, "nk"))
+    s = (
+        _order(na, "na"),
+        _per_input(nb, data.n_inputs, "nb"),
+        _order(nc, "nc"),
+        0,
+        [0] * data.n_inputs,
+        _per_input(nk, data.n_inputs, "nk"),
+    )
     it, tl = _iter_opts(max_iter, tol)
     return _run_pem(data, s, "armax", None, it, tl)
 
@@ -1036,7 +1043,9 @@ class PemSweepResult:
     :data:`PEM_SWEEP_STATUSES` (``failed`` with the error in ``reason``). ``best`` is the chosen
     structure refitted by its family's function (with its covariance)."""
 
-    def __init__(self, table: List[Dict[str, Any]], best: PolyModel, best_index: int, family: str, criterion: str, require_stable: bool) -> None:
+    def __init__(
+        self, table: List[Dict[str, Any]], best: PolyModel, best_index: int, family: str, criterion: str, require_stable: bool
+    ) -> None:
         self.table = table
         self.best = best
         self.best_index = best_index
@@ -1133,9 +1142,7 @@ def pem_sweep(
         val = _check_data(val, "val")
         _check_magnitude(val, "val")
         if val.n_inputs != est.n_inputs or not same_ts(val.ts, est.ts):
-            raise ShapeError(
-                f"val does not match est: {val.n_inputs} vs {est.n_inputs} input(s), ts {val.ts:g} vs {est.ts:g} s"
-            )
+            raise ShapeError(f"val does not match est: {val.n_inputs} vs {est.n_inputs} input(s), ts {val.ts:g} vs {est.ts:g} s")
     if not isinstance(family, str) or family not in _FAMILY_ORDERS:
         raise InvalidParameterError(f"family = {family!r}: must be one of {tuple(_FAMILY_ORDERS)}")
     if not isinstance(criterion, str) or criterion not in _CRITERION_COLUMN_PEM:

@@ -55,8 +55,11 @@ fn instruments(records: &[Record<'_>], s: &Structure, theta: &[f64]) -> Result<V
         .collect()
 }
 
+/// Estimate, `M^-1`, `Z'Z` and the condition number of `M` of one IV solve.
+type IvSolution = (Vec<f64>, DMatrix<f64>, DMatrix<f64>, f64);
+
 /// One IV solve on (possibly filtered) signals `[y, u.., x]` per record.
-fn iv_solve(signals: &[Vec<&[f64]>], s: &Structure, t0: usize) -> Result<(Vec<f64>, DMatrix<f64>, DMatrix<f64>, f64)> {
+fn iv_solve(signals: &[Vec<&[f64]>], s: &Structure, t0: usize) -> Result<IvSolution> {
     let nu = s.nb.len();
     let cols = s.columns();
     let xsig = nu + 1;
