@@ -834,6 +834,9 @@ def iv4(data: IdData, na: int, nb: IntOrSeq, nk: IntOrSeq) -> PolyModel:
     nkl = _per_input(nk, data.n_inputs, "nk")
     ys, us = data._channels()
     fit = _core.iv4_fit(ys, us, na, nbl, nkl)
+    # M^-1 Z'Z M^-T is symmetric in exact arithmetic; its rounding is removed here.
+    cov = np.asarray(fit["cov"], dtype=float)
+    fit["cov"] = 0.5 * (cov + cov.T)
     return _build_model(fit, data, na, nbl, nkl, "iv4")
 
 
@@ -940,7 +943,8 @@ def _run_pem(
             f"the last iterate is err.model (loss {m.noise_variance:.6g}), the iterations err.history"
         )
         err.what, err.reason = method, "iteration limit"
-        err.model, err.params, err.history = m, m.params.copy(), m.info["history"]
+        # The last iterate and the history as structured fields of the error.
+        vars(err).update(model=m, params=m.params.copy(), history=m.info["history"])
         raise err
     if not m.is_stable:
         warnings.warn(
@@ -949,7 +953,7 @@ def _run_pem(
     return m
 
 
-def armax(data: IdData, na: int, nb: IntOrSeq, nc: int, nk: IntOrSeq, *, max_iter: int = 100, tol: float = 1e-18) -> PolyModel:
+def armax(data: IdData, na: int, nb: IntOrSeq, nc: int, nk: IntOrSeq, *, max_iter: int = 300, tol: float = 1e-18) -> PolyModel:
     """Prediction-error estimate of the ARMAX model ``A(q) y = B(q) u + C(q) e``.
 
     Minimises ``V = (1/N) sum e(t)^2`` of the one-step errors ``e = (A y - B u) / C`` over
@@ -978,7 +982,7 @@ def armax(data: IdData, na: int, nb: IntOrSeq, nc: int, nk: IntOrSeq, *, max_ite
     return _run_pem(data, s, "armax", None, it, tl)
 
 
-def oe(data: IdData, nb: IntOrSeq, nf: IntOrSeq, nk: IntOrSeq, *, max_iter: int = 100, tol: float = 1e-18) -> PolyModel:
+def oe(data: IdData, nb: IntOrSeq, nf: IntOrSeq, nk: IntOrSeq, *, max_iter: int = 300, tol: float = 1e-18) -> PolyModel:
     """Prediction-error estimate of the output-error model ``y = sum_i B_i(q)/F_i(q) u_i + e``.
 
     As :func:`armax` (same criterion, iteration, termination and covariance). Initial estimate:
@@ -995,7 +999,7 @@ def oe(data: IdData, nb: IntOrSeq, nf: IntOrSeq, nk: IntOrSeq, *, max_iter: int 
 
 
 def bj(
-    data: IdData, nb: IntOrSeq, nc: int, nd: int, nf: IntOrSeq, nk: IntOrSeq, *, max_iter: int = 100, tol: float = 1e-18
+    data: IdData, nb: IntOrSeq, nc: int, nd: int, nf: IntOrSeq, nk: IntOrSeq, *, max_iter: int = 300, tol: float = 1e-18
 ) -> PolyModel:
     """Prediction-error estimate of the Box-Jenkins model ``y = sum_i B_i/F_i u_i + C/D e``.
 
@@ -1012,7 +1016,7 @@ def bj(
     return _run_pem(data, s, "bj", None, it, tl)
 
 
-def pem(data: IdData, init_model: PolyModel, *, max_iter: int = 100, tol: float = 1e-18) -> PolyModel:
+def pem(data: IdData, init_model: PolyModel, *, max_iter: int = 300, tol: float = 1e-18) -> PolyModel:
     """Refines any :class:`PolyModel` (its structure and parameters as the starting point) by
     minimising the prediction-error criterion, as :func:`armax` does. The data must belong to
     the model (:func:`check_compatible`). An initial model whose C or F has a root on or
