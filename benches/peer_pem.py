@@ -1,5 +1,5 @@
 """Peer comparison of the prediction-error fits: quadid vs a numpy + scipy ``least_squares``
-PEM of the same criterion (and SIPPY's ARMAX where it is installed), on the same data, in the
+PEM of the same criterion (and SIPPY's ARMAX, PyPI ``sippy-unipi``, where it is installed), on the same data, in the
 same process, medians of repeated runs, reported as ratios.
 
     python benches/peer_pem.py            # ARMAX(3,3,3,1) on N = 10000, ARMAX sweep of 100 structures
@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+import warnings
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -33,14 +34,40 @@ def data(n: int, seed: int = 1):
     return y, u
 
 
-def scipy_armax(y, u, na, nb, nc, nk, x0, t0):
-    def res(th):
-        a = np.r_[1.0, th[:na]]
-        b = np.r_[np.zeros(nk), th[na : na + nb]]
-        c = np.r_[1.0, th[na + nb :]]
-        return lfilter([1.0], c, lfilter(a, [1.0], y) - lfilter(b, [1.0], u))[t0:]
+def armax_errors(th, y, u, na, nb, nc, nk, t0):
+    """One-step errors ``e = (A y - B u) / C`` from rest, rows ``t >= t0``."""
+    a = np.r_[1.0, th[:na]]
+    b = np.r_[np.zeros(nk), th[na : na + nb]]
+    c = np.r_[1.0, th[na + nb :]]
+    return lfilter([1.0], c, lfilter(a, [1.0], y) - lfilter(b, [1.0], u))[t0:]
 
-    return least_squares(res, x0, method="lm", xtol=1e-12, ftol=1e-12, gtol=1e-12).x
+
+def scipy_armax(y, u, na, nb, nc, nk, x0, t0):
+    return least_squares(
+        lambda th: armax_errors(th, y, u, na, nb, nc, nk, t0), x0, method="lm", xtol=1e-12, ftol=1e-12, gtol=1e-12
+    ).x
+
+
+def _sippy():
+    """SIPPY's ``system_identification`` (PyPI ``sippy-unipi``; the PyPI name ``sippy`` is an
+    unrelated SIP stack), or None."""
+    for mod in ("sippy_unipi", "sippy"):
+        try:
+            m = __import__(mod)
+        except ImportError:
+            continue
+        f = getattr(m, "system_identification", None)
+        if f is not None:
+            return f
+    return None
+
+
+def _sippy_params(model):
+    """[a1..a3, b1..b3, c1..c3] of SIPPY's SISO ARMAX result."""
+    den = np.ravel(np.asarray(model.DENOMINATOR[0][0], dtype=float))
+    num = np.ravel(np.asarray(model.NUMERATOR[0][0], dtype=float))
+    numh = np.ravel(np.asarray(model.NUMERATOR_H[0][0], dtype=float))
+    return np.r_[den[1:4], num[:3], numh[1:4]]
 
 
 def median_time(f, repeats):
@@ -62,14 +89,23 @@ def bench_armax(repeats):
     tq = median_time(lambda: qi.armax(d, 3, 3, 3, 1), repeats)
     ts = median_time(lambda: scipy_armax(y, u, 3, 3, 3, 1, x0, m.t0), max(1, repeats // 3))
     out = {"case": "ARMAX(3,3,3,1), N=10000", "quadid_s": tq, "scipy_s": ts, "ratio": ts / tq, "max_rel_param_diff": rel}
-    try:
-        from sippy import system_identification  # type: ignore[import-not-found]
+    sid = _sippy()
+    if sid is None:
+        out["sippy_s"] = None
+    else:
+        # SIPPY's ARMAX (iterative linear least squares, its default): its delay counts the
+        # samples beyond the one-sample lag, so nk = 1 is its delay 0.
+        def run_sippy():
+            return sid(y, u, "ARMAX", ARMAX_orders=[3, 3, 3, 0], max_iterations=100)
 
-        tsp = median_time(lambda: system_identification(y, u, "ARMAX", ARMAX_orders=[3, 3, 3, 1]), 1)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            tsp = median_time(run_sippy, 1)
+            ms = run_sippy()
+        th_s = _sippy_params(ms)
         out["sippy_s"] = tsp
         out["ratio_sippy"] = tsp / tq
-    except ImportError:
-        out["sippy_s"] = None
+        out["sippy_loss_ratio"] = float(np.mean(armax_errors(th_s, y, u, 3, 3, 3, 1, m.t0) ** 2)) / m.noise_variance
     return out
 
 
@@ -77,8 +113,6 @@ def bench_sweep(repeats):
     y, u = data(10_000, 2)
     d = qi.IdData(y, u, 0.01)
     grid = dict(na=range(1, 6), nb=range(1, 6), nc=range(1, 5), nk=[1])
-    import warnings
-
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         t = median_time(lambda: qi.pem_sweep(d, None, "armax", **grid), repeats)
@@ -104,7 +138,10 @@ def main():
     if r.get("sippy_s") is None:
         print("SIPPY is not installed: no SIPPY comparison")
     else:
-        print(f"{'SIPPY ARMAX':<38} {r['sippy_s'] * 1e3:10.2f} ms   ratio {r['ratio_sippy']:7.1f}x")
+        print(
+            f"{'SIPPY ARMAX (ILLS)':<38} {r['sippy_s'] * 1e3:10.2f} ms   ratio {r['ratio_sippy']:7.1f}x   "
+            f"its criterion / quadid's {r['sippy_loss_ratio']:.4f}"
+        )
     s = results[1]
     print(f"{s['case']:<38} quadid {s['quadid_s'] * 1e3:9.2f} ms   ({s['structures']} structures, best {s['best']})")
 

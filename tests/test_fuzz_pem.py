@@ -38,6 +38,9 @@ def _entries():
         warnings.simplefilter("ignore")
         sw = qi.pem_sweep(est, val, "oe", nb=[1, 2], nf=[1], nk=[1], max_iter=30)
     bdict = m_bj.to_dict()
+    cmp = qi.compare_models([m_armax, m_bj], {"val": val, "est": est}, max_lag=10)
+    cdict = cmp.to_dict()
+    row0 = cdict["rows"][0]
     kw = dict(na=0, nb=[2], nk=[1], c=m_bj.c.copy(), d=m_bj.d.copy(), f=m_bj.f.copy(), nf=[1], method="bj")
     common_data_extras = [("arg0", huge), ("arg0", alt), ("arg0", const), ("arg0", d[:8])]
     return [
@@ -121,6 +124,56 @@ def _entries():
         Entry("compare general", qi.compare, (m_bj, val), dict(horizon=2), extra=[("arg1", huge), ("horizon", None)]),
         Entry("resid general", qi.resid, (m_armax, d), dict(max_lag=10)),
         Entry(
+            "compare_models",
+            qi.compare_models,
+            ([m_armax, m_bj], {"val": val, "est": est}),
+            dict(max_lag=10, confidence=0.99),
+            extra=[
+                ("arg0", {"": m_armax}),
+                ("arg0", {"a": m_armax, "b": "x"}),
+                ("arg0", [m_armax, 3]),
+                ("arg0", []),
+                ("arg0", [m_armax] * 1001),
+                ("arg1", {}),
+                ("arg1", {"val": huge}),
+                ("arg1", {"val": alt}),
+                ("arg1", {"val": d[:8]}),
+                ("arg1", {"val": qi.IdData(y, u, 0.02)}),
+                ("arg1", {"val": qi.IdData(y, np.column_stack([u, u]), 0.01)}),
+                ("arg1", {1: val}),
+                ("arg1", [val]),
+                ("horizon", 3),
+                ("horizon", 0),
+                ("horizon", 10**12),
+                ("horizon", -1),
+                ("horizon", 2.5),
+            ],
+        ),
+        Entry(
+            "ModelComparison methods",
+            lambda c, name, ds: (c.fit(name, ds), c.best(ds), str(c), repr(c), c.to_dict(), c.best_or_none()),
+            (cmp, "ARMAX1211", "val"),
+            extra=[("arg1", "nope"), ("arg2", "nope"), ("arg2", None)],
+        ),
+        Entry(
+            "ModelComparison.from_dict",
+            qi.ModelComparison.from_dict,
+            (cdict,),
+            extra=[
+                ("arg0", {**cdict, "kind": "poly_model"}),
+                ("arg0", {**cdict, "rows": []}),
+                ("arg0", {**cdict, "rows": "x"}),
+                ("arg0", {**cdict, "datasets": ["val", "missing"]}),
+                ("arg0", {**cdict, "horizon": -3}),
+                ("arg0", {**cdict, "confidence": float("nan")}),
+                ("arg0", {**cdict, "rows": [{**row0, "fit": {"val": float("inf"), "est": 1.0}}]}),
+                ("arg0", {**cdict, "rows": [{**row0, "white": {"val": "yes", "est": True}}]}),
+                ("arg0", {**cdict, "rows": [{**row0, "n_params": -1}]}),
+                ("arg0", {k: v for k, v in cdict.items() if k != "max_lag"}),
+                ("arg0", [cdict]),
+            ],
+        ),
+        Entry(
             "PemSweepResult.top/summary", lambda s, k: (s.top(k), s.summary(k), repr(s), s.status_counts(), s.to_dict()), (sw, 2)
         ),
     ]
@@ -132,6 +185,7 @@ METHODS = {
     "PolyModel.residuals general",
     "PolyModel.report general",
     "PemSweepResult.top/summary",
+    "ModelComparison methods",
 }
 
 

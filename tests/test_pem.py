@@ -299,3 +299,73 @@ def test_non_converging_fit_raises_with_the_last_iterate(armax_data):
     assert len(err.history["loss"]) == 1 and np.isfinite(err.history["loss"][0])
     with pytest.raises(qi.InvalidParameterError):
         qi.armax(armax_data, 2, 2, 2, 1, tol=-1.0)
+
+
+# -- model comparison (Table 5.15 as an object) -------------------------------------------------
+
+
+def _fit_percent(y, yhat, t0):
+    d = y[t0:] - yhat[t0:]
+    return 100.0 * (1.0 - np.linalg.norm(d) / np.linalg.norm(y[t0:] - y[t0:].mean()))
+
+
+def test_compare_models_table_matches_numpy_fits_and_round_trips_through_json():
+    # Data at rest for the first 20 samples, so that a simulation from rest (lfilter) is the
+    # simulation from the measured initial outputs that compare uses.
+    t = ARMAX_TRUE
+    sets = {}
+    for name, seed in (("PRBS", 30), ("estimation", 31)):
+        rng = np.random.default_rng(seed)
+        u = prbs_u(3000, seed + 100)
+        e = 0.3 * rng.standard_normal(3000)
+        u[:20], e[:20] = 0.0, 0.0
+        sets[name] = (simulate_general(t["a"], t["b"], t["c"], t["d"], t["f"], u, e), u)
+    est = qi.IdData(*sets["estimation"], 0.01)
+    val = qi.IdData(*sets["PRBS"], 0.01)
+    models = [qi.armax(est, 2, 2, 2, 1), qi.arx(est, 2, 2, 1), qi.oe(est, 2, 2, 1), qi.armax(est, 2, 2, 2, 1)]
+    cmp = qi.compare_models(models, {"PRBS": val, "estimation": est})
+    assert cmp.names == ["ARMAX2221", "ARX221", "OE221", "ARMAX2221#2"]
+    assert cmp.datasets == ["PRBS", "estimation"] and cmp.mode == "simulation"
+    for m, row in zip(models, cmp.rows):
+        for col, (y, u) in sets.items():
+            den = np.convolve(m.a, m.f[0])
+            ref = _fit_percent(y, lfilter(m.b, den, u), m.t0)
+            assert row["fit"][col] == pytest.approx(ref, abs=1e-9), (row["name"], col)
+        assert row["aic"] == pytest.approx(m.aic, rel=1e-12) and row["n_params"] == m.params.size
+    # C = 1 - q^-1 + 0.2 q^-2 colours the ARX equation error; the ARMAX errors are white.
+    assert cmp.rows[0]["white"]["PRBS"] and not cmp.rows[1]["white"]["PRBS"]
+    assert cmp.rows[0]["independent"]["PRBS"]
+    # OE minimises the simulation error on its estimation data.
+    assert cmp.fit("OE221", "estimation") >= max(cmp.fit(n, "estimation") for n in cmp.names) - 1e-9
+    # 3-step prediction: the model's own k-step predictor.
+    cp = qi.compare_models({"armax": models[0]}, {"PRBS": val}, horizon=3)
+    y, u = sets["PRBS"]
+    assert cp.mode == "prediction" and cp.horizon == 3
+    ref = _fit_percent(y, models[0].predict(val, horizon=3), models[0].t0)
+    assert cp.fit("armax", "PRBS") == pytest.approx(ref, abs=1e-9)
+    text = str(cmp)
+    assert "ARMAX2221#2" in text and f"{cmp.fit('ARX221', 'PRBS'):.2f}" in text and "yes/yes" in text
+    blob = json.dumps(cmp.to_dict(), allow_nan=False)
+    back = qi.ModelComparison.from_dict(json.loads(blob))
+    assert back.to_dict() == cmp.to_dict() and str(back) == text
+    with pytest.raises(qi.InvalidParameterError):
+        cmp.fit("ARX221", "square")
+    with pytest.raises(qi.InvalidParameterError):
+        qi.compare_models([], {"PRBS": val})
+    with pytest.raises(qi.ShapeError):
+        qi.compare_models(models[:1], {"MISO": qi.IdData(y, np.column_stack([u, u]), 0.01)})
+
+
+def test_compare_models_keeps_a_row_whose_simulation_diverges():
+    rng = np.random.default_rng(32)
+    u = prbs_u(1000, 32)
+    y = lfilter([0, 1.0], [1, -0.5], u) + 0.1 * rng.standard_normal(1000)
+    data = qi.IdData(y, u, 0.01)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        # A pole at 1.5: the simulation grows like 1.5^t beyond 1e150 within 1000 samples, the
+        # one-step predictor (an FIR filter of the data) does not.
+        bad = qi.PolyModel([1.0, -1.5], [0.0, 1.0], 0.01, na=1, nb=[1], nk=[1])
+    cmp = qi.compare_models({"bad": bad, "good": qi.arx(data, 1, 1, 1)}, {"val": data})
+    assert cmp.fit("bad", "val") is None and "no fit" in cmp.rows[0]["note"]["val"]
+    assert cmp.best() == "good" and "-" in str(cmp)

@@ -3,6 +3,7 @@ data. The rig's gyro noise makes the equation error of the rate loop coloured, w
 and BJ model and ARX does not; on real data the checks are orderings that the criteria imply
 (an OE model minimises the simulation error, ARMAX contains ARX of the same A and B)."""
 
+import json
 import warnings
 
 import numpy as np
@@ -33,26 +34,24 @@ def test_thesis_table_on_the_rig_and_coloured_noise_whiteness():
     est = _rig(prbs, 1)
     val = _rig(qi.prbs(10, clock=3, amplitude=20.0, state=77), 2)
     square = _rig(20.0 * np.sign(np.sin(2 * np.pi * 2.0 * 0.004 * np.arange(prbs.size))), 3)
-    table = {}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        for name, fit in TABLE_5_15.items():
-            m = fit(est)
-            table[name] = {
-                "PRBS": float(qi.compare(m, val)),
-                "square": float(qi.compare(m, square)),
-                "estimation": float(qi.compare(m, est)),
-                "white": qi.resid(m, val).white,
-            }
-    print("\n".join(f"{k:<10} {v}" for k, v in table.items()))
-    for row in table.values():
-        assert all(np.isfinite(row[c]) for c in ("PRBS", "square", "estimation"))
+        models = {name: fit(est) for name, fit in TABLE_5_15.items()}
+        cmp = qi.compare_models(models, {"PRBS": val, "square": square, "estimation": est})
+    print("\n" + str(cmp))
+    assert cmp.names == list(TABLE_5_15) and cmp.datasets == ["PRBS", "square", "estimation"]
+    for row in cmp.rows:
+        assert all(row["fit"][c] is not None and np.isfinite(row["fit"][c]) for c in cmp.datasets), row
+        # The table's cells are the fits of qi.compare on each set.
+        assert row["fit"]["square"] == pytest.approx(float(qi.compare(models[row["name"]], square)), abs=1e-12)
+    white = {r["name"]: r["white"]["PRBS"] for r in cmp.rows}
     # The gyro noise colours the equation error: the low-order ARX residuals fail the
-    # whiteness test, the ARMAX residuals (which model C) pass it.
-    assert not table["ARX221"]["white"]
-    assert table["ARMAX4342"]["white"] and table["ARMAX3331"]["white"]
+    # whiteness test, the ARMAX and BJ residuals (which model the noise) pass it.
+    assert not white["ARX221"]
+    assert white["ARMAX4342"] and white["ARMAX3331"] and white["BJ23221"]
     # The true-order ARX reproduces the loop far better than ARX221 in simulation.
-    assert table["ARX10105"]["PRBS"] > table["ARX221"]["PRBS"] + 50
+    assert cmp.fit("ARX10105", "PRBS") > cmp.fit("ARX221", "PRBS") + 50
+    json.dumps(cmp.to_dict(), allow_nan=False)
 
 
 @pytest.mark.data
@@ -77,20 +76,21 @@ def test_daisy_robot_arm_oe_minimises_the_simulation_error(shared_data):
 
 
 @pytest.mark.data
-def test_daisy_cd_player_miso_armax_contains_arx(shared_data):
+def test_daisy_cd_player_mimo_armax_contains_arx(shared_data):
+    # The 2 x 2 CD-player arm, one MISO model per output.
     C = np.loadtxt(shared_data / "sysid-daisy-slicot" / "CD_player_arm.csv", delimiter=",", skiprows=1)
-    d = qi.IdData(C[:, 2], C[:, :2], 1.0)
-    # The output drifts; without detrending the noise model puts a root of C on the unit circle
-    # (an integrator), whose zero initial state then carries the offset through the prediction.
-    est, val = (x.detrend("linear") for x in d.split(0.6))
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        am = qi.armax(est, 4, [3, 3], 3, [1, 1])
-        ax = qi.arx(est, 4, [3, 3], [1, 1])
-    r = qi.resid(am, val)
-    print(
-        f"CD arm ARMAX val fit {float(qi.compare(am, val)):.2f} %, 1-step {float(qi.compare(am, val, horizon=1)):.2f} %",
-        r.verdict,
-    )
-    assert am.noise_variance <= ax.noise_variance * (1 + 1e-9)
-    assert float(qi.compare(am, val, horizon=1)) > 50.0
+    for out in (2, 3):
+        d = qi.IdData(C[:, out], C[:, :2], 1.0)
+        # The outputs drift; without detrending the noise model puts a root of C on the unit
+        # circle (an integrator), whose zero initial state then carries the offset through the
+        # prediction.
+        est, val = (x.detrend("linear") for x in d.split(0.6))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            am = qi.armax(est, 4, [3, 3], 3, [1, 1])
+            ax = qi.arx(est, 4, [3, 3], [1, 1])
+            cmp = qi.compare_models([am, ax], {"val": val})
+            cmp1 = qi.compare_models([am, ax], {"val": val}, horizon=1)
+        print(f"CD arm y{out - 1}\n{cmp}\n{cmp1}")
+        assert am.noise_variance <= ax.noise_variance * (1 + 1e-9)
+        assert cmp1.fit("ARMAX4[3,3]3[1,1]", "val") > 50.0

@@ -43,6 +43,7 @@ from .errors import (
 )
 from .ident import (
     CompareResult,
+    ModelComparison,
     PemSweepResult,
     PolyModel,
     ResidResult,
@@ -52,6 +53,7 @@ from .ident import (
     arx_sweep,
     bj,
     compare,
+    compare_models,
     excitation_order,
     iv,
     iv4,
@@ -144,6 +146,8 @@ __all__ = [
     "iv4",
     "pem_sweep",
     "PemSweepResult",
+    "compare_models",
+    "ModelComparison",
 ]
 
 

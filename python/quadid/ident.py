@@ -26,6 +26,7 @@ from .errors import (
     ResourceLimitError,
     ShapeError,
     UnstableModelWarning,
+    UnstableSimulationError,
 )
 
 __all__ = [
@@ -43,6 +44,9 @@ __all__ = [
     "pem",
     "pem_sweep",
     "PemSweepResult",
+    "compare_models",
+    "ModelComparison",
+    "MAX_COMPARE",
     "METHODS",
     "MAX_ITER",
     "MAX_PEM_SWEEP",
@@ -1774,6 +1778,288 @@ def resid(model: PolyModel, data: IdData, max_lag: int = 25, confidence: float =
     us = [np.ascontiguousarray(u[t0:].T) for u in data._u]
     d = _core.resid([np.ascontiguousarray(e) for e in res_list], us, ml, conf)
     return ResidResult(d, res, data.n_inputs)
+
+
+def _structure_name(m: PolyModel) -> str:
+    """MATLAB's naming of a structure by its orders, as the thesis' Table 5.15 writes them:
+    ``ARX10105`` (na nb nk), ``ARMAX4342`` (na nb nc nk), ``OE331`` (nb nf nk), ``BJ23221``
+    (nb nc nd nf nk), ``IV554``; a general ``PEM`` model lists na nb nc nd nf nk. Multi-input
+    orders are joined by commas inside brackets."""
+
+    def o(v: Sequence[int]) -> str:
+        return str(v[0]) if len(v) == 1 else "[" + ",".join(str(x) for x in v) + "]"
+
+    nb, nk, nf = list(m._nb), list(m._nk), list(m._nf)
+    if m.method == "armax":
+        parts = [str(m.na), o(nb), str(m.nc), o(nk)]
+    elif m.method == "oe":
+        parts = [o(nb), o(nf), o(nk)]
+    elif m.method == "bj":
+        parts = [o(nb), str(m.nc), str(m.nd), o(nf), o(nk)]
+    elif m.method in ("arx", "iv", "iv4") and m.is_arx_form:
+        parts = [str(m.na), o(nb), o(nk)]
+    else:
+        parts = [str(m.na), o(nb), str(m.nc), str(m.nd), o(nf), o(nk)]
+    return m.method.upper() + "".join(parts)
+
+
+class ModelComparison:
+    """Several models scored on several data sets, the thesis' Table 5.15 as an object.
+
+    ``names`` (rows) and ``datasets`` (columns) keep the order given. ``rows`` holds one dict
+    per model: ``name``, ``method``, ``structure`` (the orders as :class:`PolyModel` prints them), ``n_params``,
+    ``aic`` and ``fpe`` (the model's own, from its estimation data; ``None`` when unknown),
+    ``fit`` (data set -> fit %, ``None`` where the model's simulation diverged on that set),
+    ``white`` and ``independent`` (data set -> the verdicts of :func:`resid` on that set's
+    one-step errors), ``p_white`` and ``p_indep`` (their p-values, the smallest over inputs for
+    independence) and ``note`` (data set -> why a cell is empty). ``mode`` is ``"simulation"``
+    or ``"prediction"`` with ``horizon``. Multi-experiment data sets are scored by the mean of
+    their experiments' fits.
+
+    ``str()`` prints the table; :meth:`to_dict` is plain JSON (no NaN: unknown values are
+    ``None``) and :meth:`from_dict` reads it back."""
+
+    def __init__(
+        self,
+        rows: List[Dict[str, Any]],
+        datasets: List[str],
+        horizon: Optional[int],
+        max_lag: int,
+        confidence: float,
+    ) -> None:
+        self.rows = rows
+        self.names = [r["name"] for r in rows]
+        self.datasets = list(datasets)
+        self.horizon = horizon
+        self.mode = "simulation" if horizon is None else "prediction"
+        self.max_lag = max_lag
+        self.confidence = confidence
+
+    def _row(self, name: str) -> Dict[str, Any]:
+        for r in self.rows:
+            if r["name"] == name:
+                return r
+        raise InvalidParameterError(f"model {name!r}: not in the comparison ({self.names})")
+
+    def _col(self, dataset: str) -> str:
+        if not isinstance(dataset, str) or dataset not in self.datasets:
+            raise InvalidParameterError(f"dataset = {dataset!r}: not in the comparison ({self.datasets})")
+        return dataset
+
+    def fit(self, name: str, dataset: str) -> Optional[float]:
+        """Fit % of model ``name`` on ``dataset`` (``None`` where its simulation diverged)."""
+        return self._row(name)["fit"][self._col(dataset)]
+
+    def best(self, dataset: Optional[str] = None) -> str:
+        """Name of the model with the highest fit on ``dataset`` (default the first data set);
+        ties go to fewer parameters."""
+        col = self._col(self.datasets[0] if dataset is None else dataset)
+        scored = [r for r in self.rows if r["fit"][col] is not None]
+        if not scored:
+            raise InvalidParameterError(f"no model has a fit on {col!r}")
+        return min(scored, key=lambda r: (-r["fit"][col], r["n_params"]))["name"]
+
+    def __repr__(self) -> str:
+        return f"ModelComparison({len(self.rows)} models x {len(self.datasets)} data sets, {self.mode}; best on {self.datasets[0]!r}: {self.best_or_none()})"
+
+    def best_or_none(self) -> Optional[str]:
+        try:
+            return self.best()
+        except InvalidParameterError:
+            return None
+
+    def summary(self) -> str:
+        how = "simulation" if self.horizon is None else f"{self.horizon}-step prediction"
+        wn = max([5] + [len(n) for n in self.names]) + 2
+        wc = [max(9, len(c) + 2) for c in self.datasets]
+        lines = [f"Model comparison: fit % ({how}); residual tests at {100 * self.confidence:g} %, lags 1..{self.max_lag}"]
+        head = f"{'model':<{wn}}" + "".join(f"{c:>{w}}" for c, w in zip(self.datasets, wc)) + f"{'d':>5}{'AIC':>14}"
+        lines.append(head)
+        lines.append("-" * len(head))
+        for r in self.rows:
+            cells = "".join(f"{'-' if r['fit'][c] is None else format(r['fit'][c], '.2f'):>{w}}" for c, w in zip(self.datasets, wc))
+            aic = "-" if r["aic"] is None else f"{r['aic']:.6g}"
+            lines.append(f"{r['name']:<{wn}}" + cells + f"{r['n_params']:>5}{aic:>14}")
+        lines.append("")
+        lines.append("residuals white / independent of the input:")
+        lines.append(f"{'model':<{wn}}" + "".join(f"{c:>{w}}" for c, w in zip(self.datasets, wc)))
+        for r in self.rows:
+            cells = "".join(
+                f"{('yes' if r['white'][c] else 'no') + '/' + ('yes' if r['independent'][c] else 'no'):>{w}}"
+                for c, w in zip(self.datasets, wc)
+            )
+            lines.append(f"{r['name']:<{wn}}" + cells)
+        notes = [f"  {r['name']} on {c}: {t}" for r in self.rows for c, t in r["note"].items()]
+        if notes:
+            lines.append("notes:")
+            lines += notes
+        best = self.best_or_none()
+        if best is not None:
+            lines.append(f"best on {self.datasets[0]}: {best}")
+        return "\n".join(lines)
+
+    __str__ = summary
+
+    def to_dict(self) -> Dict[str, Any]:
+        return {
+            "schema": "quadid/1",
+            "kind": "model_comparison",
+            "mode": self.mode,
+            "horizon": self.horizon,
+            "max_lag": self.max_lag,
+            "confidence": self.confidence,
+            "datasets": list(self.datasets),
+            "rows": [
+                {k: (dict(v) if isinstance(v, dict) else v) for k, v in r.items()}
+                for r in self.rows
+            ],
+        }
+
+    @classmethod
+    def from_dict(cls, d: Dict[str, Any]) -> "ModelComparison":
+        """Reads :meth:`to_dict` back (validated: every row scores every data set)."""
+        if not isinstance(d, dict) or d.get("kind") != "model_comparison":
+            raise InvalidParameterError("d: expected the dict of ModelComparison.to_dict()")
+        try:
+            datasets = [str(c) for c in d["datasets"]]
+            rows = []
+            for r in d["rows"]:
+                row = {
+                    "name": str(r["name"]),
+                    "method": str(r["method"]),
+                    "structure": str(r["structure"]),
+                    "n_params": nonneg_int(r["n_params"], "n_params"),
+                    "aic": _opt_finite(r["aic"], "aic"),
+                    "fpe": _opt_finite(r["fpe"], "fpe"),
+                    "note": {str(k): str(v) for k, v in dict(r.get("note", {})).items()},
+                }
+                for key in ("fit", "p_white", "p_indep"):
+                    row[key] = {c: _opt_finite(dict(r[key])[c], key) for c in datasets}
+                for key in ("white", "independent"):
+                    vals = dict(r[key])
+                    if any(not isinstance(vals[c], bool) for c in datasets):
+                        raise InvalidParameterError(f"{key}: expected true/false per data set")
+                    row[key] = {c: vals[c] for c in datasets}
+                rows.append(row)
+            horizon = None if d["horizon"] is None else _order(d["horizon"], "horizon", MAX_HORIZON)
+            max_lag = _order(d["max_lag"], "max_lag", MAX_HORIZON)
+            conf = positive(d["confidence"], "confidence")
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
+            if isinstance(exc, InvalidParameterError):
+                raise
+            raise InvalidParameterError(f"d: not a ModelComparison.to_dict() ({type(exc).__name__}: {exc})") from None
+        if not rows or not datasets:
+            raise InvalidParameterError("d: a comparison has at least one model and one data set")
+        return cls(rows, datasets, horizon, max_lag, conf)
+
+
+def _opt_finite(v: Any, name: str) -> Optional[float]:
+    if v is None:
+        return None
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not math.isfinite(v):
+        raise InvalidParameterError(f"{name} = {v!r}: expected a finite number or null")
+    return float(v)
+
+
+#: Largest number of models or data sets in one :func:`compare_models`.
+MAX_COMPARE = 1000
+
+
+def compare_models(
+    models: Union[Sequence[PolyModel], Dict[str, PolyModel]],
+    datasets: Dict[str, IdData],
+    *,
+    horizon: Optional[int] = None,
+    max_lag: int = 25,
+    confidence: float = 0.99,
+) -> ModelComparison:
+    """Scores every model on every data set, the thesis' Table 5.15: the fit % of
+    :func:`compare` (simulation by default, ``horizon``-step prediction otherwise) per data
+    set, each model's AIC and FPE, and the residual verdicts of :func:`resid` (whiteness and
+    independence of the one-step errors, ``max_lag`` and ``confidence`` as there) per data set.
+
+    ``models`` is a list (rows named after their structure in MATLAB's style, ``ARMAX4342``,
+    ``BJ23221``; repeated names get ``#2``, ``#3``) or a dict of name -> model; ``datasets``
+    a dict of name -> :class:`IdData` (columns in the order given), for example
+    ``{"PRBS": val, "square": val_sq, "estimation": est}``. Every model must be compatible with
+    every data set (:func:`check_compatible`). A model whose simulation diverges on a data set
+    gets no fit there (``None``, with the reason in ``note``) instead of failing the table."""
+    if isinstance(models, dict):
+        items = list(models.items())
+        for k, _ in items:
+            if not isinstance(k, str) or not k:
+                raise InvalidParameterError(f"model name {k!r}: must be a non-empty string")
+    elif isinstance(models, (list, tuple)):
+        items = [(None, m) for m in models]
+    else:
+        raise InvalidParameterError(f"models: expected a list of PolyModel or a dict name -> PolyModel, got {type(models).__name__}")
+    if not items:
+        raise InvalidParameterError("models: at least one model is needed")
+    if not isinstance(datasets, dict) or not datasets:
+        raise InvalidParameterError("datasets: expected a non-empty dict name -> IdData")
+    for size, what in ((len(items), "models"), (len(datasets), "data sets")):
+        if size > MAX_COMPARE:
+            err = ResourceLimitError(f"{size} {what}: at most {MAX_COMPARE} per comparison")
+            err.what, err.requested, err.limit = what, size, MAX_COMPARE
+            raise err
+    cols: List[Tuple[str, IdData]] = []
+    for k, v in datasets.items():
+        if not isinstance(k, str) or not k:
+            raise InvalidParameterError(f"data set name {k!r}: must be a non-empty string")
+        cols.append((k, _check_data(v, f"datasets[{k!r}]")))
+    h = None if horizon is None else _order(horizon, "horizon", MAX_HORIZON)
+    if h == 0:
+        raise InvalidParameterError("horizon = 0: must be >= 1 or None (simulation)")
+    ml = _order(max_lag, "max_lag", MAX_HORIZON)
+    if ml == 0:
+        raise InvalidParameterError("max_lag = 0: must be >= 1")
+    conf = positive(confidence, "confidence")
+    if not conf < 1.0:
+        raise InvalidParameterError(f"confidence = {confidence!r}: must be in (0, 1)")
+    checked = [(k, _check_model(m)) for k, m in items]
+    for _, m in checked:
+        for _, data in cols:
+            check_compatible(m, data)
+    seen: Dict[str, int] = {}
+    rows = []
+    for given, m in checked:
+        base = given if given is not None else _structure_name(m)
+        seen[base] = seen.get(base, 0) + 1
+        name = base if seen[base] == 1 else f"{base}#{seen[base]}"
+        row: Dict[str, Any] = {
+            "name": name,
+            "method": m.method,
+            "structure": m._orders(),
+            "n_params": int(m.params.size),
+            "aic": m.aic if math.isfinite(m.aic) else None,
+            "fpe": m.fpe if math.isfinite(m.fpe) else None,
+            "fit": {},
+            "white": {},
+            "independent": {},
+            "p_white": {},
+            "p_indep": {},
+            "note": {},
+        }
+        for c, data in cols:
+            try:
+                fits = compare(m, data, horizon=h)
+                fl = fits if isinstance(fits, list) else [fits]
+                row["fit"][c] = float(np.mean([float(x) for x in fl]))
+            except UnstableSimulationError as exc:
+                row["fit"][c] = None
+                row["note"][c] = f"no fit: {exc}"
+            try:
+                r = resid(m, data, max_lag=ml, confidence=conf)
+                row["white"][c], row["independent"][c] = r.white, r.independent
+                row["p_white"][c] = r.p_white if math.isfinite(r.p_white) else None
+                pi = [p for p in r.p_indep if math.isfinite(p)]
+                row["p_indep"][c] = min(pi) if pi else None
+            except UnstableSimulationError as exc:
+                row["white"][c], row["independent"][c] = False, False
+                row["p_white"][c], row["p_indep"][c] = None, None
+                row["note"][c] = (row["note"].get(c, "") + "; " if c in row["note"] else "") + f"no residual test: {exc}"
+        rows.append(row)
+    return ModelComparison(rows, [c for c, _ in cols], h, ml, conf)
 
 
 def prbs(nbits: int, n_samples: Optional[int] = None, clock: int = 1, amplitude: float = 1.0, state: int = 1) -> np.ndarray:
