@@ -20,6 +20,9 @@ TABLE_5_15 = {
     "ARX221": lambda d: qi.arx(d, 2, 2, 1),
     "IV554": lambda d: qi.iv4(d, 5, 5, 4),
     "BJ23221": lambda d: qi.bj(d, 2, 3, 2, 2, 1),
+    # The thesis' BJ orders with the rig's own delay (the rig's plant is ARX10105, nk = 5): a
+    # one-sample delay leaves BJ23221 without the dead time, which no noise model absorbs.
+    "BJ23225": lambda d: qi.bj(d, 2, 3, 2, 2, 5),
 }
 
 
@@ -46,9 +49,11 @@ def test_thesis_table_on_the_rig_and_coloured_noise_whiteness():
         assert row["fit"]["square"] == pytest.approx(float(qi.compare(models[row["name"]], square)), abs=1e-12)
     white = {r["name"]: r["white"]["PRBS"] for r in cmp.rows}
     # The gyro noise colours the equation error: the low-order ARX residuals fail the
-    # whiteness test, the ARMAX and BJ residuals (which model the noise) pass it.
+    # whiteness test, the ARMAX and BJ residuals (which model the noise) pass it, BJ once its
+    # delay is the rig's.
     assert not white["ARX221"]
-    assert white["ARMAX4342"] and white["ARMAX3331"] and white["BJ23221"]
+    assert white["ARMAX4342"] and white["ARMAX3331"] and white["BJ23225"]
+    assert cmp.fit("BJ23225", "PRBS") > cmp.fit("BJ23221", "PRBS") + 50
     # The true-order ARX reproduces the loop far better than ARX221 in simulation.
     assert cmp.fit("ARX10105", "PRBS") > cmp.fit("ARX221", "PRBS") + 50
     json.dumps(cmp.to_dict(), allow_nan=False)
@@ -87,7 +92,11 @@ def test_daisy_cd_player_mimo_armax_contains_arx(shared_data):
         est, val = (x.detrend("linear") for x in d.split(0.6))
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            am = qi.armax(est, 4, [3, 3], 3, [1, 1])
+            # y2's noise model has a root of C near 0.96 and a flat valley floor where the
+            # damped steps gain ~1e-10 of V each: the tolerance on the expected relative
+            # improvement is set to 1e-9 (the remaining decrease moves the parameters by a
+            # small fraction of their standard deviation) instead of the default 1e-18.
+            am = qi.armax(est, 4, [3, 3], 3, [1, 1], tol=1e-9)
             ax = qi.arx(est, 4, [3, 3], [1, 1])
             cmp = qi.compare_models([am, ax], {"val": val})
             cmp1 = qi.compare_models([am, ax], {"val": val}, horizon=1)
