@@ -1877,7 +1877,9 @@ class ModelComparison:
         lines.append(head)
         lines.append("-" * len(head))
         for r in self.rows:
-            cells = "".join(f"{'-' if r['fit'][c] is None else format(r['fit'][c], '.2f'):>{w}}" for c, w in zip(self.datasets, wc))
+            cells = "".join(
+                f"{'-' if r['fit'][c] is None else format(r['fit'][c], '.2f'):>{w}}" for c, w in zip(self.datasets, wc)
+            )
             aic = "-" if r["aic"] is None else f"{r['aic']:.6g}"
             lines.append(f"{r['name']:<{wn}}" + cells + f"{r['n_params']:>5}{aic:>14}")
         lines.append("")
@@ -1909,10 +1911,7 @@ class ModelComparison:
             "max_lag": self.max_lag,
             "confidence": self.confidence,
             "datasets": list(self.datasets),
-            "rows": [
-                {k: (dict(v) if isinstance(v, dict) else v) for k, v in r.items()}
-                for r in self.rows
-            ],
+            "rows": [{k: (dict(v) if isinstance(v, dict) else v) for k, v in r.items()} for r in self.rows],
         }
 
     @classmethod
@@ -1984,6 +1983,7 @@ def compare_models(
     ``{"PRBS": val, "square": val_sq, "estimation": est}``. Every model must be compatible with
     every data set (:func:`check_compatible`). A model whose simulation diverges on a data set
     gets no fit there (``None``, with the reason in ``note``) instead of failing the table."""
+    items: List[Tuple[Optional[str], Any]]
     if isinstance(models, dict):
         items = list(models.items())
         for k, _ in items:
@@ -1992,7 +1992,9 @@ def compare_models(
     elif isinstance(models, (list, tuple)):
         items = [(None, m) for m in models]
     else:
-        raise InvalidParameterError(f"models: expected a list of PolyModel or a dict name -> PolyModel, got {type(models).__name__}")
+        raise InvalidParameterError(
+            f"models: expected a list of PolyModel or a dict name -> PolyModel, got {type(models).__name__}"
+        )
     if not items:
         raise InvalidParameterError("models: at least one model is needed")
     if not isinstance(datasets, dict) or not datasets:
