@@ -92,11 +92,9 @@ def test_daisy_cd_player_mimo_armax_contains_arx(shared_data):
         est, val = (x.detrend("linear") for x in d.split(0.6))
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            # y2's noise model has a root of C near 0.96 and a flat valley floor where the
-            # damped steps gain ~1e-10 of V each: the tolerance on the expected relative
-            # improvement is set to 1e-9 (the remaining decrease moves the parameters by a
-            # small fraction of their standard deviation) instead of the default 1e-18.
-            am = qi.armax(est, 4, [3, 3], 3, [1, 1], tol=1e-9)
+            # y2's noise model has a root of C near 0.96 and a flat valley floor: the fit ends
+            # on the stall rule (no_progress), not on the iteration limit.
+            am = qi.armax(est, 4, [3, 3], 3, [1, 1])
             ax = qi.arx(est, 4, [3, 3], [1, 1])
             cmp = qi.compare_models([am, ax], {"val": val})
             cmp1 = qi.compare_models([am, ax], {"val": val}, horizon=1)

@@ -967,8 +967,9 @@ def armax(data: IdData, na: int, nb: IntOrSeq, nc: int, nk: IntOrSeq, *, max_ite
     estimate is Hannan-Rissanen: a high-order ARX model's residuals stand in for ``e`` in a
     linear regression for A, B, C. Roots of C outside the unit circle are reflected at every
     step. The fit stops when the expected relative improvement of a Gauss-Newton step is below
-    ``tol`` (``info["termination"] == "gradient"``), the step is negligible (``"step"``) or no
-    damped step decreases V (``"no_progress"``); ``max_iter`` iterations without that raise
+    ``tol`` (``info["termination"] == "gradient"``), the step is negligible (``"step"``), no
+    damped step decreases V, or ten accepted steps together lower V by less than 1e-9 of itself
+    (a crawl along a flat valley floor; ``"no_progress"``); ``max_iter`` iterations without that raise
     :class:`~quadid.errors.ConvergenceError` with the last iterate in ``err.model`` and the
     history in ``err.history``. ``cov = sigma2 (J'J)^-1`` at the minimum, ``sigma2 = RSS/(N-d)``.
     """

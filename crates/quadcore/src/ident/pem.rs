@@ -35,6 +35,9 @@ pub const MAX_POLY_PARAMS: usize = 2_000;
 pub const MAX_LAG: usize = 100_000;
 /// Largest number of iterations a caller may ask for.
 pub const MAX_ITER: usize = 10_000;
+/// Window (accepted iterations) and relative decrease of V below which the iteration stalls.
+const STALL_WINDOW: usize = 10;
+const STALL_REL: f64 = 1e-9;
 /// Root radius beyond which a root of C or F is reflected or pulled inside.
 const ROOT_LIMIT: f64 = 1.0 - 1e-7;
 
@@ -411,7 +414,8 @@ pub enum Termination {
     Gradient,
     /// The step became smaller than `tol_step` relative to the parameters.
     Step,
-    /// No damped step decreased the criterion (a minimum to working precision).
+    /// No damped step decreased the criterion, or the last `STALL_WINDOW` steps together lowered
+    /// it by less than `STALL_REL` of itself (a minimum to working precision).
     NoProgress,
     /// `max_iter` iterations without meeting a tolerance.
     IterationLimit,
@@ -847,6 +851,17 @@ pub fn pem(records: &[Record<'_>], s: &PolyStructure, init: Option<&[f64]>, opts
         if improvement <= 1e-15 {
             termination = Termination::NoProgress;
             break;
+        }
+        // A crawl along a flat valley floor (misspecified or nearly cancelling structures):
+        // STALL_WINDOW accepted steps that together lowered V by less than STALL_REL of itself
+        // change AIC = N ln V + ... by less than STALL_REL N, far below any structure decision.
+        if history.len() > STALL_WINDOW {
+            let before = history[history.len() - 1 - STALL_WINDOW].loss;
+            let now = history[history.len() - 1].loss;
+            if before - now <= STALL_REL * now {
+                termination = Termination::NoProgress;
+                break;
+            }
         }
     }
     let rss = ee;
