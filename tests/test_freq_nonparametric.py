@@ -132,21 +132,22 @@ def test_compare_models_cells_equal_compare_and_resid(tmp_path):
     m1 = qi.arx(est, 2, 2, 1)
     m2 = qi.arx(est, 1, 1, 1)
     m3 = qi.iv(est, 2, 2, 1)
-    cmp = ident.compare_models([m1, m2, m3], {"PRBS": val, "square": val2, "estimation": est})
+    sets = {"PRBS": val, "square": val2, "estimation": est}
+    cmp = ident.compare_models([m1, m2, m3], sets)
     assert cmp.names == ["ARX221", "ARX111", "IV221"]
-    for i, m in enumerate([m1, m2, m3]):
-        for j, d in enumerate([val, val2, est]):
-            assert cmp.fit[i, j] == pytest.approx(float(qi.compare(m, d)), abs=1e-12)
+    for name, m in zip(cmp.names, [m1, m2, m3]):
+        row = cmp.rows[cmp.names.index(name)]
+        for col, d in sets.items():
+            assert cmp.fit(name, col) == pytest.approx(float(qi.compare(m, d)), abs=1e-12)
             r = qi.resid(m, d)
-            assert cmp.white[i, j] == r.white and cmp.independent[i, j] == r.independent
-            assert cmp.p_white[i, j] == pytest.approx(r.p_white)
-        assert cmp.aic[i] == pytest.approx(m.aic)
+            assert row["white"][col] == r.white and row["independent"][col] == r.independent
+            assert row["p_white"][col] == pytest.approx(r.p_white)
+        assert row["aic"] == pytest.approx(m.aic)
     assert cmp.best("PRBS") in ("ARX221", "IV221")
     text = str(cmp)
     assert "ARX221" in text and "square" in text
     back = qi.load(qi.save(cmp, tmp_path / "cmp.json"))
-    np.testing.assert_array_equal(back.fit, cmp.fit)
-    assert back.table == cmp.table
+    assert back.to_dict() == cmp.to_dict()
     with pytest.raises(qi.ShapeError):
         ident.compare_models([m1], {"other ts": qi.IdData(val.y, val.u, 0.02)})
 
@@ -154,8 +155,8 @@ def test_compare_models_cells_equal_compare_and_resid(tmp_path):
 def test_compare_models_prediction_mode_and_names():
     est = _open_loop(1500, 10)
     m = qi.arx(est, 2, 2, 1)
-    cmp = ident.compare_models({"mine": m, "again": m}, [est], horizon=1)
-    assert cmp.names == ["mine", "again"] and cmp.data_names == ["data0"]
-    assert cmp.fit[0, 0] == pytest.approx(float(qi.compare(m, est, horizon=1)))
-    assert cmp.mode == "1-step prediction"
-    assert math.isfinite(cmp.fit[1, 0])
+    cmp = ident.compare_models({"mine": m, "again": m}, {"data0": est}, horizon=1)
+    assert cmp.names == ["mine", "again"] and cmp.datasets == ["data0"]
+    assert cmp.fit("mine", "data0") == pytest.approx(float(qi.compare(m, est, horizon=1)))
+    assert cmp.mode == "prediction" and cmp.horizon == 1
+    assert math.isfinite(cmp.fit("again", "data0"))

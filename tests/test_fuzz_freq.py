@@ -1,6 +1,6 @@
 """Hostile-input matrix over the frequency domain of quadid.ident: model responses and their
 bands, Bode data, margins, d2c / c2d, the non-parametric estimates, FrequencyResponse and
-ModelComparison (constructors, from_dict, save), compare_models (see tests/hostile.py)."""
+(see tests/hostile.py; compare_models and ModelComparison are in test_fuzz_pem.py)."""
 
 import warnings
 
@@ -37,28 +37,14 @@ def _entries(tmp):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         m = qi.arx(d, 2, 2, 1)
-        m2 = qi.arx(d, 1, 1, 1)
     w = np.array([0.5, 5.0, 50.0, 200.0])
     r = u + 0.0
     fr = m.freqresp(w, mc=20, seed=3)
     frd = fr.to_dict()
     sp = ident.spa(d, gamma=20, w=w)
-    cmp = ident.compare_models([m, m2], {"est": d})
-    cdict = cmp.to_dict()
     g = fr.response.copy()
     sd = fr.sd.copy()
     ctrl = control.tf([1.2, -1.0], [1.0, -1.0], TS)
-    cmp_args = (
-        ["A", "B"],
-        ["x"],
-        np.array([[80.0], [60.0]]),
-        np.array([[True], [False]]),
-        np.array([[True], [True]]),
-        np.array([[0.5], [0.001]]),
-        np.array([[0.3], [0.2]]),
-        np.array([-100.0, -90.0]),
-        [4, 2],
-    )
     return [
         Entry("freqresp", ident.freqresp, (m, w), {"mc": 10, "seed": 1}),
         Entry("PolyModel.freqresp", m.freqresp, (w,)),
@@ -86,19 +72,6 @@ def _entries(tmp):
         Entry("FrequencyResponse.to_dict", fr.to_dict, ()),
         Entry("FrequencyResponse spa bode", sp.bode, (1.0,), nan_ok=BANDS),
         Entry("save FrequencyResponse", qi.save, (fr, Path_(f"{tmp}/fr.json"))),
-        Entry("compare_models", ident.compare_models, ([m, m2], {"est": d}), {"max_lag": 10, "confidence": 0.99}),
-        Entry("compare_models list", ident.compare_models, ({"a": m}, [d]), {"horizon": 1}),
-        Entry(
-            "ModelComparison",
-            ident.ModelComparison,
-            cmp_args,
-            {"horizon": None, "max_lag": 25, "confidence": 0.99},
-            nan_ok=("aic",),
-        ),
-        Entry("ModelComparison.from_dict", ident.ModelComparison.from_dict, (cdict,)),
-        Entry("ModelComparison.best", cmp.best, ("est",)),
-        Entry("ModelComparison.summary", cmp.summary, ()),
-        Entry("save ModelComparison", qi.save, (cmp, Path_(f"{tmp}/cmp.json"))),
     ]
 
 
