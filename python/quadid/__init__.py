@@ -65,7 +65,9 @@ register_kind("id_data", IdData.from_dict)
 
 # Capability modules: the same names as the Rust core (quadcore::<name>) and the bindings
 # (quadpy/src/<name>.rs). Every one is always built, so an import error here is an error.
-from . import calib, filters, greybox, ident, logs, px4, quadsim, sim, tune, vibration  # noqa: E402
+from . import anfis, calib, filters, greybox, ident, logs, px4, quadsim, sim, tune, vibration  # noqa: E402
+
+register_kind("anfis_model", anfis.from_dict)
 
 # Calibration results load through qi.load as well.
 for _kind in calib._KINDS:

@@ -651,3 +651,76 @@ def vib_apply_sos(x: NDArray[np.float64], sos: Sequence[Sequence[float]]) -> NDA
 def vib_detect_clipping(
     x: NDArray[np.float64], limit: float | None = None, rel_tol: float = 1e-9, min_run: int = 3
 ) -> list[Any]: ...
+def anfis_init(
+    x: NDArray[np.float64],
+    y: NDArray[np.float64],
+    init: str,
+    kind: str,
+    mfs: Sequence[int],
+    order: int,
+    radius: float,
+    clusters: int,
+    exponent: float,
+    max_iter: int,
+    tol: float,
+    seed: int,
+) -> dict[str, Any]: ...
+def anfis_train(
+    x: NDArray[np.float64],
+    y: NDArray[np.float64],
+    x_check: NDArray[np.float64] | None,
+    y_check: NDArray[np.float64] | None,
+    kind: str,
+    mfs: Sequence[NDArray[np.float64]],
+    rules: Sequence[Sequence[int]],
+    order: int,
+    epochs: int,
+    goal: float,
+    step: float,
+    grow: float,
+    shrink: float,
+) -> dict[str, Any]: ...
+def anfis_eval(
+    kind: str,
+    mfs: Sequence[NDArray[np.float64]],
+    rules: Sequence[Sequence[int]],
+    order: int,
+    consequents: NDArray[np.float64],
+    x: NDArray[np.float64],
+) -> NDArray[np.float64]: ...
+def anfis_narx_simulate(
+    kind: str,
+    mfs: Sequence[NDArray[np.float64]],
+    rules: Sequence[Sequence[int]],
+    order: int,
+    consequents: NDArray[np.float64],
+    y_lags: Sequence[int],
+    u_lags: Sequence[Sequence[int]],
+    y: NDArray[np.float64],
+    u: NDArray[np.float64],
+    t0: int,
+) -> NDArray[np.float64]: ...
+def anfis_select(
+    x: NDArray[np.float64],
+    y: NDArray[np.float64],
+    x_check: NDArray[np.float64],
+    y_check: NDArray[np.float64],
+    method: str,
+    max_inputs: int,
+    mfs: int,
+    kind: str,
+    order: int,
+    epochs: int,
+    step: float,
+) -> dict[str, Any]: ...
+@final
+class _AnfisStream:
+    def __new__(
+        cls,
+        kind: str,
+        mfs: Sequence[NDArray[np.float64]],
+        rules: Sequence[Sequence[int]],
+        order: int,
+        consequents: NDArray[np.float64],
+    ) -> _AnfisStream: ...
+    def step(self, x: NDArray[np.float64]) -> float: ...

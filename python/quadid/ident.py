@@ -1084,6 +1084,8 @@ def compare(model: PolyModel, data: IdData, horizon: Optional[int] = None) -> Un
     experiment (a single one for single-experiment data). The data must belong to the model
     (:func:`check_compatible`: sample time within ``TS_RTOL``, channel counts and names). The fit
     convention is MATLAB's ``compare`` (see CONVENTIONS.md)."""
+    if not isinstance(model, PolyModel) and callable(getattr(model, "compare_with", None)):
+        return model.compare_with(data, horizon)  # other model families (quadid.anfis.NarxModel)
     model = _check_model(model)
     data = _check_data(data)
     check_compatible(model, data)

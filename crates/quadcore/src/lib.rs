@@ -20,6 +20,7 @@
 //! - [`quadsim`]: the 6-DOF simulator of the thesis aircraft, its sensors, flight software and
 //!   test benches (`qi.quadsim`).
 //! - [`greybox`]: physical coefficients from test-bench data (`qi.greybox`).
+//! - [`anfis`]: Takagi-Sugeno networks, hybrid learning, rule bases, input selection (`qi.anfis`).
 //! - [`logs`]: flight-log readers (PX4 ULog) with damage reports, and the ULog writer (`qi.logs`).
 //!
 //! Shared foundations, with no Python module of their own:
@@ -40,6 +41,7 @@
 // do (`y[t] - a[i] y[t - i]`); iterator chains over zipped slices would obscure the formula.
 #![allow(clippy::needless_range_loop)]
 
+pub mod anfis;
 pub mod calib;
 pub mod error;
 pub mod filters;

@@ -7,6 +7,7 @@
 
 use pyo3::prelude::*;
 
+mod anfis;
 mod calib;
 mod convert;
 mod errors;
@@ -31,6 +32,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     greybox::register(m)?;
     quadsim::register(m)?;
     logs::register(m)?;
+    anfis::register(m)?;
     errors::register(m)?;
     Ok(())
 }
