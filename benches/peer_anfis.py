@@ -167,7 +167,7 @@ d = np.load(sys.argv[1])
 x, y, epochs = d["x"], d["y"], int(d["epochs"])
 m = AnfisRegressor(num_rules=8, mf_class="Gaussian", act_output=None, vanishing_strategy="prod",
                    reg_lambda=None, epochs=epochs, batch_size=len(y), optim="Adam",
-                   optim_params={"lr": 0.01}, early_stopping=False, valid_rate=0.0, seed=0, verbose=False)
+                   optim_params={"lr": 0.01}, early_stopping=False, valid_rate=None, seed=0, verbose=False)
 t = time.perf_counter()
 m.fit(x, y)
 dt = time.perf_counter() - t

@@ -9,6 +9,7 @@ from numpy.typing import NDArray
 __version__: str
 
 __all__ = [
+    "_AnfisStream",
     "_Complementary",
     "_Ekf",
     "_KalmanFilter",
@@ -16,6 +17,11 @@ __all__ = [
     "_Mahony",
     "__version__",
     "_trigger_panic",
+    "anfis_eval",
+    "anfis_init",
+    "anfis_narx_simulate",
+    "anfis_select",
+    "anfis_train",
     "arx_fit",
     "arx_sweep",
     "calib_accelerometer",
@@ -713,6 +719,7 @@ def anfis_select(
     epochs: int,
     step: float,
 ) -> dict[str, Any]: ...
+
 @final
 class _AnfisStream:
     def __new__(

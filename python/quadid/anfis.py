@@ -269,14 +269,20 @@ class AnfisModel:
             raise InvalidParameterError(f"output_name = {output_name!r}: must be a non-empty string")
         self.output_name = output_name
         self.rmse_train = None if rmse_train is None else _real(rmse_train, "rmse_train")
-        self.rmse_check = None if rmse_check is None or (isinstance(rmse_check, float) and math.isnan(rmse_check)) else _real(rmse_check, "rmse_check")
+        self.rmse_check = (
+            None
+            if rmse_check is None or (isinstance(rmse_check, float) and math.isnan(rmse_check))
+            else _real(rmse_check, "rmse_check")
+        )
         self.best_epoch = nonneg_int(best_epoch, "best_epoch")
         h = history or {}
         if not isinstance(h, dict):
             raise InvalidParameterError("history: expected a dict of arrays")
         self.history = {
             "rmse_train": as_float_array(h.get("rmse_train", []), "history.rmse_train", ndim=1),
-            "rmse_check": as_float_array([np.nan if v is None else v for v in h.get("rmse_check", [])], "history.rmse_check", ndim=1, finite=False),
+            "rmse_check": as_float_array(
+                [np.nan if v is None else v for v in h.get("rmse_check", [])], "history.rmse_check", ndim=1, finite=False
+            ),
             "step": as_float_array(h.get("step", []), "history.step", ndim=1),
         }
         self.history["epoch"] = np.arange(self.history["rmse_train"].size)
@@ -301,8 +307,14 @@ class AnfisModel:
     def n_rules(self) -> int:
         return int(self.rule_indices.shape[0])
 
-    def _net(self) -> Tuple[Any, ...]:
-        return (self.mf, [np.ascontiguousarray(m) for m in self.mfs], self.rule_indices.tolist(), self.order, np.ascontiguousarray(self.consequents))
+    def _net(self) -> Tuple[str, List[np.ndarray], List[List[int]], int, np.ndarray]:
+        return (
+            self.mf,
+            [np.ascontiguousarray(m) for m in self.mfs],
+            self.rule_indices.tolist(),
+            self.order,
+            np.ascontiguousarray(self.consequents),
+        )
 
     def _labels(self, i: int) -> List[str]:
         m = self.mfs[i]
@@ -390,7 +402,10 @@ class AnfisModel:
             "rmse_train": self.rmse_train,
             "rmse_check": self.rmse_check,
             "best_epoch": self.best_epoch,
-            "history": {k: [None if not math.isfinite(v) else float(v) for v in self.history[k]] for k in ("rmse_train", "rmse_check", "step")},
+            "history": {
+                k: [None if not math.isfinite(v) else float(v) for v in self.history[k]]
+                for k in ("rmse_train", "rmse_check", "step")
+            },
             "termination": self.termination,
             "rank": self.rank,
             "n_consequents": self.n_consequents,
@@ -521,16 +536,39 @@ def fit(
     ft = _real(fcm_tol, "fcm_tol")
     base = _core.anfis_init(x, yv, init, kind, m_counts, o, rad, ncl, ex, fi, ft, sd)
     d = _core.anfis_train(
-        x, yv, None if chk is None else chk[0], None if chk is None else chk[1], base["kind"], base["mfs"], base["rules"], o, ep, gl, st, gr, sh
+        x,
+        yv,
+        None if chk is None else chk[0],
+        None if chk is None else chk[1],
+        base["kind"],
+        base["mfs"],
+        base["rules"],
+        o,
+        ep,
+        gl,
+        st,
+        gr,
+        sh,
     )
-    info: Dict[str, Any] = {"init": init, "seed": sd, "epochs": ep, "step": st, "goal": gl, "grow": gr, "shrink": sh, "n_train": int(x.shape[0])}
+    info: Dict[str, Any] = {
+        "init": init,
+        "seed": sd,
+        "epochs": ep,
+        "step": st,
+        "goal": gl,
+        "grow": gr,
+        "shrink": sh,
+        "n_train": int(x.shape[0]),
+    }
     if init == "subtractive":
         info["radius"] = rad
     if init == "fcm":
         info.update(clusters=ncl, exponent=ex, fcm_iterations=int(base["iterations"]), fcm_converged=bool(base["converged"]))
     if chk is not None:
         info["n_check"] = int(chk[0].shape[0])
-    model = _from_core(d, input_names=_names(input_names, n, "input_names", [f"x{i + 1}" for i in range(n)]), output_name=output_name, info=info)
+    model = _from_core(
+        d, input_names=_names(input_names, n, "input_names", [f"x{i + 1}" for i in range(n)]), output_name=output_name, info=info
+    )
     model.info["first_consequents"] = np.asarray(d["first_consequents"]).tolist()
     return model
 
@@ -687,7 +725,11 @@ class NarxModel:
             if y.shape[0] <= self.t0:
                 raise TooShortError(f"an experiment has {y.shape[0]} samples; the model needs more than t0 = {self.t0}")
             out.append(
-                np.asarray(_core.anfis_narx_simulate(*self.network._net(), self.y_lags, self.u_lags, y, np.ascontiguousarray(u.T), self.t0))
+                np.asarray(
+                    _core.anfis_narx_simulate(
+                        *self.network._net(), self.y_lags, self.u_lags, y, np.ascontiguousarray(u.T), self.t0
+                    )
+                )
             )
         return out[0] if len(out) == 1 else out
 
@@ -744,7 +786,13 @@ class NarxModel:
 
     def to_dict(self) -> Dict[str, Any]:
         d = self.network.to_dict()
-        d["narx"] = {"y_lags": self.y_lags, "u_lags": self.u_lags, "ts": self.ts, "input_names": list(self.input_names), "output_name": self.output_name}
+        d["narx"] = {
+            "y_lags": self.y_lags,
+            "u_lags": self.u_lags,
+            "ts": self.ts,
+            "input_names": list(self.input_names),
+            "output_name": self.output_name,
+        }
         return d
 
     @classmethod
@@ -753,7 +801,9 @@ class NarxModel:
         nx = d.get("narx")
         if not isinstance(nx, dict) or any(k not in nx for k in ("y_lags", "u_lags", "ts")):
             raise InvalidParameterError("d['narx']: expected y_lags, u_lags and ts")
-        return cls(net, nx["y_lags"], nx["u_lags"], nx["ts"], input_names=nx.get("input_names"), output_name=nx.get("output_name", "y"))
+        return cls(
+            net, nx["y_lags"], nx["u_lags"], nx["ts"], input_names=nx.get("input_names"), output_name=nx.get("output_name", "y")
+        )
 
 
 def from_dict(d: Dict[str, Any]) -> Union[AnfisModel, NarxModel]:
@@ -811,7 +861,7 @@ class Selection:
         self.selected = [names[i] for i in sel]
         self.y_lags = sorted(cand[i][2] for i in sel if cand[i][0] == "y")
         self.u_lags = [sorted(cand[i][2] for i in sel if cand[i][0] == "u" and cand[i][1] == j) for j in range(nu)]
-        self.table = [
+        self.table: List[Dict[str, Any]] = [
             {"stage": int(s), "inputs": [names[i] for i in ins], "rmse_train": float(a), "rmse_check": float(b)}
             for s, ins, a, b in zip(d["stage"], d["inputs"], d["rmse_train"], d["rmse_check"])
         ]
@@ -819,7 +869,9 @@ class Selection:
     def summary(self) -> str:
         lines = [f"Input selection ({self.method}): {len(self.table)} sets tried, selected {', '.join(self.selected)}"]
         for row in sorted(self.table, key=lambda r: (r["stage"], r["rmse_check"])):
-            lines.append(f"  stage {row['stage']}: {', '.join(row['inputs']):<40s} train {row['rmse_train']:.6g}  check {row['rmse_check']:.6g}")
+            lines.append(
+                f"  stage {row['stage']}: {', '.join(row['inputs']):<40s} train {row['rmse_train']:.6g}  check {row['rmse_check']:.6g}"
+            )
         return "\n".join(lines)
 
     def __repr__(self) -> str:

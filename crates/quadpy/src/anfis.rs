@@ -19,7 +19,10 @@ fn mfs_from(py: Python<'_>, kind: MfKind, mfs: &[PyReadonlyArray2<'_, f64>]) -> 
     for (i, a) in mfs.iter().enumerate() {
         let (flat, r, c) = flat2(a);
         if c != np {
-            return Err(to_pyerr(py, &Error::shape(&format!("mfs[{i}]"), format!("(n_mfs, {np}) for {} MFs", kind.as_str()), format!("({r}, {c})"))));
+            return Err(to_pyerr(
+                py,
+                &Error::shape(&format!("mfs[{i}]"), format!("(n_mfs, {np}) for {} MFs", kind.as_str()), format!("({r}, {c})")),
+            ));
         }
         out.push(
             (0..r)
@@ -255,7 +258,8 @@ fn anfis_select<'py>(
     let xa = inputs(py, &fa, na, "X")?;
     let xb = inputs(py, &fb, nb, "check X")?;
     let (y, yc) = (slice1(&y), slice1(&y_check));
-    let opts = SelectOptions { method: meth, max_inputs, mfs, kind: k, train: TrainOptions { epochs, step, order: o, ..Default::default() } };
+    let opts =
+        SelectOptions { method: meth, max_inputs, mfs, kind: k, train: TrainOptions { epochs, step, order: o, ..Default::default() } };
     let s = guarded(py, || anfis::select_inputs(&xa, &y, &xb, &yc, &opts))?;
     let d = PyDict::new(py);
     d.set_item("selected", s.selected.clone())?;

@@ -135,7 +135,11 @@ pub fn subtractive(x: &Inputs<'_>, y: &[f64], radius: f64, order: Order) -> Resu
     }
     let n = x.rows();
     if n > MAX_SUBTRACTIVE_SAMPLES {
-        return Err(Error::ResourceLimit { what: "samples for subtractive clustering (cost N^2)".into(), requested: n, limit: MAX_SUBTRACTIVE_SAMPLES });
+        return Err(Error::ResourceLimit {
+            what: "samples for subtractive clustering (cost N^2)".into(),
+            requested: n,
+            limit: MAX_SUBTRACTIVE_SAMPLES,
+        });
     }
     let (z, ranges) = scaled(x, y)?;
     let d = x.n + 1;
@@ -345,7 +349,13 @@ mod tests {
         let mut x = Vec::new();
         let mut y = Vec::new();
         for k in 0..60 {
-            let (cx, cy) = if k % 3 == 0 { (0.0, 0.0) } else if k % 3 == 1 { (5.0, 5.0) } else { (10.0, 0.0) };
+            let (cx, cy) = if k % 3 == 0 {
+                (0.0, 0.0)
+            } else if k % 3 == 1 {
+                (5.0, 5.0)
+            } else {
+                (10.0, 0.0)
+            };
             let e = (k as f64 * 0.37).sin() * 0.1;
             x.push(cx + e);
             y.push(cy - e);

@@ -485,7 +485,11 @@ pub fn check_rule_count(rules: usize, n_inputs: usize, order: Order) -> Result<(
     }
     let p = rules.saturating_mul(n_consequent_cols(n_inputs, order));
     if p > MAX_CONSEQUENTS {
-        return Err(Error::ResourceLimit { what: "consequent parameters (rules x (inputs + 1))".into(), requested: p, limit: MAX_CONSEQUENTS });
+        return Err(Error::ResourceLimit {
+            what: "consequent parameters (rules x (inputs + 1))".into(),
+            requested: p,
+            limit: MAX_CONSEQUENTS,
+        });
     }
     Ok(())
 }
@@ -566,7 +570,10 @@ pub fn narx_simulate(model: &Anfis, y_lags: &[usize], u_lags: &[Vec<usize>], y: 
         }
         let v = s.eval(&x);
         if !(v.abs() <= MAX_ABS) {
-            return Err(Error::UnstableSimulation { reason: format!("the free-run output left |y| <= 1e100 at sample {t}"), max_pole_radius: f64::NAN });
+            return Err(Error::UnstableSimulation {
+                reason: format!("the free-run output left |y| <= 1e100 at sample {t}"),
+                max_pole_radius: f64::NAN,
+            });
         }
         out[t] = v;
     }

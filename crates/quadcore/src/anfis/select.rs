@@ -179,7 +179,13 @@ mod tests {
         let y: Vec<f64> = (0..n).map(|k| (2.0 * x[k * nc + 3]).sin() + 0.5 * x[k * nc + 1]).collect();
         let xi = Inputs::new(&x[..nc * 400], nc, "X").unwrap();
         let xc = Inputs::new(&x[nc * 400..], nc, "X").unwrap();
-        let o = SelectOptions { method: SelectMethod::Sfs, max_inputs: 2, mfs: 2, kind: MfKind::Gaussian, train: TrainOptions { epochs: 2, ..Default::default() } };
+        let o = SelectOptions {
+            method: SelectMethod::Sfs,
+            max_inputs: 2,
+            mfs: 2,
+            kind: MfKind::Gaussian,
+            train: TrainOptions { epochs: 2, ..Default::default() },
+        };
         let s = select_inputs(&xi, &y[..400], &xc, &y[400..], &o).unwrap();
         assert_eq!(s.selected, vec![3, 1]);
         assert_eq!(s.trials.len(), 5 + 4);

@@ -196,8 +196,10 @@ fn solve(g: &DMatrix<f64>, rhs: &DVector<f64>) -> Result<(DVector<f64>, usize, f
     let scale = DVector::from_fn(p, |i, _| if g[(i, i)] > 0.0 { 1.0 / g[(i, i)].sqrt() } else { 0.0 });
     let gs = DMatrix::from_fn(p, p, |i, j| g[(i, j)] * scale[i] * scale[j]);
     let bs = DVector::from_fn(p, |i, _| rhs[i] * scale[i]);
-    let eig = nalgebra::SymmetricEigen::try_new(gs, f64::EPSILON, 200 * p.max(10))
-        .ok_or_else(|| Error::NoConvergence { what: "eigen-decomposition of the consequent normal equations".into(), reason: "iteration bound reached".into() })?;
+    let eig = nalgebra::SymmetricEigen::try_new(gs, f64::EPSILON, 200 * p.max(10)).ok_or_else(|| Error::NoConvergence {
+        what: "eigen-decomposition of the consequent normal equations".into(),
+        reason: "iteration bound reached".into(),
+    })?;
     let lmax = eig.eigenvalues.iter().fold(0.0f64, |a, v| a.max(*v));
     let thr = EIG_RCOND * lmax;
     let mut c = DVector::zeros(p);
@@ -450,7 +452,8 @@ pub fn train(x: &Inputs<'_>, y: &[f64], check: Option<(&Inputs<'_>, &[f64])>, in
             }
         }
     }
-    let (_, best_epoch, model, rank, cond) = best.ok_or_else(|| Error::NoConvergence { what: "hybrid learning".into(), reason: "no epoch ran".into() })?;
+    let (_, best_epoch, model, rank, cond) =
+        best.ok_or_else(|| Error::NoConvergence { what: "hybrid learning".into(), reason: "no epoch ran".into() })?;
     let h = history[best_epoch];
     Ok(TrainResult {
         model,
@@ -511,12 +514,10 @@ mod tests {
             pool.install(|| train(&xi, &y, None, &rb, &TrainOptions { epochs: 5, ..Default::default() }).unwrap())
         };
         let (a, b) = (run(1), run(3));
-        let c = run(1);
-        for (i, (p, q)) in a.history.iter().zip(&b.history).enumerate() {
-            eprintln!("{i} {:e} {:e} {:e}", p.rmse_train, q.rmse_train, c.history[i].rmse_train);
-        }
+        // Bitwise equal (the checking RMSE is NaN here: no checking set, so compare the rest).
+        let key = |r: &TrainResult| r.history.iter().map(|h| (h.rmse_train.to_bits(), h.step.to_bits())).collect::<Vec<_>>();
+        assert_eq!(key(&a), key(&b));
         assert_eq!(a.first_consequents, b.first_consequents);
-        assert_eq!(a.history, b.history);
         assert_eq!(a.model, b.model);
     }
 
