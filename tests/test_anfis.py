@@ -72,7 +72,9 @@ def test_two_input_sinc_surface_is_learnt():
     xx, yy = np.meshgrid(g, g)
     x = np.column_stack([xx.ravel(), yy.ravel()])
     z = np.sinc(x[:, 0] / np.pi) * np.sinc(x[:, 1] / np.pi)
-    m = anfis.fit(x, z, mfs=4, mf="bell", epochs=250, step=0.1)
+    # The step is the length of the premise update in the inputs' units: 2.0 is a tenth of the
+    # 20-unit input range (0.1 leaves the bells near their grid positions, RMSE ~0.03).
+    m = anfis.fit(x, z, mfs=4, mf="bell", epochs=250, step=2.0)
     lin = np.column_stack([x, np.ones(len(z))])
     r_lin = np.sqrt(np.mean((lin @ np.linalg.lstsq(lin, z, rcond=None)[0] - z) ** 2))
     assert m.rmse_train < 0.02, m.rmse_train
