@@ -67,15 +67,13 @@ def entries():
         Entry("AnfisModel.predict", MODEL.predict, (XC,), extra=[("arg0", XC * 1e90)]),
         Entry("AnfisModel.membership", MODEL.membership, (1,)),
         Entry("AnfisModel.summary", MODEL.summary, ()),
-        Entry("AnfisModel.to_dict", MODEL.to_dict, (), nan_ok=("history",)),
+        Entry("AnfisModel.to_dict", MODEL.to_dict, ()),
         Entry("AnfisModel.stream().step", MODEL.stream().step, (XC[0],)),
         Entry(
             "AnfisModel",
             anfis.AnfisModel,
             ("gaussian", MODEL.mfs, MODEL.rule_indices, MODEL.consequents),
             dict(order=1),
-            # The history holds NaN for the checking RMSE of a model trained without a check set.
-            nan_ok=("history",),
             extra=[("arg2", MODEL.rule_indices + 5), ("arg1", [m * np.array([1.0, -1.0]) for m in MODEL.mfs])],
         ),
         Entry("anfis.from_dict", anfis.from_dict, (d,), extra=[("arg0", {**d, "mf": "spline"}), ("arg0", {**d, "schema": "x"})]),
@@ -90,7 +88,7 @@ def entries():
         Entry("NarxModel.predict", NARX.predict, (VAL,), dict(horizon=3), extra=[("horizon", 10**6)]),
         Entry("NarxModel.simulate", NARX.simulate, (VAL,)),
         Entry("compare(NarxModel)", qi.compare, (NARX, VAL)),
-        Entry("NarxModel.to_dict", NARX.to_dict, (), nan_ok=("history",)),
+        Entry("NarxModel.to_dict", NARX.to_dict, ()),
         Entry(
             "select_inputs",
             anfis.select_inputs,

@@ -213,7 +213,7 @@ class AnfisModel:
     input_names, output_name : labels used by :attr:`rules`
     rmse_train, rmse_check : RMSE of the kept epoch (``rmse_check`` None without a checking set)
     best_epoch : index (from 0) of the kept epoch
-    history : dict of arrays ``epoch``, ``rmse_train``, ``rmse_check`` (NaN without a checking
+    history : dict of arrays ``epoch``, ``rmse_train``, ``rmse_check`` (empty without a checking
     set), ``step``
     termination : ``"epochs"``, ``"error_goal"`` or ``"gradient_vanished"``
     rank, n_consequents, cond : numerical rank, size and condition number of the kept epoch's
@@ -253,7 +253,10 @@ class AnfisModel:
                 raise ShapeError(f"mfs[{i}]: expected shape (n_mfs, {np_}) for {self.mf} MFs, got {a.shape}")
             self.mfs.append(a)
         n = len(self.mfs)
-        ri = np.asarray(rule_indices)
+        try:
+            ri = np.asarray(rule_indices)
+        except ValueError as e:  # ragged nested lists
+            raise ShapeError(f"rule_indices: expected an integer array (R, {n}): {e}") from None
         if ri.dtype.kind not in "iu" or ri.ndim != 2 or ri.shape[1] != n or ri.shape[0] == 0:
             raise ShapeError(f"rule_indices: expected a non-empty integer array (R, {n}), got {ri.dtype} {ri.shape}")
         if (ri < 0).any() or any((ri[:, i] >= self.mfs[i].shape[0]).any() for i in range(n)):
@@ -285,6 +288,15 @@ class AnfisModel:
             ),
             "step": as_float_array(h.get("step", []), "history.step", ndim=1),
         }
+        # The core reports NaN checking errors when there is no checking set; the history keeps
+        # no placeholder for them (an empty array) rather than a column of NaN.
+        hc = self.history["rmse_check"]
+        if hc.size and not np.isfinite(hc).any():
+            self.history["rmse_check"] = hc[:0]
+        else:
+            as_float_array(hc, "history.rmse_check", ndim=1)  # mixed finite / non-finite: typed error
+        if hc.size and np.isfinite(hc).all() and hc.size != self.history["rmse_train"].size:
+            raise ShapeError(f"history.rmse_check has {hc.size} epochs, history.rmse_train {self.history['rmse_train'].size}")
         self.history["epoch"] = np.arange(self.history["rmse_train"].size)
         if termination not in ("epochs", "error_goal", "gradient_vanished"):
             raise InvalidParameterError(f"termination = {termination!r}: unknown")
