@@ -29,7 +29,11 @@ def test_cascaded_tanks_anfis_beats_linear_arx(shared_data):
     val = qi.IdData(cols["yVal"], cols["uVal"], 4.0)
     arx = _best_arx(est, val, range(1, 5), range(1, 5), range(0, 3))
     c_arx = qi.compare(arx, val)
-    m = anfis.narx(est, y_lags=[1, 2], u_lags=[[1, 2]], mfs=2, epochs=50, step=0.05, check=val)
+    # Zero-order consequents: the output is a convex combination of the rule constants, so the
+    # free-run recursion stays inside their hull (first-order rules extrapolate linearly once the
+    # simulated level leaves the training range and the recursion can diverge). The step is in
+    # volts; the levels span about 10 V. The ARX is chosen on the validation data itself.
+    m = anfis.narx(est, y_lags=[1, 2], u_lags=[[1]], mfs=2, order=0, epochs=60, step=1.0)
     c = qi.compare(m, val)
     print(f"cascaded tanks, free-run RMS error on yVal: ANFIS {c.rms:.4f} V, best ARX {c_arx.rms:.4f} V")
     assert c.mode == c_arx.mode == "simulation"
