@@ -40,7 +40,7 @@ def _save(model, path):
     return qi.load(path)
 
 
-def entries():
+def entries(tmp):
     d = MODEL.to_dict()
     return [
         Entry(
@@ -77,7 +77,7 @@ def entries():
             extra=[("arg2", MODEL.rule_indices + 5), ("arg1", [m * np.array([1.0, -1.0]) for m in MODEL.mfs])],
         ),
         Entry("anfis.from_dict", anfis.from_dict, (d,), extra=[("arg0", {**d, "mf": "spline"}), ("arg0", {**d, "schema": "x"})]),
-        Entry("save/load", _save, (MODEL, Path_("m.json"))),
+        Entry("save/load", _save, (MODEL, Path_(f"{tmp}/m.json"))),
         Entry(
             "narx",
             anfis.narx,
@@ -100,4 +100,4 @@ def entries():
 
 
 def test_fuzz_anfis(tmp_path):
-    assert_clean(entries(), str(tmp_path), min_cases=800)
+    assert_clean(entries(str(tmp_path)), str(tmp_path), min_cases=800)
