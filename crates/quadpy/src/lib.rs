@@ -7,6 +7,7 @@
 
 use pyo3::prelude::*;
 
+mod anfis;
 mod batch;
 mod calib;
 mod convert;
@@ -33,6 +34,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     quadsim::register(m)?;
     logs::register(m)?;
     batch::register(m)?;
+    anfis::register(m)?;
     errors::register(m)?;
     Ok(())
 }
