@@ -115,6 +115,7 @@ __all__ = [
     "register_kind",
     "demo",
     "errors",
+    "anfis",
     "batch",
     "calib",
     "filters",
