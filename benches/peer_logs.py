@@ -11,6 +11,9 @@ medians of repeated runs, reported as ratios (pyulog time / quadid time).
   (``message_name_filter_list``).
 
 Both sides are checked to give the same columns before timing.
+
+- Betaflight blackbox: every log of every shared blackbox file against orangebox (see
+  ``blackbox_section``).
 """
 
 from __future__ import annotations
@@ -113,6 +116,7 @@ def main() -> None:
             "ratio": t3p / t3q,
         },
     }
+    out["blackbox"] = blackbox_section(rep)
     if a.json:
         print(json.dumps(out, indent=1))
         return
@@ -130,6 +134,62 @@ def main() -> None:
         f"3 topics of {t['file']}: quadid {t['quadid_s'] * 1e3:.2f} ms ({100 * t['quadid_fraction_of_all']:.0f} % of all topics), "
         f"pyulog {t['pyulog_s'] * 1e3:.1f} ms (all: {t['pyulog_all_s'] * 1e3:.1f} ms), ratio {t['ratio']:.1f}"
     )
+    print_blackbox(out["blackbox"])
+
+
+# -- Betaflight blackbox ----------------------------------------------------------------
+#
+# Every log of every shared blackbox file: ``qi.logs.open(path, index=k)`` (all frames and
+# topics into numpy columns) against orangebox decoding every frame of the same log
+# (``list(Parser.load(path, k + 1).frames())``); orangebox is timed once per log (it takes
+# seconds), quadid as the median of the repeats. Both are checked to give the same main frames
+# first (up to the documented frame-count disagreement on two logs).
+
+
+def blackbox_section(rep):
+    try:
+        from orangebox import Parser
+    except ImportError:
+        return {"skipped": "orangebox is not installed"}
+    files = sorted(
+        glob.glob(str(data_dir() / "betaflight-bbl-*" / "*.bbl"))
+        + glob.glob(str(data_dir() / "betaflight-bbl-*" / "*.BBL"))
+        + glob.glob(str(data_dir() / "betaflight-bbl-*" / "*.BFL"))
+    )
+    rows = []
+    for f in files:
+        for k in range(ql.log_count(f)):
+            ours = ql.open(f, index=k)["main"]
+            t0 = time.perf_counter()
+            p = Parser.load(f, k + 1)
+            frames = list(p.frames())
+            to = time.perf_counter() - t0
+            assert abs(len(frames) - ours.n_records) <= 10, (f, k)
+            if frames:
+                names = [n for n in p.field_names if n in ours]
+                assert [int(v) for v in frames[0].data[: len(names)]] == [int(ours[n][0]) for n in names], (f, k)
+            tq = median_time(lambda: ql.open(f, index=k), rep)
+            n = os.path.getsize(f)
+            rows.append(
+                {
+                    "file": f"{os.path.basename(f)}#{k}",
+                    "bytes": n,
+                    "frames": ours.n_records,
+                    "quadid_s": tq,
+                    "orangebox_s": to,
+                    "ratio": to / tq,
+                }
+            )
+    return {"logs": rows}
+
+
+def print_blackbox(bb):
+    if "skipped" in bb:
+        print(f"blackbox: {bb['skipped']}")
+        return
+    print(f"{'blackbox log':<32} {'frames':>9} {'quadid ms':>10} {'orangebox ms':>13} {'ratio':>7}")
+    for r in bb["logs"]:
+        print(f"{r['file']:<32} {r['frames']:>9} {r['quadid_s'] * 1e3:>10.2f} {r['orangebox_s'] * 1e3:>13.0f} {r['ratio']:>7.0f}")
 
 
 if __name__ == "__main__":

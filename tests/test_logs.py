@@ -151,10 +151,11 @@ def test_dataflash_and_blackbox_are_recognised_and_refused(tmp_path):
     bin_.write_bytes(bytes([0xA3, 0x95, 0x80, 0x80, 89]) + bytes(100))
     with pytest.raises(qi.LogFormatError, match="ArduPilot DataFlash"):
         qi.logs.open(bin_)
+    # A blackbox file cut inside its headers is read: no frames, not complete.
     bb = tmp_path / "a.txt"
     bb.write_bytes(b"H Product:Blackbox flight data recorder by Nicholas Sherlock\nH Data version:2\n")
-    with pytest.raises(qi.LogFormatError, match="Betaflight blackbox"):
-        qi.logs.open(bb)
+    log = qi.logs.open(bb)
+    assert log.format == "blackbox" and not log.complete and "main" not in log
     empty = tmp_path / "e.ulg"
     empty.write_bytes(b"")
     with pytest.raises(qi.LogFormatError, match="an empty file"):

@@ -189,8 +189,6 @@ def test_not_a_log_and_other_formats_are_named(shared_data, tmp_path):
     with pytest.raises(qi.LogFormatError, match=r"found 14 bytes starting with 74 69 6d 65.*time,gyro"):
         qi.logs.open(csv)
     bfl = os.path.join(str(shared_data), "betaflight-bbl-fc-blackbox", "LOG00037.BFL")
-    with pytest.raises(qi.LogFormatError, match="Betaflight blackbox log, but its reader is not available yet"):
-        qi.logs.open(bfl)
     apm = os.path.join(str(shared_data), "ardupilot-text-logs-loganalyzer", "underpowered.log")
     with pytest.raises(qi.LogFormatError, match="ArduPilot DataFlash log, but its reader is not available yet"):
         qi.logs.open(apm)

@@ -73,5 +73,48 @@ fn bench_logs(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench_logs);
+// -- Betaflight blackbox --
+
+fn shared_blackbox() -> Vec<PathBuf> {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let mut cands: Vec<PathBuf> = std::env::var_os("QUADID_SHARED_DATA").map(PathBuf::from).into_iter().collect();
+    cands.push(root.join("../../shared/data"));
+    for c in cands {
+        let mut out = Vec::new();
+        for sub in ["betaflight-bbl-fc-blackbox", "betaflight-bbl-plasmatree-cs110"] {
+            if let Ok(rd) = std::fs::read_dir(c.join(sub)) {
+                out.extend(
+                    rd.flatten()
+                        .map(|e| e.path())
+                        .filter(|p| p.extension().is_some_and(|x| matches!(x.to_string_lossy().to_lowercase().as_str(), "bbl" | "bfl"))),
+                );
+            }
+        }
+        if !out.is_empty() {
+            out.sort();
+            return out;
+        }
+    }
+    Vec::new()
+}
+
+/// Every log of every shared blackbox file, all frames decoded, in MB/s of the file.
+fn bench_blackbox(c: &mut Criterion) {
+    let mut g = c.benchmark_group("logs_blackbox");
+    g.sample_size(20);
+    for p in shared_blackbox() {
+        let b = std::fs::read(&p).expect("readable shared log");
+        g.throughput(Throughput::Bytes(b.len() as u64));
+        let name = p.file_name().unwrap().to_string_lossy().to_string();
+        g.bench_function(format!("blackbox_every_log/{name}"), |x| {
+            x.iter(|| {
+                let n = logs::log_count(&b).unwrap();
+                (0..n).map(|k| logs::read_log(&b, &Selection::all(), k).unwrap().topics.len()).sum::<usize>()
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench_logs, bench_blackbox);
 criterion_main!(benches);

@@ -48,8 +48,12 @@ __all__ = [
     "loop_metrics",
     "norm_ppf",
     "logs_detect",
+    "logs_log_count",
+    "logs_log_count_bytes",
     "logs_read",
     "logs_read_bytes",
+    "logs_read_log",
+    "logs_read_log_bytes",
     "logs_write_ulog",
     "prbs",
     "prbs_design",
@@ -313,6 +317,14 @@ def logs_read_bytes(
     data: bytes, topics: Sequence[str] | None = None, fields: dict[str, Sequence[str]] | None = None
 ) -> dict[str, Any]: ...
 def logs_detect(data: bytes) -> str | None: ...
+def logs_read_log(
+    path: str, index: int, topics: Sequence[str] | None = None, fields: dict[str, Sequence[str]] | None = None
+) -> dict[str, Any]: ...
+def logs_read_log_bytes(
+    data: bytes, index: int, topics: Sequence[str] | None = None, fields: dict[str, Sequence[str]] | None = None
+) -> dict[str, Any]: ...
+def logs_log_count(path: str) -> int: ...
+def logs_log_count_bytes(data: bytes) -> int: ...
 def logs_write_ulog(
     path: str,
     start_timestamp: int,

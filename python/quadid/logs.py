@@ -7,9 +7,10 @@ rate loop into identification data.
 >>> gyro = log["sensor_combined"]; gyro["gyro_rad[0]"]   # doctest: +SKIP
 >>> data = qi.logs.rate_loop(log, axis="roll")           # doctest: +SKIP
 
-The format is recognised from the content, not the file name. PX4 ULog is read by the Rust
-core (``quadcore::logs``); ArduPilot DataFlash and Betaflight blackbox files are recognised
-and refused with a :class:`~quadid.errors.LogFormatError` that says so.
+The format is recognised from the content, not the file name. PX4 ULog and Betaflight /
+INAV / Cleanflight blackbox logs are read by the Rust core (``quadcore::logs``); ArduPilot
+DataFlash files are recognised and refused with a :class:`~quadid.errors.LogFormatError`
+that says so.
 
 Column conventions follow pyulog so that scripts port over: arrays are expanded as
 ``name[i]``, nested types flattened with ``.`` (``esc[0].esc_rpm``), ``bool`` and ``char``
@@ -54,9 +55,11 @@ __all__ = [
     "FORMAT_NAMES",
     "open",
     "read_bytes",
+    "log_count",
     "detect",
     "write_ulog",
     "rate_loop",
+    "rate_loop_betaflight",
     "cli_main",
 ]
 
@@ -239,6 +242,9 @@ class FlightLog:
         self.changed_parameters: List[Tuple[int, str, Any]] = [(int(a), str(b), c) for a, b, c in raw["changed_parameters"]]
         self.info: Dict[str, Any] = dict(raw["info"])
         self.info_multiple: Dict[str, List[List[Any]]] = dict(raw["info_multiple"])
+        #: which log of the file this is (0-based) and how many the file holds (blackbox: one per arming)
+        self.log_index: int = int(self.info.get("log_index", 0))
+        self.log_count: int = int(self.info.get("log_count", 1))
         self._topics: Dict[Tuple[str, int], Dict[str, Any]] = {(t["name"], t["instance"]): t for t in raw["topics"]}
         self._cache: Dict[Tuple[str, int], TopicData] = {}
 
@@ -352,24 +358,32 @@ def _selection(topics: Any, fields: Any) -> Tuple[Optional[List[str]], Optional[
     return topics, fields
 
 
+#: Format keys whose reader is available (each reader's section adds its key).
+_READABLE = {"ulog"}
+
+
 def _refuse(found: Optional[str]) -> None:
-    if found is not None and found != "ulog":
+    if found is not None and found not in _READABLE:
         raise LogFormatError(
             f"recognised an {FORMAT_NAMES[found]} log, but its reader is not available yet; quadid reads PX4 ULog",
         )
 
 
-def open(path: Any, topics: Any = None, fields: Any = None) -> FlightLog:
+def open(path: Any, topics: Any = None, fields: Any = None, index: int = 0) -> FlightLog:
     """Opens a flight log, recognising its format from the content.
 
     ``topics``: the topic names to decode (default all); ``fields``: {topic: [field names]} to
     decode only those fields of a topic (``timestamp`` always comes along). What is not selected
-    is skipped over, never decoded. Raises :class:`LogFormatError` for a file that is not a
+    is skipped over, never decoded. ``index``: which log of a file holding several (a
+    Betaflight blackbox file holds one per arming; :func:`log_count` counts them), 0-based;
+    other formats hold one log. Raises :class:`LogFormatError` for a file that is not a
     flight log (naming the bytes found) or whose format's reader is not available yet, and
-    :class:`InvalidParameterError` for a path that is not a readable regular file.
+    :class:`InvalidParameterError` for a path that is not a readable regular file or an index
+    past the last log.
     """
     p = _path(path)
     topics, fields = _selection(topics, fields)
+    index = _log_index(index)
     if not os.path.exists(p):
         raise InvalidParameterError(f"path: {p!r} does not exist")
     if not os.path.isfile(p):
@@ -380,17 +394,18 @@ def open(path: Any, topics: Any = None, fields: Any = None) -> FlightLog:
     except OSError as exc:
         raise InvalidParameterError(f"path: cannot read {p!r} ({exc.strerror or exc})") from None
     _refuse(_core.logs_detect(head))
-    return FlightLog(_core.logs_read(p, topics, fields), path=p)
+    return FlightLog(_core.logs_read_log(p, index, topics, fields), path=p)
 
 
-def read_bytes(data: Any, topics: Any = None, fields: Any = None) -> FlightLog:
+def read_bytes(data: Any, topics: Any = None, fields: Any = None, index: int = 0) -> FlightLog:
     """Like :func:`open`, for a log held in memory (``bytes``, ``bytearray`` or ``memoryview``)."""
     if not isinstance(data, (bytes, bytearray, memoryview)):
         raise InvalidParameterError(f"data: expected bytes, got {type(data).__name__}")
     b = bytes(data)
     topics, fields = _selection(topics, fields)
+    index = _log_index(index)
     _refuse(_core.logs_detect(b[:4096]))
-    return FlightLog(_core.logs_read_bytes(b, topics, fields))
+    return FlightLog(_core.logs_read_log_bytes(b, index, topics, fields))
 
 
 def detect(path: Any) -> Optional[str]:
@@ -730,6 +745,182 @@ def _preset_px4(log: FlightLog, i: int, setpoint: bool, armed_only: bool) -> Pre
 
 #: Rate-loop presets by log format key (FlightLog.format).
 _PRESETS: Dict[str, Callable[[FlightLog, int, bool, bool], Preset]] = {"ulog": _preset_px4}
+
+
+# -- Betaflight --------------------------------------------------------------------------
+#
+# A blackbox file holds one log per arming: ``open(path, index=k)`` reads log k (0-based),
+# ``log_count(path)`` counts them, ``FlightLog.log_index`` / ``log_count`` say which one a log
+# is. Topics: ``main`` (I and P frames, the header's field names, ``timestamp`` = the unwrapped
+# ``time`` in µs), ``slow`` (flight-mode and state flags), ``gnss``, ``gnss_home`` and
+# ``events`` (``event`` code, ``arg0``, ``arg1``: flight mode new/old flags, disarm reason,
+# logging-resume iteration/time, ...; also listed in ``messages``). Headers: ``info`` (product,
+# firmware, board, craft, frame intervals, field definitions) and ``parameters`` (the tune).
+# Values are the integers the log stores (gyroADC and setpoint in deg/s, accSmooth in LSB,
+# motor in the ESC protocol's units, axisP/I/D/F in Betaflight's PID-sum units).
+
+_READABLE.add("blackbox")
+
+#: Blackbox event codes (``events["event"]``).
+BLACKBOX_EVENTS = {
+    0: "sync beep",
+    13: "in-flight adjustment",
+    14: "logging resume",
+    15: "disarm",
+    30: "flight mode",
+    40: "IMU failure",
+    255: "log end",
+}
+
+#: The terms whose sum is the rate controller's output (Betaflight's ``pidSum``), by axis.
+BETAFLIGHT_PID_TERMS = ("axisP[{i}]", "axisI[{i}]", "axisD[{i}]", "axisF[{i}]")
+#: Quad-X motor mix of Betaflight (motor 0 rear right, 1 front right, 2 rear left, 3 front
+#: left): the roll, pitch and yaw coefficient of each motor.
+BETAFLIGHT_QUADX_MIX = ((-1.0, 1.0, -1.0), (-1.0, -1.0, 1.0), (1.0, 1.0, 1.0), (1.0, -1.0, -1.0))
+
+
+def _log_index(index: Any) -> int:
+    if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or not 0 <= int(index) <= 10**6:
+        raise InvalidParameterError(f"index: expected a log index, an integer in 0 .. 10**6, got {index!r}"[:200])
+    return int(index)
+
+
+def log_count(path: Any) -> int:
+    """Number of logs in the file at ``path``: a Betaflight blackbox file holds one per arming
+    (read log k with ``open(path, index=k)``); the other formats hold one."""
+    p = _path(path)
+    if not os.path.isfile(p):
+        raise InvalidParameterError(f"path: {p!r} is not an existing regular file")
+    return int(_core.logs_log_count(p))
+
+
+def _gyro_scale(log: FlightLog) -> float:
+    """deg/s per gyroADC unit: the ``gyro_scale`` header (an IEEE float as hex), 1 when absent."""
+    v = log.parameters.get("gyro_scale")
+    if isinstance(v, str) and v.lower().startswith("0x"):
+        import struct
+
+        try:
+            f = float(struct.unpack("<f", struct.pack("<I", int(v, 16) & 0xFFFFFFFF))[0])
+        except (ValueError, struct.error):
+            return 1.0
+        if math.isfinite(f) and f > 0:
+            return f
+    return 1.0
+
+
+def _betaflight_armed(log: FlightLog, main_t: np.ndarray) -> List[Tuple[int, int]]:
+    """Armed spans [start, end) in µs.
+
+    A blackbox log is written from arming to disarming, so the log span is the armed span; a
+    ``disarm`` event (code 15) ends it early, and while the slow frames say the ARM mode is off
+    (``flightModeFlags`` bit 0, Betaflight's BOXARM) the craft counts as disarmed.
+    """
+    if main_t.size == 0:
+        return []
+    start, end = int(main_t[0]), int(main_t[-1]) + 1
+    if "events" in log:
+        ev = log["events"]
+        codes = np.asarray(ev["event"]) if "event" in ev else np.zeros(0)
+        disarm = ev.timestamp.astype(np.int64)[codes == 15]
+        if disarm.size:
+            end = min(end, int(disarm[0]))
+    spans = [(start, end)] if end > start else []
+    if "slow" in log and "flightModeFlags" in log["slow"] and log["slow"].n_records:
+        sl = log["slow"]
+        t = sl.timestamp.astype(np.int64)
+        on = (np.asarray(sl["flightModeFlags"]).astype(np.int64) & 1) != 0
+        off_spans: List[Tuple[int, int]] = []
+        for k in range(t.size):
+            if not on[k]:
+                nxt = int(t[k + 1]) if k + 1 < t.size else end
+                off_spans.append((int(t[k]), nxt))
+        for s_off, e_off in off_spans:
+            spans = [p for s, e in spans for p in ((s, min(e, s_off)), (max(s, e_off), e)) if p[1] > p[0]]
+    return spans
+
+
+def _preset_betaflight(log: FlightLog, i: int, setpoint: bool, armed_only: bool) -> Preset:
+    """Betaflight / INAV / Cleanflight blackbox: PID sum -> gyro rate.
+
+    Input ``u``: the rate controller's output, ``axisP[i] + axisI[i] + axisD[i] (+ axisF[i])``
+    of the terms the log has (Betaflight does not log yaw D when it is 0), in Betaflight's
+    PID-sum units (the mixer divides them by 1000); with ``input="motor"``, the quad-X motor
+    mix of ``motor[0..3]`` for the axis (:data:`BETAFLIGHT_QUADX_MIX`, divided by 4) in the
+    ESC command's units. Output ``y``: ``gyroADC[i]`` (deg/s times the ``gyro_scale`` header)
+    converted to rad/s. Setpoint: ``setpoint[i]`` (deg/s) in rad/s.
+
+    Axes: Betaflight's body axes are roll positive right wing down, pitch positive nose down,
+    yaw positive nose left (its mixer raises the rear motors for positive pitch and negates the
+    yaw sum before mixing); that is the FLU frame (x forward, y left, z up), so no component
+    changes sign and ``source_frame`` is ``"FLU"``.
+    """
+    input = getattr(log, "rate_loop_input", "pid")
+    if "main" not in log:
+        raise _missing_rate_loop(log, ["main frames"])
+    m = log["main"]
+    t = m.timestamp.astype(np.int64)
+    missing = []
+    deg = math.pi / 180.0
+    gname = f"gyroADC[{i}]"
+    if gname not in m:
+        missing.append(f"output: main.{gname}")
+    if input == "pid":
+        terms = [p.format(i=i) for p in BETAFLIGHT_PID_TERMS if p.format(i=i) in m]
+        if not any(x.startswith("axisP") for x in terms):
+            missing.append(f"input: main.axisP[{i}]")
+        field = "+".join(terms)
+        uval = np.zeros(t.size)
+        for x in terms:
+            uval = uval + np.asarray(m[x], dtype=np.float64)
+        uunit = "Betaflight PID-sum units (pidSum; the mixer scales by 1/1000)"
+    elif input == "motor":
+        mot = [f"motor[{k}]" for k in range(4)]
+        if not all(x in m for x in mot):
+            missing.append("input: main.motor[0..3]")
+            uval = np.zeros(t.size)
+        else:
+            # Betaflight negates the yaw sum before mixing (unless yaw_motors_reversed): undo it
+            # so that a positive input pushes the rate positive on every axis.
+            sign = -1.0 if i == 2 and not log.parameters.get("yaw_motors_reversed", 0) else 1.0
+            uval = sum(BETAFLIGHT_QUADX_MIX[k][i] * np.asarray(m[mot[k]], dtype=np.float64) for k in range(4)) * (sign / 4.0)
+        field = f"quadX mix of motor[0..3], axis {i}"
+        uunit = "ESC command units (mean of the signed motor commands)"
+    else:
+        raise InvalidParameterError(f"input: expected 'pid' or 'motor', got {input!r}")
+    sp = None
+    if setpoint:
+        sname = f"setpoint[{i}]"
+        if sname in m:
+            sp = Channel("main", sname, t, np.asarray(m[sname], dtype=np.float64) * deg)
+        else:
+            missing.append(f"setpoint: main.{sname} (Betaflight before 3.2 does not log it)")
+    if missing:
+        raise _missing_rate_loop(log, missing)
+    yc = Channel("main", gname, t, np.asarray(m[gname], dtype=np.float64) * (_gyro_scale(log) * deg))
+    uc = Channel("main", field, t, uval)
+    units = {"y": "rad/s", f"main.{field}": uunit}
+    if sp is not None:
+        units[f"main.{sp.field}"] = "rad/s"
+    return Preset(uc, yc, sp, _betaflight_armed(log, t) if armed_only else None, units, "FLU", "FLU")
+
+
+_PRESETS["blackbox"] = _preset_betaflight
+
+
+def rate_loop_betaflight(log: FlightLog, axis: str = "roll", input: str = "pid", **kwargs: Any) -> IdData:
+    """:func:`rate_loop` of a blackbox log with the input chosen: ``"pid"`` (the PID sum,
+    default, as :func:`rate_loop` uses) or ``"motor"`` (the quad-X motor mix for the axis).
+    Other keyword arguments go to :func:`rate_loop`; the log is not modified."""
+    import copy
+
+    if not isinstance(log, FlightLog) or log.format != "blackbox":
+        raise InvalidParameterError(f"log: expected a blackbox FlightLog, got {getattr(log, 'format', type(log).__name__)!r}")
+    if input not in ("pid", "motor"):
+        raise InvalidParameterError(f"input: expected 'pid' or 'motor', got {input!r}"[:200])
+    view = copy.copy(log)
+    view.rate_loop_input = input  # type: ignore[attr-defined]
+    return rate_loop(view, axis, **kwargs)
 
 
 def rate_loop(

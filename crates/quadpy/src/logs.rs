@@ -327,7 +327,77 @@ fn write_atomic(path: &str, bytes: &[u8]) -> quadcore::Result<()> {
     Ok(())
 }
 
+// -- Betaflight: several logs per file --
+
+/// Most logs addressable by index (far above the logs an SD card or flash chip holds).
+const MAX_LOG_INDEX: usize = 1_000_000;
+
+fn check_index(index: usize) -> quadcore::Result<()> {
+    if index > MAX_LOG_INDEX {
+        return Err(Error::invalid("index", index, &format!("a log index in 0..={MAX_LOG_INDEX}")));
+    }
+    Ok(())
+}
+
+/// Reads and decodes log `index` (0-based) of the file at `path`.
+#[pyfunction]
+#[pyo3(signature = (path, index, topics=None, fields=None))]
+fn logs_read_log<'py>(
+    py: Python<'py>,
+    path: &str,
+    index: usize,
+    topics: Option<Vec<String>>,
+    fields: Option<HashMap<String, Vec<String>>>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let sel = selection(topics, fields);
+    let p = path.to_string();
+    let log = guarded(py, move || {
+        check_index(index)?;
+        let bytes = read_file(&p)?;
+        logs::read_log(&bytes, &sel, index)
+    })?;
+    to_dict(py, log)
+}
+
+/// Decodes log `index` (0-based) of a file held in `data`.
+#[pyfunction]
+#[pyo3(signature = (data, index, topics=None, fields=None))]
+fn logs_read_log_bytes<'py>(
+    py: Python<'py>,
+    data: &[u8],
+    index: usize,
+    topics: Option<Vec<String>>,
+    fields: Option<HashMap<String, Vec<String>>>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let sel = selection(topics, fields);
+    let log = guarded(py, || {
+        check_index(index)?;
+        logs::read_log(data, &sel, index)
+    })?;
+    to_dict(py, log)
+}
+
+/// Number of logs in the file at `path` (1 for formats with one log per file).
+#[pyfunction]
+fn logs_log_count(py: Python<'_>, path: &str) -> PyResult<usize> {
+    let p = path.to_string();
+    guarded(py, move || {
+        let bytes = read_file(&p)?;
+        logs::log_count(&bytes)
+    })
+}
+
+/// Number of logs in a file held in `data`.
+#[pyfunction]
+fn logs_log_count_bytes(py: Python<'_>, data: &[u8]) -> PyResult<usize> {
+    guarded(py, || logs::log_count(data))
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(logs_read_log, m)?)?;
+    m.add_function(wrap_pyfunction!(logs_read_log_bytes, m)?)?;
+    m.add_function(wrap_pyfunction!(logs_log_count, m)?)?;
+    m.add_function(wrap_pyfunction!(logs_log_count_bytes, m)?)?;
     m.add_function(wrap_pyfunction!(logs_read, m)?)?;
     m.add_function(wrap_pyfunction!(logs_read_bytes, m)?)?;
     m.add_function(wrap_pyfunction!(logs_detect, m)?)?;

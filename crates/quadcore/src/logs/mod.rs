@@ -13,6 +13,8 @@
 //!
 //! - [`ulog`]: the PX4 ULog reader (format of the PX4 developer guide, file version 1).
 //! - [`ulog_writer`]: a ULog writer, for logs with known truth.
+//! - [`blackbox`]: the Betaflight / INAV / Cleanflight blackbox reader (several logs per file:
+//!   [`read`] decodes the first, [`read_log`] log `k`, [`log_count`] counts them).
 //!
 //! The contract of every reader: the input is a byte slice (a memory map or one read of the
 //! file), never copied as a whole; every size read from the file is checked against the bytes
@@ -21,6 +23,7 @@
 //! their reasons; bytes that are not a log of the expected format are an [`Error::LogFormat`]
 //! naming the format expected and the bytes found.
 
+pub mod blackbox;
 pub mod ulog;
 pub mod ulog_writer;
 
@@ -346,6 +349,7 @@ pub trait LogReader {
 pub fn reader_for(format: Format) -> Result<Box<dyn LogReader>> {
     match format {
         Format::Ulog => Ok(Box::new(ulog::UlogReader)),
+        Format::Blackbox => Ok(Box::new(blackbox::BlackboxReader)),
         other => Err(Error::LogFormat {
             reason: format!("recognised an {} log, but its reader is not available yet; quadid reads PX4 ULog", other.name()),
             offset: 0,
@@ -364,6 +368,28 @@ pub fn read(bytes: &[u8], selection: &Selection) -> Result<Log> {
             ),
             offset: 0,
         }),
+    }
+}
+
+// -- Betaflight: several logs per file --
+
+/// Number of logs in `bytes`: the count of blackbox logs for a blackbox file, 1 for the other
+/// formats (one log per file), an [`Error::LogFormat`] for bytes that are not a log.
+pub fn log_count(bytes: &[u8]) -> Result<usize> {
+    match detect(bytes) {
+        Some(Format::Blackbox) => Ok(blackbox::count_logs(bytes).max(1)),
+        Some(_) => Ok(1),
+        None => read(bytes, &Selection::all()).map(|_| 1),
+    }
+}
+
+/// Decodes log `index` (0-based) of `bytes`: for a blackbox file the `index`-th log; the other
+/// formats hold one log, so only index 0 is valid.
+pub fn read_log(bytes: &[u8], selection: &Selection, index: usize) -> Result<Log> {
+    match detect(bytes) {
+        Some(Format::Blackbox) => blackbox::read_index(bytes, selection, index),
+        _ if index == 0 => read(bytes, selection),
+        _ => Err(Error::invalid("index", index, "0: this format holds one log per file")),
     }
 }
 

@@ -1,0 +1,272 @@
+"""qi.logs on the shared Betaflight blackbox logs: the stored reference decode, the stored frame
+counts and gyro histograms, orangebox as a peer, truncation and bit-flip sweeps, and the
+rate-loop data of a real freestyle flight through an ARX sweep."""
+
+from __future__ import annotations
+
+import csv
+import os
+
+import numpy as np
+import pytest
+
+import quadid as qi
+from quadid import logs
+
+pytestmark = pytest.mark.data
+
+FC = "betaflight-bbl-fc-blackbox"
+PT = "betaflight-bbl-plasmatree-cs110"
+
+
+def _p(shared_data, *rel):
+    return os.path.join(str(shared_data), *rel)
+
+
+def _snapshot(path):
+    """The per-log statistics of a stored snapshot: counts and the gyroADC[0] histogram."""
+    logs_ = []
+    cur = None
+    key = None
+    for line in open(path).read().splitlines():
+        s = line.strip()
+        if s.startswith("- Ok:"):
+            cur = {"neg": [], "pos": []}
+            logs_.append(cur)
+        elif cur is None:
+            continue
+        elif s in ("neg:", "pos:"):
+            key = s[:-1]
+        elif s.startswith("- ") and key:
+            cur[key].append(int(s[2:]))
+        elif ":" in s:
+            k, v = s.split(":", 1)
+            key = None
+            if v.strip().lstrip("-").isdigit():
+                cur[k.strip()] = int(v)
+    return logs_
+
+
+def _histogram(v):
+    """Counts of |v| in power-of-two bins (bin k holds 2**k <= |v| < 2**(k+1)), per sign."""
+    v = np.asarray(v, dtype=np.int64)
+    neg = np.zeros(32, int)
+    pos = np.zeros(32, int)
+    for arr, sel in ((pos, v > 0), (neg, v < 0)):
+        b = np.floor(np.log2(np.abs(v[sel]))).astype(int)
+        np.add.at(arr, b, 1)
+    return neg[::-1].tolist(), int(np.sum(v == 0)), pos.tolist()
+
+
+def test_first_2000_frames_of_log00037_equal_the_reference_decode(shared_data):
+    log = logs.open(_p(shared_data, FC, "LOG00037.BFL"))
+    rows = list(csv.reader(open(_p(shared_data, FC, "reference_decode", "LOG00037_first2000_frames_orangebox-0.5.0.csv"))))
+    head, body = rows[0], rows[1:]
+    assert len(body) == 2000
+    m, s, g = log["main"], log["slow"], log["gnss"]
+    main_ts = m.timestamp[:2000].astype(np.int64)
+    # Slow and GNSS frames are attached to the main frames that follow them.
+    s_idx = np.searchsorted(s.timestamp.astype(np.int64), main_ts, side="left") - 1
+    g_idx = np.searchsorted(g.timestamp.astype(np.int64), main_ts, side="left") - 1
+    n_checked = 0
+    for j, name in enumerate(head):
+        col = [r[j] for r in body]
+        if name in m:
+            got = m[name][:2000].tolist()
+        elif name in s:
+            got = ["" if k < 0 else int(s[name][k]) for k in s_idx]
+        elif name in g:
+            got = ["" if k < 0 else int(g[name][k]) for k in g_idx]
+        else:
+            raise AssertionError(f"{name} is in neither main, slow nor gnss")
+        want = [int(x) if x != "" else "" for x in col]
+        assert got == want, (name, next(i for i in range(2000) if got[i] != want[i]))
+        n_checked += 1
+    assert n_checked == len(head) == 53
+
+
+@pytest.mark.parametrize(
+    "name,expected",
+    [
+        ("LOG00037.BFL", [(16774, 86, 3, 3)]),
+        ("btfl_001.bbl", [(108, 0, 11, 4), (24893, 0, 8, 4)]),
+        ("btfl_002.bbl", [(66640, 0, 17, 5)]),
+    ],
+)
+def test_frame_counts_and_gyro_histograms_match_the_snapshots(shared_data, name, expected):
+    snap = _snapshot(_p(shared_data, FC, "reference_snapshots", f"log_stats@{name}.snap"))
+    path = _p(shared_data, FC, name)
+    assert logs.log_count(path) == len(snap) == len(expected)
+    for k, (sn, ex) in enumerate(zip(snap, expected)):
+        log = logs.open(path, index=k)
+        counts = (
+            log["main"].n_records,
+            log["gnss"].n_records if "gnss" in log else 0,
+            log["slow"].n_records,
+            log["events"].n_records,
+        )
+        assert (sn["main"], sn["gnss"], sn["slow"], sn["event"]) == ex
+        print(f"\n{name} log {k}: main/gnss/slow/events {counts}, snapshot {ex}, complete={log.complete}")
+        assert counts == ex, (name, k)
+        neg, zero, pos = _histogram(log["main"]["gyroADC[0]"])
+        assert (neg, zero, pos) == (sn["neg"], sn["zero"], sn["pos"]), (name, k)
+        assert log.complete, log.damage
+
+
+def test_plasmatree_betaflight_3_log_is_decoded(shared_data):
+    log = logs.open(_p(shared_data, PT, "example_smooth_tune.BBL"))
+    m = log["main"]
+    assert m.n_records == 76336  # SOURCE.md, orangebox 0.5.0
+    assert log.info["Firmware revision"].startswith("Betaflight 3.1.5")
+    g = m["gyroADC[0]"]
+    assert (int(g.min()), int(g.max())) == (-249, 196)
+    assert (int(m["motor[0]"].min()), int(m["motor[0]"].max())) == (-7, 1265)
+    assert float(np.median(np.diff(m.timestamp.astype(np.int64)))) == pytest.approx(505, abs=2)
+
+
+def _orangebox_frames(path, index):
+    ob = pytest.importorskip("orangebox")
+    p = ob.Parser.load(path, index + 1)
+    return p.field_names, [f.data for f in p.frames()]
+
+
+@pytest.mark.parametrize(
+    "rel,index",
+    [((FC, "LOG00037.BFL"), 0), ((FC, "btfl_001.bbl"), 1), ((FC, "btfl_002.bbl"), 0), ((PT, "example_smooth_tune.BBL"), 0)],
+)
+def test_orangebox_peer_agrees_frame_by_frame(shared_data, rel, index):
+    path = _p(shared_data, *rel)
+    names, frames = _orangebox_frames(path, index)
+    log = logs.open(path, index=index)
+    m = log["main"]
+    main_names = [n for n in names if n in m]
+    ref = np.array([[int(v) for v in f[: len(main_names)]] for f in frames], dtype=np.int64)
+    ours = np.column_stack([m[n].astype(np.int64) for n in main_names])
+    if len(ref) == len(ours):
+        np.testing.assert_array_equal(ours, ref)
+    else:
+        # The known disagreement (btfl_002): every orangebox frame is one of ours, in order.
+        key = {tuple(r): i for i, r in enumerate(ours)}
+        pos = [key[tuple(r)] for r in ref]
+        assert pos == sorted(pos)
+        assert len(ours) - len(ref) <= 2
+
+
+def test_btfl_frame_count_disagreement_is_pinned(shared_data):
+    """orangebox finds 66 638 main frames in btfl_002 and 98 in btfl_001 log 0; the reference
+    decoder's rules (and the snapshot) give 66 640 and 108. See the module docs of the reader:
+    orangebox drops a frame when its loop iteration does not grow and the sum of the two
+    iterations exceeds 5000 (its `MAX_ITER_JUMP` test on a sum, not a difference), and counts
+    a P frame whose predicted iteration repeats; the reference accepts any iteration that does
+    not go backwards and advances by less than 5000."""
+    pytest.importorskip("orangebox")
+    for rel, index, ours_n, ob_n in ((("btfl_002.bbl",), 0, 66640, 66638), (("btfl_001.bbl",), 0, 108, 98)):
+        path = _p(shared_data, FC, *rel)
+        _, frames = _orangebox_frames(path, index)
+        log = logs.open(path, index=index)
+        assert (log["main"].n_records, len(frames)) == (ours_n, ob_n)
+
+
+def test_truncation_sweep_keeps_the_prefix(shared_data):
+    b = open(_p(shared_data, FC, "LOG00037.BFL"), "rb").read()
+    full = logs.read_bytes(b)
+    ref = {k: full[k]["time" if k == "main" else "timestamp"] for k in ("main", "slow", "gnss", "events")}
+    rng = np.random.default_rng(11)
+    cuts = sorted(set(rng.integers(1, len(b) - 1, 120).tolist()) | {len(b) - 1, len(b) - 13, 5000, 10000})
+    for c in cuts:
+        try:
+            log = logs.read_bytes(b[:c])
+        except qi.LogFormatError:
+            assert c < 61  # not even the start line
+            continue
+        assert not log.complete, c
+        assert log.damage, c
+        for k, r in ref.items():
+            if k not in log:
+                continue
+            got = log[k]["time" if k == "main" else "timestamp"]
+            assert got.size <= r.size and np.array_equal(got, r[: got.size]), (c, k)
+        if c > 20000:
+            assert log["main"].n_records > 0
+
+
+def test_flipped_bytes_never_break_the_reader(shared_data):
+    b = open(_p(shared_data, FC, "LOG00037.BFL"), "rb").read()
+    full = logs.read_bytes(b)["main"]
+    rng = np.random.default_rng(7)
+    n_damaged = 0
+    data_start = b.find(b"\nI") + 1
+    for k in range(40):
+        d = bytearray(b)
+        where = int(rng.integers(data_start if k % 4 else 100, len(d) - 20))
+        d[where] ^= int(rng.integers(1, 256))
+        log = logs.read_bytes(bytes(d))
+        n_damaged += not log.complete
+        before = logs.read_bytes(bytes(b[:where]))
+        if "main" not in log or "main" not in before:
+            continue
+        # Frames that end before the flipped byte decode as in the intact file.
+        n0 = max(0, before["main"].n_records - 1)
+        assert np.array_equal(log["main"]["time"][:n0], full["time"][:n0]), (k, where)
+        assert log["main"].n_records <= full.n_records + 50
+    assert n_damaged >= 20
+
+
+def test_events_and_arming_of_btfl_002(shared_data):
+    log = logs.open(_p(shared_data, FC, "btfl_002.bbl"))
+    ev = log["events"]
+    names = [logs.BLACKBOX_EVENTS.get(int(c), "?") for c in ev["event"]]
+    print("\nbtfl_002 events:", list(zip(names, ev["arg0"].tolist(), ev.timestamp.tolist())))
+    assert names[0] == "logging resume" and names[-1] == "log end"
+    m = log["main"]
+    t = m.timestamp.astype(np.int64)
+    spans = logs._betaflight_armed(log, t)
+    assert spans and spans[0][0] >= t[0] and spans[-1][1] <= t[-1] + 1
+
+
+def test_betaflight_axes_are_consistent(shared_data):
+    """In closed loop the gyro follows the setpoint (same sign) and the motor mix follows the
+    PID sum (same sign, after Betaflight's yaw negation): checks the preset's axis table on
+    the real flight."""
+    log = logs.open(_p(shared_data, FC, "btfl_002.bbl"))
+    for axis in ("roll", "pitch", "yaw"):
+        d = logs.rate_loop(log, axis=axis, setpoint=True)
+        e = d.experiment(0)
+        c_sp = np.corrcoef(e.u[:, 1], e.y)[0, 1]
+        dm = logs.rate_loop_betaflight(log, axis=axis, input="motor")
+        c_mix = np.corrcoef(dm.experiment(0).u[:, 0], e.u[: len(dm.experiment(0)), 0])[0, 1]
+        print(f"\n{axis}: corr(setpoint, gyro) = {c_sp:.3f}; corr(motor mix, PID sum) = {c_mix:.3f}")
+        assert c_sp > 0.8 and c_mix > 0.5
+
+
+def test_rate_loop_arx_sweep_on_a_real_freestyle_flight(shared_data):
+    log = logs.open(_p(shared_data, FC, "btfl_002.bbl"))
+    m = log["main"]
+    print("\nbtfl_002.bbl:")
+    for axis, i in (("roll", 0), ("pitch", 1), ("yaw", 2)):
+        data = logs.rate_loop(log, axis=axis)
+        assert data.frame == "FLU" and data.units["y"] == "rad/s"
+        e0 = data.experiment(0)
+        s = int(data.start_timestamps[0])
+        t = m.timestamp.astype(np.float64)
+        g = s + data.ts * 1e6 * np.arange(len(e0))
+        terms = [f"axis{c}[{i}]" for c in "PIDF" if f"axis{c}[{i}]" in m]
+        u_ref = sum(m[x].astype(np.float64) for x in terms)
+        j = np.clip(np.searchsorted(t, g, side="right") - 1, 0, t.size - 1)
+        np.testing.assert_allclose(e0.u[:, 0], u_ref[j], rtol=0, atol=1e-9)
+        np.testing.assert_allclose(e0.y, np.interp(g, t, m[f"gyroADC[{i}]"] * np.pi / 180), rtol=0, atol=1e-12)
+        assert data.ts == pytest.approx(float(np.median(np.diff(t))) * 1e-6, rel=1e-12)
+        est, val = data.split(0.7)
+        sweep = qi.arx_sweep(est, val, na=range(1, 5), nb=range(1, 5), nk=range(0, 4))
+        mod = sweep.best
+        fit = qi.compare(mod, val)
+        fit1 = qi.compare(mod, val, horizon=1)
+        r = qi.resid(mod, val)
+        fits = fit if isinstance(fit, list) else [fit]
+        fits1 = fit1 if isinstance(fit1, list) else [fit1]
+        print(
+            f"  {axis}: {data.n_experiments} experiment(s), {data.n_samples} samples at {1 / data.ts:.1f} Hz; "
+            f"best ARX na={mod.na} nb={mod.nb} nk={mod.nk}; simulation fit {[round(f, 1) for f in fits]} %, "
+            f"1-step fit {[round(f, 1) for f in fits1]} %; residuals white={r.white} independent={r.independent}"
+        )
+        assert all(np.isfinite(fits)) and all(np.isfinite(fits1))
