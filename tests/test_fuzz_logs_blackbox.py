@@ -8,7 +8,6 @@ import pytest
 
 import quadid as qi
 from hostile import Entry, Path_, assert_clean
-from quadid import logs
 from test_logs_blackbox import START, log_bytes, svb, uvb
 
 
