@@ -85,19 +85,26 @@ def test_first_2000_frames_of_log00037_equal_the_reference_decode(shared_data):
     assert n_checked == len(head) == 53
 
 
-@pytest.mark.parametrize(
-    "name,expected",
-    [
-        ("LOG00037.BFL", [(16774, 86, 3, 3)]),
-        ("btfl_001.bbl", [(108, 0, 11, 4), (24893, 0, 8, 4)]),
-        ("btfl_002.bbl", [(66640, 0, 17, 5)]),
-    ],
-)
-def test_frame_counts_and_gyro_histograms_match_the_snapshots(shared_data, name, expected):
+# (main, gnss, slow, events) per log: the snapshot's counts and ours. They differ in one log:
+# btfl_001.bbl log 0 ends with its end-of-log event at byte 6172, where log 1 starts; the
+# snapshot's decoder does not stop there (its remaining_bytes 652 053 puts its stop at byte
+# 659 456 - 652 053 = 7403, inside log 1's header text, bytes 6172..9762) and counts 10 main and
+# 9 slow "frames" read from that text. Ours: 98 main frames, which is also loop iterations
+# 0..1552 at one frame per 16 iterations (P interval 16) and orangebox's count.
+SNAPSHOT_COUNTS = {
+    "LOG00037.BFL": [((16774, 86, 3, 3), (16774, 86, 3, 3))],
+    "btfl_001.bbl": [((108, 0, 11, 4), (98, 0, 2, 4)), ((24893, 0, 8, 4), (24893, 0, 8, 4))],
+    "btfl_002.bbl": [((66640, 0, 17, 5), (66640, 0, 17, 5))],
+}
+
+
+@pytest.mark.parametrize("name", sorted(SNAPSHOT_COUNTS))
+def test_frame_counts_and_gyro_histograms_match_the_snapshots(shared_data, name):
+    expected = SNAPSHOT_COUNTS[name]
     snap = _snapshot(_p(shared_data, FC, "reference_snapshots", f"log_stats@{name}.snap"))
     path = _p(shared_data, FC, name)
     assert logs.log_count(path) == len(snap) == len(expected)
-    for k, (sn, ex) in enumerate(zip(snap, expected)):
+    for k, (sn, (ex_snap, ex_ours)) in enumerate(zip(snap, expected)):
         log = logs.open(path, index=k)
         counts = (
             log["main"].n_records,
@@ -105,12 +112,19 @@ def test_frame_counts_and_gyro_histograms_match_the_snapshots(shared_data, name,
             log["slow"].n_records,
             log["events"].n_records,
         )
-        assert (sn["main"], sn["gnss"], sn["slow"], sn["event"]) == ex
-        print(f"\n{name} log {k}: main/gnss/slow/events {counts}, snapshot {ex}, complete={log.complete}")
-        assert counts == ex, (name, k)
-        neg, zero, pos = _histogram(log["main"]["gyroADC[0]"])
-        assert (neg, zero, pos) == (sn["neg"], sn["zero"], sn["pos"]), (name, k)
+        assert (sn["main"], sn["gnss"], sn["slow"], sn["event"]) == ex_snap
+        print(f"\n{name} log {k}: main/gnss/slow/events {counts}, snapshot {ex_snap}, complete={log.complete}")
+        assert counts == ex_ours, (name, k)
         assert log.complete, log.damage
+        neg, zero, pos = _histogram(log["main"]["gyroADC[0]"])
+        if ex_ours == ex_snap:
+            assert (neg, zero, pos) == (sn["neg"], sn["zero"], sn["pos"]), (name, k)
+        else:
+            # Our frames are the snapshot's less the extra ones: no bin holds more, and the
+            # bins hold exactly the missing frames fewer.
+            assert all(a <= b for a, b in zip(neg + [zero] + pos, sn["neg"] + [sn["zero"]] + sn["pos"])), (name, k)
+            missing = sum(sn["neg"]) + sn["zero"] + sum(sn["pos"]) - (sum(neg) + zero + sum(pos))
+            assert missing == ex_snap[0] - ex_ours[0] == 10
 
 
 def test_plasmatree_betaflight_3_log_is_decoded(shared_data):
@@ -226,7 +240,7 @@ def test_events_and_arming_of_btfl_002(shared_data):
 
 def test_betaflight_axes_are_consistent(shared_data):
     """In closed loop the gyro follows the setpoint (same sign) and the motor mix follows the
-    PID sum (same sign, after Betaflight's yaw negation): checks the preset's axis table on
+    PID sum (same sign on every axis): checks the preset's axis table on
     the real flight."""
     log = logs.open(_p(shared_data, FC, "btfl_002.bbl"))
     for axis in ("roll", "pitch", "yaw"):

@@ -794,6 +794,13 @@ def log_count(path: Any) -> int:
     return int(_core.logs_log_count(p))
 
 
+def _truthy(v: Any) -> bool:
+    """A header flag: an integer, or a string such as "1" / "ON"."""
+    if isinstance(v, str):
+        return v.strip().upper() in ("1", "ON", "TRUE")
+    return bool(v)
+
+
 def _gyro_scale(log: FlightLog) -> float:
     """deg/s per gyroADC unit: the ``gyro_scale`` header (an IEEE float as hex), 1 when absent."""
     v = log.parameters.get("gyro_scale")
@@ -880,9 +887,12 @@ def _preset_betaflight(log: FlightLog, i: int, setpoint: bool, armed_only: bool)
             missing.append("input: main.motor[0..3]")
             uval = np.zeros(t.size)
         else:
-            # Betaflight negates the yaw sum before mixing (unless yaw_motors_reversed): undo it
-            # so that a positive input pushes the rate positive on every axis.
-            sign = -1.0 if i == 2 and not log.parameters.get("yaw_motors_reversed", 0) else 1.0
+            # The mix projects the motor commands back onto the axis: u = sum_k mix[k][i] *
+            # motor[k] / 4. With the table's signs a positive PID sum raises u on every axis, yaw
+            # included (on btfl_002.bbl the yaw projection follows the yaw PID sum with
+            # correlation +0.995; negating it, as a reading of the mixer's yaw inversion
+            # suggests, gives -0.995). yaw_motors_reversed flips the yaw column.
+            sign = -1.0 if i == 2 and _truthy(log.parameters.get("yaw_motors_reversed", 0)) else 1.0
             uval = sum(BETAFLIGHT_QUADX_MIX[k][i] * np.asarray(m[mot[k]], dtype=np.float64) for k in range(4)) * (sign / 4.0)
         field = f"quadX mix of motor[0..3], axis {i}"
         uunit = "ESC command units (mean of the signed motor commands)"
