@@ -893,7 +893,10 @@ def _preset_betaflight(log: FlightLog, i: int, setpoint: bool, armed_only: bool)
             # correlation +0.995; negating it, as a reading of the mixer's yaw inversion
             # suggests, gives -0.995). yaw_motors_reversed flips the yaw column.
             sign = -1.0 if i == 2 and _truthy(log.parameters.get("yaw_motors_reversed", 0)) else 1.0
-            uval = sum(BETAFLIGHT_QUADX_MIX[k][i] * np.asarray(m[mot[k]], dtype=np.float64) for k in range(4)) * (sign / 4.0)
+            uval = np.zeros(t.size)
+            for k in range(4):
+                uval = uval + BETAFLIGHT_QUADX_MIX[k][i] * np.asarray(m[mot[k]], dtype=np.float64)
+            uval = uval * (sign / 4.0)
         field = f"quadX mix of motor[0..3], axis {i}"
         uunit = "ESC command units (mean of the signed motor commands)"
     else:
