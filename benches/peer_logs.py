@@ -142,8 +142,8 @@ def main() -> None:
 # Every log of every shared blackbox file: ``qi.logs.open(path, index=k)`` (all frames and
 # topics into numpy columns) against orangebox decoding every frame of the same log
 # (``list(Parser.load(path, k + 1).frames())``); orangebox is timed once per log (it takes
-# seconds), quadid as the median of the repeats. Both are checked to give the same main frames
-# first (up to the documented frame-count disagreement on two logs).
+# seconds), quadid as the median of the repeats. Both are checked to give the same last main
+# frame and frame counts within 10.
 
 
 def blackbox_section(rep):
@@ -167,7 +167,9 @@ def blackbox_section(rep):
             assert abs(len(frames) - ours.n_records) <= 10, (f, k)
             if frames:
                 names = [n for n in p.field_names if n in ours]
-                assert [int(v) for v in frames[0].data[: len(names)]] == [int(ours[n][0]) for n in names], (f, k)
+                # Compared on the last frame: orangebox decodes the first frames of two logs
+                # against a wrong history (tests/test_logs_blackbox_data.py).
+                assert [int(v) for v in frames[-1].data[: len(names)]] == [int(ours[n][-1]) for n in names], (f, k)
             tq = median_time(lambda: ql.open(f, index=k), rep)
             n = os.path.getsize(f)
             rows.append(
