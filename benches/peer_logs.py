@@ -4,11 +4,15 @@ medians of repeated runs, reported as ratios (pyulog time / quadid time).
     python benches/peer_logs.py            # all comparisons
     python benches/peer_logs.py --quick    # fewer repeats
 
-- Every topic of every shared ULog: ``qi.logs.open(path)`` (Rust decode plus the numpy columns
-  handed to Python) against ``pyulog.ULog(path)``; both include reading the file from the page
-  cache.
+- Every topic of every shared ULog: ``qi.logs.open(path)`` followed by fetching every topic
+  instance and every one of its columns (Rust decode plus the numpy columns handed to Python,
+  which are built when first asked for) against ``pyulog.ULog(path)`` (which builds every
+  column); both include reading the file from the page cache.
 - 3 topics of the largest log against all of its topics (``topics=[...]``), for quadid and pyulog
-  (``message_name_filter_list``).
+  (``message_name_filter_list``), and quadid's 3-topic time as a fraction of its all-topic time.
+- The disk-read limit of this machine: plain Python ``f.read()`` of the same files, warm (page
+  cache) and cold (after ``posix_fadvise(DONTNEED)`` asked the kernel to drop the file's cached
+  pages; best effort, the kernel may keep some), in MB/s, beside the reader's MB/s.
 
 Both sides are checked to give the same columns before timing.
 """
@@ -51,6 +55,34 @@ def median_time(fn, repeats):
     return float(np.median(ts))
 
 
+def read_all(path, topics=None):
+    """Opens the log and fetches every topic instance and every column (what a script reading
+    every topic does)."""
+    log = ql.open(path, topics=topics)
+    for r in log.topic_info():
+        td = log[r["name"], r["instance"]]
+        for k in td:
+            td[k]
+    return log
+
+
+def disk_read(files, repeats):
+    """Plain-Python read throughput of ``files`` in MB/s: (warm, cold)."""
+    total = sum(os.path.getsize(f) for f in files)
+
+    def read(drop):
+        for f in files:
+            with open(f, "rb") as fh:
+                if drop and hasattr(os, "posix_fadvise"):
+                    os.posix_fadvise(fh.fileno(), 0, 0, os.POSIX_FADV_DONTNEED)
+                fh.read()
+
+    warm = median_time(lambda: read(False), repeats)
+    cold = median_time(lambda: read(True), repeats)
+    read(False)  # leave the files cached for the timings that follow
+    return total / warm / 1e6, total / cold / 1e6
+
+
 def same(path):
     ref = ULog(path)
     log = ql.open(path)
@@ -72,7 +104,7 @@ def main() -> None:
     tot_b = 0
     for f in files:
         same(f)
-        tq = median_time(lambda: ql.open(f), rep)
+        tq = median_time(lambda: read_all(f), rep)
         tp = median_time(lambda: ULog(f), rep)
         n = os.path.getsize(f)
         tot_q += tq
@@ -89,11 +121,13 @@ def main() -> None:
             }
         )
     big = max(files, key=os.path.getsize)
-    t3q = median_time(lambda: ql.open(big, topics=THREE), rep)
+    t3q = median_time(lambda: read_all(big, topics=THREE), rep)
     t3p = median_time(lambda: ULog(big, message_name_filter_list=THREE), rep)
     allq = next(r["quadid_s"] for r in rows if r["file"] == os.path.basename(big))
     allp = next(r["pyulog_s"] for r in rows if r["file"] == os.path.basename(big))
+    warm, cold = disk_read(files, rep)
     out = {
+        "disk_read_MB_s": {"warm": warm, "cold": cold},
         "files": rows,
         "all_files": {
             "bytes": tot_b,
@@ -124,6 +158,10 @@ def main() -> None:
     s = out["all_files"]
     print(
         f"{'all shared ULogs':<32} {s['bytes']:>9} {s['quadid_s'] * 1e3:>10.2f} {s['pyulog_s'] * 1e3:>10.1f} {s['ratio']:>7.1f} {s['quadid_MB_s']:>7.0f}"
+    )
+    print(
+        f"disk read (plain Python f.read of the same files): warm {warm:.0f} MB/s, cold {cold:.0f} MB/s; "
+        f"quadid reads every topic at {s['quadid_MB_s']:.0f} MB/s"
     )
     t = out["three_topics"]
     print(

@@ -71,6 +71,7 @@ __all__ = [
     "rig_run",
     "simulate",
     "step_metrics",
+    "step_response",
     "thesis_arx10105",
     "vib_amplitude_spectrum",
     "vib_apply_sos",
@@ -304,6 +305,18 @@ def excitation_order(u: NDArray[np.float64], max_order: int | None = None) -> in
 def fit_percent(y: NDArray[np.float64], yhat: NDArray[np.float64], t0: int) -> float: ...
 def chi2_sf(x: float, dof: float) -> float: ...
 def norm_ppf(p: float) -> float: ...
+def step_response(
+    setpoints: Sequence[NDArray[np.float64]],
+    outputs: Sequence[NDArray[np.float64]],
+    ts: float,
+    window: int,
+    overlap: float,
+    taper: float,
+    response: int,
+    reg: float,
+    min_activity: float,
+    settle_band: float,
+) -> dict[str, Any]: ...
 
 # logs.rs
 def logs_read(

@@ -182,7 +182,7 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     return 0
 
 
-_VERB_MODULES = {"log": "logs"}
+_VERB_MODULES = {"log": "logs", "steps": "logs:steps_main"}
 
 
 def _delegate(module: str) -> Any:
@@ -190,8 +190,9 @@ def _delegate(module: str) -> Any:
         import importlib
 
         # The verb is singular ("quadid log FILE"); the capability module is quadid.logs.
-        mod = importlib.import_module(f"quadid.{_VERB_MODULES.get(module, module)}")
-        return int(mod.cli_main(list(args.rest)))
+        name, _, entry = _VERB_MODULES.get(module, module).partition(":")
+        mod = importlib.import_module(f"quadid.{name}")
+        return int(getattr(mod, entry or "cli_main")(list(args.rest)))
 
     return run
 
@@ -324,6 +325,7 @@ def build_parser() -> argparse.ArgumentParser:
         ("vibration", "vibration spectra, strength and balancing reports"),
         ("tune", "tune controllers on an identified model"),
         ("log", "summarise a flight log (format, duration, topics, damage) or export one topic as CSV"),
+        ("steps", "step response of a flight log's rate loop (rise time, overshoot, settling)"),
     ):
         v = sub.add_parser(verb, help=helptext, add_help=False, description=helptext + " (see 'quadid %s --help')" % verb)
         v.add_argument("rest", nargs=argparse.REMAINDER)
@@ -331,7 +333,7 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-_DELEGATED = ("vibration", "tune", "log")
+_DELEGATED = ("vibration", "tune", "log", "steps")
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:

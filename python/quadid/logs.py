@@ -42,7 +42,7 @@ import numpy as np
 from . import _core
 from ._arrays import positive
 from .data import IdData
-from .errors import DTypeError, InvalidParameterError, LogFormatError, ShapeError, TooShortError
+from .errors import DTypeError, InvalidParameterError, LogFormatError, ResourceLimitError, ShapeError, TooShortError
 
 __all__ = [
     "FlightLog",
@@ -58,6 +58,9 @@ __all__ = [
     "write_ulog",
     "rate_loop",
     "cli_main",
+    "StepResponse",
+    "step_response",
+    "steps_main",
 ]
 
 #: Names of the formats recognised from their content (the key is ``FlightLog.format``).
@@ -862,6 +865,302 @@ def rate_loop(
         f"output linear interpolation; split at gaps, dropouts" + (" and arming changes" if arm is not None else "")
     )
     return data
+
+
+# -- step response --------------------------------------------------------------------
+
+#: Largest step-response window accepted, in samples (the core's limit).
+MAX_STEP_WINDOW = 1 << 20
+
+
+def _fraction(value: Any, name: str, lo_open: bool, hi_open: bool) -> float:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise InvalidParameterError(f"{name} = {value!r}: must be a number")
+    v = float(value)
+    ok = math.isfinite(v) and (v > 0 if lo_open else v >= 0) and (v < 1 if hi_open else v <= 1)
+    if not ok:
+        lo, hi = "(" if lo_open else "[", ")" if hi_open else "]"
+        raise InvalidParameterError(f"{name} = {value!r}: must be a fraction in {lo}0, 1{hi}")
+    return v
+
+
+def _samples(seconds: Any, ts: float, name: str, lo: int) -> int:
+    s = positive(seconds, name)
+    n = s / ts
+    if n > MAX_STEP_WINDOW:
+        err = ResourceLimitError(
+            f"{name} = {seconds!r} s: {n:.3g} samples at {1 / ts:.6g} Hz, above the limit of {MAX_STEP_WINDOW}"
+        )
+        err.what, err.requested, err.limit = name, int(min(n, 2**62)), MAX_STEP_WINDOW
+        raise err
+    k = int(round(n))
+    if k < lo:
+        raise InvalidParameterError(f"{name} = {seconds!r} s: only {k} samples at {1 / ts:.6g} Hz, at least {lo} needed")
+    return k
+
+
+class StepResponse:
+    """Closed-loop step response estimated from ordinary flight data (:func:`step_response`).
+
+    ``t`` [s] and ``response``: the weighted mean unit-step response of the usable windows,
+    ``spread`` its weighted standard deviation; ``responses`` (one row per usable window) and
+    their ``weights``; ``windows``: every window as ``{experiment, start, t_start, activity,
+    used}``; ``n_windows`` (usable) and ``n_windows_total``; ``final_value`` (mean of the last
+    fifth of the response), ``peak``, ``peak_time``, ``rise_time`` (10-90 % of the final value,
+    s), ``overshoot`` (% of the final value), ``settling_time`` (s, within ``settle_band`` of the
+    final value); metrics that are not defined (a final value <= 0, a level never reached, not
+    settled within the response) are ``None``. ``options``, ``axis``, ``sources``, ``method``.
+    """
+
+    def __init__(self, d: Mapping[str, Any]) -> None:
+        self.ts = float(d["ts"])
+        self.response = np.asarray(d["response"], dtype=np.float64)
+        self.t = self.ts * np.arange(self.response.size)
+        self.spread = np.asarray(d["spread"], dtype=np.float64)
+        self.responses = np.asarray(d["responses"], dtype=np.float64).reshape(-1, self.response.size)
+        self.weights = np.asarray(d["weights"], dtype=np.float64)
+        self.windows: List[Dict[str, Any]] = [dict(w) for w in d["windows"]]
+        self.n_windows = int(self.responses.shape[0])
+        self.n_windows_total = len(self.windows)
+        self.final_value = float(d["final_value"])
+        self.peak = float(d["peak"])
+        self.peak_time = float(d["peak_time"])
+        self.rise_time: Optional[float] = None if d.get("rise_time") is None else float(d["rise_time"])
+        self.overshoot: Optional[float] = None if d.get("overshoot") is None else float(d["overshoot"])
+        self.settling_time: Optional[float] = None if d.get("settling_time") is None else float(d["settling_time"])
+        self.options: Dict[str, Any] = dict(d.get("options") or {})
+        self.axis: Optional[str] = d.get("axis")
+        self.sources: Dict[str, Any] = dict(d.get("sources") or {})
+        self.method: str = str(d.get("method", ""))
+        for a in (self.response, self.t, self.spread, self.responses, self.weights):
+            a.setflags(write=False)
+
+    def metrics(self) -> Dict[str, Any]:
+        """Rise time, overshoot, settling time, final value, peak and window counts as plain data."""
+        return {
+            "axis": self.axis,
+            "rise_time": self.rise_time,
+            "overshoot": self.overshoot,
+            "settling_time": self.settling_time,
+            "final_value": self.final_value,
+            "peak": self.peak,
+            "peak_time": self.peak_time,
+            "n_windows": self.n_windows,
+            "n_windows_total": self.n_windows_total,
+        }
+
+    def summary(self) -> str:
+        def ms(v: Optional[float]) -> str:
+            return "n/a" if v is None else f"{1e3 * v:.1f} ms"
+
+        ov = "n/a" if self.overshoot is None else f"{self.overshoot:.1f} %"
+        return "\n".join(
+            [
+                f"step response{'' if self.axis is None else ' (' + self.axis + ')'}: "
+                f"{self.n_windows} of {self.n_windows_total} windows used",
+                f"  rise time (10-90 %): {ms(self.rise_time)}",
+                f"  overshoot:           {ov}",
+                f"  settling time ({100 * float(self.options.get('settle_band', 0.02)):g} %): {ms(self.settling_time)}",
+                f"  final value:         {self.final_value:.3f}",
+                f"  peak:                {self.peak:.3f} at {ms(self.peak_time)}",
+            ]
+        )
+
+    def __repr__(self) -> str:
+        return f"<StepResponse {self.axis} windows={self.n_windows}/{self.n_windows_total} final={self.final_value:.3f}>"
+
+    def to_dict(self) -> Dict[str, Any]:
+        return {
+            "schema": "quadid/1",
+            "kind": "step_response",
+            "ts": self.ts,
+            "response": self.response.tolist(),
+            "spread": self.spread.tolist(),
+            "responses": self.responses.tolist(),
+            "weights": self.weights.tolist(),
+            "windows": [dict(w) for w in self.windows],
+            "final_value": self.final_value,
+            "peak": self.peak,
+            "peak_time": self.peak_time,
+            "rise_time": self.rise_time,
+            "overshoot": self.overshoot,
+            "settling_time": self.settling_time,
+            "options": dict(self.options),
+            "axis": self.axis,
+            "sources": dict(self.sources),
+            "method": self.method,
+        }
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> "StepResponse":
+        if not isinstance(d, Mapping) or d.get("kind") != "step_response":
+            raise InvalidParameterError("StepResponse.from_dict: expected a dict of kind 'step_response'")
+        try:
+            out = cls(d)
+            n = out.response.size
+            if n < 2 or out.spread.shape != (n,) or out.weights.shape != (out.n_windows,) or not (out.ts > 0):
+                raise ValueError("inconsistent shapes")
+            if not all(np.all(np.isfinite(a)) for a in (out.response, out.spread, out.responses, out.weights)):
+                raise ValueError("non-finite values")
+            return out
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
+            raise InvalidParameterError(
+                f"StepResponse.from_dict: malformed document ({type(exc).__name__}: {exc})"[:300]
+            ) from None
+
+
+def step_response(
+    log: Any,
+    axis: str = "roll",
+    *,
+    window: float = 1.0,
+    overlap: float = 0.5,
+    taper: float = 1.0,
+    response: float = 0.5,
+    reg: float = 1e-3,
+    min_activity: float = 0.05,
+    settle_band: float = 0.02,
+    rate: Optional[float] = None,
+    armed_only: bool = True,
+) -> StepResponse:
+    """Closed-loop step response setpoint -> measured rate of one axis from an ordinary flight.
+
+    ``log``: a :class:`FlightLog` (its rate loop is taken from :func:`rate_loop` with
+    ``setpoint=True``: every flight stack with a preset works; ``rate`` and ``armed_only`` go
+    there), or an :class:`~quadid.IdData` whose output is the measured rate and whose LAST input
+    is the setpoint (what ``rate_loop(..., setpoint=True)`` returns). Each experiment (span
+    without gaps) is analysed separately; no window crosses a gap.
+
+    Method (numerics in ``quadcore::ident::steps``): windows of ``window`` seconds starting
+    every ``(1 - overlap) window`` seconds; setpoint and rate of a window multiplied by a Tukey
+    taper (``taper`` 0: rectangular, 1: Hann), zero-padded to a power of two >= twice the
+    window, and deconvolved in the frequency domain with a Tikhonov regulariser:
+    ``H = Z X* / (|X|^2 + reg mean|X|^2)``; the impulse response ``h = IFFT(H)`` is summed into
+    the step response over the first ``response`` seconds. A window is usable when the standard
+    deviation of its setpoint is > 0 and >= ``min_activity`` (setpoint units: rad/s from
+    :func:`rate_loop`; the default 0.05 rad/s, about 3 deg/s, leaves out hover with the sticks
+    still, where the rate is mostly noise); usable windows are weighted by that standard
+    deviation, the mean response is their weighted mean and ``spread`` the weighted standard
+    deviation. Deterministic: no random numbers, no seed; the same data gives the same numbers.
+
+    Raises :class:`TooShortError` when no experiment is one window long or no window is
+    usable, :class:`InvalidParameterError` for options out of range (``response`` must not
+    exceed ``window``), :class:`ResourceLimitError` for windows above 2**20 samples.
+    """
+    overlap = _fraction(overlap, "overlap", lo_open=False, hi_open=True)
+    taper = _fraction(taper, "taper", lo_open=False, hi_open=False)
+    settle_band = _fraction(settle_band, "settle_band", lo_open=True, hi_open=True)
+    reg = positive(reg, "reg")
+    if isinstance(min_activity, (bool, np.bool_)) or not isinstance(min_activity, (int, float, np.integer, np.floating)):
+        raise InvalidParameterError(f"min_activity = {min_activity!r}: must be a number >= 0")
+    min_act = float(min_activity)
+    if not (math.isfinite(min_act) and min_act >= 0):
+        raise InvalidParameterError(f"min_activity = {min_activity!r}: must be finite and >= 0")
+    if isinstance(log, FlightLog):
+        data = rate_loop(log, axis=axis, rate=rate, armed_only=armed_only, setpoint=True)
+        sources = dict(getattr(data, "sources", {}) or {})
+    elif isinstance(log, IdData):
+        if rate is not None:
+            raise InvalidParameterError("rate: only for a FlightLog (IdData already has its sample time)")
+        if not isinstance(axis, str):
+            raise InvalidParameterError(f"axis: expected a name, got {axis!r}")
+        data = log
+        sources = {"output": data.output_names[0], "setpoint": data.input_names[-1]}
+    else:
+        raise InvalidParameterError(f"log: expected a FlightLog (qi.logs.open) or an IdData, got {type(log).__name__}")
+    ts = float(data.ts)
+    nw = _samples(window, ts, "window", 16)
+    nr = _samples(response, ts, "response", 2)
+    if nr > nw:
+        raise InvalidParameterError(f"response = {response!r} s is longer than window = {window!r} s")
+    exps = data.experiments() if data.n_experiments > 1 else [data]
+    sps = [np.ascontiguousarray(e.u[:, -1], dtype=np.float64) for e in exps]
+    ys = [np.ascontiguousarray(e.y, dtype=np.float64) for e in exps]
+    raw = _core.step_response(sps, ys, ts, nw, overlap, taper, nr, reg, min_act, settle_band)
+    t0 = [float(e.t_start) for e in exps]
+    windows = [
+        {"experiment": int(r), "start": int(s), "t_start": t0[int(r)] + int(s) * ts, "activity": float(a), "used": bool(u)}
+        for r, s, a, u in raw["windows"]
+    ]
+    opts = {
+        "window": nw * ts,
+        "window_samples": nw,
+        "hop_samples": int(raw["hop"]),
+        "overlap": overlap,
+        "taper": taper,
+        "response": nr * ts,
+        "reg": reg,
+        "min_activity": min_act,
+        "settle_band": settle_band,
+    }
+    method = (
+        f"windows of {nw} samples every {int(raw['hop'])}, Tukey taper {taper:g}, FFT deconvolution with Tikhonov "
+        f"regulariser {reg:g} x mean input power, step = cumulative sum of the impulse response; windows with setpoint "
+        f"sd >= {min_act:g} used, weighted by that sd"
+    )
+    return StepResponse(
+        {
+            "ts": ts,
+            "response": raw["mean"],
+            "spread": raw["spread"],
+            "responses": raw["responses"],
+            "weights": raw["weights"],
+            "windows": windows,
+            "final_value": raw["final_value"],
+            "peak": raw["peak"],
+            "peak_time": raw["peak_time"],
+            "rise_time": raw["rise_time"],
+            "overshoot": raw["overshoot"],
+            "settling_time": raw["settling_time"],
+            "options": opts,
+            "axis": axis,
+            "sources": sources,
+            "method": method,
+        }
+    )
+
+
+def _steps_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="quadid steps", description="Step response of one axis of a flight log's rate loop.")
+    p.add_argument("file", help="the log file (format recognised from its content)")
+    p.add_argument("--axis", default="roll", choices=sorted(_AXES), help="axis (default roll)")
+    p.add_argument("--window", type=float, default=1.0, help="window length in seconds (default 1)")
+    p.add_argument("--response", type=float, default=0.5, help="response length in seconds (default 0.5)")
+    p.add_argument(
+        "--min-activity", type=float, default=0.05, help="smallest setpoint sd of a usable window (default 0.05 rad/s)"
+    )
+    p.add_argument("--json", action="store_true", help="print the metrics and the mean response as JSON")
+    return p
+
+
+def steps_main(argv: Optional[Sequence[str]] = None) -> int:
+    """``quadid steps FILE [--axis roll|pitch|yaw] [--window S] [--response S] [--json]``: rise
+    time, overshoot, settling time and windows of the rate loop's step response; exit 2 with one
+    line on stderr for a file it cannot read or a log without usable rate-loop data."""
+    import json
+
+    if argv is None:
+        argv = sys.argv[1:]
+    if isinstance(argv, (str, bytes)) or not isinstance(argv, (list, tuple)) or not all(isinstance(a, str) for a in argv):
+        raise InvalidParameterError(f"argv: expected a list of str arguments, got {argv!r}"[:200])
+    try:
+        args = _steps_parser().parse_args(list(argv))
+    except SystemExit as exc:  # --help (0) or a usage error (2, reported by argparse)
+        return int(exc.code or 0) if isinstance(exc.code, int) or exc.code is None else 2
+    try:
+        log = open(args.file)
+        res = step_response(log, args.axis, window=args.window, response=args.response, min_activity=args.min_activity)
+    except (LogFormatError, InvalidParameterError, ShapeError, TooShortError, ResourceLimitError) as exc:
+        print(f"quadid steps: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 2
+    if args.json:
+        out = res.metrics()
+        out.update({"path": args.file, "t": res.t.tolist(), "response": res.response.tolist(), "spread": res.spread.tolist()})
+        print(json.dumps(out))
+        return 0
+    print(f"{args.file}: {log.format_name}")
+    print(res.summary())
+    return 0
 
 
 # -- command line -----------------------------------------------------------------------

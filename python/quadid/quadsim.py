@@ -65,6 +65,9 @@ __all__ = [
     "VIBRATION_BEFORE",
     "VIBRATION_AFTER",
     "LIMITS",
+    "write_ulog",
+    "rate_setpoint_excitation",
+    "TORQUE_SCALE_US",
 ]
 
 
@@ -374,6 +377,10 @@ class SimRun(Experiment):
     ``rate``/``rate_raw`` [deg/s], ``rate_sp``, ``c2``, ``u`` [us], ``excitation``, ``throttle``,
     ``z_est``. ``truth`` holds the parameters."""
 
+    def to_ulog(self, path: Union[str, "os.PathLike[str]"], **kwargs: Any) -> str:
+        """Writes this run as a PX4 ULog: see :func:`write_ulog`."""
+        return write_ulog(self, path, **kwargs)
+
 
 def simulate(
     duration: float,
@@ -459,7 +466,8 @@ def simulate(
         seed=_uint(seed, "seed"),
     )
     return SimRun(
-        {"kind": "simulation", "data": raw, "truth": p.to_dict(), "seed": seed}, {"duration": duration, "mount": mount, "dt": dt}
+        {"kind": "simulation", "data": raw, "truth": p.to_dict(), "seed": seed},
+        {"duration": duration, "mount": mount, "dt": dt, "gains": _gains(THESIS_FLOWN_GAINS if gains is None else gains)},
     )
 
 
@@ -732,3 +740,143 @@ try:  # let qi.load rebuild saved experiments
     _register_kind("quad_params", QuadParams.from_dict)
 except ImportError:  # pragma: no cover
     pass
+
+
+# -- flights as PX4 ULog -----------------------------------------------------------------
+
+#: Normalisation of the rate controllers' outputs into PX4's torque setpoint [-1, 1]: the rate
+#: PID output limit of the flight software (THESIS saturation, microseconds of PWM).
+TORQUE_SCALE_US = 400.0
+#: Standard gravity used to convert the accelerometer from g to m/s^2 (PX4 logs m/s^2).
+G0 = 9.80665
+_FRD = np.array([1.0, -1.0, -1.0])  # FLU <-> FRD (and NWU <-> NED): y and z negated
+
+
+def rate_setpoint_excitation(setpoint: Any, gains: Any = None, ts: float = 0.004) -> np.ndarray:
+    """The excitation (ticks, 3) [us] that makes the cascade fly the rate ``setpoint`` (ticks, 3)
+    [deg/s] when its angle loop is off (``c1_kp = 0``, so the flight software's own rate
+    set-point is 0).
+
+    The simulator's flight software has no rate-setpoint input (it flies angles). Its rate PID
+    is linear while unsaturated, ``C2(sp - rate) = C2(sp) - C2(rate)``, so adding
+    ``C2(sp)`` at the rate controller's output (where :func:`simulate` adds ``excitation``)
+    gives exactly the plant input of a rate-mode flight with set-point ``sp``. ``C2`` is the
+    flight software's discrete PID: ``kp e(t) + ki ts sum_{j<=t} e(j) + kd (e(t) - e(t-1)) / ts``
+    (no difference at the first tick, no derivative filter). The equality holds while the PID
+    output stays inside its limit (400 us) and ``fsw`` leaves ``d_cutoff_hz`` unset. ``gains``:
+    (3, 4) ``[c1_kp, c2_kp, c2_ki, c2_kd]`` per axis (only the C2 columns are used; default
+    :data:`THESIS_FLOWN_GAINS`).
+    """
+    sp = as_float_array(setpoint, "setpoint", ndim=2)
+    if sp.shape[1] != 3 or sp.shape[0] < 1:
+        raise ShapeError(f"setpoint: expected shape (ticks, 3) [deg/s], got {sp.shape}")
+    g = np.asarray(_gains(THESIS_FLOWN_GAINS if gains is None else gains))
+    ts = positive(ts, "ts")
+    de = np.vstack([np.zeros((1, 3)), np.diff(sp, axis=0)])
+    return g[:, 1] * sp + g[:, 2] * ts * np.cumsum(sp, axis=0) + g[:, 3] / ts * de
+
+
+def _euler_quat(roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    """Quaternions (w, x, y, z) of ZYX Euler angles [rad]."""
+    cr, sr = np.cos(roll / 2), np.sin(roll / 2)
+    cp, sp = np.cos(pitch / 2), np.sin(pitch / 2)
+    cy, sy = np.cos(yaw / 2), np.sin(yaw / 2)
+    return np.column_stack(
+        [cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy]
+    )
+
+
+def write_ulog(
+    run: "SimRun",
+    path: Union[str, "os.PathLike[str]"],
+    *,
+    rate_setpoint: Any = None,
+    gains: Any = None,
+    torque_scale: float = TORQUE_SCALE_US,
+    control_ts: float = 0.004,
+) -> str:
+    """Writes a closed-loop :func:`simulate` run as a PX4 ULog (atomically) and returns the path.
+
+    Topics (timestamps: the run's time in microseconds since boot, ``round(t 1e6)``; vectors in
+    PX4's FRD body frame, FLU y and z negated; attitude from NED to FRD):
+
+    - ``vehicle_angular_velocity.xyz`` [rad/s]: the filtered rate the rate loop used (``rate``),
+      one record per control tick; ``timestamp_sample`` equal to ``timestamp``;
+    - ``vehicle_rates_setpoint.roll/pitch/yaw`` [rad/s]: ``rate_setpoint`` (ticks, 3) [deg/s]
+      when given (the set-point flown through :func:`rate_setpoint_excitation`), else the
+      flight software's ``rate_sp``; ``thrust_body[2]`` = -(throttle - 1000) / 1000;
+    - ``vehicle_torque_setpoint.xyz``: the plant input ``u`` (PID output + excitation) divided
+      by ``torque_scale`` (the PID's output limit, 400 us), so [-1, 1] as PX4 normalises it;
+    - ``vehicle_attitude.q`` (w, x, y, z): the flight software's estimated angles;
+    - ``sensor_combined.gyro_rad`` [rad/s] and ``accelerometer_m_s2`` (specific force times
+      9.80665) from the raw sensors, one record per sensor sample;
+    - ``actuator_motors.control[0..3]`` = (pwm - 1000) / 1000 in the simulator's rotor order;
+    - ``actuator_armed.armed`` = 1 from the first record.
+
+    Floats are stored as float32, as PX4 logs them. Parameters: ``MC_ROLL_P`` ... (angle P,
+    1/s) and ``MC_ROLLRATE_P/I/D`` ... in PX4's units (torque setpoint per rad/s: the thesis
+    gains x 180/pi / ``torque_scale``), ``IMU_GYRO_CUTOFF`` (45 Hz); info ``sys_name``,
+    ``ver_hw``, ``sim_seed``, ``sim_mount``. ``gains`` default: the run's (or the flown) gains.
+    """
+    from .logs import write_ulog as _write
+
+    if not isinstance(run, SimRun):
+        raise InvalidParameterError(f"run: expected a SimRun (qi.quadsim.simulate), got {type(run).__name__}")
+    if "rate" not in run.data or "u" not in run.data:
+        raise InvalidParameterError("run: an open-loop run has no flight software to log; simulate in closed loop")
+    scale = positive(torque_scale, "torque_scale")
+    cts = positive(control_ts, "control_ts")
+    t = np.asarray(run.data["t"], dtype=np.float64)
+    if t.ndim != 1 or t.size < 2:
+        raise ShapeError("run: expected at least 2 recorded samples")
+    ts_us = np.round(t * 1e6).astype(np.uint64)
+    k = t / cts
+    tick = np.abs(k - np.round(k)) < 1e-6
+    n_ticks = int(np.count_nonzero(tick))
+    tk = ts_us[tick]
+
+    def frd(name: str, factor: float = 1.0) -> np.ndarray:
+        return (np.asarray(run.data[name], dtype=np.float64) * factor * _FRD).astype(np.float32)
+
+    d2r = math.pi / 180.0
+    if rate_setpoint is None:
+        sp = np.asarray(run.data["rate_sp"], dtype=np.float64)[tick]
+    else:
+        sp = as_float_array(rate_setpoint, "rate_setpoint", ndim=2)
+        if sp.shape != (n_ticks, 3):
+            raise ShapeError(f"rate_setpoint: expected shape ({n_ticks}, 3) [deg/s] (one row per control tick), got {sp.shape}")
+    sp_frd = (sp * d2r * _FRD).astype(np.float32)
+    thr = np.asarray(run.data["throttle"], dtype=np.float64).reshape(-1)[tick]
+    ang = np.asarray(run.data["angle_est"], dtype=np.float64)[tick] * d2r
+    q = _euler_quat(ang[:, 0], -ang[:, 1], -ang[:, 2]).astype(np.float32)
+    pwm = np.asarray(run.data["pwm"], dtype=np.float64)[tick]
+    g = np.asarray(_gains(run.options.get("gains", THESIS_FLOWN_GAINS) if gains is None else gains))
+    topics: Dict[Any, Dict[str, Any]] = {
+        "vehicle_angular_velocity": {"timestamp_sample": tk, "xyz": frd("rate", d2r)[tick]},
+        "vehicle_rates_setpoint": {
+            "roll": sp_frd[:, 0],
+            "pitch": sp_frd[:, 1],
+            "yaw": sp_frd[:, 2],
+            "thrust_body": np.column_stack([np.zeros(n_ticks), np.zeros(n_ticks), -(thr - 1000.0) / 1000.0]).astype(np.float32),
+        },
+        "vehicle_torque_setpoint": {"timestamp_sample": tk, "xyz": frd("u", 1.0 / scale)[tick]},
+        "vehicle_attitude": {"timestamp_sample": tk, "q": q},
+        "sensor_combined": {"gyro_rad": frd("gyro"), "accelerometer_m_s2": frd("acc", G0)},
+        "actuator_motors": {"timestamp_sample": tk, "control": np.clip((pwm - 1000.0) / 1000.0, 0.0, 1.0).astype(np.float32)},
+        "actuator_armed": {"armed": np.ones(1, dtype=bool)},
+    }
+    stamps: Dict[Any, Any] = {name: tk for name in topics}
+    stamps["sensor_combined"] = ts_us
+    stamps["actuator_armed"] = ts_us[:1]
+    params: Dict[str, Any] = {"IMU_GYRO_CUTOFF": 45.0}
+    for i, ax in enumerate(("ROLL", "PITCH", "YAW")):
+        params[f"MC_{ax}_P"] = float(g[i, 0])
+        for j, term in ((1, "P"), (2, "I"), (3, "D")):
+            params[f"MC_{ax}RATE_{term}"] = float(g[i, j] / d2r / scale)
+    info = {
+        "sys_name": "quadid quadsim",
+        "ver_hw": "QUADSIM",
+        "sim_seed": str(run.seed),
+        "sim_mount": str(run.options.get("mount", "")),
+    }
+    return str(_write(path, topics, stamps, parameters=params, info=info))

@@ -292,5 +292,56 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(fit_percent, m)?)?;
     m.add_function(wrap_pyfunction!(chi2_sf, m)?)?;
     m.add_function(wrap_pyfunction!(norm_ppf, m)?)?;
+    m.add_function(wrap_pyfunction!(step_response, m)?)?;
     Ok(())
+}
+
+// -- step responses (quadcore::ident::steps) --------------------------------------------
+
+/// Closed-loop step response setpoint -> output over overlapping windows of the records
+/// `setpoints[r]`, `outputs[r]` (see `quadcore::ident::steps`).
+#[pyfunction]
+#[pyo3(signature = (setpoints, outputs, ts, window, overlap, taper, response, reg, min_activity, settle_band))]
+#[allow(clippy::too_many_arguments)]
+fn step_response<'py>(
+    py: Python<'py>,
+    setpoints: Vec<PyReadonlyArray1<'py, f64>>,
+    outputs: Vec<PyReadonlyArray1<'py, f64>>,
+    ts: f64,
+    window: usize,
+    overlap: f64,
+    taper: f64,
+    response: usize,
+    reg: f64,
+    min_activity: f64,
+    settle_band: f64,
+) -> PyResult<Bound<'py, PyDict>> {
+    use quadcore::ident::steps::{step_response as run, StepOptions};
+    let sps: Vec<Cow<'_, [f64]>> = setpoints.iter().map(slice1).collect();
+    let outs: Vec<Cow<'_, [f64]>> = outputs.iter().map(slice1).collect();
+    let opts = StepOptions { window, overlap, taper, response, reg, min_activity, settle_band };
+    let res = {
+        let sp: Vec<&[f64]> = sps.iter().map(|c| c.as_ref()).collect();
+        let ou: Vec<&[f64]> = outs.iter().map(|c| c.as_ref()).collect();
+        guarded(py, || run(&sp, &ou, ts, &opts))?
+    };
+    let d = PyDict::new(py);
+    d.set_item("ts", res.ts)?;
+    d.set_item("mean", arr1(py, res.mean.clone()))?;
+    d.set_item("spread", arr1(py, res.spread.clone()))?;
+    d.set_item("responses", arr2_rows(py, &res.responses))?;
+    d.set_item("weights", arr1(py, res.weights.clone()))?;
+    let wl = PyList::empty(py);
+    for w in &res.windows {
+        wl.append((w.record, w.start, w.activity, w.used))?;
+    }
+    d.set_item("windows", wl)?;
+    d.set_item("final_value", res.final_value)?;
+    d.set_item("peak", res.peak)?;
+    d.set_item("peak_time", res.peak_time)?;
+    d.set_item("rise_time", res.rise_time)?;
+    d.set_item("overshoot", res.overshoot)?;
+    d.set_item("settling_time", res.settling_time)?;
+    d.set_item("hop", res.options.hop())?;
+    Ok(d)
 }

@@ -21,6 +21,7 @@ pub mod iv;
 pub mod prbs;
 pub mod resid;
 pub mod simulate;
+pub mod steps;
 pub mod sweep;
 
 use nalgebra::DMatrix;
