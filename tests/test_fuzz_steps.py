@@ -55,7 +55,7 @@ def test_fuzz_matrix_over_step_response(flight, tmp_path):
                 "min_activity": 0.05,
                 "settle_band": 0.02,
             },
-            extra=[("window", 1e-3), ("response", 5.0), ("overlap", 0.999999), ("window", 1e6), ("axis", "yaw"), ("rate", 1e-3)],
+            extra=[("window", 1e-3), ("response", 5.0), ("overlap", 0.999999), ("window", 1e6), ("arg1", "yaw"), ("rate", 1e-3)],
         ),
         Entry(
             "step_response data",

@@ -11,6 +11,7 @@ import pytest
 
 import quadid as qi
 from quadid import logs, quadsim
+from test_steps import ref_metrics
 
 # Rate mode: the angle loop off (c1_kp = 0), the flown rate PID; the rate setpoint is flown
 # through quadsim.rate_setpoint_excitation (the flight software has no rate-setpoint input).
@@ -118,19 +119,23 @@ def test_rate_setpoint_route_is_the_rate_loop():
 def test_step_response_of_a_simulated_flight_is_the_true_closed_loop(flight, tmp_path):
     run, sp, path = flight
     res = logs.step_response(logs.open(path), "roll")
-    # Truth: the same aircraft and loop, ideal sensors, a 30 deg/s setpoint step at t = 0.
+    # Truth: the same aircraft and loop, ideal sensors, a 30 deg/s setpoint step at tick 25 (not
+    # at tick 0, where the PID takes no difference and the derivative kick of the step is lost).
     n = res.response.size
-    step = np.zeros((n + 50, 3))
-    step[:, 0] = 30.0
+    k0 = 25
+    step = np.zeros((k0 + n + 50, 3))
+    step[k0:, 0] = 30.0
     truth_run = fly(step, sensors={"ideal": True})
-    truth = np.asarray(truth_run.data["rate"])[:n, 0] / 30.0
+    truth = np.asarray(truth_run.data["rate"])[k0 : k0 + n, 0] / 30.0
     err = np.max(np.abs(res.response - truth))
     print(f"simulated flight: max |estimate - true step| = {err:.4f}; rise {res.rise_time}, overshoot {res.overshoot}")
-    assert err < 0.06
-    assert res.final_value == pytest.approx(truth[-n // 5 :].mean(), abs=0.03)
-    k = qi.logs.StepResponse  # metrics of the truth by the same definitions
-    assert isinstance(res, k)
-    assert res.n_windows >= 100
+    assert err < 0.04
+    tm = ref_metrics(truth, 0.004, 0.02)  # numpy metrics of the true response
+    print(f"truth: rise {tm['rise_time']}, overshoot {tm['overshoot']}, final {tm['final_value']}")
+    assert res.final_value == pytest.approx(tm["final_value"], abs=0.02)
+    assert res.rise_time == pytest.approx(tm["rise_time"], abs=0.004)
+    assert res.overshoot == pytest.approx(tm["overshoot"], abs=2.0)
+    assert res.n_windows == res.n_windows_total == 59  # 60 s in 2 s windows every 1 s
 
 
 def test_open_loop_run_is_refused(tmp_path):

@@ -145,7 +145,7 @@ def test_recovers_the_true_closed_loop_from_a_ulog(tmp_path):
     res = logs.step_response(logs.open(path), "roll", reg=1e-4)
     truth = true_step(res.response.size)
     # Noise-free: the only errors are the taper and the regulariser.
-    assert np.max(np.abs(res.response - truth)) < 0.02
+    assert np.max(np.abs(res.response - truth)) < 0.01
     tm = ref_metrics(truth, TS, 0.02)
     assert res.rise_time == pytest.approx(tm["rise_time"], abs=0.5 * TS)
     assert res.overshoot == pytest.approx(tm["overshoot"], abs=1.0)
@@ -159,8 +159,8 @@ def test_recovers_the_closed_loop_with_gyro_noise_and_a_gap(tmp_path):
     flight_ulog(path, n=30000, noise=0.05, gap=12000)
     res = logs.step_response(logs.open(path), "roll")
     truth = true_step(res.response.size)
-    # Gyro noise of 0.05 rad/s against setpoints of +-2 rad/s: within 0.05 of the unit step.
-    assert np.max(np.abs(res.response - truth)) < 0.05
+    # Gyro noise of 0.05 rad/s against setpoints of +-2 rad/s: within 0.03 of the unit step.
+    assert np.max(np.abs(res.response - truth)) < 0.03
     assert {w["experiment"] for w in res.windows} == {0, 1}
     # The spread shrinks where the response settles, it is not the noise floor everywhere.
     assert np.all(res.spread >= 0) and np.max(res.spread) < 0.5
@@ -211,7 +211,7 @@ def test_bad_options_are_refused(tmp_path):
         ({"taper": -0.1}, qi.errors.InvalidParameterError),
         ({"reg": 0.0}, qi.errors.InvalidParameterError),
         ({"window": 0.01}, qi.errors.InvalidParameterError),
-        ({"response": 2.0}, qi.errors.InvalidParameterError),
+        ({"response": 3.0}, qi.errors.InvalidParameterError),
         ({"window": 1e5}, qi.errors.ResourceLimitError),
         ({"min_activity": float("nan")}, qi.errors.InvalidParameterError),
         ({"settle_band": 1.0}, qi.errors.InvalidParameterError),

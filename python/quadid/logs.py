@@ -1013,7 +1013,7 @@ def step_response(
     log: Any,
     axis: str = "roll",
     *,
-    window: float = 1.0,
+    window: float = 2.0,
     overlap: float = 0.5,
     taper: float = 1.0,
     response: float = 0.5,
@@ -1077,7 +1077,7 @@ def step_response(
     sps = [np.ascontiguousarray(e.u[:, -1], dtype=np.float64) for e in exps]
     ys = [np.ascontiguousarray(e.y, dtype=np.float64) for e in exps]
     raw = _core.step_response(sps, ys, ts, nw, overlap, taper, nr, reg, min_act, settle_band)
-    t0 = [float(e.t_start) for e in exps]
+    t0 = [float(e.time[0]) for e in exps]
     windows = [
         {"experiment": int(r), "start": int(s), "t_start": t0[int(r)] + int(s) * ts, "activity": float(a), "used": bool(u)}
         for r, s, a, u in raw["windows"]
@@ -1120,11 +1120,20 @@ def step_response(
     )
 
 
+def _register_step_response() -> None:
+    from .io import register_kind
+
+    register_kind("step_response", StepResponse.from_dict)
+
+
+_register_step_response()
+
+
 def _steps_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="quadid steps", description="Step response of one axis of a flight log's rate loop.")
     p.add_argument("file", help="the log file (format recognised from its content)")
     p.add_argument("--axis", default="roll", choices=sorted(_AXES), help="axis (default roll)")
-    p.add_argument("--window", type=float, default=1.0, help="window length in seconds (default 1)")
+    p.add_argument("--window", type=float, default=2.0, help="window length in seconds (default 2)")
     p.add_argument("--response", type=float, default=0.5, help="response length in seconds (default 0.5)")
     p.add_argument(
         "--min-activity", type=float, default=0.05, help="smallest setpoint sd of a usable window (default 0.05 rad/s)"

@@ -803,7 +803,8 @@ def write_ulog(
     - ``vehicle_angular_velocity.xyz`` [rad/s]: the filtered rate the rate loop used (``rate``),
       one record per control tick; ``timestamp_sample`` equal to ``timestamp``;
     - ``vehicle_rates_setpoint.roll/pitch/yaw`` [rad/s]: ``rate_setpoint`` (ticks, 3) [deg/s]
-      when given (the set-point flown through :func:`rate_setpoint_excitation`), else the
+      when given (the set-point flown through :func:`rate_setpoint_excitation`; at most 1e6 deg/s
+      in magnitude), else the
       flight software's ``rate_sp``; ``thrust_body[2]`` = -(throttle - 1000) / 1000;
     - ``vehicle_torque_setpoint.xyz``: the plant input ``u`` (PID output + excitation) divided
       by ``torque_scale`` (the PID's output limit, 400 us), so [-1, 1] as PX4 normalises it;
@@ -842,7 +843,8 @@ def write_ulog(
     if rate_setpoint is None:
         sp = np.asarray(run.data["rate_sp"], dtype=np.float64)[tick]
     else:
-        sp = as_float_array(rate_setpoint, "rate_setpoint", ndim=2)
+        # Limit: |setpoint| <= 1e6 deg/s, far above any airframe and inside float32 once in rad/s.
+        sp = as_float_array(rate_setpoint, "rate_setpoint", ndim=2, max_abs=1e6)
         if sp.shape != (n_ticks, 3):
             raise ShapeError(f"rate_setpoint: expected shape ({n_ticks}, 3) [deg/s] (one row per control tick), got {sp.shape}")
     sp_frd = (sp * d2r * _FRD).astype(np.float32)

@@ -67,7 +67,7 @@ pub struct StepOptions {
 }
 
 impl StepOptions {
-    /// Defaults for a loop sampled every `ts` seconds: 1 s windows overlapping by half, Hann
+    /// Defaults for a loop sampled every `ts` seconds: 2 s windows overlapping by half, Hann
     /// taper, 0.5 s responses, `reg = 1e-3`, no activity floor, 2 % settling band.
     pub fn for_ts(ts: f64) -> StepOptions {
         let n = |s: f64| ((s / ts).round() as usize).max(16);
