@@ -60,6 +60,8 @@ def read_all(path, topics=None):
     every topic does)."""
     log = ql.open(path, topics=topics)
     for r in log.topic_info():
+        if topics is not None and r["name"] not in topics:
+            continue
         td = log[r["name"], r["instance"]]
         for k in td:
             td[k]

@@ -148,36 +148,51 @@ class TopicData(Mapping[str, np.ndarray]):
         #: every field of the record: (name, ULog type), decoded or not
         self.fields = list(fields)
         self.n_records = int(n_records)
+        # Columns are handed out read-only; the flag is set when a column is first asked for
+        # and the seconds column is computed then too, so a topic of which a script reads one
+        # field costs one column, not all of them.
         self._cols = dict(columns)
-        ts = self._cols.get("timestamp")
-        self._t = ts.astype(np.float64) * 1e-6 if ts is not None else np.zeros(0)
-        for a in self._cols.values():
+        self._ro: set = set()
+        self._t: Optional[np.ndarray] = None
+
+    def _col(self, key: str) -> np.ndarray:
+        a = self._cols[key]
+        if key not in self._ro:
             a.setflags(write=False)
-        self._t.setflags(write=False)
+            self._ro.add(key)
+        return a
 
     @property
     def t(self) -> np.ndarray:
         """Record times in seconds since boot."""
+        if self._t is None:
+            ts = self._cols.get("timestamp")
+            t = ts.astype(np.float64) * 1e-6 if ts is not None else np.zeros(0)
+            t.setflags(write=False)
+            self._t = t
         return self._t
 
     @property
     def timestamp(self) -> np.ndarray:
         """Record times in microseconds since boot."""
-        return self._cols.get("timestamp", np.zeros(0, dtype=np.uint64))
+        if "timestamp" in self._cols:
+            return self._col("timestamp")
+        return np.zeros(0, dtype=np.uint64)
 
     @property
     def rate(self) -> float:
         """Mean record rate in Hz over the topic's span (0 for fewer than 2 records)."""
-        if self._t.size < 2 or self._t[-1] <= self._t[0]:
+        t = self.t
+        if t.size < 2 or t[-1] <= t[0]:
             return 0.0
-        return float((self._t.size - 1) / (self._t[-1] - self._t[0]))
+        return float((t.size - 1) / (t[-1] - t[0]))
 
     def __getitem__(self, key: str) -> np.ndarray:
         if isinstance(key, str):
             if key in self._cols:
-                return self._cols[key]
+                return self._col(key)
             if key == "t":
-                return self._t
+                return self.t
         raise MissingTopicError(
             f"{self.name}[{self.instance}] has no decoded field {key!r}; fields: {', '.join(list(self)[:60])}", missing=key
         )
