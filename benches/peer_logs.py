@@ -68,6 +68,24 @@ def read_all(path, topics=None):
     return log
 
 
+def byte_share(path, topics):
+    """Fraction of the data-message bytes of ``path`` that belong to ``topics`` (walked here
+    from the message headers: 'A' maps a subscription id to its topic, 'D' carries the id)."""
+    b = open(path, "rb").read()
+    pos, subs, sel, tot = 16, {}, 0, 0
+    while pos + 3 <= len(b):
+        size = int.from_bytes(b[pos : pos + 2], "little")
+        kind = b[pos + 2]
+        body = b[pos + 3 : pos + 3 + size]
+        if kind == ord("A"):
+            subs[int.from_bytes(body[1:3], "little")] = body[3:].decode("latin-1")
+        elif kind == ord("D") and len(body) >= 2:
+            tot += size
+            sel += size if subs.get(int.from_bytes(body[0:2], "little")) in topics else 0
+        pos += 3 + size
+    return sel / tot if tot else 0.0
+
+
 def disk_read(files, repeats):
     """Plain-Python read throughput of ``files`` in MB/s: (warm, cold)."""
     total = sum(os.path.getsize(f) for f in files)
@@ -144,6 +162,7 @@ def main() -> None:
             "quadid_s": t3q,
             "quadid_all_s": allq,
             "quadid_fraction_of_all": t3q / allq,
+            "byte_share": byte_share(big, THREE),
             "pyulog_s": t3p,
             "pyulog_all_s": allp,
             "ratio": t3p / t3q,
@@ -167,7 +186,8 @@ def main() -> None:
     )
     t = out["three_topics"]
     print(
-        f"3 topics of {t['file']}: quadid {t['quadid_s'] * 1e3:.2f} ms ({100 * t['quadid_fraction_of_all']:.0f} % of all topics), "
+        f"3 topics of {t['file']} ({100 * t['byte_share']:.0f} % of its data bytes): quadid {t['quadid_s'] * 1e3:.2f} ms "
+        f"({100 * t['quadid_fraction_of_all']:.0f} % of all topics), "
         f"pyulog {t['pyulog_s'] * 1e3:.1f} ms (all: {t['pyulog_all_s'] * 1e3:.1f} ms), ratio {t['ratio']:.1f}"
     )
 

@@ -182,10 +182,11 @@ class TopicData(Mapping[str, np.ndarray]):
     @property
     def rate(self) -> float:
         """Mean record rate in Hz over the topic's span (0 for fewer than 2 records)."""
-        t = self.t
-        if t.size < 2 or t[-1] <= t[0]:
+        # From the integer timestamps [µs]: a summary of every topic builds no seconds column.
+        ts = self._cols.get("timestamp")
+        if ts is None or ts.size < 2 or ts[-1] <= ts[0]:
             return 0.0
-        return float((t.size - 1) / (t[-1] - t[0]))
+        return float((ts.size - 1) / ((int(ts[-1]) - int(ts[0])) * 1e-6))
 
     def __getitem__(self, key: str) -> np.ndarray:
         if isinstance(key, str):
