@@ -254,3 +254,43 @@ def test_rate_loop_names_missing_topics(shared_data):
     log = qi.logs.open(os.path.join(str(shared_data), "px4-ulog-robologs-fmuv5", "test.ulg"))
     with pytest.raises(logs.MissingTopicError, match="vehicle_torque_setpoint, actuator_controls_0"):
         qi.logs.rate_loop(log)
+
+
+def test_rate_loop_of_an_old_firmware_log_falls_back_and_is_swept(shared_data):
+    # sample.ulg (PX4 of 2016) has neither vehicle_angular_velocity nor vehicle_torque_setpoint:
+    # the preset takes sensor_combined.gyro_rad and actuator_controls_0. It is a disarmed bench
+    # log, so the armed-only default finds nothing; with armed_only=False the sweep runs on a
+    # vehicle moved by hand, which shows what the reader hands over, not a rate-loop model.
+    path = os.path.join(str(shared_data), "px4-ulog-pyulog-samples", "sample.ulg")
+    ref = pyulog.ULog(path)
+    log = qi.logs.open(path)
+    with pytest.raises(qi.TooShortError, match="while armed"):
+        qi.logs.rate_loop(log, axis="roll")
+    data = qi.logs.rate_loop(log, axis="roll", armed_only=False)
+    assert data.sources["input"] == "actuator_controls_0.control[0]"
+    assert data.sources["output"] == "sensor_combined.gyro_rad[0]"
+    med = [
+        np.median(np.diff(ref.get_dataset(t).data["timestamp"].astype(np.float64)))
+        for t in ("actuator_controls_0", "sensor_combined")
+    ]
+    assert data.ts == pytest.approx(max(med) * 1e-6, rel=1e-12)
+    # Dropouts (4 in this log, see test_upstream_oracle_of_sample_ulg) and gaps split the data.
+    assert data.n_experiments > 1
+    for k in range(data.n_experiments):
+        e = data.experiment(k)
+        s = float(data.start_timestamps[k])
+        u_ref = _independent_grid(ref, "actuator_controls_0", "control[0]", max(med), s, len(e), hold=True)
+        y_ref = _independent_grid(ref, "sensor_combined", "gyro_rad[0]", max(med), s, len(e), hold=False)
+        np.testing.assert_allclose(e.u[:, 0], u_ref, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(e.y, y_ref, rtol=0, atol=1e-12)
+    est, val = data.split(0.7)
+    sweep = qi.arx_sweep(est, val, na=range(1, 4), nb=range(1, 4), nk=range(0, 3))
+    m = sweep.best
+    fits = np.atleast_1d(qi.compare(m, val, horizon=1))
+    r = qi.resid(m, val)
+    print(
+        f"\nsample.ulg (bench, disarmed) roll: {data.n_experiments} experiments, {data.n_samples} samples at "
+        f"{1 / data.ts:.1f} Hz; best ARX na={m.na} nb={m.nb} nk={m.nk}; 1-step fit {np.round(fits, 1).tolist()} %; "
+        f"residuals white={r.white} independent={r.independent}"
+    )
+    assert np.all(np.isfinite(fits))
