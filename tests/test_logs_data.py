@@ -260,7 +260,8 @@ def test_rate_loop_of_an_old_firmware_log_falls_back_and_is_swept(shared_data):
     # sample.ulg (PX4 of 2016) has neither vehicle_angular_velocity nor vehicle_torque_setpoint:
     # the preset takes sensor_combined.gyro_rad and actuator_controls_0. It is a disarmed bench
     # log, so the armed-only default finds nothing; with armed_only=False the sweep runs on a
-    # vehicle moved by hand, which shows what the reader hands over, not a rate-loop model.
+    # vehicle at rest or moved by hand: the gyro is noise around a bias, and the strongly negative
+    # fits printed say so. It shows what the reader hands over, not a rate-loop model.
     path = os.path.join(str(shared_data), "px4-ulog-pyulog-samples", "sample.ulg")
     ref = pyulog.ULog(path)
     log = qi.logs.open(path)
