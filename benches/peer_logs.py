@@ -4,11 +4,15 @@ medians of repeated runs, reported as ratios (pyulog time / quadid time).
     python benches/peer_logs.py            # all comparisons
     python benches/peer_logs.py --quick    # fewer repeats
 
-- Every topic of every shared ULog: ``qi.logs.open(path)`` (Rust decode plus the numpy columns
-  handed to Python) against ``pyulog.ULog(path)``; both include reading the file from the page
-  cache.
+- Every topic of every shared ULog: ``qi.logs.open(path)`` followed by fetching every topic
+  instance and every one of its columns (Rust decode plus the numpy columns handed to Python,
+  which are built when first asked for) against ``pyulog.ULog(path)`` (which builds every
+  column); both include reading the file from the page cache.
 - 3 topics of the largest log against all of its topics (``topics=[...]``), for quadid and pyulog
-  (``message_name_filter_list``).
+  (``message_name_filter_list``), and quadid's 3-topic time as a fraction of its all-topic time.
+- The disk-read limit of this machine: plain Python ``f.read()`` of the same files, warm (page
+  cache) and cold (after ``posix_fadvise(DONTNEED)`` asked the kernel to drop the file's cached
+  pages; best effort, the kernel may keep some), in MB/s, beside the reader's MB/s.
 
 Both sides are checked to give the same columns before timing.
 
@@ -54,6 +58,54 @@ def median_time(fn, repeats):
     return float(np.median(ts))
 
 
+def read_all(path, topics=None):
+    """Opens the log and fetches every topic instance and every column (what a script reading
+    every topic does)."""
+    log = ql.open(path, topics=topics)
+    for r in log.topic_info():
+        if topics is not None and r["name"] not in topics:
+            continue
+        td = log[r["name"], r["instance"]]
+        for k in td:
+            td[k]
+    return log
+
+
+def byte_share(path, topics):
+    """Fraction of the data-message bytes of ``path`` that belong to ``topics`` (walked here
+    from the message headers: 'A' maps a subscription id to its topic, 'D' carries the id)."""
+    b = open(path, "rb").read()
+    pos, subs, sel, tot = 16, {}, 0, 0
+    while pos + 3 <= len(b):
+        size = int.from_bytes(b[pos : pos + 2], "little")
+        kind = b[pos + 2]
+        body = b[pos + 3 : pos + 3 + size]
+        if kind == ord("A"):
+            subs[int.from_bytes(body[1:3], "little")] = body[3:].decode("latin-1")
+        elif kind == ord("D") and len(body) >= 2:
+            tot += size
+            sel += size if subs.get(int.from_bytes(body[0:2], "little")) in topics else 0
+        pos += 3 + size
+    return sel / tot if tot else 0.0
+
+
+def disk_read(files, repeats):
+    """Plain-Python read throughput of ``files`` in MB/s: (warm, cold)."""
+    total = sum(os.path.getsize(f) for f in files)
+
+    def read(drop):
+        for f in files:
+            with open(f, "rb") as fh:
+                if drop and hasattr(os, "posix_fadvise"):
+                    os.posix_fadvise(fh.fileno(), 0, 0, os.POSIX_FADV_DONTNEED)
+                fh.read()
+
+    warm = median_time(lambda: read(False), repeats)
+    cold = median_time(lambda: read(True), repeats)
+    read(False)  # leave the files cached for the timings that follow
+    return total / warm / 1e6, total / cold / 1e6
+
+
 def same(path):
     ref = ULog(path)
     log = ql.open(path)
@@ -75,7 +127,7 @@ def main() -> None:
     tot_b = 0
     for f in files:
         same(f)
-        tq = median_time(lambda: ql.open(f), rep)
+        tq = median_time(lambda: read_all(f), rep)
         tp = median_time(lambda: ULog(f), rep)
         n = os.path.getsize(f)
         tot_q += tq
@@ -92,11 +144,13 @@ def main() -> None:
             }
         )
     big = max(files, key=os.path.getsize)
-    t3q = median_time(lambda: ql.open(big, topics=THREE), rep)
+    t3q = median_time(lambda: read_all(big, topics=THREE), rep)
     t3p = median_time(lambda: ULog(big, message_name_filter_list=THREE), rep)
     allq = next(r["quadid_s"] for r in rows if r["file"] == os.path.basename(big))
     allp = next(r["pyulog_s"] for r in rows if r["file"] == os.path.basename(big))
+    warm, cold = disk_read(files, rep)
     out = {
+        "disk_read_MB_s": {"warm": warm, "cold": cold},
         "files": rows,
         "all_files": {
             "bytes": tot_b,
@@ -111,6 +165,7 @@ def main() -> None:
             "quadid_s": t3q,
             "quadid_all_s": allq,
             "quadid_fraction_of_all": t3q / allq,
+            "byte_share": byte_share(big, THREE),
             "pyulog_s": t3p,
             "pyulog_all_s": allp,
             "ratio": t3p / t3q,
@@ -129,9 +184,14 @@ def main() -> None:
     print(
         f"{'all shared ULogs':<32} {s['bytes']:>9} {s['quadid_s'] * 1e3:>10.2f} {s['pyulog_s'] * 1e3:>10.1f} {s['ratio']:>7.1f} {s['quadid_MB_s']:>7.0f}"
     )
+    print(
+        f"disk read (plain Python f.read of the same files): warm {warm:.0f} MB/s, cold {cold:.0f} MB/s; "
+        f"quadid reads every topic at {s['quadid_MB_s']:.0f} MB/s"
+    )
     t = out["three_topics"]
     print(
-        f"3 topics of {t['file']}: quadid {t['quadid_s'] * 1e3:.2f} ms ({100 * t['quadid_fraction_of_all']:.0f} % of all topics), "
+        f"3 topics of {t['file']} ({100 * t['byte_share']:.0f} % of its data bytes): quadid {t['quadid_s'] * 1e3:.2f} ms "
+        f"({100 * t['quadid_fraction_of_all']:.0f} % of all topics), "
         f"pyulog {t['pyulog_s'] * 1e3:.1f} ms (all: {t['pyulog_all_s'] * 1e3:.1f} ms), ratio {t['ratio']:.1f}"
     )
     print_blackbox(out["blackbox"])

@@ -93,6 +93,7 @@ __all__ = [
     "rig_run",
     "simulate",
     "step_metrics",
+    "step_response",
     "thesis_arx10105",
     "vib_amplitude_spectrum",
     "vib_apply_sos",
@@ -399,6 +400,17 @@ def freq_reference(
     noverlap: int | None = None,
     nfft: int | None = None,
     detrend: str = "constant",
+def step_response(
+    setpoints: Sequence[NDArray[np.float64]],
+    outputs: Sequence[NDArray[np.float64]],
+    ts: float,
+    window: int,
+    overlap: float,
+    taper: float,
+    response: int,
+    reg: float,
+    min_activity: float,
+    settle_band: float,
 ) -> dict[str, Any]: ...
 
 # logs.rs

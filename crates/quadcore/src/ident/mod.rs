@@ -24,6 +24,7 @@ pub mod pem;
 pub mod prbs;
 pub mod resid;
 pub mod simulate;
+pub mod steps;
 pub mod sweep;
 
 use nalgebra::DMatrix;
