@@ -11,6 +11,11 @@ medians of repeated runs, reported as ratios (pyulog time / quadid time).
   (``message_name_filter_list``).
 
 Both sides are checked to give the same columns before timing.
+
+DataFlash: every message of a synthetic ``.bin`` written by ``qi.logs.write_dataflash`` and of
+the shared ArduPilot text logs, ``qi.logs.open`` against pymavlink's ``DFReader_binary`` /
+``DFReader_text`` reading every message (``recv_msg`` until the end; pymavlink's text reader
+fails on robert_lefebvre_octo_PM.log, which is timed for quadid only).
 """
 
 from __future__ import annotations
@@ -113,6 +118,7 @@ def main() -> None:
             "ratio": t3p / t3q,
         },
     }
+    out["dataflash"] = dataflash_rows(rep)
     if a.json:
         print(json.dumps(out, indent=1))
         return
@@ -130,6 +136,69 @@ def main() -> None:
         f"3 topics of {t['file']}: quadid {t['quadid_s'] * 1e3:.2f} ms ({100 * t['quadid_fraction_of_all']:.0f} % of all topics), "
         f"pyulog {t['pyulog_s'] * 1e3:.1f} ms (all: {t['pyulog_all_s'] * 1e3:.1f} ms), ratio {t['ratio']:.1f}"
     )
+
+    print(f"{'DataFlash file':<32} {'bytes':>9} {'quadid ms':>10} {'pymavlink ms':>12} {'ratio':>7} {'MB/s':>7}")
+    for r in out["dataflash"]:
+        pm = f"{r['pymavlink_s'] * 1e3:>12.1f}" if r["pymavlink_s"] is not None else f"{'fails':>12}"
+        ratio = f"{r['ratio']:>7.1f}" if r["ratio"] is not None else f"{'-':>7}"
+        print(f"{r['file']:<32} {r['bytes']:>9} {r['quadid_s'] * 1e3:>10.2f} {pm} {ratio} {r['quadid_MB_s']:>7.0f}")
+
+
+# -- ArduPilot DataFlash -----------------------------------------------------------------
+
+
+def _pymavlink_all(cls, path):
+    r = cls(path)
+    n = 0
+    while r.recv_msg() is not None:
+        n += 1
+    return n
+
+
+def dataflash_rows(rep):
+    import tempfile
+
+    from pymavlink import DFReader
+
+    rows = []
+    with tempfile.TemporaryDirectory() as d:
+        n = 100_000
+        t = 1000 + 2500 * np.arange(n, dtype=np.uint64)
+        v = np.linspace(-1, 1, n).astype(np.float32)
+        syn = os.path.join(d, "synthetic.bin")
+        ql.write_dataflash(
+            syn,
+            {
+                "RATE": {k: v for k in ("RDes", "R", "ROut", "PDes", "P", "POut", "YDes", "Y", "YOut")},
+                "IMU": {"I": np.zeros(n, np.uint8), **{k: v for k in ("GyrX", "GyrY", "GyrZ", "AccX", "AccY", "AccZ")}},
+                "ATT": {"Roll": np.linspace(-30, 30, n), "Lat": np.full(n, 44.0290459)},
+            },
+            t,
+            formats={"ATT": {"Roll": "c", "Lat": "L"}},
+        )
+        files = [(syn, DFReader.DFReader_binary)]
+        files += [(f, DFReader.DFReader_text) for f in sorted(glob.glob(str(data_dir() / "ardupilot-text-logs-*" / "*.log")))]
+        for f, cls in files:
+            log = ql.open(f)
+            tq = median_time(lambda: ql.open(f), rep)
+            try:
+                n_ref = _pymavlink_all(cls, f)
+                assert n_ref == sum(log[k].n_records for k in log.topics()), (f, n_ref)
+                tp = median_time(lambda: _pymavlink_all(cls, f), max(1, rep // 2))
+            except TypeError:
+                tp = None
+            size = os.path.getsize(f)
+            rows.append(
+                {
+                    "file": os.path.basename(f),
+                    "bytes": size,
+                    "quadid_s": tq,
+                    "pymavlink_s": tp,
+                    "ratio": tp / tq if tp is not None else None,
+                    "quadid_MB_s": size / tq / 1e6,
+                }
+            )
+    return rows
 
 
 if __name__ == "__main__":

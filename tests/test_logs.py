@@ -146,11 +146,12 @@ def test_unknown_message_type_is_skipped_without_damage(tmp_path):
     assert log["vehicle_angular_velocity"].n_records == 50
 
 
-def test_dataflash_and_blackbox_are_recognised_and_refused(tmp_path):
+def test_dataflash_is_read_and_blackbox_recognised_and_refused(tmp_path):
     bin_ = tmp_path / "a.bin"
     bin_.write_bytes(bytes([0xA3, 0x95, 0x80, 0x80, 89]) + bytes(100))
-    with pytest.raises(qi.LogFormatError, match="ArduPilot DataFlash"):
-        qi.logs.open(bin_)
+    df = qi.logs.open(bin_)  # a FMT without a name, then zeros: read as damaged, nothing decoded
+    assert df.format == "dataflash" and not df.complete and df.topics() == []
+    assert "FMT message skipped" in df.damage[0].reason and df.damage[-1].end == 105
     bb = tmp_path / "a.txt"
     bb.write_bytes(b"H Product:Blackbox flight data recorder by Nicholas Sherlock\nH Data version:2\n")
     with pytest.raises(qi.LogFormatError, match="Betaflight blackbox"):

@@ -192,8 +192,7 @@ def test_not_a_log_and_other_formats_are_named(shared_data, tmp_path):
     with pytest.raises(qi.LogFormatError, match="Betaflight blackbox log, but its reader is not available yet"):
         qi.logs.open(bfl)
     apm = os.path.join(str(shared_data), "ardupilot-text-logs-loganalyzer", "underpowered.log")
-    with pytest.raises(qi.LogFormatError, match="ArduPilot DataFlash log, but its reader is not available yet"):
-        qi.logs.open(apm)
+    assert qi.logs.open(apm).format == "dataflash_text"
     assert qi.logs.detect(apm) == "dataflash_text" and qi.logs.detect(bfl) == "blackbox"
 
 

@@ -1,5 +1,7 @@
 //! Throughput of the flight-log readers in MB/s: every shared PX4 ULog read in full, a
-//! selection of 3 topics, and a synthetic 20 MB ULog written by the writer (always available).
+//! selection of 3 topics, and a synthetic 20 MB ULog written by the writer (always available);
+//! ArduPilot DataFlash: a synthetic `.bin` from the writer (all messages, one message) and the
+//! shared text logs.
 //!
 //! The shared logs are looked up in `$QUADID_SHARED_DATA`, then in `../shared/data` beside the
 //! repository; without them only the synthetic log runs.
@@ -73,5 +75,64 @@ fn bench_logs(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench_logs);
+// -- ArduPilot DataFlash ------------------------------------------------------------------
+
+fn shared_dataflash_text() -> Vec<PathBuf> {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let mut cands: Vec<PathBuf> = std::env::var_os("QUADID_SHARED_DATA").map(PathBuf::from).into_iter().collect();
+    cands.push(root.join("../../shared/data"));
+    for c in cands {
+        if let Ok(rd) = std::fs::read_dir(c.join("ardupilot-text-logs-loganalyzer")) {
+            let mut out: Vec<PathBuf> = rd.flatten().map(|e| e.path()).filter(|p| p.extension().is_some_and(|x| x == "log")).collect();
+            if !out.is_empty() {
+                out.sort();
+                return out;
+            }
+        }
+    }
+    Vec::new()
+}
+
+/// A 400 Hz flight of `n` RATE records, IMU at the same rate and ATT at a quarter of it.
+fn synthetic_dataflash(n: usize) -> Vec<u8> {
+    use quadcore::logs::dataflash_writer::{DataFlashSpec, WData, WDfField, WDfMessage};
+    let f = |name: &str, letter: u8, data: Column| WDfField { name: name.into(), letter, data: WData::Num(data), unit: None, multiplier: None };
+    let t: Vec<u64> = (0..n as u64).map(|i| 1000 + 2500 * i).collect();
+    let mut s = DataFlashSpec::default();
+    let rate = ["RDes", "R", "ROut", "PDes", "P", "POut", "YDes", "Y", "YOut"];
+    s.messages.push(WDfMessage {
+        name: "RATE".into(),
+        timestamps: t.clone(),
+        fields: rate.iter().map(|x| f(x, b'f', Column::F32((0..n).map(|i| i as f32 * 1e-3).collect()))).collect(),
+    });
+    let mut imu = vec![f("I", b'B', Column::U8(vec![0; n]))];
+    imu.extend(["GyrX", "GyrY", "GyrZ", "AccX", "AccY", "AccZ"].iter().map(|x| f(x, b'f', Column::F32(vec![0.25; n]))));
+    s.messages.push(WDfMessage { name: "IMU".into(), timestamps: t.clone(), fields: imu });
+    let m = n / 4;
+    s.messages.push(WDfMessage {
+        name: "ATT".into(),
+        timestamps: t.iter().step_by(4).copied().take(m).collect(),
+        fields: ["Roll", "Pitch", "Yaw"].iter().map(|x| f(x, b'c', Column::F64(vec![12.5; m]))).collect(),
+    });
+    s.to_bytes().expect("valid spec")
+}
+
+fn bench_dataflash(c: &mut Criterion) {
+    let mut g = c.benchmark_group("dataflash");
+    g.sample_size(20);
+    let syn = synthetic_dataflash(200_000);
+    g.throughput(Throughput::Bytes(syn.len() as u64));
+    g.bench_function("bin_all_messages/synthetic_200k_records_x2.25", |x| x.iter(|| logs::read(&syn, &Selection::all()).unwrap()));
+    let one = Selection { topics: Some(vec!["ATT".into()]), ..Selection::default() };
+    g.bench_function("bin_1_message/synthetic_200k_records_x2.25", |x| x.iter(|| logs::read(&syn, &one).unwrap()));
+    for p in shared_dataflash_text() {
+        let b = std::fs::read(&p).expect("readable shared log");
+        g.throughput(Throughput::Bytes(b.len() as u64));
+        let name = p.file_name().unwrap().to_string_lossy().to_string();
+        g.bench_function(format!("text_all_messages/{name}"), |x| x.iter(|| logs::read(&b, &Selection::all()).unwrap()));
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench_logs, bench_dataflash);
 criterion_main!(benches);

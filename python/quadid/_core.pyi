@@ -50,6 +50,7 @@ __all__ = [
     "logs_detect",
     "logs_read",
     "logs_read_bytes",
+    "logs_write_dataflash",
     "logs_write_ulog",
     "prbs",
     "prbs_design",
@@ -322,6 +323,13 @@ def logs_write_ulog(
     messages: Sequence[tuple[int, int, int | None, str]],
     dropouts: Sequence[tuple[int, int]],
     sync_every: int,
+) -> int: ...
+def logs_write_dataflash(
+    path: str,
+    start_timestamp: int,
+    messages: list[Any],
+    parameters: Sequence[tuple[str, float]],
+    texts: Sequence[tuple[int, str]],
 ) -> int: ...
 
 # quadsim.rs

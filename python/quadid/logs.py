@@ -7,9 +7,10 @@ rate loop into identification data.
 >>> gyro = log["sensor_combined"]; gyro["gyro_rad[0]"]   # doctest: +SKIP
 >>> data = qi.logs.rate_loop(log, axis="roll")           # doctest: +SKIP
 
-The format is recognised from the content, not the file name. PX4 ULog is read by the Rust
-core (``quadcore::logs``); ArduPilot DataFlash and Betaflight blackbox files are recognised
-and refused with a :class:`~quadid.errors.LogFormatError` that says so.
+The format is recognised from the content, not the file name. PX4 ULog and ArduPilot
+DataFlash (binary ``.bin`` and text ``.log``) are read by the Rust core (``quadcore::logs``);
+Betaflight blackbox files are recognised and refused with a
+:class:`~quadid.errors.LogFormatError` that says so.
 
 Column conventions follow pyulog so that scripts port over: arrays are expanded as
 ``name[i]``, nested types flattened with ``.`` (``esc[0].esc_rpm``), ``bool`` and ``char``
@@ -24,7 +25,14 @@ from a complete one (ULog has no end marker).
 Frames: :func:`rate_loop` delivers rates and torques in the package's body frame, FLU (x
 forward, y left, z up). PX4 logs FRD (x forward, y right, z down), so the y (pitch) and z (yaw)
 components are negated; the result records ``frame="FLU"`` and ``source_frame="FRD"``
-(CONVENTIONS.md).
+(CONVENTIONS.md). ArduPilot's body frame is FRD as well and is converted the same way.
+
+ArduPilot DataFlash: every message type is a topic with the field names of its FMT, plus
+``timestamp`` (µs, from ``TimeUS``, ``TimeMS`` x 1000, or the newest earlier time for records
+without a clock); scaled letters are converted (``c``/``C``/``e``/``E`` / 100, ``L`` / 1e7,
+as pymavlink does), text fields are numpy str arrays, ``log.units`` holds the FMTU units and
+multipliers (not applied). PARM fills ``parameters``, MSG ``messages``, the firmware banner
+and VER ``info``. Text logs decode numbers as float64 (int fields keep their integer type).
 """
 
 from __future__ import annotations
@@ -56,6 +64,7 @@ __all__ = [
     "read_bytes",
     "detect",
     "write_ulog",
+    "write_dataflash",
     "rate_loop",
     "cli_main",
 ]
@@ -240,6 +249,14 @@ class FlightLog:
         self.info: Dict[str, Any] = dict(raw["info"])
         self.info_multiple: Dict[str, List[List[Any]]] = dict(raw["info_multiple"])
         self._topics: Dict[Tuple[str, int], Dict[str, Any]] = {(t["name"], t["instance"]): t for t in raw["topics"]}
+        # Text fields (DataFlash n/N/Z) beside the numeric columns; declared units (FMTU).
+        self._text: Dict[Tuple[str, int], Dict[str, List[str]]] = {}
+        for topic, inst, field, values in raw.get("text_columns", []):
+            self._text.setdefault((topic, inst), {})[field] = values
+        #: {topic: {field: (unit or None, multiplier or None)}} as the log declares them (DataFlash FMTU)
+        self.units: Dict[str, Dict[str, Tuple[Optional[str], Optional[float]]]] = {}
+        for topic, field, unit, mult in raw.get("units", []):
+            self.units.setdefault(topic, {})[field] = (unit, mult)
         self._cache: Dict[Tuple[str, int], TopicData] = {}
 
     @property
@@ -300,7 +317,18 @@ class FlightLog:
             t = self._topics[k]
             if not t["decoded"]:
                 raise InvalidParameterError(f"topic {name!r} was not selected when the log was opened (topics=...)")
-            self._cache[k] = TopicData(name, int(inst), t["fields"], t["columns"], t["n_records"])
+            cols = t["columns"]
+            if k in self._text:
+                # Text fields in record order, as numpy str arrays.
+                text = self._text[k]
+                merged = {"timestamp": cols["timestamp"]} if "timestamp" in cols else {}
+                for f, _ in t["fields"]:
+                    if f in cols:
+                        merged[f] = cols[f]
+                    elif f in text:
+                        merged[f] = np.array(text[f], dtype=str)
+                cols = merged
+            self._cache[k] = TopicData(name, int(inst), t["fields"], cols, t["n_records"])
         return self._cache[k]
 
     def to_pandas(self, name: str, instance: int = 0) -> Any:
@@ -353,9 +381,9 @@ def _selection(topics: Any, fields: Any) -> Tuple[Optional[List[str]], Optional[
 
 
 def _refuse(found: Optional[str]) -> None:
-    if found is not None and found != "ulog":
+    if found is not None and found not in ("ulog", "dataflash", "dataflash_text"):
         raise LogFormatError(
-            f"recognised an {FORMAT_NAMES[found]} log, but its reader is not available yet; quadid reads PX4 ULog",
+            f"recognised an {FORMAT_NAMES[found]} log, but its reader is not available yet; quadid reads PX4 ULog and ArduPilot DataFlash",
         )
 
 
@@ -862,6 +890,339 @@ def rate_loop(
         f"output linear interpolation; split at gaps, dropouts" + (" and arming changes" if arm is not None else "")
     )
     return data
+
+
+# -- ArduPilot --------------------------------------------------------------------------
+
+#: DataFlash letters the writer takes for each numpy dtype (the default letter of a field).
+_DF_LETTERS = {
+    "int8": "b",
+    "uint8": "B",
+    "bool": "B",
+    "int16": "h",
+    "uint16": "H",
+    "int32": "i",
+    "uint32": "I",
+    "int64": "q",
+    "uint64": "Q",
+    "float32": "f",
+    "float64": "d",
+}
+#: The numpy dtype that holds each numeric DataFlash letter as the writer takes it.
+_DF_DTYPES = {
+    "b": "int8",
+    "B": "uint8",
+    "M": "uint8",
+    "h": "int16",
+    "H": "uint16",
+    "i": "int32",
+    "I": "uint32",
+    "q": "int64",
+    "Q": "uint64",
+    "f": "float32",
+    "d": "float64",
+    "g": "float64",
+    "c": "float64",
+    "C": "float64",
+    "e": "float64",
+    "E": "float64",
+    "L": "float64",
+    "a": "int16",
+}
+_DF_TEXT = {"n": 4, "N": 16, "Z": 64}
+
+
+def _df_sub(given: Any, what: str, name: str) -> Mapping[str, Any]:
+    if given is None:
+        return {}
+    if not isinstance(given, Mapping):
+        raise InvalidParameterError(f"{what}: expected a dict {{message: {{field: value}}}}, got {type(given).__name__}")
+    sub = given.get(name, {})
+    if not isinstance(sub, Mapping):
+        raise InvalidParameterError(f"{what}[{name!r}]: expected a dict {{field: value}}, got {type(sub).__name__}")
+    return sub
+
+
+def _df_field(what: str, x: Any, n: int, letter: Optional[str]) -> Tuple[str, Any, str]:
+    """(letter, values, dtype name or "str") of one field to write."""
+    if letter is not None and (not isinstance(letter, str) or len(letter) != 1 or letter not in {**_DF_DTYPES, **_DF_TEXT}):
+        raise InvalidParameterError(
+            f"{what}: format letter {letter!r} is not a DataFlash type letter ({''.join(sorted({**_DF_DTYPES, **_DF_TEXT}))})"
+        )
+    if isinstance(x, (list, tuple)) and x and all(isinstance(v, str) for v in x):
+        x = np.array(x, dtype=str)
+    try:
+        a = np.asarray(x)
+    except (ValueError, TypeError):
+        raise DTypeError(f"{what}: expected a numeric array or a list of str") from None
+    if a.dtype.kind in "US":
+        if a.ndim != 1 or a.shape[0] != n:
+            raise ShapeError(f"{what}: expected {n} texts, got shape {a.shape}")
+        vals = [str(v) if a.dtype.kind == "U" else bytes(v).decode("latin-1") for v in a.tolist()]
+        longest = max((len(v.encode()) for v in vals), default=0)
+        if letter is None:
+            letter = "n" if longest <= 4 else "N" if longest <= 16 else "Z"
+        if letter not in _DF_TEXT:
+            raise DTypeError(f"{what}: texts need a text letter (n, N, Z), not {letter!r}")
+        if longest > _DF_TEXT[letter]:
+            raise InvalidParameterError(f"{what}: a text of {longest} bytes does not fit letter {letter!r} ({_DF_TEXT[letter]} bytes)")
+        if any("\0" in v for v in vals):
+            raise InvalidParameterError(f"{what}: texts must not contain NUL")
+        return letter, vals, "str"
+    if a.dtype.kind not in "biuf":
+        raise DTypeError(f"{what}: dtype {a.dtype} cannot be stored in a DataFlash log (use integers, floats, bool or str)")
+    if letter in _DF_TEXT:
+        raise DTypeError(f"{what}: letter {letter!r} stores text, got a {a.dtype} array")
+    if a.ndim == 2 and (letter == "a" or (letter is None and a.shape[1] == 32 and a.dtype == np.int16)):
+        letter = "a"
+        if a.shape[1] != 32:
+            raise ShapeError(f"{what}: letter 'a' stores 32 int16 values per record, got shape {a.shape}")
+    elif a.ndim != 1:
+        raise ShapeError(f"{what}: expected shape (N,) (or (N, 32) int16 for letter 'a'), got {a.shape}")
+    elif letter == "a":
+        raise ShapeError(f"{what}: letter 'a' stores 32 int16 values per record, got shape {a.shape}")
+    if a.shape[0] != n:
+        raise ShapeError(f"{what}: {a.shape[0]} records but {n} timestamps")
+    if letter is None:
+        key = "bool" if a.dtype == np.bool_ else a.dtype.newbyteorder("=").name
+        if key not in _DF_LETTERS:
+            raise DTypeError(f"{what}: dtype {a.dtype} has no DataFlash letter")
+        letter = _DF_LETTERS[key]
+    dt = np.dtype(_DF_DTYPES[letter])
+    if a.dtype.kind == "f" and dt.kind == "f":
+        if dt == np.float32 and a.size and np.any(np.isfinite(a) & (np.abs(a) > np.finfo(np.float32).max)):
+            raise InvalidParameterError(f"{what}: values beyond the float32 range for letter 'f'")
+        b = a.astype(dt)
+    else:
+        if a.dtype.kind == "f" and not np.all(np.isfinite(a)):
+            raise InvalidParameterError(f"{what}: letter {letter!r} stores integers; got NaN or Inf")
+        if dt.kind in "iu":
+            info = np.iinfo(dt)
+            af = a.astype(np.float64) if a.dtype.kind == "f" else a
+            if a.size and (np.any(af < info.min) or np.any(af > info.max)):
+                raise InvalidParameterError(f"{what}: values outside {info.min}..{info.max} for letter {letter!r}")
+            if a.dtype.kind == "f" and np.any(a != np.round(a)):
+                raise InvalidParameterError(f"{what}: letter {letter!r} stores integers; got fractional values")
+        b = a.astype(dt)
+    return letter, np.ascontiguousarray(b).reshape(-1), dt.name
+
+
+def write_dataflash(
+    path: Any,
+    messages: Mapping[str, Mapping[str, Any]],
+    timestamps: Any,
+    formats: Optional[Mapping[str, Mapping[str, str]]] = None,
+    units: Optional[Mapping[str, Mapping[str, str]]] = None,
+    multipliers: Optional[Mapping[str, Mapping[str, float]]] = None,
+    parameters: Optional[Mapping[str, Any]] = None,
+    texts: Optional[Sequence[Sequence[Any]]] = None,
+    start_timestamp: int = 0,
+) -> Path:
+    """Writes an ArduPilot DataFlash ``.bin`` file atomically and returns its path.
+
+    ``messages``: {name (1-4 characters): {field: values}}; every message gets ``TimeUS``
+    (uint64 µs) first, written from ``timestamps`` (one array for every message, or {name:
+    array}; non-decreasing). At most 15 fields per message (16 with TimeUS), labels at most 64
+    characters together. The type letter of a field follows its dtype (int8 ``b``, uint8/bool
+    ``B``, int16 ``h``, uint16 ``H``, int32 ``i``, uint32 ``I``, int64 ``q``, uint64 ``Q``,
+    float32 ``f``, float64 ``d``, (N, 32) int16 ``a``, str ``n``/``N``/``Z`` by length) or is
+    given in ``formats`` {name: {field: letter}}. The scaled letters ``c``, ``C``, ``e``, ``E``
+    (hundredths: centidegrees, cm, ...), ``L`` (1e-7 degrees) and the half float ``g`` take
+    values in the unit the reader returns (degrees, m, ...) and store them rounded; a value
+    whose stored integer does not fit is refused. ``units`` {name: {field: unit}} and
+    ``multipliers`` {name: {field: float}} are written as FMTU/UNIT/MULT metadata.
+    ``parameters``: {name (at most 16 characters): float} (PARM, stored as float32, at
+    ``start_timestamp``); ``texts``: [(timestamp µs, text of at most 64 bytes)] (MSG).
+    """
+    p = _path(path)
+    if os.path.isdir(p):
+        raise InvalidParameterError(f"path: {p!r} is a directory")
+    parent = os.path.dirname(p) or "."
+    if not os.path.isdir(parent):
+        raise InvalidParameterError(f"path: the folder {parent!r} does not exist")
+    if os.path.exists(p) and not os.path.isfile(p):
+        raise InvalidParameterError(f"path: {p!r} exists and is not a regular file")
+    if not isinstance(messages, Mapping) or not messages:
+        raise InvalidParameterError("messages: expected a non-empty dict {name: {field: values}}")
+    if (
+        isinstance(start_timestamp, bool)
+        or not isinstance(start_timestamp, (int, np.integer))
+        or not 0 <= int(start_timestamp) < 2**64
+    ):
+        raise InvalidParameterError(f"start_timestamp: expected integer microseconds in 0 .. 2**64 - 1, got {start_timestamp!r}")
+    for what, given, kind in (
+        ("formats", formats, Mapping),
+        ("units", units, Mapping),
+        ("multipliers", multipliers, Mapping),
+        ("parameters", parameters, Mapping),
+        ("texts", texts, (list, tuple)),
+    ):
+        if given is not None and not isinstance(given, kind):
+            raise InvalidParameterError(
+                f"{what}: expected {'a dict' if kind is Mapping else 'a list'} or None, got {type(given).__name__}"
+            )
+    shared = None if isinstance(timestamps, Mapping) else _timestamps(timestamps, "timestamps")
+    spec: List[Any] = []
+    for name, fields in messages.items():
+        if not isinstance(name, str):
+            raise InvalidParameterError(f"messages: names are str, got {name!r}")
+        if shared is not None:
+            ts = shared
+        else:
+            assert isinstance(timestamps, Mapping)
+            if name not in timestamps:
+                raise ShapeError(f"timestamps: no entry for message {name!r}")
+            ts = _timestamps(timestamps[name], f"timestamps[{name!r}]")
+        if not isinstance(fields, Mapping):
+            raise InvalidParameterError(f"messages[{name!r}]: expected a dict {{field: values}}")
+        fm, um, mm = _df_sub(formats, "formats", name), _df_sub(units, "units", name), _df_sub(multipliers, "multipliers", name)
+        for what, sub in (("formats", fm), ("units", um), ("multipliers", mm)):
+            extra = [k for k in sub if k not in fields]
+            if extra:
+                raise InvalidParameterError(f"{what}[{name!r}]: {extra[0]!r} is not a field of {name!r}")
+        fl = []
+        for fname, arr in fields.items():
+            if not isinstance(fname, str):
+                raise InvalidParameterError(f"messages[{name!r}]: field names must be str, got {fname!r}")
+            letter, vals, dt = _df_field(f"{name}.{fname}", arr, ts.shape[0], fm.get(fname))
+            unit = um.get(fname)
+            if unit is not None and not isinstance(unit, str):
+                raise InvalidParameterError(f"units[{name!r}][{fname!r}]: expected a str, got {type(unit).__name__}")
+            mult = mm.get(fname)
+            if mult is not None:
+                if isinstance(mult, bool) or not isinstance(mult, (int, float, np.integer, np.floating)):
+                    raise InvalidParameterError(f"multipliers[{name!r}][{fname!r}]: expected a number, got {mult!r}")
+                if not math.isfinite(float(mult)):
+                    raise InvalidParameterError(f"multipliers[{name!r}][{fname!r}] = {mult!r}: must be finite")
+                mult = float(mult)
+            fl.append((fname, letter, vals, dt, unit, mult))
+        spec.append((name, ts, fl))
+    params = []
+    for k, v in (parameters or {}).items():
+        if not isinstance(k, str):
+            raise InvalidParameterError(f"parameters: names are str, got {k!r}")
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+            raise InvalidParameterError(f"parameters[{k!r}]: expected a number, got {type(v).__name__}")
+        if not (math.isfinite(float(v)) and abs(float(v)) <= 3.4028234663852886e38):
+            raise InvalidParameterError(f"parameters[{k!r}] = {v!r}: must be finite and fit in float32")
+        params.append((k, float(v)))
+    msgs = []
+    for i, m in enumerate(texts or []):
+        if not isinstance(m, (list, tuple)) or len(m) != 2 or not isinstance(m[1], str):
+            raise InvalidParameterError(f"texts[{i}]: expected (timestamp, text), got {m!r}"[:200])
+        msgs.append((int(_timestamps([m[0]], f"texts[{i}] timestamp")[0]), m[1]))
+    _core.logs_write_dataflash(p, int(start_timestamp), spec, params, msgs)
+    return Path(p)
+
+
+#: ArduPilot rate-loop sources, by preference. RATE: desired and achieved rates (deg/s) and
+#: the rate controllers' outputs; IMU/GYR: gyro (rad/s); PIDR/PIDP/PIDY: the PID terms.
+AP_RATE = ("RATE", ("R", "P", "Y"), ("RDes", "PDes", "YDes"), ("ROut", "POut", "YOut"))
+AP_GYRO = (("IMU", ("GyrX", "GyrY", "GyrZ")), ("GYR", ("GyrX", "GyrY", "GyrZ")))
+AP_PID = ("PIDR", "PIDP", "PIDY")
+AP_PID_TERMS = ("P", "I", "D", "FF")
+#: ArduPilot event ids of arming and disarming (EV.Id).
+AP_EV_ARMED, AP_EV_DISARMED = 10, 11
+
+
+def _ap_records(log: FlightLog, topic: str, fields: Sequence[str]) -> Optional[Tuple[np.ndarray, List[np.ndarray]]]:
+    """(timestamps µs int64, [columns float64]) of the first instance of a topic, or None."""
+    if topic not in log:
+        return None
+    td = log[topic]
+    if not all(f in td for f in fields) or td.n_records < 2:
+        return None
+    keep = np.ones(td.n_records, dtype=bool)
+    for inst in ("I", "Instance"):
+        if inst in td:  # multi-instance sensors interleave their instances: take instance 0
+            keep = np.asarray(td[inst]) == 0
+            break
+    if np.count_nonzero(keep) < 2:
+        return None
+    return td.timestamp.astype(np.int64)[keep], [np.asarray(td[f], dtype=np.float64)[keep] for f in fields]
+
+
+def _ap_armed_spans(log: FlightLog) -> Optional[List[Tuple[int, int]]]:
+    """Armed intervals [start, end) in µs from ARM.ArmState or the EV arming events."""
+    if "ARM" in log and "ArmState" in log["ARM"]:
+        td = log["ARM"]
+        t, a = td.timestamp.astype(np.int64), np.asarray(td["ArmState"]) != 0
+    elif "EV" in log and "Id" in log["EV"]:
+        td = log["EV"]
+        ids = np.asarray(td["Id"])
+        sel = (ids == AP_EV_ARMED) | (ids == AP_EV_DISARMED)
+        if not np.any(sel):
+            return None
+        t, a = td.timestamp.astype(np.int64)[sel], ids[sel] == AP_EV_ARMED
+    else:
+        return None
+    spans: List[Tuple[int, int]] = []
+    start = None
+    for k in range(t.size):
+        if a[k] and start is None:
+            start = int(t[k])
+        elif not a[k] and start is not None:
+            spans.append((start, int(t[k])))
+            start = None
+    if start is not None:
+        spans.append((start, np.iinfo(np.int64).max))
+    return spans
+
+
+def _preset_ardupilot(log: FlightLog, i: int, setpoint: bool, armed_only: bool) -> Preset:
+    """ArduPilot: rate-controller output (normalised) -> achieved rate (rad/s), FRD converted to FLU.
+
+    Input: ``RATE.ROut``/``POut``/``YOut``, else the sum of the PID terms of ``PIDR``/``PIDP``/
+    ``PIDY`` (P + I + D + FF, those logged). Output: ``RATE.R``/``P``/``Y`` (deg/s, converted to
+    rad/s), else the gyro ``IMU.GyrX..Z`` (instance 0), else ``GYR``. Setpoint:
+    ``RATE.RDes``/``PDes``/``YDes`` (rad/s). Arming from ``ARM.ArmState`` or the ``EV`` events
+    10 (armed) and 11 (disarmed). ArduPilot's body frame is FRD: y and z are negated into FLU.
+    """
+    sign = _FLU_SIGN[i]
+    deg = math.pi / 180.0
+    rate_t, rate_y, rate_sp, rate_u = AP_RATE
+    u = y = sp = None
+    r = _ap_records(log, rate_t, [rate_u[i]])
+    if r is not None:
+        u = Channel(rate_t, rate_u[i], r[0], sign * r[1][0])
+    else:
+        pid = AP_PID[i]
+        if pid in log:
+            terms = [f for f in AP_PID_TERMS if f in log[pid]]
+            r = _ap_records(log, pid, terms) if terms else None
+            if r is not None:
+                u = Channel(pid, "+".join(terms), r[0], sign * np.sum(r[1], axis=0))
+    r = _ap_records(log, rate_t, [rate_y[i]])
+    if r is not None:
+        y = Channel(rate_t, rate_y[i], r[0], sign * deg * r[1][0])
+    else:
+        for topic, fs in AP_GYRO:
+            r = _ap_records(log, topic, [fs[i]])
+            if r is not None:
+                y = Channel(topic, fs[i], r[0], sign * r[1][0])
+                break
+    missing = []
+    if u is None:
+        missing.append(f"input: none of {rate_t}.{rate_u[i]}, {AP_PID[i]} ({'+'.join(AP_PID_TERMS)})")
+    if y is None:
+        missing.append(f"output: none of {rate_t}.{rate_y[i]}, " + ", ".join(f"{t}.{fs[i]}" for t, fs in AP_GYRO))
+    if setpoint:
+        r = _ap_records(log, rate_t, [rate_sp[i]])
+        if r is not None:
+            sp = Channel(rate_t, rate_sp[i], r[0], sign * deg * r[1][0])
+        else:
+            missing.append(f"setpoint: {rate_t}.{rate_sp[i]}")
+    if missing:
+        raise _missing_rate_loop(log, missing)
+    assert u is not None and y is not None
+    units = {"y": "rad/s", f"{u.topic}.{u.field}": "normalised rate-controller output [-1, 1]"}
+    if sp is not None:
+        units[f"{sp.topic}.{sp.field}"] = "rad/s"
+    return Preset(u, y, sp, _ap_armed_spans(log) if armed_only else None, units, "FLU", "FRD")
+
+
+_PRESETS["dataflash"] = _preset_ardupilot
+_PRESETS["dataflash_text"] = _preset_ardupilot
 
 
 # -- command line -----------------------------------------------------------------------

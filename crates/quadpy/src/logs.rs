@@ -125,6 +125,16 @@ fn to_dict<'py>(py: Python<'py>, log: Log) -> PyResult<Bound<'py, PyDict>> {
         tl.append(td)?;
     }
     d.set_item("topics", tl)?;
+    let tcl = PyList::empty(py);
+    for c in log.text_columns {
+        tcl.append((c.topic, c.instance, c.field, c.values))?;
+    }
+    d.set_item("text_columns", tcl)?;
+    let ul = PyList::empty(py);
+    for u in log.units {
+        ul.append((u.topic, u.field, u.unit, u.multiplier))?;
+    }
+    d.set_item("units", ul)?;
     Ok(d)
 }
 
@@ -332,5 +342,59 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(logs_read_bytes, m)?)?;
     m.add_function(wrap_pyfunction!(logs_detect, m)?)?;
     m.add_function(wrap_pyfunction!(logs_write_ulog, m)?)?;
+    m.add_function(wrap_pyfunction!(logs_write_dataflash, m)?)?;
     Ok(())
+}
+
+// -- ArduPilot DataFlash writer -----------------------------------------------------------
+
+/// One field of a DataFlash message to write: (label, type letter, values: a numpy array or a
+/// list of str, numpy dtype name or "str", unit or None, multiplier or None).
+type DfFieldSpec<'py> = (String, String, Bound<'py, PyAny>, String, Option<String>, Option<f64>);
+/// One DataFlash message to write: (name, TimeUS timestamps, fields).
+type DfMessageSpec<'py> = (String, numpy::PyReadonlyArray1<'py, u64>, Vec<DfFieldSpec<'py>>);
+
+/// Writes a DataFlash `.bin` file atomically (temporary file in the same folder, then a rename).
+///
+/// `messages`: list of `(name, timestamps u64 array, [(label, letter, values, dtype name or
+/// "str", unit, multiplier)])`; `parameters`: `(name, value)`; `texts`: `(timestamp, text)`.
+/// Returns the number of bytes written.
+#[pyfunction]
+#[pyo3(signature = (path, start_timestamp, messages, parameters, texts))]
+fn logs_write_dataflash(
+    py: Python<'_>,
+    path: &str,
+    start_timestamp: u64,
+    messages: &Bound<'_, PyList>,
+    parameters: Vec<(String, f64)>,
+    texts: Vec<(u64, String)>,
+) -> PyResult<usize> {
+    use quadcore::logs::dataflash_writer::{DataFlashSpec, WData, WDfField, WDfMessage};
+    let err = |e: Error| to_pyerr(py, &e);
+    let mut spec = DataFlashSpec { start_timestamp, parameters, texts, ..DataFlashSpec::default() };
+    for m in messages.iter() {
+        let m = m.cast::<PyTuple>().map_err(|_| err(Error::invalid("messages", "an entry", "a tuple")))?;
+        let (name, ts, fields): DfMessageSpec<'_> = m.extract()?;
+        let timestamps: Vec<u64> = ts.as_array().iter().copied().collect();
+        let mut wf = Vec::with_capacity(fields.len());
+        for (label, letter, values, dt, unit, multiplier) in fields {
+            let what = format!("{name}.{label}");
+            let &[l] = letter.as_bytes() else {
+                return Err(err(Error::invalid("letter", &what, "one DataFlash type letter")));
+            };
+            let data = if dt == "str" {
+                WData::Text(values.extract::<Vec<String>>().map_err(|_| err(Error::invalid(&what, "values", "a list of str")))?)
+            } else {
+                WData::Num(field_column(&values, &dt, &what).map_err(err)?.0)
+            };
+            wf.push(WDfField { name: label, letter: l, data, unit, multiplier });
+        }
+        spec.messages.push(WDfMessage { name, timestamps, fields: wf });
+    }
+    let p = path.to_string();
+    guarded(py, move || {
+        let bytes = spec.to_bytes()?;
+        write_atomic(&p, &bytes)?;
+        Ok(bytes.len())
+    })
 }

@@ -13,6 +13,8 @@
 //!
 //! - [`ulog`]: the PX4 ULog reader (format of the PX4 developer guide, file version 1).
 //! - [`ulog_writer`]: a ULog writer, for logs with known truth.
+//! - [`dataflash`]: the ArduPilot DataFlash readers, binary `.bin` and text `.log`.
+//! - [`dataflash_writer`]: a DataFlash `.bin` writer, for logs with known truth.
 //!
 //! The contract of every reader: the input is a byte slice (a memory map or one read of the
 //! file), never copied as a whole; every size read from the file is checked against the bytes
@@ -21,6 +23,8 @@
 //! their reasons; bytes that are not a log of the expected format are an [`Error::LogFormat`]
 //! naming the format expected and the bytes found.
 
+pub mod dataflash;
+pub mod dataflash_writer;
 pub mod ulog;
 pub mod ulog_writer;
 
@@ -324,6 +328,29 @@ pub struct Log {
     pub n_sync: usize,
     /// Size of the input in bytes.
     pub n_bytes: u64,
+    /// Text fields (DataFlash `n`, `N`, `Z`), one value per record, beside the numeric columns.
+    pub text_columns: Vec<TextColumn>,
+    /// Units and multipliers the log declares for its fields (DataFlash FMTU/UNIT/MULT).
+    pub units: Vec<FieldUnit>,
+}
+
+/// The values of one text field of a topic, one per record.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TextColumn {
+    pub topic: String,
+    pub instance: u32,
+    pub field: String,
+    pub values: Vec<String>,
+}
+
+/// The unit and multiplier a log declares for a field: the physical value is the stored value
+/// times `multiplier` in `unit` (None: not declared).
+#[derive(Debug, Clone, PartialEq)]
+pub struct FieldUnit {
+    pub topic: String,
+    pub field: String,
+    pub unit: Option<String>,
+    pub multiplier: Option<f64>,
 }
 
 impl Log {
@@ -346,8 +373,10 @@ pub trait LogReader {
 pub fn reader_for(format: Format) -> Result<Box<dyn LogReader>> {
     match format {
         Format::Ulog => Ok(Box::new(ulog::UlogReader)),
+        Format::DataFlashBinary => Ok(Box::new(dataflash::DataFlashReader)),
+        Format::DataFlashText => Ok(Box::new(dataflash::DataFlashTextReader)),
         other => Err(Error::LogFormat {
-            reason: format!("recognised an {} log, but its reader is not available yet; quadid reads PX4 ULog", other.name()),
+            reason: format!("recognised an {} log, but its reader is not available yet; quadid reads PX4 ULog and ArduPilot DataFlash", other.name()),
             offset: 0,
         }),
     }
@@ -386,7 +415,7 @@ mod tests {
         let e = read(b"time,gyro\n", &Selection::all()).unwrap_err();
         let s = e.to_string();
         assert!(s.contains("PX4 ULog") && s.contains("74 69 6d 65") && s.contains("time,gyro"), "{s}");
-        let e = read(&[0xA3, 0x95, 0x80], &Selection::all()).unwrap_err().to_string();
-        assert!(e.contains("ArduPilot DataFlash") && e.contains("not available yet"), "{e}");
+        let e = read(b"H Product:Blackbox flight data recorder\n", &Selection::all()).unwrap_err().to_string();
+        assert!(e.contains("Betaflight") && e.contains("not available yet"), "{e}");
     }
 }
