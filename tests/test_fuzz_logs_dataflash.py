@@ -149,7 +149,9 @@ def test_random_dataflash_bytes_never_escape_the_contract(flight):
         src = raw if k % 2 else traw
         b = bytearray(src)
         if k % 3 == 0:
-            b = bytearray(src[: int(rng.integers(3, 400))]) + bytearray(rng.integers(0, 256, int(rng.integers(0, 3000))).astype(np.uint8).tobytes())
+            b = bytearray(src[: int(rng.integers(3, 400))]) + bytearray(
+                rng.integers(0, 256, int(rng.integers(0, 3000))).astype(np.uint8).tobytes()
+            )
         else:
             for i in rng.integers(3, len(b), int(rng.integers(1, 30))):
                 b[i] = int(rng.integers(0, 256))

@@ -36,9 +36,15 @@ def _write(path, armed=None, extra=None):
     t, u, y, sp = _truth()
     msgs = {
         "RATE": {
-            "RDes": sp[:, 0], "R": y[:, 0], "ROut": u[:, 0],
-            "PDes": sp[:, 1], "P": y[:, 1], "POut": u[:, 1],
-            "YDes": sp[:, 2], "Y": y[:, 2], "YOut": u[:, 2],
+            "RDes": sp[:, 0],
+            "R": y[:, 0],
+            "ROut": u[:, 0],
+            "PDes": sp[:, 1],
+            "P": y[:, 1],
+            "POut": u[:, 1],
+            "YDes": sp[:, 2],
+            "Y": y[:, 2],
+            "YOut": u[:, 2],
         },
         "ATT": {
             "Roll": np.linspace(-20.0, 20.0, 250),
@@ -175,7 +181,7 @@ def test_bit_flips_and_garbage_never_escape(binlog):
     raw = binlog.read_bytes()
     rng = np.random.default_rng(12)
     full = qi.logs.read_bytes(raw)
-    for k in range(150):
+    for _ in range(150):
         b = bytearray(raw)
         for i in rng.integers(3, len(b), int(rng.integers(1, 20))):
             b[i] ^= int(rng.integers(1, 256))

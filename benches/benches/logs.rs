@@ -96,7 +96,8 @@ fn shared_dataflash_text() -> Vec<PathBuf> {
 /// A 400 Hz flight of `n` RATE records, IMU at the same rate and ATT at a quarter of it.
 fn synthetic_dataflash(n: usize) -> Vec<u8> {
     use quadcore::logs::dataflash_writer::{DataFlashSpec, WData, WDfField, WDfMessage};
-    let f = |name: &str, letter: u8, data: Column| WDfField { name: name.into(), letter, data: WData::Num(data), unit: None, multiplier: None };
+    let f =
+        |name: &str, letter: u8, data: Column| WDfField { name: name.into(), letter, data: WData::Num(data), unit: None, multiplier: None };
     let t: Vec<u64> = (0..n as u64).map(|i| 1000 + 2500 * i).collect();
     let mut s = DataFlashSpec::default();
     let rate = ["RDes", "R", "ROut", "PDes", "P", "POut", "YDes", "Y", "YOut"];

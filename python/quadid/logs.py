@@ -965,7 +965,9 @@ def _df_field(what: str, x: Any, n: int, letter: Optional[str]) -> Tuple[str, An
         if letter not in _DF_TEXT:
             raise DTypeError(f"{what}: texts need a text letter (n, N, Z), not {letter!r}")
         if longest > _DF_TEXT[letter]:
-            raise InvalidParameterError(f"{what}: a text of {longest} bytes does not fit letter {letter!r} ({_DF_TEXT[letter]} bytes)")
+            raise InvalidParameterError(
+                f"{what}: a text of {longest} bytes does not fit letter {letter!r} ({_DF_TEXT[letter]} bytes)"
+            )
         if any("\0" in v for v in vals):
             raise InvalidParameterError(f"{what}: texts must not contain NUL")
         return letter, vals, "str"

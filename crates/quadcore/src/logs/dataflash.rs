@@ -2,7 +2,7 @@
 //!
 //! Binary: a stream of messages `0xA3 0x95 id payload`, little-endian, where the length of
 //! each message (header included) and the layout of its payload come from an earlier FMT
-//! message (id 128, 89 bytes: `Type u8, Length u8, Name char[4], Format char[16], Labels
+//! message (id 128, 89 bytes: `Type u8, Length u8, Name char[4], Format char[16], Columns
 //! char[64]`). FMT defines itself; the file starts with it. FMTU (`FmtType`, `UnitIds`,
 //! `MultIds`), UNIT (`Id`, `Label`) and MULT (`Id`, `Mult`) give each field a unit and a
 //! multiplier; they are reported as metadata ([`super::Log::units`]), not applied to the
@@ -231,7 +231,7 @@ impl Def {
     }
 
     fn fmt_def() -> Def {
-        Def::new("FMT", FMT_LEN, "BBnNZ", "Type,Length,Name,Format,Labels", true).expect("the FMT definition is valid")
+        Def::new("FMT", FMT_LEN, "BBnNZ", "Type,Length,Name,Format,Columns", true).expect("the FMT definition is valid")
     }
 
     fn index(&self, label: &str) -> Option<usize> {
@@ -605,8 +605,9 @@ impl<'a> Bin<'a> {
         };
         let def = Def::new(&name, len as usize, &format, &labels, true)?;
         let id = ty as u8;
-        if id == FMT_ID && def.format != "BBnNZ" {
-            return Err("a FMT that redefines FMT differently".into());
+        if id == FMT_ID {
+            // The FMT of FMT: its layout is fixed (whatever its labels say).
+            return if def.format == "BBnNZ" && def.len == FMT_LEN { Ok(()) } else { Err("a FMT that redefines FMT differently".into()) };
         }
         if let Some(&ti) = self.by_name.get(&def.name) {
             let old = &self.topics[ti].def;
@@ -970,7 +971,7 @@ pub fn read_text(bytes: &[u8], selection: &Selection) -> Result<Log> {
             let labels = f[5..].join(",");
             let parsed = f[2].parse::<usize>().map_err(|_| format!("length {:?} is not an integer", f[2])).and_then(|len| {
                 if f[3] == "FMT" {
-                    // The text FMT line of FMT itself omits the Labels label.
+                    // The text FMT line of FMT itself omits the Columns label.
                     Ok(Def::fmt_def())
                 } else {
                     Def::new(f[3], len, f[4], &labels, true)
@@ -1254,17 +1255,19 @@ mod tests {
         let full = read_binary(&b, &Selection::all()).unwrap();
         let mut d = b.clone();
         let mid = d.len() * 2 / 3;
-        for x in &mut d[mid..mid + 30] {
+        // More than the longest record (100 bytes), so that a header is hit: DataFlash has no
+        // checksum, damage inside one payload cannot be seen.
+        for x in &mut d[mid..mid + 150] {
             *x = 0x55;
         }
         let log = read_binary(&d, &Selection::all()).unwrap();
         assert!(!log.complete);
         let s = &log.skipped[0];
         // The message holding `mid` is read as it is framed; the bytes after it are skipped.
-        assert!(s.start as usize >= mid && s.start as usize <= mid + 30 && s.end as usize >= mid + 30, "{s:?}");
+        assert!(s.start as usize >= mid && s.start as usize <= mid + 150 && s.end as usize >= mid + 150, "{s:?}");
         assert!(s.reason.contains("unreadable"), "{s:?}");
         let (a, f) = (log.topic("RATE", 0).unwrap().n_records, full.topic("RATE", 0).unwrap().n_records);
-        assert!(a < f && a + 3 >= f, "{a} of {f}");
+        assert!(a < f && a + 10 >= f, "{a} of {f}");
         let cut = read_binary(&b[..b.len() - 5], &Selection::all()).unwrap();
         assert!(!cut.complete && cut.skipped.last().unwrap().reason.contains("cut"));
         assert_eq!(cut.topic("RATE", 0).unwrap().n_records + cut.topic("ATT", 0).map_or(0, |t| t.n_records), 49);

@@ -116,23 +116,27 @@ fn column_fits(k: Kind, c: &Column) -> bool {
     }
 }
 
-fn f32_to_half(x: f32) -> u16 {
-    // Round to nearest even through f64 arithmetic on the exponent/mantissa (finite inputs
-    // within the half range only: checked by the caller).
-    let bits = x.to_bits();
-    let sign = ((bits >> 16) & 0x8000) as u16;
+/// f64 to IEEE binary16, rounding to nearest even (finite inputs with |x| <= 65504 only:
+/// checked by the caller). Rounded once from f64, as numpy's float64 -> float16.
+fn f64_to_half(x: f64) -> u16 {
+    let sign: u16 = if x.is_sign_negative() { 0x8000 } else { 0 };
     let a = x.abs();
     if a == 0.0 {
         return sign;
     }
-    if a < 6.103_515_6e-5 {
-        // Subnormal half: units of 2^-24.
-        let m = (a as f64 * 16_777_216.0).round_ties_even() as u16;
+    if a < 6.103_515_625e-5 {
+        // Subnormal half: units of 2^-24 (a value rounding up to 2^-14 becomes the smallest normal).
+        let m = (a * 16_777_216.0).round_ties_even() as u16;
         return sign | m;
     }
-    let e = a.log2().floor() as i32;
-    let mut m = ((a as f64 / 2f64.powi(e) - 1.0) * 1024.0).round_ties_even() as u32;
-    let mut e = e;
+    let mut e = a.log2().floor() as i32;
+    // log2 may be off by one near powers of two.
+    if 2f64.powi(e) > a {
+        e -= 1;
+    } else if 2f64.powi(e + 1) <= a {
+        e += 1;
+    }
+    let mut m = ((a / 2f64.powi(e) - 1.0) * 1024.0).round_ties_even() as u32;
     if m == 1024 {
         m = 0;
         e += 1;
@@ -284,7 +288,7 @@ impl DataFlashSpec {
     pub fn to_bytes(&self) -> Result<Vec<u8>> {
         self.validate()?;
         let mut out = Vec::new();
-        fmt(&mut out, FMT_ID, FMT_LEN, "FMT", "BBnNZ", "Type,Length,Name,Format,Labels");
+        fmt(&mut out, FMT_ID, FMT_LEN, "FMT", "BBnNZ", "Type,Length,Name,Format,Columns");
         fmt(&mut out, ID_UNIT, 3 + 8 + 1 + 64, "UNIT", "QbZ", "TimeUS,Id,Label");
         fmt(&mut out, ID_MULT, 3 + 8 + 1 + 8, "MULT", "Qbd", "TimeUS,Id,Mult");
         fmt(&mut out, ID_FMTU, 3 + 8 + 1 + 16 + 16, "FMTU", "QBNN", "TimeUS,FmtType,UnitIds,MultIds");
@@ -386,7 +390,7 @@ impl DataFlashSpec {
                             _ => out.extend_from_slice(&(r as u32).to_le_bytes()),
                         }
                     }
-                    (WData::Num(Column::F64(v)), Kind::Half) => out.extend_from_slice(&f32_to_half(v[j] as f32).to_le_bytes()),
+                    (WData::Num(Column::F64(v)), Kind::Half) => out.extend_from_slice(&f64_to_half(v[j]).to_le_bytes()),
                     (WData::Num(Column::I16(v)), Kind::Array16) => {
                         for x in &v[32 * j..32 * j + 32] {
                             out.extend_from_slice(&x.to_le_bytes());
@@ -424,11 +428,13 @@ mod tests {
 
     #[test]
     fn half_floats_round_trip() {
-        for x in [0.0f32, 1.0, -2.5, 65504.0, 1e-5, -3.140625, 0.1] {
-            let h = f32_to_half(x);
-            let back = half_to_f32(h);
-            assert!((back - x).abs() <= x.abs() * 1e-3 + 6e-8, "{x} -> {back}");
+        for x in [0.0f64, 1.0, -2.5, 65504.0, 1e-5, -3.140625, 0.1, 6.1e-5, 2.0f64.powi(-14)] {
+            let h = f64_to_half(x);
+            let back = half_to_f32(h) as f64;
+            assert!((back - x).abs() <= x.abs() * 4.9e-4 + 3e-8, "{x} -> {back}");
         }
+        assert_eq!(f64_to_half(1.0 + 1.0 / 2048.0), 0x3c00, "a tie rounds to even");
+        assert_eq!(f64_to_half(1.0 + 3.0 / 2048.0), 0x3c02);
         assert_eq!(half_to_f32(0x3c00), 1.0);
         assert_eq!(half_to_f32(0xc000), -2.0);
         assert_eq!(half_to_f32(0x7bff), 65504.0);

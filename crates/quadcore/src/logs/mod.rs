@@ -376,7 +376,10 @@ pub fn reader_for(format: Format) -> Result<Box<dyn LogReader>> {
         Format::DataFlashBinary => Ok(Box::new(dataflash::DataFlashReader)),
         Format::DataFlashText => Ok(Box::new(dataflash::DataFlashTextReader)),
         other => Err(Error::LogFormat {
-            reason: format!("recognised an {} log, but its reader is not available yet; quadid reads PX4 ULog and ArduPilot DataFlash", other.name()),
+            reason: format!(
+                "recognised an {} log, but its reader is not available yet; quadid reads PX4 ULog and ArduPilot DataFlash",
+                other.name()
+            ),
             offset: 0,
         }),
     }
