@@ -215,7 +215,7 @@ def test_rate_loop_preset_frames_units_and_arming(tmp_path):
     k = np.arange(100, 100 + n)
     # FRD -> FLU: pitch negated; deg/s -> rad/s.
     np.testing.assert_array_equal(d.u[:, 0], -u[k, 1].astype(np.float64))
-    np.testing.assert_allclose(d.y[:, 0], -np.deg2rad(y[k, 1].astype(np.float64)), rtol=1e-15, atol=0)
+    np.testing.assert_allclose(d.y, -np.deg2rad(y[k, 1].astype(np.float64)), rtol=1e-15, atol=0)
     np.testing.assert_allclose(d.u[:, 1], -np.deg2rad(sp[k, 1].astype(np.float64)), rtol=1e-15, atol=0)
     assert n == (disarm_t - arm_t) // DT + 1  # the span [arm, disarm] on the record grid
     # Roll keeps its sign.

@@ -1127,15 +1127,19 @@ AP_PID_TERMS = ("P", "I", "D", "FF")
 AP_EV_ARMED, AP_EV_DISARMED = 10, 11
 
 
-def _ap_records(log: FlightLog, topic: str, fields: Sequence[str]) -> Optional[Tuple[np.ndarray, List[np.ndarray]]]:
-    """(timestamps µs int64, [columns float64]) of the first instance of a topic, or None."""
+def _ap_records(
+    log: FlightLog, topic: str, fields: Sequence[str], instanced: bool = False
+) -> Optional[Tuple[np.ndarray, List[np.ndarray]]]:
+    """(timestamps µs int64, [columns float64]) of a topic, or None; ``instanced``: a sensor
+    message whose instance is its field ``I`` / ``Instance`` (instance 0 is taken). In other
+    messages ``I`` is data (the integral term of PIDR/PIDP/PIDY)."""
     if topic not in log:
         return None
     td = log[topic]
     if not all(f in td for f in fields) or td.n_records < 2:
         return None
     keep = np.ones(td.n_records, dtype=bool)
-    for inst in ("I", "Instance"):
+    for inst in ("I", "Instance") if instanced else ():
         if inst in td:  # multi-instance sensors interleave their instances: take instance 0
             keep = np.asarray(td[inst]) == 0
             break
@@ -1199,7 +1203,7 @@ def _preset_ardupilot(log: FlightLog, i: int, setpoint: bool, armed_only: bool) 
         y = Channel(rate_t, rate_y[i], r[0], sign * deg * r[1][0])
     else:
         for topic, fs in AP_GYRO:
-            r = _ap_records(log, topic, [fs[i]])
+            r = _ap_records(log, topic, [fs[i]], instanced=True)
             if r is not None:
                 y = Channel(topic, fs[i], r[0], sign * r[1][0])
                 break
