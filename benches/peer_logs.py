@@ -3,6 +3,7 @@ medians of repeated runs, reported as ratios (pyulog time / quadid time).
 
     python benches/peer_logs.py            # all comparisons
     python benches/peer_logs.py --quick    # fewer repeats
+    python benches/peer_logs.py --only dataflash   # one reader family (ulog or dataflash)
 
 - Every topic of every shared ULog: ``qi.logs.open(path)`` (Rust decode plus the numpy columns
   handed to Python) against ``pyulog.ULog(path)``; both include reading the file from the page
@@ -15,7 +16,9 @@ Both sides are checked to give the same columns before timing.
 DataFlash: every message of a synthetic ``.bin`` written by ``qi.logs.write_dataflash`` and of
 the shared ArduPilot text logs, ``qi.logs.open`` against pymavlink's ``DFReader_binary`` /
 ``DFReader_text`` reading every message (``recv_msg`` until the end; pymavlink's text reader
-fails on robert_lefebvre_octo_PM.log, which is timed for quadid only).
+fails on robert_lefebvre_octo_PM.log, which is timed for quadid only). Both sides run on one
+thread; the DataFlash rows are CPU time of the process (``time.process_time``), so that other
+load on the machine does not enter the ratio.
 """
 
 from __future__ import annotations
@@ -47,12 +50,12 @@ def data_dir() -> Path:
     raise SystemExit("shared data not found")
 
 
-def median_time(fn, repeats):
+def median_time(fn, repeats, clock=time.perf_counter):
     ts = []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = clock()
         fn()
-        ts.append(time.perf_counter() - t0)
+        ts.append(clock() - t0)
     return float(np.median(ts))
 
 
@@ -69,8 +72,16 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--only", choices=("ulog", "dataflash"), help="compare one reader family only")
     a = ap.parse_args()
     rep = 3 if a.quick else 7
+    if a.only == "dataflash":
+        rows_df = dataflash_rows(rep)
+        if a.json:
+            print(json.dumps({"dataflash": rows_df}, indent=1))
+        else:
+            print_dataflash(rows_df)
+        return
     files = sorted(glob.glob(str(data_dir() / "px4-ulog-*" / "*.ulg")))
     rows = []
     tot_q = tot_p = 0.0
@@ -118,7 +129,8 @@ def main() -> None:
             "ratio": t3p / t3q,
         },
     }
-    out["dataflash"] = dataflash_rows(rep)
+    if a.only != "ulog":
+        out["dataflash"] = dataflash_rows(rep)
     if a.json:
         print(json.dumps(out, indent=1))
         return
@@ -136,9 +148,13 @@ def main() -> None:
         f"3 topics of {t['file']}: quadid {t['quadid_s'] * 1e3:.2f} ms ({100 * t['quadid_fraction_of_all']:.0f} % of all topics), "
         f"pyulog {t['pyulog_s'] * 1e3:.1f} ms (all: {t['pyulog_all_s'] * 1e3:.1f} ms), ratio {t['ratio']:.1f}"
     )
+    if "dataflash" in out:
+        print_dataflash(out["dataflash"])
 
+
+def print_dataflash(rows) -> None:
     print(f"{'DataFlash file':<32} {'bytes':>9} {'quadid ms':>10} {'pymavlink ms':>12} {'ratio':>7} {'MB/s':>7}")
-    for r in out["dataflash"]:
+    for r in rows:
         pm = f"{r['pymavlink_s'] * 1e3:>12.1f}" if r["pymavlink_s"] is not None else f"{'fails':>12}"
         ratio = f"{r['ratio']:>7.1f}" if r["ratio"] is not None else f"{'-':>7}"
         print(f"{r['file']:<32} {r['bytes']:>9} {r['quadid_s'] * 1e3:>10.2f} {pm} {ratio} {r['quadid_MB_s']:>7.0f}")
@@ -152,6 +168,14 @@ def _pymavlink_all(cls, path):
     n = 0
     while r.recv_msg() is not None:
         n += 1
+    return n
+
+
+def _pymavlink_fmt(cls, path):
+    r = cls(path)
+    n = 0
+    while (m := r.recv_msg()) is not None:
+        n += m.get_type() == "FMT"
     return n
 
 
@@ -180,11 +204,13 @@ def dataflash_rows(rep):
         files += [(f, DFReader.DFReader_text) for f in sorted(glob.glob(str(data_dir() / "ardupilot-text-logs-*" / "*.log")))]
         for f, cls in files:
             log = ql.open(f)
-            tq = median_time(lambda: ql.open(f), rep)
+            tq = median_time(lambda: ql.open(f), rep, time.process_time)
             try:
-                n_ref = _pymavlink_all(cls, f)
+                # Same records on both sides (the text reader keeps no FMT topic: its FMT lines
+                # are definitions, which pymavlink also returns as messages).
+                n_ref = _pymavlink_all(cls, f) - (_pymavlink_fmt(cls, f) if "FMT" not in log.topics() else 0)
                 assert n_ref == sum(log[k].n_records for k in log.topics()), (f, n_ref)
-                tp = median_time(lambda: _pymavlink_all(cls, f), max(1, rep // 2))
+                tp = median_time(lambda: _pymavlink_all(cls, f), max(1, rep // 2), time.process_time)
             except TypeError:
                 tp = None
             size = os.path.getsize(f)
