@@ -235,9 +235,13 @@ def test_rate_loop_falls_back_to_pid_terms_and_imu(tmp_path):
     extra = (
         {
             "PIDR": {"Tar": sp[:, 0], "P": p_term, "I": i_term, "D": np.zeros(n, np.float32)},
-            "IMU": {"I": np.zeros(n, np.uint8), "GyrX": np.deg2rad(y[:, 0]).astype(np.float32)},
+            # Two gyros interleaved (instance in I): instance 0 holds the truth, instance 1 junk.
+            "IMU": {
+                "I": np.tile(np.array([0, 1], np.uint8), n),
+                "GyrX": np.column_stack([np.deg2rad(y[:, 0]), np.full(n, 99.0)]).ravel().astype(np.float32),
+            },
         },
-        {"PIDR": t, "IMU": t},
+        {"PIDR": t, "IMU": np.column_stack([t, t + 1]).ravel()},
     )
     path = tmp_path / "pid.bin"
     qi.logs.write_dataflash(path, extra[0], extra[1])
@@ -245,6 +249,7 @@ def test_rate_loop_falls_back_to_pid_terms_and_imu(tmp_path):
     d = qi.logs.rate_loop(log, axis="roll", armed_only=False)
     assert d.sources["input"] == "PIDR.P+I+D" and d.sources["output"] == "IMU.GyrX"
     np.testing.assert_allclose(d.u[:, 0], (p_term + i_term).astype(np.float64), rtol=0, atol=1e-7)
+    np.testing.assert_allclose(d.y, np.deg2rad(y[: d.y.shape[0], 0]).astype(np.float32), rtol=0, atol=0)
     with pytest.raises(logs.MissingTopicError, match=r"setpoint: RATE\.RDes"):
         qi.logs.rate_loop(log, axis="roll", setpoint=True)
 
