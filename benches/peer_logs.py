@@ -3,6 +3,7 @@ medians of repeated runs, reported as ratios (pyulog time / quadid time).
 
     python benches/peer_logs.py            # all comparisons
     python benches/peer_logs.py --quick    # fewer repeats
+    python benches/peer_logs.py --only dataflash   # one reader family (ulog, dataflash or blackbox)
 
 - Every topic of every shared ULog: ``qi.logs.open(path)`` followed by fetching every topic
   instance and every one of its columns (Rust decode plus the numpy columns handed to Python,
@@ -18,6 +19,12 @@ Both sides are checked to give the same columns before timing.
 
 - Betaflight blackbox: every log of every shared blackbox file against orangebox (see
   ``blackbox_section``).
+DataFlash: every message of a synthetic ``.bin`` written by ``qi.logs.write_dataflash`` and of
+the shared ArduPilot text logs, ``qi.logs.open`` against pymavlink's ``DFReader_binary`` /
+``DFReader_text`` reading every message (``recv_msg`` until the end; pymavlink's text reader
+fails on robert_lefebvre_octo_PM.log, which is timed for quadid only). Both sides run on one
+thread; the DataFlash rows are CPU time of the process (``time.process_time``), so that other
+load on the machine does not enter the ratio.
 """
 
 from __future__ import annotations
@@ -49,12 +56,12 @@ def data_dir() -> Path:
     raise SystemExit("shared data not found")
 
 
-def median_time(fn, repeats):
+def median_time(fn, repeats, clock=time.perf_counter):
     ts = []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = clock()
         fn()
-        ts.append(time.perf_counter() - t0)
+        ts.append(clock() - t0)
     return float(np.median(ts))
 
 
@@ -119,8 +126,23 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--only", choices=("ulog", "dataflash", "blackbox"), help="compare one reader family only")
     a = ap.parse_args()
     rep = 3 if a.quick else 7
+    if a.only == "dataflash":
+        rows_df = dataflash_rows(rep)
+        if a.json:
+            print(json.dumps({"dataflash": rows_df}, indent=1))
+        else:
+            print_dataflash(rows_df)
+        return
+    if a.only == "blackbox":
+        bb = blackbox_section(rep)
+        if a.json:
+            print(json.dumps({"blackbox": bb}, indent=1))
+        else:
+            print_blackbox(bb)
+        return
     files = sorted(glob.glob(str(data_dir() / "px4-ulog-*" / "*.ulg")))
     rows = []
     tot_q = tot_p = 0.0
@@ -171,7 +193,9 @@ def main() -> None:
             "ratio": t3p / t3q,
         },
     }
-    out["blackbox"] = blackbox_section(rep)
+    if a.only is None:
+        out["blackbox"] = blackbox_section(rep)
+        out["dataflash"] = dataflash_rows(rep)
     if a.json:
         print(json.dumps(out, indent=1))
         return
@@ -194,7 +218,10 @@ def main() -> None:
         f"({100 * t['quadid_fraction_of_all']:.0f} % of all topics), "
         f"pyulog {t['pyulog_s'] * 1e3:.1f} ms (all: {t['pyulog_all_s'] * 1e3:.1f} ms), ratio {t['ratio']:.1f}"
     )
-    print_blackbox(out["blackbox"])
+    if "blackbox" in out:
+        print_blackbox(out["blackbox"])
+    if "dataflash" in out:
+        print_dataflash(out["dataflash"])
 
 
 # -- Betaflight blackbox ----------------------------------------------------------------
@@ -254,6 +281,82 @@ def print_blackbox(bb):
     print(f"{'blackbox log':<32} {'frames':>9} {'quadid ms':>10} {'orangebox ms':>13} {'ratio':>7}")
     for r in bb["logs"]:
         print(f"{r['file']:<32} {r['frames']:>9} {r['quadid_s'] * 1e3:>10.2f} {r['orangebox_s'] * 1e3:>13.0f} {r['ratio']:>7.0f}")
+
+
+
+def print_dataflash(rows) -> None:
+    print(f"{'DataFlash file':<32} {'bytes':>9} {'quadid ms':>10} {'pymavlink ms':>12} {'ratio':>7} {'MB/s':>7}")
+    for r in rows:
+        pm = f"{r['pymavlink_s'] * 1e3:>12.1f}" if r["pymavlink_s"] is not None else f"{'fails':>12}"
+        ratio = f"{r['ratio']:>7.1f}" if r["ratio"] is not None else f"{'-':>7}"
+        print(f"{r['file']:<32} {r['bytes']:>9} {r['quadid_s'] * 1e3:>10.2f} {pm} {ratio} {r['quadid_MB_s']:>7.0f}")
+
+
+# -- ArduPilot DataFlash -----------------------------------------------------------------
+
+
+def _pymavlink_all(cls, path):
+    r = cls(path)
+    n = 0
+    while r.recv_msg() is not None:
+        n += 1
+    return n
+
+
+def _pymavlink_fmt(cls, path):
+    r = cls(path)
+    n = 0
+    while (m := r.recv_msg()) is not None:
+        n += m.get_type() == "FMT"
+    return n
+
+
+def dataflash_rows(rep):
+    import tempfile
+
+    from pymavlink import DFReader
+
+    rows = []
+    with tempfile.TemporaryDirectory() as d:
+        n = 100_000
+        t = 1000 + 2500 * np.arange(n, dtype=np.uint64)
+        v = np.linspace(-1, 1, n).astype(np.float32)
+        syn = os.path.join(d, "synthetic.bin")
+        ql.write_dataflash(
+            syn,
+            {
+                "RATE": {k: v for k in ("RDes", "R", "ROut", "PDes", "P", "POut", "YDes", "Y", "YOut")},
+                "IMU": {"I": np.zeros(n, np.uint8), **{k: v for k in ("GyrX", "GyrY", "GyrZ", "AccX", "AccY", "AccZ")}},
+                "ATT": {"Roll": np.linspace(-30, 30, n), "Lat": np.full(n, 44.0290459)},
+            },
+            t,
+            formats={"ATT": {"Roll": "c", "Lat": "L"}},
+        )
+        files = [(syn, DFReader.DFReader_binary)]
+        files += [(f, DFReader.DFReader_text) for f in sorted(glob.glob(str(data_dir() / "ardupilot-text-logs-*" / "*.log")))]
+        for f, cls in files:
+            log = ql.open(f)
+            tq = median_time(lambda: ql.open(f), rep, time.process_time)
+            try:
+                # Same records on both sides (the text reader keeps no FMT topic: its FMT lines
+                # are definitions, which pymavlink also returns as messages).
+                n_ref = _pymavlink_all(cls, f) - (_pymavlink_fmt(cls, f) if "FMT" not in log.topics() else 0)
+                assert n_ref == sum(log[k].n_records for k in log.topics()), (f, n_ref)
+                tp = median_time(lambda: _pymavlink_all(cls, f), max(1, rep // 2), time.process_time)
+            except TypeError:
+                tp = None
+            size = os.path.getsize(f)
+            rows.append(
+                {
+                    "file": os.path.basename(f),
+                    "bytes": size,
+                    "quadid_s": tq,
+                    "pymavlink_s": tp,
+                    "ratio": tp / tq if tp is not None else None,
+                    "quadid_MB_s": size / tq / 1e6,
+                }
+            )
+    return rows
 
 
 if __name__ == "__main__":

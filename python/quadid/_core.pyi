@@ -72,6 +72,7 @@ __all__ = [
     "logs_read_bytes",
     "logs_read_log",
     "logs_read_log_bytes",
+    "logs_write_dataflash",
     "logs_write_ulog",
     "prbs",
     "prbs_design",
@@ -438,6 +439,13 @@ def logs_write_ulog(
     messages: Sequence[tuple[int, int, int | None, str]],
     dropouts: Sequence[tuple[int, int]],
     sync_every: int,
+) -> int: ...
+def logs_write_dataflash(
+    path: str,
+    start_timestamp: int,
+    messages: list[Any],
+    parameters: Sequence[tuple[str, float]],
+    texts: Sequence[tuple[int, str]],
 ) -> int: ...
 
 # quadsim.rs

@@ -15,6 +15,8 @@
 //! - [`ulog_writer`]: a ULog writer, for logs with known truth.
 //! - [`blackbox`]: the Betaflight / INAV / Cleanflight blackbox reader (several logs per file:
 //!   [`read`] decodes the first, [`read_log`] log `k`, [`log_count`] counts them).
+//! - [`dataflash`]: the ArduPilot DataFlash readers, binary `.bin` and text `.log`.
+//! - [`dataflash_writer`]: a DataFlash `.bin` writer, for logs with known truth.
 //!
 //! The contract of every reader: the input is a byte slice (a memory map or one read of the
 //! file), never copied as a whole; every size read from the file is checked against the bytes
@@ -24,6 +26,8 @@
 //! naming the format expected and the bytes found.
 
 pub mod blackbox;
+pub mod dataflash;
+pub mod dataflash_writer;
 pub mod ulog;
 pub mod ulog_writer;
 
@@ -327,6 +331,29 @@ pub struct Log {
     pub n_sync: usize,
     /// Size of the input in bytes.
     pub n_bytes: u64,
+    /// Text fields (DataFlash `n`, `N`, `Z`), one value per record, beside the numeric columns.
+    pub text_columns: Vec<TextColumn>,
+    /// Units and multipliers the log declares for its fields (DataFlash FMTU/UNIT/MULT).
+    pub units: Vec<FieldUnit>,
+}
+
+/// The values of one text field of a topic, one per record.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TextColumn {
+    pub topic: String,
+    pub instance: u32,
+    pub field: String,
+    pub values: Vec<String>,
+}
+
+/// The unit and multiplier a log declares for a field: the physical value is the stored value
+/// times `multiplier` in `unit` (None: not declared).
+#[derive(Debug, Clone, PartialEq)]
+pub struct FieldUnit {
+    pub topic: String,
+    pub field: String,
+    pub unit: Option<String>,
+    pub multiplier: Option<f64>,
 }
 
 impl Log {
@@ -350,8 +377,13 @@ pub fn reader_for(format: Format) -> Result<Box<dyn LogReader>> {
     match format {
         Format::Ulog => Ok(Box::new(ulog::UlogReader)),
         Format::Blackbox => Ok(Box::new(blackbox::BlackboxReader)),
+        Format::DataFlashBinary => Ok(Box::new(dataflash::DataFlashReader)),
+        Format::DataFlashText => Ok(Box::new(dataflash::DataFlashTextReader)),
         other => Err(Error::LogFormat {
-            reason: format!("recognised an {} log, but its reader is not available yet; quadid reads PX4 ULog", other.name()),
+            reason: format!(
+                "recognised an {} log, but its reader is not available yet; quadid reads PX4 ULog and ArduPilot DataFlash",
+                other.name()
+            ),
             offset: 0,
         }),
     }
@@ -412,7 +444,7 @@ mod tests {
         let e = read(b"time,gyro\n", &Selection::all()).unwrap_err();
         let s = e.to_string();
         assert!(s.contains("PX4 ULog") && s.contains("74 69 6d 65") && s.contains("time,gyro"), "{s}");
-        let e = read(&[0xA3, 0x95, 0x80], &Selection::all()).unwrap_err().to_string();
-        assert!(e.contains("ArduPilot DataFlash") && e.contains("not available yet"), "{e}");
+        let e = read(b"H Product:Blackbox flight data recorder\n", &Selection::all()).unwrap_err().to_string();
+        assert!(e.contains("Betaflight") && e.contains("not available yet"), "{e}");
     }
 }
