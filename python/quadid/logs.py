@@ -423,7 +423,7 @@ _READABLE = {"ulog"}
 def _refuse(found: Optional[str]) -> None:
     if found is not None and found not in _READABLE:
         raise LogFormatError(
-            f"recognised an {FORMAT_NAMES[found]} log, but its reader is not available yet; quadid reads PX4 ULog and ArduPilot DataFlash",
+            f"recognised an {FORMAT_NAMES[found]} log, but its reader is not available yet; quadid reads PX4 ULog, ArduPilot DataFlash and Betaflight blackbox",
         )
 
 

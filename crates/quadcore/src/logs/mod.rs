@@ -371,22 +371,14 @@ pub trait LogReader {
     fn read(&self, bytes: &[u8], selection: &Selection) -> Result<Log>;
 }
 
-/// The reader of `format`, or an [`Error::LogFormat`] saying that the format is recognised but
-/// its reader is not part of quadid yet.
+/// The reader of `format` (every recognised format has one).
 pub fn reader_for(format: Format) -> Result<Box<dyn LogReader>> {
-    match format {
-        Format::Ulog => Ok(Box::new(ulog::UlogReader)),
-        Format::Blackbox => Ok(Box::new(blackbox::BlackboxReader)),
-        Format::DataFlashBinary => Ok(Box::new(dataflash::DataFlashReader)),
-        Format::DataFlashText => Ok(Box::new(dataflash::DataFlashTextReader)),
-        other => Err(Error::LogFormat {
-            reason: format!(
-                "recognised an {} log, but its reader is not available yet; quadid reads PX4 ULog and ArduPilot DataFlash",
-                other.name()
-            ),
-            offset: 0,
-        }),
-    }
+    Ok(match format {
+        Format::Ulog => Box::new(ulog::UlogReader),
+        Format::Blackbox => Box::new(blackbox::BlackboxReader),
+        Format::DataFlashBinary => Box::new(dataflash::DataFlashReader),
+        Format::DataFlashText => Box::new(dataflash::DataFlashTextReader),
+    })
 }
 
 /// Recognises the format of `bytes` and decodes them.
@@ -444,7 +436,9 @@ mod tests {
         let e = read(b"time,gyro\n", &Selection::all()).unwrap_err();
         let s = e.to_string();
         assert!(s.contains("PX4 ULog") && s.contains("74 69 6d 65") && s.contains("time,gyro"), "{s}");
-        let e = read(b"H Product:Blackbox flight data recorder\n", &Selection::all()).unwrap_err().to_string();
-        assert!(e.contains("Betaflight") && e.contains("not available yet"), "{e}");
+        // Every recognised format has a reader: a blackbox file cut after its first header line
+        // is read as a damaged log with no frames, not refused.
+        let log = read(b"H Product:Blackbox flight data recorder by Nicholas Sherlock\n", &Selection::all()).unwrap();
+        assert!(!log.complete && log.topics.iter().all(|t| t.name != "main"));
     }
 }
