@@ -283,7 +283,6 @@ def print_blackbox(bb):
         print(f"{r['file']:<32} {r['frames']:>9} {r['quadid_s'] * 1e3:>10.2f} {r['orangebox_s'] * 1e3:>13.0f} {r['ratio']:>7.0f}")
 
 
-
 def print_dataflash(rows) -> None:
     print(f"{'DataFlash file':<32} {'bytes':>9} {'quadid ms':>10} {'pymavlink ms':>12} {'ratio':>7} {'MB/s':>7}")
     for r in rows:

@@ -21,11 +21,10 @@ def _model(a, b, nb, nk, ts=TS, cov=None):
     return qi.PolyModel(a, b, ts, na=len(a) - 1, nb=nb, nk=nk, cov=cov)
 
 
-def _with_f(model, f, nf):
-    """A model carrying F polynomials, as the structure with F stores them (test-only)."""
-    model.f = np.atleast_2d(np.asarray(f, float))
-    model.nf = list(nf)
-    return model
+def _with_f(model, f, nf, cov=None):
+    """The same model with F polynomials ``B/(A F)`` (params in the order a, b, f)."""
+    nb, nk = list(np.atleast_1d(model.nb)), list(np.atleast_1d(model.nk))
+    return qi.PolyModel(model.a, model.b, model.ts, na=model.na, nb=nb, nk=nk, f=f, nf=nf, cov=cov)
 
 
 def test_response_matches_python_control():
@@ -91,8 +90,8 @@ def test_first_order_band_matches_differences_with_f():
     cov = 1e-4 * (q @ q.T + np.eye(5))
 
     def model_of(t):
-        m = _with_f(qi.PolyModel([1.0, t[0]], [0.0, t[1], t[2]], TS, na=1, nb=[2], nk=[1]), [1.0, t[3], t[4]], [2])
-        m.params, m.cov = t.copy(), cov  # params in the order a, b, f
+        m = _with_f(qi.PolyModel([1.0, t[0]], [0.0, t[1], t[2]], TS, na=1, nb=[2], nk=[1]), [1.0, t[3], t[4]], [2], cov)
+        np.testing.assert_array_equal(m.params, t)  # params in the order a, b, f
         return m
 
     w = np.linspace(0.3, 90.0, 15)

@@ -142,7 +142,7 @@ def _valid(**over):
         (dict(params=[0.5, np.nan]), qi.NonFiniteError, "params"),
         (dict(params=[9.0, 9.0]), qi.InvalidParameterError, "params must equal"),
         (dict(aic=math.inf), qi.InvalidParameterError, "aic"),
-        (dict(method="pem"), qi.InvalidParameterError, "method"),
+        (dict(method="nlarx"), qi.InvalidParameterError, "method"),
         (dict(input_names=["a", "b"]), qi.ShapeError, "input_names"),
     ],
 )

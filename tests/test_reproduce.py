@@ -23,6 +23,14 @@ THESIS = {
     "Iy (pitch)": 0.0128,
     "Iz (yaw)": 0.0281,
     "ARX10105 fit, validation PRBS": 75.84,
+    "ARMAX4342 fit, validation PRBS": 57.38,
+    "ARMAX4342 fit, validation square": 79.18,
+    "ARMAX3331 fit, validation square": 75.2,
+    "BJ23221 fit, validation PRBS": 58.33,
+    "BJ23221 fit, training (1-step)": 98.09,
+    "RMSE training": 1.4977,
+    "RMSE checking": 1.5074,
+    "rules": 8,
     "a1": -0.579,
     "a10": 0.055,
     "b5": -0.005,
@@ -52,11 +60,11 @@ def _rows(summary, key=None):
 
 def test_every_registered_result_is_computed(summary):
     keys = [r["key"] for r in summary["results"]]
-    assert keys == ["5.5", "5.9", "5.10", "5.11-5.13", "5.15", "5.16", "5.18", "5.20"]
+    assert keys == ["5.5", "5.9", "5.10", "5.11-5.13", "5.15", "5.15-pem", "5.16", "5.7.3", "5.18", "5.20"]
     assert summary["rows"] == sum(len(r["rows"]) for r in summary["results"]) >= 60
 
 
-@pytest.mark.parametrize("key", ["5.5", "5.9", "5.10", "5.11-5.13", "5.15", "5.16", "5.18", "5.20"])
+@pytest.mark.parametrize("key", ["5.5", "5.9", "5.10", "5.11-5.13", "5.15", "5.15-pem", "5.16", "5.7.3", "5.18", "5.20"])
 def test_each_number_lies_in_its_accepted_range(summary, key):
     rows = _rows(summary, key)
     assert rows
@@ -130,19 +138,35 @@ def test_a_result_is_added_with_a_few_lines():
         reproduce.register("9.2", "x", None)
 
 
-def test_results_waiting_for_a_method_are_listed_with_the_thesis_numbers(tmp_path):
+def test_every_chapter_5_result_is_computed_and_none_is_pending(summary):
+    assert summary["pending"] == [] and reproduce.pending() == []
+
+
+def test_a_result_waiting_for_a_method_is_listed_with_the_thesis_numbers(tmp_path, monkeypatch):
+    monkeypatch.setitem(reproduce.PENDING, "9.8", ("a later result (Table 9.8)", "fit 12.34 %", "a method not written yet"))
     s = reproduce.run(only=["5.20"])
     pend = {p["key"]: p for p in s["pending"]}
-    assert set(pend) == {"5.7.3", "5.15-pem"}
-    assert "1.4977" in pend["5.7.3"]["thesis"] and "anfis" in pend["5.7.3"]["needs"]
-    assert "ARMAX4342 57.38" in pend["5.15-pem"]["thesis"] and "BJ23221 58.33" in pend["5.15-pem"]["thesis"]
+    assert set(pend) == {"9.8"}
+    assert "12.34" in pend["9.8"]["thesis"] and "not written yet" in pend["9.8"]["needs"]
     text = reproduce.format_table(s)
-    assert "5.7.3  ANFIS input selection" in text and "not computed yet" in text
+    assert "9.8  a later result" in text and "not computed yet" in text
     html = (Path(reproduce.write(s, tmp_path)["html"])).read_text()
-    assert "Not computed yet" in html and "1.5074" in html
+    assert "Not computed yet" in html and "12.34" in html
     # Registering the result takes it off the list.
-    reproduce.register("5.7.3", "ANFIS", lambda ctx: ([], []))
+    reproduce.register("9.8", "later", lambda ctx: ([], []))
     try:
-        assert "5.7.3" not in {p["key"] for p in reproduce.pending()}
+        assert "9.8" not in {p["key"] for p in reproduce.pending()}
     finally:
-        reproduce._ENTRIES.pop("5.7.3")
+        reproduce._ENTRIES.pop("9.8")
+
+
+def test_the_prediction_error_rows_and_the_anfis_selection(summary):
+    pem = {row["quantity"]: row for row in _rows(summary, "5.15-pem")}
+    assert len(pem) == 9  # 3 models x (PRBS, square, training)
+    for row in pem.values():
+        assert row["ours"] >= row["thesis"] - 10.0
+    (cmp,) = summary["objects"]["5.15-pem"]
+    assert cmp.names == ["ARMAX4342", "ARMAX3331", "BJ23221"] and cmp.datasets == ["PRBS", "square", "estimation"]
+    an = {row["quantity"]: row for row in _rows(summary, "5.7.3")}
+    assert an["first selected input: lag of y"]["ours"] == 1 and an["rules"]["ours"] == 8
+    assert 0.0 < an["RMSE checking"]["ours"] < 1.5074

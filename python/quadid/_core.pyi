@@ -389,7 +389,9 @@ def freq_poly_response_mc(
     n_draws: int,
     seed: int,
 ) -> dict[str, Any]: ...
-def freq_spa(y: NDArray[np.float64], u: NDArray[np.float64], w: NDArray[np.float64], gamma: int, window: str) -> dict[str, Any]: ...
+def freq_spa(
+    y: NDArray[np.float64], u: NDArray[np.float64], w: NDArray[np.float64], gamma: int, window: str
+) -> dict[str, Any]: ...
 def freq_etfe(y: NDArray[np.float64], u: NDArray[np.float64], smoothing: int) -> dict[str, Any]: ...
 def freq_reference(
     r: NDArray[np.float64],
@@ -401,6 +403,7 @@ def freq_reference(
     noverlap: int | None = None,
     nfft: int | None = None,
     detrend: str = "constant",
+) -> dict[str, Any]: ...
 def step_response(
     setpoints: Sequence[NDArray[np.float64]],
     outputs: Sequence[NDArray[np.float64]],

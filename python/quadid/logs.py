@@ -1429,6 +1429,8 @@ def steps_main(argv: Optional[Sequence[str]] = None) -> int:
     print(f"{args.file}: {log.format_name}")
     print(res.summary())
     return 0
+
+
 # -- ArduPilot --------------------------------------------------------------------------
 
 #: DataFlash letters the writer takes for each numpy dtype (the default letter of a field).

@@ -147,20 +147,7 @@ def entries() -> List[Entry]:
 #: chapter-5 results quadid cannot compute yet: key -> (title, the thesis' numbers, what it needs).
 #: Each is listed in the table, the JSON and the report, and leaves this list when its method lands
 #: and its entry is registered.
-PENDING: Dict[str, Tuple[str, str, str]] = {
-    "5.7.3": (
-        "ANFIS input selection (§5.7.3)",
-        "sequential forward search over u(k-1..k-6), y(k-1..k-4) picks [y(k-1), y(k-2), u(k-1)], 2 Gaussian MFs each, "
-        "8 rules; RMSE training 1.4977, checking 1.5074",
-        "the ANFIS model (quadid.anfis: hybrid learning and forward input search)",
-    ),
-    "5.15-pem": (
-        "Identification comparison, prediction-error rows (Table 5.15)",
-        "fit % PRBS / square / training: ARMAX4342 57.38 / 79.18 / 98.27, ARMAX3331 62.09 / 75.2 / 98.23, "
-        "BJ23221 58.33 / 65.25 / 98.09",
-        "the prediction-error models (quadid.armax, quadid.bj) and compare_models",
-    ),
-}
+PENDING: Dict[str, Tuple[str, str, str]] = {}
 
 
 def pending() -> List[Dict[str, str]]:
@@ -177,6 +164,10 @@ KT, KTAU = 1.075e-5, 9.7e-6  # Table 5.11
 INERTIA = (0.0124, 0.0128, 0.0281)  # Tables 5.12-5.13, kg m^2
 G_RIG = (9.7, 9.8, 9.6, 9.9)  # eq 5.5 self-check, m/s^2
 FIT_515 = {"ARX10105": (75.84, 98.3), "ARX221": (51.59, 96.92), "IV554": (77.34, 98.12)}  # (val PRBS, training) %
+# Table 5.15, prediction-error rows: (val PRBS, val square, training) %; structures (na, nb, nc, nk)
+# for ARMAX and (nb, nc, nd, nf, nk) for BJ, as the thesis names them.
+FIT_515_PEM = {"ARMAX4342": (57.38, 79.18, 98.27), "ARMAX3331": (62.09, 75.2, 98.23), "BJ23221": (58.33, 65.25, 98.09)}
+ANFIS_573 = {"rules": 8, "rmse_train": 1.4977, "rmse_check": 1.5074, "selected": ("y(k-1)", "y(k-2)", "u(k-1)")}
 GA_518 = {"c1_kp": 2.82, "c2_kp": 0.523, "c2_ki": 0.0289, "c2_kd": 0.0254}
 LQR_520 = {"K1": (6.2724, 3.3090), "K2": (4.9891, 2.7554), "K3": (35.2289, 6.6981), "K4": (15.7379, 3.5831)}
 BRYSON = (8.16, 0.41, 0.0025)
@@ -461,6 +452,63 @@ def _lqr(ctx: Context) -> Tuple[List[Row], List[Any]]:
     return rows, out[:1]
 
 
+def _identification_pem(ctx: Context) -> Tuple[List[Row], List[Any]]:
+    from .ident import armax, bj, compare_models
+
+    d = _rig_data(ctx)
+    est, val, sq = d["estimation"], d["validation"], d["square"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", QuadidWarning)
+        models = {
+            "ARMAX4342": armax(est, 4, 3, 4, 2),
+            "ARMAX3331": armax(est, 3, 3, 3, 1),
+            "BJ23221": bj(est, 2, 3, 2, 2, 1),
+        }
+        cmp = compare_models(models, {"PRBS": val, "square": sq, "estimation": est})
+    rows = []
+    why_v = (
+        "the simulated plant is ARX10105 itself, without the unmodelled dynamics and disturbances of flight data: "
+        "at least the thesis' fit"
+    )
+    why_e = "one-step fit on the estimation data; the rig's 0.5 deg/s gyro noise keeps ours within 10 points below the thesis'"
+    for name, m in models.items():
+        t_val, t_sq, t_est = FIT_515_PEM[name]
+        for col, thesis in (("PRBS", t_val), ("square", t_sq)):
+            f = cmp.fit(name, col)
+            rows.append(bounded(f"{name} fit, validation {col}", "%", thesis, math.nan if f is None else f, thesis, 100.0, why_v))
+        f1 = _fit(m, est, 1)
+        rows.append(bounded(f"{name} fit, training (1-step)", "%", t_est, f1, t_est - 10.0, 100.0, why_e))
+    return rows, [cmp]
+
+
+def _anfis_selection(ctx: Context) -> Tuple[List[Row], List[Any]]:
+    from . import anfis
+
+    d = _rig_data(ctx)
+    est, val = d["estimation"], d["validation"]
+    sel = anfis.select_inputs(est, y_lags=range(1, 5), u_lags=range(1, 7), method="sfs", max_inputs=3, check=val, epochs=2)
+    m = anfis.narx(est, y_lags=sel.y_lags, u_lags=sel.u_lags, check=val, epochs=20, mfs=2, seed=ctx.seed)
+    first = sel.table[0]
+    for r in sel.table:
+        if r["stage"] == 0 and r["rmse_check"] < first["rmse_check"]:
+            first = r
+    first_lag = int(first["inputs"][0].rsplit("-", 1)[1].rstrip(")")) if first["inputs"][0].startswith(est.output_names[0]) else 0
+    why_first = "the one-step rate is best explained by the last rate sample, as in the thesis: y(k-1) is chosen first"
+    why_rules = "2 Gaussian MFs on each of the 3 selected inputs, every combination: 2^3 rules, as in the thesis"
+    why_rmse = (
+        "one-step RMSE on the rig, whose only disturbances are 0.5 deg/s gyro noise and 0.02 process noise: "
+        "below the thesis' flight-data figure. The later stages differ: the rig's input acts after 5 samples "
+        "(ARX10105's nk = 5), so u(k-1) adds nothing to the rate lags here"
+    )
+    rows = [
+        close("first selected input: lag of y", "samples", 1, first_lag, 0, why_first),
+        close("rules", "-", ANFIS_573["rules"], float(m.network.n_rules), 0, why_rules),
+        bounded("RMSE training", "deg/s", ANFIS_573["rmse_train"], float(m.rmse_train), 0.0, ANFIS_573["rmse_train"], why_rmse),
+        bounded("RMSE checking", "deg/s", ANFIS_573["rmse_check"], float(m.rmse_check), 0.0, ANFIS_573["rmse_check"], why_rmse),
+    ]
+    return rows, [m]
+
+
 register("5.5", "Accelerometer calibration, RMSE before/after (§5.5, eq 3.1-3.5)", _calibration)
 register("5.9", "Vibration strength per motor, motors only (Table 5.9)", _vibration(VIB_MOTORS, "5.9"))
 register("5.10", "Vibration strength per motor, motor and propeller (Table 5.10)", _vibration(VIB_PROPS, "5.10"))
@@ -469,11 +517,17 @@ register(
     "5.15",
     "Identification comparison, ARX rows (Table 5.15)",
     _identification,
-    note="ARMAX4342, ARMAX3331 and BJ23221 join when the prediction-error models land. IV554 is left out: quadid.iv "
-    "refuses this closed-loop rig data (its first-stage ARX(5,5,4) is unstable on the plant, so the instruments are "
-    "rank deficient).",
+    note="IV554 is left out: quadid.iv refuses this closed-loop rig data (its first-stage ARX(5,5,4) is unstable on "
+    "the plant, so the instruments are rank deficient). The square-wave column is in the prediction-error rows.",
+)
+register(
+    "5.15-pem",
+    "Identification comparison, prediction-error rows (Table 5.15)",
+    _identification_pem,
+    note="ARMAX and BJ by prediction-error minimisation on the same rig runs, compared with qi.compare_models.",
 )
 register("5.16", "The chosen model ARX10105 (Table 5.16)", _chosen)
+register("5.7.3", "ANFIS input selection (§5.7.3)", _anfis_selection)
 register("5.18", "GA tuning of the cascade (Table 5.18)", _tuning)
 register("5.20", "LQR gains and Bryson's Q/R (Table 5.20)", _lqr)
 
