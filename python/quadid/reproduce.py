@@ -167,7 +167,8 @@ FIT_515 = {"ARX10105": (75.84, 98.3), "ARX221": (51.59, 96.92), "IV554": (77.34,
 # Table 5.15, prediction-error rows: (val PRBS, val square, training) %; structures (na, nb, nc, nk)
 # for ARMAX and (nb, nc, nd, nf, nk) for BJ, as the thesis names them.
 FIT_515_PEM = {"ARMAX4342": (57.38, 79.18, 98.27), "ARMAX3331": (62.09, 75.2, 98.23), "BJ23221": (58.33, 65.25, 98.09)}
-ANFIS_573 = {"rules": 8, "rmse_train": 1.4977, "rmse_check": 1.5074, "selected": ("y(k-1)", "y(k-2)", "u(k-1)")}
+# §5.7.3: SFS selected [y(k-1), y(k-2), u(k-1)], 2 MFs each, 8 rules; RMSE training / checking.
+ANFIS_573_RULES, ANFIS_573_RMSE = 8, (1.4977, 1.5074)
 GA_518 = {"c1_kp": 2.82, "c2_kp": 0.523, "c2_ki": 0.0289, "c2_kd": 0.0254}
 LQR_520 = {"K1": (6.2724, 3.3090), "K2": (4.9891, 2.7554), "K3": (35.2289, 6.6981), "K4": (15.7379, 3.5831)}
 BRYSON = (8.16, 0.41, 0.0025)
@@ -502,9 +503,9 @@ def _anfis_selection(ctx: Context) -> Tuple[List[Row], List[Any]]:
     )
     rows = [
         close("first selected input: lag of y", "samples", 1, first_lag, 0, why_first),
-        close("rules", "-", ANFIS_573["rules"], float(m.network.n_rules), 0, why_rules),
-        bounded("RMSE training", "deg/s", ANFIS_573["rmse_train"], float(m.rmse_train), 0.0, ANFIS_573["rmse_train"], why_rmse),
-        bounded("RMSE checking", "deg/s", ANFIS_573["rmse_check"], float(m.rmse_check), 0.0, ANFIS_573["rmse_check"], why_rmse),
+        close("rules", "-", ANFIS_573_RULES, float(m.network.n_rules), 0, why_rules),
+        bounded("RMSE training", "deg/s", ANFIS_573_RMSE[0], _real(m.rmse_train, "rmse_train"), 0.0, ANFIS_573_RMSE[0], why_rmse),
+        bounded("RMSE checking", "deg/s", ANFIS_573_RMSE[1], _real(m.rmse_check, "rmse_check"), 0.0, ANFIS_573_RMSE[1], why_rmse),
     ]
     return rows, [m]
 
