@@ -247,15 +247,50 @@ def test_pem_sweep_ranks_the_true_structure_and_matches_single_fits():
     assert len(sw.table) == 18
     r = sw.best_row
     assert (r["na"], r["nb"], r["nc"]) == (2, 2, 2) or r["n_params"] >= 6, r
-    # Every row is the single fit of its structure.
-    for row in [r for r in sw.table if r["status"] == "ok"][:5]:
+    # Full-tolerance rows are the single fit of their structure; screened rows are within
+    # their stated loss bound above it (AIC within 1).
+    for row in [r for r in sw.table if r["status"] == "ok"]:
         m = qi.armax(est, row["na"], row["nb"], row["nc"], row["nk"])
-        assert row["aic"] == pytest.approx(m.aic, rel=1e-9)
+        if row["termination"] == "screened":
+            assert m.noise_variance <= row["loss"] * (1 + 1e-12)
+            assert row["loss"] - m.noise_variance <= row["gap"] * (1 + 1e-9) and row["aic"] - m.aic <= 1.0
+        else:
+            assert row["gap"] == 0.0 and row["aic"] == pytest.approx(m.aic, rel=1e-9)
     assert sw.best.aic == pytest.approx(r["aic"], rel=1e-9)
     assert "ARMAX sweep" in sw.summary() and sw.to_dict()["kind"] == "pem_sweep_result"
     # The true ARMAX(2,2,2) beats ARX(2,2) (nc = 0) on AIC.
     aic = {(row["na"], row["nb"], row["nc"]): row["aic"] for row in sw.table}
     assert aic[(2, 2, 2)] < aic[(2, 2, 0)] - 10
+
+
+def test_pem_sweep_best_equals_the_best_of_individual_full_fits():
+    # A simulated ARMAX(2,2,2) system; the sweep's choice by AIC and by FPE must be the one
+    # obtained by fitting every structure fully and ranking those fits.
+    rng = np.random.default_rng(21)
+    n = 3000
+    u = prbs_u(n, 21)
+    t = ARMAX_TRUE
+    y = simulate_general(t["a"], t["b"], t["c"], t["d"], t["f"], u, 0.3 * rng.standard_normal(n))
+    est = qi.IdData(y, u, 0.01)
+    grid = dict(na=[1, 2, 3], nb=[1, 2, 3], nc=[1, 2], nk=[1])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for crit in ("aic", "fpe"):
+            sw = qi.pem_sweep(est, None, "armax", criterion=crit, **grid)
+            full = []
+            for row in sw.table:
+                try:
+                    m = qi.armax(est, row["na"], row["nb"], row["nc"], row["nk"])
+                except qi.ConvergenceError:
+                    continue
+                stable = np.max(np.abs(np.roots(m.a))) < 1.0
+                if stable:
+                    full.append((getattr(m, crit), row["n_params"], (row["na"], row["nb"], row["nc"])))
+            full.sort()
+            r = sw.best_row
+            assert (r["na"], r["nb"], r["nc"]) == full[0][2], (crit, r, full[:3])
+            assert getattr(sw.best, crit) == pytest.approx(full[0][0], rel=1e-12)
+    assert any(row["termination"] == "screened" for row in sw.table)
 
 
 # -- bad input ---------------------------------------------------------------------------------

@@ -1047,7 +1047,7 @@ PEM_SWEEP_STATUSES = ("ok", "unstable", "not_converged", "unstable_on_validation
 class PemSweepResult:
     """Every structure of a prediction-error sweep with its scores, ranked like
     :class:`SweepResult`. ``table`` rows: ``na, nb, nc, nd, nf, nk, n_params, loss, aic, fpe,
-    n_obs, val_fit, status, termination, reason``; each structure is scored on its own
+    n_obs, val_fit, status, termination, reason, gap``; each structure is scored on its own
     criterion rows (``n_obs``, ``t >= t0`` of that structure). ``status`` is one of
     :data:`PEM_SWEEP_STATUSES` (``failed`` with the error in ``reason``). ``best`` is the chosen
     structure refitted by its family's function (with its covariance)."""
@@ -1144,7 +1144,12 @@ def pem_sweep(
     :func:`arx_sweep` does: ties go to fewer parameters, and with ``require_stable`` only
     structures whose A and F are stable can be chosen. A structure that does not converge within
     ``max_iter`` is listed as ``not_converged`` and not ranked. At most ``MAX_PEM_SWEEP``
-    structures."""
+    structures.
+
+    Rows that cannot be chosen are fitted only until their AIC is known to within 1 (termination
+    ``"screened"``; ``gap`` bounds their loss above the structure's minimum); the best rows by
+    AIC, FPE and validation fit, and every row that could still reach them, are full fits, so the
+    choice and its order are those of individual fits."""
     est = _check_data(est, "est")
     _check_magnitude(est, "est")
     if val is not None:
@@ -1209,6 +1214,7 @@ def pem_sweep(
                 "status": "failed" if st.startswith("failed") else st,
                 "reason": st[len("failed: ") :] if st.startswith("failed") else "",
                 "termination": out["termination"][i],
+                "gap": float(out["gap"][i]),
             }
         )
     probe = PemSweepResult.__new__(PemSweepResult)

@@ -432,6 +432,7 @@ fn pem_sweep<'py>(
     d.set_item("val_fit", rows.iter().map(|r| r.val_fit).collect::<Vec<_>>())?;
     d.set_item("status", rows.iter().map(|r| r.status.clone()).collect::<Vec<_>>())?;
     d.set_item("termination", rows.iter().map(|r| r.termination.map(|t| t.as_str())).collect::<Vec<_>>())?;
+    d.set_item("gap", col(&|r| r.gap))?;
     let params = PyList::empty(py);
     for r in &rows {
         params.append(arr1(py, r.params.clone()))?;

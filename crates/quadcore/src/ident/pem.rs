@@ -419,6 +419,9 @@ pub enum Termination {
     NoProgress,
     /// `max_iter` iterations without meeting a tolerance.
     IterationLimit,
+    /// A sweep row stopped once its remaining decrease of V was bounded below the sweep's
+    /// resolution (see [`pem_sweep`]); never the result of [`pem`].
+    Screened,
 }
 
 impl Termination {
@@ -428,6 +431,7 @@ impl Termination {
             Termination::Step => "step",
             Termination::NoProgress => "no_progress",
             Termination::IterationLimit => "iteration_limit",
+            Termination::Screened => "screened",
         }
     }
     /// Whether the stopping point is accepted as a minimum.
@@ -728,6 +732,43 @@ pub fn initial_estimate(records: &[Record<'_>], s: &PolyStructure) -> Result<Pol
 /// keep the last iterate and the history; `PemFit::termination.converged()` says whether the
 /// minimum was reached.
 pub fn pem(records: &[Record<'_>], s: &PolyStructure, init: Option<&[f64]>, opts: &PemOptions) -> Result<PemFit> {
+    pem_run(records, s, init, opts, None).map(|(fit, _)| fit)
+}
+
+/// Safety factor on the estimated remaining decrease of V when a sweep row is screened.
+const SCREEN_SAFETY: f64 = 4.0;
+
+/// Estimated decrease of `V` still to come, from the last iterations: the larger of the
+/// Gauss-Newton prediction `expected V` and the geometric tail `delta rho / (1 - rho)` of the
+/// last two decreases (`rho` their ratio). Far from a zero-residual fit (misspecified structures)
+/// Gauss-Newton converges linearly, `V_k - V* ~ rho^k`, and the tail is what remains; the GN
+/// prediction covers the first iterations and a quadratic finish. Infinite while the decreases
+/// do not shrink.
+fn remaining_decrease(history: &[IterRecord], expected: f64) -> f64 {
+    let k = history.len();
+    if k < 3 || !expected.is_finite() {
+        return f64::INFINITY;
+    }
+    let v = history[k - 1].loss;
+    let d_last = history[k - 2].loss - history[k - 1].loss;
+    let d_prev = history[k - 3].loss - history[k - 2].loss;
+    if !(d_prev > 0.0) || !(d_last >= 0.0) || d_last >= d_prev {
+        return f64::INFINITY;
+    }
+    let rho = d_last / d_prev;
+    (expected * v).max(d_last * rho / (1.0 - rho))
+}
+
+/// [`pem`], optionally screened: with `screen = Some(tau)` the iteration also stops
+/// ([`Termination::Screened`]) once `SCREEN_SAFETY` times the estimated remaining decrease of
+/// V is at most `tau V`. Returns the fit and that bound on `V - V*` (0 unless screened).
+fn pem_run(
+    records: &[Record<'_>],
+    s: &PolyStructure,
+    init: Option<&[f64]>,
+    opts: &PemOptions,
+    screen: Option<f64>,
+) -> Result<(PemFit, f64)> {
     let nu = validate_records(records)?;
     s.validate(nu)?;
     if opts.max_iter > MAX_ITER {
@@ -782,6 +823,7 @@ pub fn pem(records: &[Record<'_>], s: &PolyStructure, init: Option<&[f64]>, opts
     let mut history = Vec::new();
     let mut termination = Termination::IterationLimit;
     let mut iterations = 0;
+    let mut gap_bound = 0.0;
     while iterations < opts.max_iter {
         // Expected relative improvement of the undamped step, g' H^-1 g / e'e.
         // A relative ridge of 1e-10 keeps it finite where J'J is singular (over-parameterised
@@ -799,6 +841,14 @@ pub fn pem(records: &[Record<'_>], s: &PolyStructure, init: Option<&[f64]>, opts
         if expected.is_finite() && expected <= opts.tol {
             termination = Termination::Gradient;
             break;
+        }
+        if let Some(tau) = screen {
+            let bound = SCREEN_SAFETY * remaining_decrease(&history, expected);
+            if bound <= tau * ee / rows as f64 {
+                termination = Termination::Screened;
+                gap_bound = bound;
+                break;
+            }
         }
         let mut accepted = None;
         for _ in 0..30 {
@@ -875,20 +925,23 @@ pub fn pem(records: &[Record<'_>], s: &PolyStructure, init: Option<&[f64]>, opts
         // identifiable and their covariance is not known.
         Err(_) => (DMatrix::from_element(d, d, f64::NAN), f64::NAN),
     };
-    Ok(PemFit {
-        structure: s.clone(),
-        params: theta.as_slice().to_vec(),
-        cov,
-        rss,
-        n_obs: rows,
-        t0,
-        cond,
-        termination,
-        iterations,
-        history,
-        init: init_params,
-        init_reflected,
-    })
+    Ok((
+        PemFit {
+            structure: s.clone(),
+            params: theta.as_slice().to_vec(),
+            cov,
+            rss,
+            n_obs: rows,
+            t0,
+            cond,
+            termination,
+            iterations,
+            history,
+            init: init_params,
+            init_reflected,
+        },
+        gap_bound,
+    ))
 }
 
 /// `horizon`-step prediction of one record with the general model: `yhat = y - Hbar_k e1`,
@@ -962,6 +1015,9 @@ pub struct PemSweepRow {
     pub n_obs: usize,
     pub val_fit: Option<f64>,
     pub termination: Option<Termination>,
+    /// Upper bound on `loss` above the structure's minimum: 0 when fitted to full tolerance,
+    /// positive for a `screened` row (see [`pem_sweep`]).
+    pub gap: f64,
 }
 
 /// Pooled simulation fit % over validation records.
@@ -992,9 +1048,79 @@ fn pooled_val_fit(p: &Polys, val: &[Record<'_>]) -> Option<f64> {
     Some(100.0 * (1.0 - (num / den).sqrt()))
 }
 
+/// Resolution of the criteria of screened sweep rows, in AIC units: a screened row's AIC is
+/// within this of its full fit's (its V within `SWEEP_AIC_RESOLUTION / N` relative). AIC
+/// differences of this size are well inside the sampling spread of AIC itself (the difference
+/// of two nested structures' AIC has a standard deviation of order sqrt(2 dd)), so the table's
+/// non-contending rows read the same; the contenders are fitted to full tolerance.
+pub const SWEEP_AIC_RESOLUTION: f64 = 1.0;
+/// Validation fit (percentage points) within which a screened row counts as a contender of the
+/// best validation fit. The fit % of a screened iterate differs from its minimum's by far less
+/// (its parameters are within `sqrt(gap / lambda_min)` of the minimum), the margin is generous.
+const SWEEP_VAL_FIT_MARGIN: f64 = 1.0;
+
+impl PemSweepRow {
+    fn screened(&self) -> bool {
+        self.termination == Some(Termination::Screened)
+    }
+}
+
+fn sweep_row(est: &[Record<'_>], s: &PolyStructure, val: Option<&[Record<'_>]>, opts: &PemOptions, screen: Option<f64>) -> PemSweepRow {
+    let mut row = PemSweepRow {
+        status: "ok".into(),
+        params: vec![],
+        loss: f64::NAN,
+        aic: f64::NAN,
+        fpe: f64::NAN,
+        n_obs: 0,
+        val_fit: None,
+        termination: None,
+        gap: 0.0,
+    };
+    match pem_run(est, s, None, opts, screen) {
+        Err(e) => row.status = format!("failed: {e}"),
+        Ok((fit, gap)) => {
+            row.loss = fit.noise_variance();
+            row.aic = fit.aic();
+            row.fpe = fit.fpe();
+            row.n_obs = fit.n_obs;
+            row.termination = Some(fit.termination);
+            row.gap = gap;
+            let p = fit.polys();
+            let unstable = crate::linalg::max_root_radius(&p.a) >= 1.0 || p.f.iter().any(|f| crate::linalg::max_root_radius(f) >= 1.0);
+            if !fit.termination.converged() {
+                row.status = "not_converged".into();
+            } else if unstable {
+                row.status = "unstable".into();
+            }
+            if let Some(v) = val {
+                row.val_fit = pooled_val_fit(&p, v);
+                if row.val_fit.is_none() && row.status == "ok" {
+                    row.status = "unstable_on_validation".into();
+                }
+            }
+            row.params = fit.params;
+        }
+    }
+    row
+}
+
 /// Fits every structure `(na, nb, nc, nd, nf, nk)` (nb, nf, nk shared by the inputs) in
 /// parallel; each row is scored on its own criterion rows (`n_obs`), with the validation
 /// simulation fit when `val` is given.
+///
+/// Screening. Misspecified structures are large-residual problems on which Gauss-Newton
+/// converges only linearly (`V_k - V* ~ rho^k`, rho up to 0.8 or more), so a full-tolerance fit of
+/// every row spends most of the sweep polishing structures that cannot be chosen. Each row is
+/// therefore first fitted until `SCREEN_SAFETY` times its estimated remaining decrease of V is
+/// below `SWEEP_AIC_RESOLUTION / N` of V (N the number of samples), i.e. its AIC is known to
+/// within `SWEEP_AIC_RESOLUTION` (termination `screened`, bound in `gap`). Then, for AIC, FPE and
+/// (with `val`) the validation fit, the best row with status `ok` is fitted to full tolerance,
+/// and so is every screened row whose criterion could still reach it: AIC or FPE evaluated at
+/// `V - gap` no worse than the best's, or a validation fit within `SWEEP_VAL_FIT_MARGIN`
+/// points. This repeats until the best rows are exact, so the rows any criterion can choose, and
+/// their order, are those of full fits (a refitted row is its single fit from the start, bit for
+/// bit); the other rows keep their screened scores.
 pub fn pem_sweep(
     est: &[Record<'_>],
     structures: &[(usize, usize, usize, usize, usize, usize)],
@@ -1026,47 +1152,66 @@ pub fn pem_sweep(
     for s in &shaped {
         s.validate(nu)?;
     }
-    Ok(shaped
-        .par_iter()
-        .map(|s| {
-            let mut row = PemSweepRow {
-                status: "ok".into(),
-                params: vec![],
-                loss: f64::NAN,
-                aic: f64::NAN,
-                fpe: f64::NAN,
-                n_obs: 0,
-                val_fit: None,
-                termination: None,
+    let n_samples: usize = est.iter().map(|r| r.len()).sum();
+    let tau = SWEEP_AIC_RESOLUTION / n_samples.max(1) as f64;
+    let mut rows: Vec<PemSweepRow> = shaped.par_iter().map(|s| sweep_row(est, s, val, opts, Some(tau))).collect();
+    // Scores, lower is better: (value, most optimistic value a full fit could reach).
+    let aic_score = |r: &PemSweepRow| {
+        let rss_low = (r.n_obs as f64 * (r.loss - r.gap)).max(0.0);
+        let low = if rss_low > 0.0 { aic(rss_low, r.n_obs, r.params.len()) } else { f64::NEG_INFINITY };
+        (r.aic, low)
+    };
+    let fpe_score = |r: &PemSweepRow| {
+        let rss_low = (r.n_obs as f64 * (r.loss - r.gap)).max(0.0);
+        (r.fpe, fpe(rss_low, r.n_obs, r.params.len()))
+    };
+    let val_score = |r: &PemSweepRow| match r.val_fit {
+        Some(f) => (-f, -f - if r.screened() { SWEEP_VAL_FIT_MARGIN } else { 0.0 }),
+        None => (f64::NAN, f64::NAN),
+    };
+    type Score<'a> = &'a dyn Fn(&PemSweepRow) -> (f64, f64);
+    let mut scores: Vec<Score<'_>> = vec![&aic_score, &fpe_score];
+    if val.is_some() {
+        scores.push(&val_score);
+    }
+    // A row a criterion can choose: `ok`, or `unstable` when stability is not required; a row
+    // unstable only on validation may become `ok` when fitted fully.
+    let contending = |r: &PemSweepRow| matches!(r.status.as_str(), "ok" | "unstable" | "unstable_on_validation");
+    loop {
+        let mut todo = vec![false; rows.len()];
+        for score in &scores {
+            let best = (0..rows.len())
+                .filter(|&i| rows[i].status == "ok" && score(&rows[i]).0.is_finite())
+                .min_by(|&i, &j| score(&rows[i]).0.total_cmp(&score(&rows[j]).0));
+            let threshold = match best {
+                Some(b) if rows[b].screened() => {
+                    todo[b] = true;
+                    continue;
+                }
+                Some(b) => score(&rows[b]).0,
+                None => f64::INFINITY,
             };
-            match pem(est, s, None, opts) {
-                Err(e) => row.status = format!("failed: {e}"),
-                Ok(fit) => {
-                    row.loss = fit.noise_variance();
-                    row.aic = fit.aic();
-                    row.fpe = fit.fpe();
-                    row.n_obs = fit.n_obs;
-                    row.termination = Some(fit.termination);
-                    let p = fit.polys();
-                    let unstable =
-                        crate::linalg::max_root_radius(&p.a) >= 1.0 || p.f.iter().any(|f| crate::linalg::max_root_radius(f) >= 1.0);
-                    if !fit.termination.converged() {
-                        row.status = "not_converged".into();
-                    } else if unstable {
-                        row.status = "unstable".into();
+            // Ties are broken on the number of parameters: equal is a contender too.
+            let slack = 1e-9 * threshold.abs();
+            for (i, r) in rows.iter().enumerate() {
+                if r.screened() && contending(r) {
+                    let low = score(r).1;
+                    if low.is_nan() || low <= threshold + slack {
+                        todo[i] = true;
                     }
-                    if let Some(v) = val {
-                        row.val_fit = pooled_val_fit(&p, v);
-                        if row.val_fit.is_none() && row.status == "ok" {
-                            row.status = "unstable_on_validation".into();
-                        }
-                    }
-                    row.params = fit.params;
                 }
             }
-            row
-        })
-        .collect())
+        }
+        let idx: Vec<usize> = (0..rows.len()).filter(|&i| todo[i]).collect();
+        if idx.is_empty() {
+            break;
+        }
+        let refits: Vec<PemSweepRow> = idx.par_iter().map(|&i| sweep_row(est, &shaped[i], val, opts, None)).collect();
+        for (i, r) in idx.into_iter().zip(refits) {
+            rows[i] = r;
+        }
+    }
+    Ok(rows)
 }
 
 #[cfg(test)]
