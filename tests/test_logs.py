@@ -64,6 +64,14 @@ def test_write_read_round_trip_is_exact(tmp_path):
         (1_600_000, "WARNING", "low battery", 3),
     ]
     assert log.last_timestamp == int(t[-1])
+    # The columns are read-only rows of one array per run of same-typed fields, and cannot be
+    # made writeable again (numpy refuses once the owning array is read-only).
+    col = av["xyz[1]"]
+    assert not col.flags.writeable and col.shape == (len(t),) and col.strides == (4,)
+    with pytest.raises(ValueError):
+        col.setflags(write=True)
+    with pytest.raises(ValueError):
+        av["timestamp"][0] = 1
 
 
 def test_pyulog_reads_our_ulog_identically(tmp_path):

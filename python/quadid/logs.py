@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 import builtins
+import itertools
 import math
 import os
 import sys
@@ -142,25 +143,25 @@ class TopicData(Mapping[str, np.ndarray]):
     log named ``t`` keeps its name and hides the seconds column, which stays at :attr:`t`.
     """
 
-    def __init__(self, name: str, instance: int, fields: List[Tuple[str, str]], columns: Dict[str, np.ndarray], n_records: int):
+    def __init__(
+        self, name: str, instance: int, fields: List[Tuple[str, str]], names: List[str], runs: List[np.ndarray], n_records: int
+    ):
         self.name = name
         self.instance = instance
         #: every field of the record: (name, ULog type), decoded or not
         self.fields = list(fields)
         self.n_records = int(n_records)
-        # Columns are handed out read-only; the flag is set when a column is first asked for
-        # and the seconds column is computed then too, so a topic of which a script reads one
-        # field costs one column, not all of them.
-        self._cols = dict(columns)
-        self._ro: set = set()
+        # The decoder hands over the columns as runs: consecutive columns of one type are the
+        # rows of one (k, n) array. Each run is made read-only once, and its rows (views, no
+        # copy, read-only like their base) become the columns; iterating the runs yields the
+        # rows in the order of ``names``.
+        for r in runs:
+            r.setflags(write=False)
+        self._cols: Dict[str, np.ndarray] = dict(zip(names, itertools.chain.from_iterable(runs)))
         self._t: Optional[np.ndarray] = None
 
     def _col(self, key: str) -> np.ndarray:
-        a = self._cols[key]
-        if key not in self._ro:
-            a.setflags(write=False)
-            self._ro.add(key)
-        return a
+        return self._cols[key]
 
     @property
     def t(self) -> np.ndarray:
@@ -319,7 +320,7 @@ class FlightLog:
             t = self._topics[k]
             if not t["decoded"]:
                 raise InvalidParameterError(f"topic {name!r} was not selected when the log was opened (topics=...)")
-            self._cache[k] = TopicData(name, int(inst), t["fields"], t["columns"], t["n_records"])
+            self._cache[k] = TopicData(name, int(inst), t["fields"], t["names"], t["runs"], t["n_records"])
         return self._cache[k]
 
     def to_pandas(self, name: str, instance: int = 0) -> Any:

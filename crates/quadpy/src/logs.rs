@@ -28,19 +28,51 @@ fn value<'py>(py: Python<'py>, v: &Value) -> PyResult<Bound<'py, PyAny>> {
     })
 }
 
-fn column<'py>(py: Python<'py>, c: Column) -> Bound<'py, PyAny> {
-    match c {
-        Column::I8(v) => v.into_pyarray(py).into_any(),
-        Column::U8(v) => v.into_pyarray(py).into_any(),
-        Column::I16(v) => v.into_pyarray(py).into_any(),
-        Column::U16(v) => v.into_pyarray(py).into_any(),
-        Column::I32(v) => v.into_pyarray(py).into_any(),
-        Column::U32(v) => v.into_pyarray(py).into_any(),
-        Column::I64(v) => v.into_pyarray(py).into_any(),
-        Column::U64(v) => v.into_pyarray(py).into_any(),
-        Column::F32(v) => v.into_pyarray(py).into_any(),
-        Column::F64(v) => v.into_pyarray(py).into_any(),
+/// Appends the columns of one topic as runs: consecutive columns of the same type (all of a
+/// topic's columns have one length, its record count) are moved into one `(k, n)` array, so
+/// that the k columns become rows of a single numpy array. Python takes each column as a row
+/// view of its run: one numpy allocation per run instead of one per field (a PX4 topic such as
+/// `actuator_outputs` has 40 fields of one type in a row).
+fn push_runs<'py>(py: Python<'py>, cols: Vec<(String, Column)>, names: &Bound<'py, PyList>, runs: &Bound<'py, PyList>) -> PyResult<()> {
+    macro_rules! run {
+        ($var:ident, $v:ident, $it:ident, $n:ident) => {{
+            let mut k = 1usize;
+            while let Some((_, Column::$var(w))) = $it.peek() {
+                if w.len() != $n {
+                    break;
+                }
+                if let Some((nm, Column::$var(w))) = $it.next() {
+                    names.append(nm)?;
+                    $v.extend_from_slice(&w);
+                    k += 1;
+                }
+            }
+            // One owning (k, n) array (no reshaped view): its rows then cannot be made
+            // writeable again once Python has set it read-only.
+            let a = numpy::ndarray::Array2::from_shape_vec((k, $n), $v)
+                .map_err(|e| to_pyerr(py, &Error::invalid("columns", e.to_string(), "columns of one length")))?;
+            a.into_pyarray(py).into_any()
+        }};
     }
+    let mut it = cols.into_iter().peekable();
+    while let Some((name, first)) = it.next() {
+        names.append(name)?;
+        let n = first.len();
+        let arr = match first {
+            Column::I8(mut v) => run!(I8, v, it, n),
+            Column::U8(mut v) => run!(U8, v, it, n),
+            Column::I16(mut v) => run!(I16, v, it, n),
+            Column::U16(mut v) => run!(U16, v, it, n),
+            Column::I32(mut v) => run!(I32, v, it, n),
+            Column::U32(mut v) => run!(U32, v, it, n),
+            Column::I64(mut v) => run!(I64, v, it, n),
+            Column::U64(mut v) => run!(U64, v, it, n),
+            Column::F32(mut v) => run!(F32, v, it, n),
+            Column::F64(mut v) => run!(F64, v, it, n),
+        };
+        runs.append(arr)?;
+    }
+    Ok(())
 }
 
 fn type_str(t: ScalarType) -> &'static str {
@@ -117,11 +149,10 @@ fn to_dict<'py>(py: Python<'py>, log: Log) -> PyResult<Bound<'py, PyDict>> {
             fl.append((f.name.as_str(), type_str(f.ty)))?;
         }
         td.set_item("fields", fl)?;
-        let cols = PyDict::new(py);
-        for (n, c) in t.columns {
-            cols.set_item(n, column(py, c))?;
-        }
-        td.set_item("columns", cols)?;
+        let (names, runs) = (PyList::empty(py), PyList::empty(py));
+        push_runs(py, t.columns, &names, &runs)?;
+        td.set_item("names", names)?;
+        td.set_item("runs", runs)?;
         tl.append(td)?;
     }
     d.set_item("topics", tl)?;

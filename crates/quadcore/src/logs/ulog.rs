@@ -148,7 +148,7 @@ fn truncate(s: &str) -> String {
 }
 
 /// The flattened record of a format.
-#[derive(Debug)]
+#[derive(Debug, Clone)]
 struct Layout {
     fields: Vec<FieldInfo>,
     /// Bytes of a record without the trailing padding (the size PX4 writes).
@@ -159,7 +159,8 @@ struct Layout {
 }
 
 struct Formats {
-    defs: HashMap<String, Vec<FieldDef>>,
+    /// Shared so that walking a nested format clones a pointer, not its field strings.
+    defs: HashMap<String, Rc<[FieldDef]>>,
     sizes: HashMap<String, usize>,
     layouts: HashMap<String, Rc<Layout>>,
 }
@@ -173,7 +174,7 @@ impl Formats {
         // A redefinition invalidates what was derived from the old one.
         self.sizes.clear();
         self.layouts.clear();
-        self.defs.insert(name, fields);
+        self.defs.insert(name, fields.into());
     }
 
     /// Byte size of format `name`, refused above MAX_RECORD, past MAX_NESTING or on a cycle.
@@ -184,9 +185,9 @@ impl Formats {
         if depth > MAX_NESTING {
             return Err(format!("format {name} nests deeper than {MAX_NESTING} levels (or refers to itself)"));
         }
-        let defs = self.defs.get(name).ok_or_else(|| format!("format {name} is not defined"))?.clone();
+        let defs = self.defs.get(name).cloned().ok_or_else(|| format!("format {name} is not defined"))?;
         let mut total = 0usize;
-        for f in &defs {
+        for f in defs.iter() {
             let one = match basic_type(&f.ty) {
                 Some(t) => t.size(),
                 None => self.size_of(&f.ty, depth + 1)?,
@@ -221,8 +222,8 @@ impl Formats {
     }
 
     fn expand(&mut self, name: &str, prefix: &str, out: &mut Vec<FieldInfo>, offset: &mut usize) -> std::result::Result<(), String> {
-        let defs = self.defs.get(name).ok_or_else(|| format!("format {name} is not defined"))?.clone();
-        for f in &defs {
+        let defs = self.defs.get(name).cloned().ok_or_else(|| format!("format {name} is not defined"))?;
+        for f in defs.iter() {
             match basic_type(&f.ty) {
                 Some(t) => match f.array {
                     None => {
@@ -299,18 +300,19 @@ fn u64_at(b: &[u8], i: usize) -> u64 {
     u64::from_le_bytes(arr8(&b[i..i + 8]))
 }
 
-/// An info payload `key_len u8, "type key", value` as (type, key, value).
-fn parse_info(p: &[u8]) -> std::result::Result<(String, String, Value), String> {
+/// An info payload `key_len u8, "type key", value` as (key, value).
+fn parse_info(p: &[u8]) -> std::result::Result<(String, Value), String> {
     let kl = *p.first().ok_or("empty info message")? as usize;
     if 1 + kl > p.len() {
         return Err(format!("info key of {kl} bytes but only {} present", p.len().saturating_sub(1)));
     }
+    // The "type key" text is split in place: only the key becomes a String.
     let tk = text(&p[1..1 + kl]);
     let mut it = tk.split(' ');
-    let ty = it.next().unwrap_or("").to_string();
-    let key = it.next().ok_or_else(|| format!("info key {:?} has no 'type name' form", truncate(&tk)))?.to_string();
-    let v = decode_value(&ty, &p[1 + kl..])?;
-    Ok((ty, key, v))
+    let ty = it.next().unwrap_or("");
+    let key = it.next().ok_or_else(|| format!("info key {:?} has no 'type name' form", truncate(&tk)))?;
+    let v = decode_value(ty, &p[1 + kl..])?;
+    Ok((key.to_string(), v))
 }
 
 /// Smallest payload of each known message type; `None` for a type ULog does not define.
@@ -539,15 +541,15 @@ impl<'a> Reader<'a> {
                 self.formats.insert(name, fields);
             }
             b'I' => {
-                let (_, key, v) = parse_info(p)?;
+                let (key, v) = parse_info(p)?;
                 self.add_info(key, v);
             }
             b'M' => {
-                let (_, key, v) = parse_info(&p[1..])?;
+                let (key, v) = parse_info(&p[1..])?;
                 self.add_info_multiple(key, p[0] != 0, v);
             }
             b'P' => {
-                let (_, key, v) = parse_info(p)?;
+                let (key, v) = parse_info(p)?;
                 if self.in_data {
                     self.log.changed_parameters.push(ParamChange { timestamp: self.log.last_timestamp, name: key, value: v });
                 } else {
@@ -555,7 +557,7 @@ impl<'a> Reader<'a> {
                 }
             }
             b'Q' => {
-                let (_, key, v) = parse_info(&p[1..])?;
+                let (key, v) = parse_info(&p[1..])?;
                 self.log.default_parameters.push((p[0], key, v));
             }
             b'B' => return Err("flag bits message after the first message".into()),
@@ -615,13 +617,15 @@ impl<'a> Reader<'a> {
     }
 
     fn decode_topics(&mut self) -> Result<()> {
-        let b = self.b;
-        let mut order: Vec<usize> = (0..self.topics.len()).filter(|&i| self.topics[i].count > 0).collect();
-        order.sort_by(|&x, &y| (&self.topics[x].name, self.topics[x].instance).cmp(&(&self.topics[y].name, self.topics[y].instance)));
-        let mut out = Vec::with_capacity(order.len());
-        for i in order {
-            let ts = &self.topics[i];
-            let want: Option<&Vec<String>> = self.sel.fields.get(&ts.name);
+        let (b, sel) = (self.b, self.sel);
+        // The topics are consumed: with the format cache dropped, a layout used by a single
+        // topic instance moves its field list into the output instead of being copied.
+        self.formats = Formats::new();
+        let mut topics: Vec<TopicState> = std::mem::take(&mut self.topics).into_iter().filter(|t| t.count > 0).collect();
+        topics.sort_by(|x, y| (&x.name, x.instance).cmp(&(&y.name, y.instance)));
+        let mut out = Vec::with_capacity(topics.len());
+        for ts in topics {
+            let want: Option<&Vec<String>> = sel.fields.get(&ts.name);
             if let Some(w) = want {
                 for f in w {
                     if !ts.layout.fields.iter().any(|x| &x.name == f) {
@@ -652,10 +656,11 @@ impl<'a> Reader<'a> {
                     columns.push((f.name.clone(), decode_column(&rows, stride, f.offset, f.ty)));
                 }
             }
+            let fields = Rc::try_unwrap(ts.layout).map(|l| l.fields).unwrap_or_else(|l| l.fields.clone());
             out.push(Topic {
-                name: ts.name.clone(),
+                name: ts.name,
                 instance: ts.instance,
-                fields: ts.layout.fields.clone(),
+                fields,
                 columns,
                 n_records: ts.count,
                 decoded: ts.selected,
