@@ -248,9 +248,7 @@ class FlightLog:
         self.messages: List[LogMessage] = [
             LogMessage(ts, LEVELS[lv - 48] if 48 <= lv < 56 else "UNKNOWN", text, tag) for ts, lv, tag, text in raw["messages"]
         ]
-        self.parameters: Dict[str, Any] = {}
-        for k, v in raw["parameters"]:
-            self.parameters.setdefault(k, v)
+        self.parameters: Dict[str, Any] = raw["parameters"]
         self.default_parameters: Dict[int, Dict[str, Any]] = {}
         for bits, k, v in raw["default_parameters"]:
             for bit in range(8):
@@ -284,7 +282,7 @@ class FlightLog:
         for (n, i), t in sorted(self._topics.items()):
             rate = self[n, i].rate if t["decoded"] else 0.0
             rows.append(
-                {"name": n, "instance": i, "records": t["n_records"], "rate": rate, "fields": [f for f, _ in t["fields"]]}
+                {"name": n, "instance": i, "records": t["n_records"], "rate": rate, "fields": list(t["field_names"])}
             )
         return rows
 
@@ -320,7 +318,7 @@ class FlightLog:
             t = self._topics[k]
             if not t["decoded"]:
                 raise InvalidParameterError(f"topic {name!r} was not selected when the log was opened (topics=...)")
-            self._cache[k] = TopicData(name, int(inst), t["fields"], t["names"], t["runs"], t["n_records"])
+            self._cache[k] = TopicData(name, int(inst), list(zip(t["field_names"], t["field_types"])), t["names"], t["runs"], t["n_records"])
         return self._cache[k]
 
     def to_pandas(self, name: str, instance: int = 0) -> Any:

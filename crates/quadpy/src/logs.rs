@@ -104,9 +104,12 @@ fn to_dict<'py>(py: Python<'py>, log: Log) -> PyResult<Bound<'py, PyDict>> {
         ms.append((m.timestamp, m.level, m.tag, m.text.as_str()))?;
     }
     d.set_item("messages", ms)?;
-    let pl = PyList::empty(py);
+    // A dict of the initial values; the first definition of a name wins, as in pyulog.
+    let pl = PyDict::new(py);
     for (k, v) in &log.parameters {
-        pl.append((k.as_str(), value(py, v)?))?;
+        if !pl.contains(k.as_str())? {
+            pl.set_item(k.as_str(), value(py, v)?)?;
+        }
     }
     d.set_item("parameters", pl)?;
     let dl = PyList::empty(py);
@@ -144,11 +147,15 @@ fn to_dict<'py>(py: Python<'py>, log: Log) -> PyResult<Bound<'py, PyDict>> {
         td.set_item("instance", t.instance)?;
         td.set_item("n_records", t.n_records)?;
         td.set_item("decoded", t.decoded)?;
-        let fl = PyList::empty(py);
+        // Names and types as two lists of strings rather than one tuple per field: a log has
+        // thousands of fields, and strings are not tracked by Python's cycle collector.
+        let (fnames, ftypes) = (PyList::empty(py), PyList::empty(py));
         for f in &t.fields {
-            fl.append((f.name.as_str(), type_str(f.ty)))?;
+            fnames.append(f.name.as_str())?;
+            ftypes.append(type_str(f.ty))?;
         }
-        td.set_item("fields", fl)?;
+        td.set_item("field_names", fnames)?;
+        td.set_item("field_types", ftypes)?;
         let (names, runs) = (PyList::empty(py), PyList::empty(py));
         push_runs(py, t.columns, &names, &runs)?;
         td.set_item("names", names)?;

@@ -227,12 +227,12 @@ impl Formats {
             match basic_type(&f.ty) {
                 Some(t) => match f.array {
                     None => {
-                        out.push(FieldInfo { name: format!("{prefix}{}", f.name), ty: t, offset: *offset });
+                        out.push(FieldInfo { name: flat_name(prefix, &f.name, None, ""), ty: t, offset: *offset });
                         *offset += t.size();
                     }
                     Some(n) => {
                         for i in 0..n {
-                            out.push(FieldInfo { name: format!("{prefix}{}[{i}]", f.name), ty: t, offset: *offset });
+                            out.push(FieldInfo { name: flat_name(prefix, &f.name, Some(i), ""), ty: t, offset: *offset });
                             *offset += t.size();
                         }
                     }
@@ -243,10 +243,10 @@ impl Formats {
                         continue;
                     }
                     match f.array {
-                        None => self.expand(&f.ty, &format!("{prefix}{}.", f.name), out, offset)?,
+                        None => self.expand(&f.ty, &flat_name(prefix, &f.name, None, "."), out, offset)?,
                         Some(n) => {
                             for i in 0..n {
-                                self.expand(&f.ty, &format!("{prefix}{}[{i}].", f.name), out, offset)?;
+                                self.expand(&f.ty, &flat_name(prefix, &f.name, Some(i), "."), out, offset)?;
                             }
                         }
                     }
@@ -255,6 +255,33 @@ impl Formats {
         }
         Ok(())
     }
+}
+
+/// `prefix` + `name` + `[index]` + `suffix` in one allocation (a log's layouts hold thousands
+/// of flattened names; the formatting machinery costs more than the bytes).
+fn flat_name(prefix: &str, name: &str, index: Option<usize>, suffix: &str) -> String {
+    let mut s = String::with_capacity(prefix.len() + name.len() + suffix.len() + 8);
+    s.push_str(prefix);
+    s.push_str(name);
+    if let Some(mut i) = index {
+        let mut digits = [0u8; 20];
+        let mut k = digits.len();
+        loop {
+            k -= 1;
+            digits[k] = b'0' + (i % 10) as u8;
+            i /= 10;
+            if i == 0 {
+                break;
+            }
+        }
+        s.push('[');
+        for &d in &digits[k..] {
+            s.push(d as char);
+        }
+        s.push(']');
+    }
+    s.push_str(suffix);
+    s
 }
 
 /// Decodes the value of an info or parameter message of ULog type `ty`.
@@ -906,6 +933,15 @@ mod tests {
         f.insert("z".into(), parse_format(b"z:e[60000] x;e[60000] w;uint8_t k;").unwrap().1);
         assert_eq!(f.layout("z").unwrap().fields.len(), 1);
         assert!(parse_format(b"q:float[99999999999] x;").is_err());
+    }
+
+    #[test]
+    fn flattened_names_match_the_pyulog_spelling() {
+        assert_eq!(flat_name("", "x", None, ""), "x");
+        assert_eq!(flat_name("esc[3].", "esc_rpm", None, ""), "esc[3].esc_rpm");
+        assert_eq!(flat_name("a.", "xyz", Some(0), ""), "a.xyz[0]");
+        assert_eq!(flat_name("", "esc", Some(10), "."), "esc[10].");
+        assert_eq!(flat_name("", "v", Some(65532), ""), "v[65532]");
     }
 
     #[test]
