@@ -684,14 +684,7 @@ impl<'a> Reader<'a> {
                 }
             }
             let fields = Rc::try_unwrap(ts.layout).map(|l| l.fields).unwrap_or_else(|l| l.fields.clone());
-            out.push(Topic {
-                name: ts.name,
-                instance: ts.instance,
-                fields,
-                columns,
-                n_records: ts.count,
-                decoded: ts.selected,
-            });
+            out.push(Topic { name: ts.name, instance: ts.instance, fields, columns, n_records: ts.count, decoded: ts.selected });
         }
         self.log.topics = out;
         Ok(())
