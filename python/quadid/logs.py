@@ -281,9 +281,7 @@ class FlightLog:
         rows = []
         for (n, i), t in sorted(self._topics.items()):
             rate = self[n, i].rate if t["decoded"] else 0.0
-            rows.append(
-                {"name": n, "instance": i, "records": t["n_records"], "rate": rate, "fields": list(t["field_names"])}
-            )
+            rows.append({"name": n, "instance": i, "records": t["n_records"], "rate": rate, "fields": list(t["field_names"])})
         return rows
 
     def _missing(self, name: Any, instance: Any = None) -> MissingTopicError:
@@ -318,7 +316,9 @@ class FlightLog:
             t = self._topics[k]
             if not t["decoded"]:
                 raise InvalidParameterError(f"topic {name!r} was not selected when the log was opened (topics=...)")
-            self._cache[k] = TopicData(name, int(inst), list(zip(t["field_names"], t["field_types"])), t["names"], t["runs"], t["n_records"])
+            self._cache[k] = TopicData(
+                name, int(inst), list(zip(t["field_names"], t["field_types"])), t["names"], t["runs"], t["n_records"]
+            )
         return self._cache[k]
 
     def to_pandas(self, name: str, instance: int = 0) -> Any:
