@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import argparse
 import builtins
+import itertools
 import math
 import os
 import sys
@@ -152,25 +153,25 @@ class TopicData(Mapping[str, np.ndarray]):
     log named ``t`` keeps its name and hides the seconds column, which stays at :attr:`t`.
     """
 
-    def __init__(self, name: str, instance: int, fields: List[Tuple[str, str]], columns: Dict[str, np.ndarray], n_records: int):
+    def __init__(
+        self, name: str, instance: int, fields: List[Tuple[str, str]], names: List[str], runs: List[np.ndarray], n_records: int
+    ):
         self.name = name
         self.instance = instance
         #: every field of the record: (name, ULog type), decoded or not
         self.fields = list(fields)
         self.n_records = int(n_records)
-        # Columns are handed out read-only; the flag is set when a column is first asked for
-        # and the seconds column is computed then too, so a topic of which a script reads one
-        # field costs one column, not all of them.
-        self._cols = dict(columns)
-        self._ro: set = set()
+        # The decoder hands over the columns as runs: consecutive columns of one type are the
+        # rows of one (k, n) array. Each run is made read-only once, and its rows (views, no
+        # copy, read-only like their base) become the columns; iterating the runs yields the
+        # rows in the order of ``names``.
+        for r in runs:
+            r.setflags(write=False)
+        self._cols: Dict[str, np.ndarray] = dict(zip(names, itertools.chain.from_iterable(runs)))
         self._t: Optional[np.ndarray] = None
 
     def _col(self, key: str) -> np.ndarray:
-        a = self._cols[key]
-        if key not in self._ro:
-            a.setflags(write=False)
-            self._ro.add(key)
-        return a
+        return self._cols[key]
 
     @property
     def t(self) -> np.ndarray:
@@ -257,9 +258,7 @@ class FlightLog:
         self.messages: List[LogMessage] = [
             LogMessage(ts, LEVELS[lv - 48] if 48 <= lv < 56 else "UNKNOWN", text, tag) for ts, lv, tag, text in raw["messages"]
         ]
-        self.parameters: Dict[str, Any] = {}
-        for k, v in raw["parameters"]:
-            self.parameters.setdefault(k, v)
+        self.parameters: Dict[str, Any] = raw["parameters"]
         self.default_parameters: Dict[int, Dict[str, Any]] = {}
         for bits, k, v in raw["default_parameters"]:
             for bit in range(8):
@@ -303,9 +302,7 @@ class FlightLog:
         rows = []
         for (n, i), t in sorted(self._topics.items()):
             rate = self[n, i].rate if t["decoded"] else 0.0
-            rows.append(
-                {"name": n, "instance": i, "records": t["n_records"], "rate": rate, "fields": [f for f, _ in t["fields"]]}
-            )
+            rows.append({"name": n, "instance": i, "records": t["n_records"], "rate": rate, "fields": list(t["field_names"])})
         return rows
 
     def _missing(self, name: Any, instance: Any = None) -> MissingTopicError:
@@ -340,18 +337,24 @@ class FlightLog:
             t = self._topics[k]
             if not t["decoded"]:
                 raise InvalidParameterError(f"topic {name!r} was not selected when the log was opened (topics=...)")
-            cols = t["columns"]
+            td = TopicData(
+                name, int(inst), list(zip(t["field_names"], t["field_types"])), t["names"], t["runs"], t["n_records"]
+            )
             if k in self._text:
-                # Text fields in record order, as numpy str arrays.
+                # Text fields (DataFlash n/N/Z) as read-only numpy str arrays, every column in
+                # record order.
                 text = self._text[k]
+                cols = td._cols
                 merged = {"timestamp": cols["timestamp"]} if "timestamp" in cols else {}
-                for f, _ in t["fields"]:
+                for f, _ in td.fields:
                     if f in cols:
                         merged[f] = cols[f]
                     elif f in text:
-                        merged[f] = np.array(text[f], dtype=str)
-                cols = merged
-            self._cache[k] = TopicData(name, int(inst), t["fields"], cols, t["n_records"])
+                        arr = np.array(text[f], dtype=str)
+                        arr.setflags(write=False)
+                        merged[f] = arr
+                td._cols = merged
+            self._cache[k] = td
         return self._cache[k]
 
     def to_pandas(self, name: str, instance: int = 0) -> Any:
