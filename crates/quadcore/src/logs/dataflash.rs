@@ -836,14 +836,42 @@ impl Builder {
     }
 }
 
-/// A parsed text value, checked against its letter before any column grows.
+/// A value of a text record, checked against its letter before any column grows. A text value
+/// stays the byte range `start..end` of its line until a column or the metadata takes a copy,
+/// so a record allocates nothing unless it carries selected text.
+#[derive(Debug, Clone, Copy, PartialEq)]
 enum Parsed {
     Int(i128),
     Float(f64),
-    Text(String),
+    Text(usize, usize),
+}
+
+/// An integer written as an optional sign and 1 to 19 decimal digits, read from its bytes; None
+/// for anything else (the caller then tries [`parse_int`]). Nineteen digits never overflow a u64.
+fn int_digits(s: &[u8]) -> Option<i128> {
+    let (neg, d) = match s.split_first() {
+        Some((b'-', r)) => (true, r),
+        Some((b'+', r)) => (false, r),
+        _ => (false, s),
+    };
+    if d.is_empty() || d.len() > 19 {
+        return None;
+    }
+    let mut v = 0u64;
+    for &c in d {
+        let x = c.wrapping_sub(b'0');
+        if x > 9 {
+            return None;
+        }
+        v = v * 10 + x as u64;
+    }
+    Some(if neg { -(v as i128) } else { v as i128 })
 }
 
 fn parse_int(s: &str) -> Option<i128> {
+    if let Some(v) = int_digits(s.as_bytes()) {
+        return Some(v);
+    }
     if let Ok(v) = s.parse::<i128>() {
         return Some(v);
     }
@@ -865,13 +893,14 @@ fn int_range(t: ScalarType) -> (i128, i128) {
     }
 }
 
-fn parse_value(k: Kind, s: &str) -> std::result::Result<Parsed, String> {
+/// Value `s`, which starts at byte `start` of its line, read as a field of kind `k`.
+fn parse_value(k: Kind, s: &str, start: usize) -> std::result::Result<Parsed, String> {
     match k {
         Kind::Text(n) => {
             if s.len() > n {
                 return Err(format!("text {:?} longer than {n} characters", s.chars().take(40).collect::<String>()));
             }
-            Ok(Parsed::Text(s.to_string()))
+            Ok(Parsed::Text(start, start + s.len()))
         }
         Kind::Plain(t) if !matches!(t, ScalarType::F32 | ScalarType::F64) => {
             let v = parse_int(s).ok_or_else(|| format!("{s:?} is not an integer"))?;
@@ -889,7 +918,9 @@ fn parse_value(k: Kind, s: &str) -> std::result::Result<Parsed, String> {
     }
 }
 
-fn push(b: &mut Builder, v: Parsed) {
+/// Appends a checked value of `line` to its column (the integer range was checked by
+/// [`parse_value`], so the casts are exact).
+fn push(b: &mut Builder, v: Parsed, line: &str) {
     match (b, v) {
         (Builder::I8(c), Parsed::Int(x)) => c.push(x as i8),
         (Builder::U8(c), Parsed::Int(x)) => c.push(x as u8),
@@ -900,9 +931,19 @@ fn push(b: &mut Builder, v: Parsed) {
         (Builder::I64(c), Parsed::Int(x)) => c.push(x as i64),
         (Builder::U64(c), Parsed::Int(x)) => c.push(x as u64),
         (Builder::F64(c), Parsed::Float(x)) => c.push(x),
-        (Builder::Text(c), Parsed::Text(x)) => c.push(x),
+        (Builder::Text(c), Parsed::Text(a, e)) => c.push(line[a..e].to_string()),
         _ => {}
     }
+}
+
+/// What a record means besides its columns.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Role {
+    Plain,
+    /// PARM: the indices of its `Name` and `Value` fields.
+    Param(usize, usize),
+    /// MSG: the index of its `Message` field.
+    Message(usize),
 }
 
 struct TextTopic {
@@ -913,14 +954,35 @@ struct TextTopic {
     builders: Vec<Builder>,
     times: Vec<u64>,
     count: usize,
+    role: Role,
+    /// The `Status` field of a GPS message without a GPS week field (old firmware), whose
+    /// first record with a 3D fix is flagged.
+    undatable_gps: Option<usize>,
 }
 
 /// Longest flight-mode name accepted in a text log.
 const MODE_TEXT: usize = 64;
 
-/// Splits a text record into trimmed fields.
-fn fields(line: &str) -> Vec<&str> {
-    line.split(',').map(|s| s.trim()).collect()
+/// Splits `line` at its commas into the byte ranges of its fields, each trimmed of ASCII
+/// whitespace; `spans` is cleared and reused from line to line.
+fn split_fields(line: &[u8], spans: &mut Vec<(usize, usize)>) {
+    spans.clear();
+    let mut a = 0;
+    loop {
+        let e = line[a..].iter().position(|&c| c == b',').map_or(line.len(), |k| a + k);
+        let (mut s, mut t) = (a, e);
+        while s < t && line[s].is_ascii_whitespace() {
+            s += 1;
+        }
+        while t > s && line[t - 1].is_ascii_whitespace() {
+            t -= 1;
+        }
+        spans.push((s, t));
+        if e == line.len() {
+            return;
+        }
+        a = e + 1;
+    }
 }
 
 /// Decodes a text DataFlash log held in `bytes`.
@@ -945,25 +1007,41 @@ pub fn read_text(bytes: &[u8], selection: &Selection) -> Result<Log> {
     let mut n_formats = 0usize;
     let mut pos = 0usize;
     let n = bytes.len();
+    // Reused from line to line: the field ranges of the line and its parsed values.
+    let mut spans: Vec<(usize, usize)> = Vec::with_capacity(MAX_FIELDS + 1);
+    let mut vals: Vec<Parsed> = Vec::with_capacity(MAX_FIELDS);
+    // The message of the previous record: logs write runs of one message, so most lines are
+    // resolved by one comparison instead of a map lookup.
+    let mut last: Option<usize> = None;
     while pos < n {
         let end = bytes[pos..].iter().position(|&x| x == b'\n').map(|k| pos + k).unwrap_or(n);
         let raw = &bytes[pos..end];
         let (start, next) = (pos, (end + 1).min(n));
         pos = end + 1;
         n_lines += 1;
-        let line = String::from_utf8_lossy(raw);
+        // Valid UTF-8 is read in place; only a line with invalid bytes is copied, with U+FFFD
+        // in their place.
+        let lossy: String;
+        let line = match std::str::from_utf8(raw) {
+            Ok(s) => s,
+            Err(_) => {
+                lossy = String::from_utf8_lossy(raw).into_owned();
+                &lossy
+            }
+        };
         let line = line.trim_end_matches(['\r', '\0']);
         if end == n {
             // A text log ends with a line break: a last line without one was cut.
-            if !line.trim().is_empty() {
+            if !line.trim_ascii().is_empty() {
                 c.skip(start, n, format!("line {n_lines} cut by the end of the file (no line break)"), true);
             }
             break;
         }
-        let f = fields(line);
-        let name = f[0];
+        split_fields(line.as_bytes(), &mut spans);
+        let name = &line[spans[0].0..spans[0].1];
         if name == "FMT" {
             seen_fmt = true;
+            let f: Vec<&str> = spans.iter().map(|&(a, b)| &line[a..b]).collect();
             if f.len() < 6 {
                 c.skip(start, next, format!("FMT line {n_lines} with {} fields, at least 6 needed", f.len()), true);
                 continue;
@@ -1005,39 +1083,63 @@ pub fn read_text(bytes: &[u8], selection: &Selection) -> Result<Log> {
                         .map(|(l, k)| selected && *k != Kind::Array16 && c.wants_field(&def.name, l))
                         .collect();
                     let builders = def.kinds.iter().map(|&k| Builder::new(k)).collect();
+                    let role = match (def.name.as_str(), def.index("Name"), def.index("Value"), def.index("Message")) {
+                        ("PARM", Some(i), Some(j), _) => Role::Param(i, j),
+                        ("MSG", _, _, Some(i)) => Role::Message(i),
+                        _ => Role::Plain,
+                    };
+                    let undatable_gps = if def.name.starts_with("GPS") && def.index("Week").is_none() && def.index("GWk").is_none() {
+                        def.index("Status")
+                    } else {
+                        None
+                    };
                     by_name.insert(def.name.clone(), topics.len());
-                    topics.push(TextTopic { def, selected, wanted, builders, times: Vec::new(), count: 0 });
+                    topics.push(TextTopic { def, selected, wanted, builders, times: Vec::new(), count: 0, role, undatable_gps });
                 }
             }
             continue;
         }
         if !seen_fmt {
-            if !line.trim().is_empty() {
-                banner.push(line.trim().to_string());
+            let b = line.trim_ascii();
+            if !b.is_empty() {
+                banner.push(b.to_string());
             }
             continue;
         }
-        if line.trim().is_empty() {
+        // A line of whitespace only: one empty field.
+        if spans.len() == 1 && name.is_empty() {
             continue;
         }
-        let Some(&ti) = by_name.get(name) else {
-            c.skip(start, next, format!("line {n_lines}: no FMT defines {:?}", name.chars().take(20).collect::<String>()), true);
-            continue;
+        let ti = match last {
+            Some(ti) if topics[ti].def.name == name => ti,
+            _ => match by_name.get(name) {
+                Some(&ti) => {
+                    last = Some(ti);
+                    ti
+                }
+                None => {
+                    c.skip(start, next, format!("line {n_lines}: no FMT defines {:?}", name.chars().take(20).collect::<String>()), true);
+                    continue;
+                }
+            },
         };
-        let def = &topics[ti].def;
-        let vals = &f[1..];
+        let t = &topics[ti];
+        let def = &t.def;
         let nf = def.kinds.len();
+        let mut nv = spans.len() - 1;
         // A record with no fields prints as "NAME, " (one empty value).
-        let vals: &[&str] = if nf == 0 && vals.len() == 1 && vals[0].is_empty() { &[] } else { vals };
-        if vals.len() != nf {
-            c.skip(start, next, format!("malformed {name} record (line {n_lines}): {} values, its FMT has {nf}", vals.len()), true);
+        if nf == 0 && nv == 1 && spans[1].0 == spans[1].1 {
+            nv = 0;
+        }
+        if nv != nf {
+            c.skip(start, next, format!("malformed {name} record (line {n_lines}): {nv} values, its FMT has {nf}"), true);
             continue;
         }
-        let mut parsed = Vec::with_capacity(nf);
+        vals.clear();
         let mut bad = None;
-        for (k, (&kd, s)) in def.kinds.iter().zip(vals).enumerate() {
-            match parse_value(kd, s) {
-                Ok(v) => parsed.push(v),
+        for (k, (&kd, &(a, b))) in def.kinds.iter().zip(&spans[1..]).enumerate() {
+            match parse_value(kd, &line[a..b], a) {
+                Ok(v) => vals.push(v),
                 Err(e) => {
                     bad = Some(format!("malformed {name} record (line {n_lines}): {} {e}", def.labels[k]));
                     break;
@@ -1048,13 +1150,13 @@ pub fn read_text(bytes: &[u8], selection: &Selection) -> Result<Log> {
             c.skip(start, next, reason, true);
             continue;
         }
-        let own = def.time.and_then(|t| match &parsed[t.field] {
-            Parsed::Int(v) if *v >= 0 => u64::try_from(*v).ok().and_then(|x| x.checked_mul(t.scale)),
+        let own = def.time.and_then(|tm| match vals[tm.field] {
+            Parsed::Int(v) if v >= 0 => u64::try_from(v).ok().and_then(|x| x.checked_mul(tm.scale)),
             _ => None,
         });
-        if name.starts_with("GPS") && !gps_flagged && def.index("Week").is_none() && def.index("GWk").is_none() {
-            if let Some(Parsed::Int(st)) = def.index("Status").map(|i| &parsed[i]) {
-                if *st >= 3 {
+        if let (false, Some(i)) = (gps_flagged, t.undatable_gps) {
+            if let Parsed::Int(st) = vals[i] {
+                if st >= 3 {
                     gps_flagged = true;
                     c.skip(
                         start,
@@ -1067,32 +1169,30 @@ pub fn read_text(bytes: &[u8], selection: &Selection) -> Result<Log> {
                 }
             }
         }
-        if let Some(t) = own {
-            c.tick(t);
+        if let Some(tm) = own {
+            c.tick(tm);
         }
         let ts = own.unwrap_or(c.now());
-        match name {
-            "PARM" => {
-                if let (Some(i), Some(j)) = (def.index("Name"), def.index("Value")) {
-                    if let (Parsed::Text(k), Parsed::Float(v)) = (&parsed[i], &parsed[j]) {
-                        c.param(k.clone(), *v);
-                    }
+        match t.role {
+            Role::Param(i, j) => {
+                if let (Parsed::Text(a, b), Parsed::Float(v)) = (vals[i], vals[j]) {
+                    c.param(line[a..b].to_string(), v);
                 }
             }
-            "MSG" => {
-                if let Some(Parsed::Text(s)) = def.index("Message").map(|i| &parsed[i]) {
-                    c.message(if ts == NO_CLOCK { 0 } else { ts }, s.clone());
+            Role::Message(i) => {
+                if let Parsed::Text(a, b) = vals[i] {
+                    c.message(if ts == NO_CLOCK { 0 } else { ts }, line[a..b].to_string());
                 }
             }
-            _ => {}
+            Role::Plain => {}
         }
         let t = &mut topics[ti];
         t.count += 1;
         if t.selected {
             t.times.push(ts);
-            for (k, v) in parsed.into_iter().enumerate() {
+            for (k, &v) in vals.iter().enumerate() {
                 if t.wanted[k] {
-                    push(&mut t.builders[k], v);
+                    push(&mut t.builders[k], v, line);
                 }
             }
         }
