@@ -868,6 +868,67 @@ fn int_digits(s: &[u8]) -> Option<i128> {
     Some(if neg { -(v as i128) } else { v as i128 })
 }
 
+/// Powers of ten that f64 holds exactly (10^22 is the largest).
+const POW10: [f64; 23] =
+    [1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18, 1e19, 1e20, 1e21, 1e22];
+
+/// A decimal written as an optional sign, digits and at most one point (no exponent), with at
+/// most 19 digits whose integer m is at most 2^53; None for anything else (the caller then uses
+/// the general parser). Then m and 10^k (k <= 19 fraction digits) are exact in f64, so the
+/// one IEEE division m / 10^k is the correctly rounded value of the decimal: the same f64 the
+/// general parser returns.
+fn float_digits(s: &[u8]) -> Option<f64> {
+    let (neg, d) = match s.split_first() {
+        Some((b'-', r)) => (true, r),
+        Some((b'+', r)) => (false, r),
+        _ => (false, s),
+    };
+    let (mut m, mut digits, mut frac, mut point) = (0u64, 0usize, 0usize, false);
+    for &c in d {
+        if c == b'.' {
+            if point {
+                return None;
+            }
+            point = true;
+            continue;
+        }
+        let x = c.wrapping_sub(b'0');
+        if x > 9 || digits == 19 {
+            return None;
+        }
+        m = m * 10 + x as u64;
+        digits += 1;
+        frac += point as usize;
+    }
+    if digits == 0 || m > 1 << 53 {
+        return None;
+    }
+    let v = m as f64 / POW10[frac];
+    Some(if neg { -v } else { v })
+}
+
+/// Position of the first byte `x` in `h`, eight bytes at a time: in `w = word ^ x...x` a byte
+/// equal to `x` is zero, and `(w - 0x01..01) & !w & 0x80..80` sets the top bit of the lowest
+/// zero byte (a borrow can mark only bytes above a zero byte), so the trailing zeros of a
+/// little-endian word give its index.
+fn find_byte(h: &[u8], x: u8) -> Option<usize> {
+    const LO: u64 = 0x0101_0101_0101_0101;
+    const HI: u64 = 0x8080_8080_8080_8080;
+    let rep = LO * x as u64;
+    let mut i = 0;
+    while i + 8 <= h.len() {
+        let mut word = [0u8; 8];
+        word.copy_from_slice(&h[i..i + 8]);
+        let w = u64::from_le_bytes(word) ^ rep;
+        let t = w.wrapping_sub(LO) & !w & HI;
+        if t != 0 {
+            return Some(i + (t.trailing_zeros() / 8) as usize);
+        }
+        i += 8;
+    }
+    h[i..].iter().position(|&c| c == x).map(|k| i + k)
+}
+
 fn parse_int(s: &str) -> Option<i128> {
     if let Some(v) = int_digits(s.as_bytes()) {
         return Some(v);
@@ -912,7 +973,10 @@ fn parse_value(k: Kind, s: &str, start: usize) -> std::result::Result<Parsed, St
         }
         Kind::Array16 => Err("int16[32] arrays are not written in text logs".into()),
         _ => {
-            let v: f64 = s.parse().map_err(|_| format!("{s:?} is not a number"))?;
+            let v = match float_digits(s.as_bytes()) {
+                Some(v) => v,
+                None => s.parse().map_err(|_| format!("{s:?} is not a number"))?,
+            };
             Ok(Parsed::Float(v))
         }
     }
@@ -969,7 +1033,7 @@ fn split_fields(line: &[u8], spans: &mut Vec<(usize, usize)>) {
     spans.clear();
     let mut a = 0;
     loop {
-        let e = line[a..].iter().position(|&c| c == b',').map_or(line.len(), |k| a + k);
+        let e = find_byte(&line[a..], b',').map_or(line.len(), |k| a + k);
         let (mut s, mut t) = (a, e);
         while s < t && line[s].is_ascii_whitespace() {
             s += 1;
@@ -1014,7 +1078,7 @@ pub fn read_text(bytes: &[u8], selection: &Selection) -> Result<Log> {
     // resolved by one comparison instead of a map lookup.
     let mut last: Option<usize> = None;
     while pos < n {
-        let end = bytes[pos..].iter().position(|&x| x == b'\n').map(|k| pos + k).unwrap_or(n);
+        let end = find_byte(&bytes[pos..], b'\n').map_or(n, |k| pos + k);
         let raw = &bytes[pos..end];
         let (start, next) = (pos, (end + 1).min(n));
         pos = end + 1;
@@ -1419,6 +1483,51 @@ ATT, 2.00, 0.15, -14.17, -8.98, 0.00, 111.40, 110.71\r\n";
         assert!(cut.skipped.last().unwrap().reason.contains("cut"));
     }
 
+    #[test]
+    fn text_numbers_parse_as_the_general_parser_does() {
+        for s in ["0.00", "-0.00", ".5", "5.", "+2.25", "0.1", "359.08", "-39.4950310", "9007199254740993.0", "1e3", "inf", "-nan"] {
+            let want: f64 = s.parse().unwrap();
+            let Ok(Parsed::Float(v)) = parse_value(Kind::Plain(ScalarType::F32), s, 0) else { panic!("{s}") };
+            assert_eq!(v.to_bits(), want.to_bits(), "{s}");
+        }
+        // 2^53 + 1 is not exact in f64: left to the general parser, which rounds it to even.
+        assert_eq!(float_digits(b"9007199254740993"), None);
+        assert_eq!(float_digits(b"9007199254740992"), Some(9_007_199_254_740_992.0));
+        for s in ["", ".", "-", "1.2.3", "1,5", "0x10", "12345678901234567890"] {
+            assert_eq!(float_digits(s.as_bytes()), None, "{s}");
+        }
+        assert!(parse_value(Kind::Plain(ScalarType::F64), "1.2.3", 0).is_err());
+        for (s, v) in [("+7", 7i128), ("-128", -128), ("57.000000", 57), ("18446744073709551615", u64::MAX as i128)] {
+            assert_eq!(parse_int(s), Some(v), "{s}");
+        }
+        assert_eq!(parse_int("99999999999999999999999"), Some(99_999_999_999_999_999_999_999));
+        assert!(parse_value(Kind::Plain(ScalarType::U64), "18446744073709551616", 0).is_err());
+        assert!(parse_value(Kind::Plain(ScalarType::I8), "-129", 0).is_err());
+        assert_eq!(parse_value(Kind::Plain(ScalarType::I8), "-128", 0), Ok(Parsed::Int(-128)));
+        assert_eq!(parse_value(Kind::Text(4), "AB", 7), Ok(Parsed::Text(7, 9)));
+    }
+
+    #[test]
+    fn text_fields_are_trimmed_and_a_line_with_invalid_utf8_is_read_lossily() {
+        let mut spans = Vec::new();
+        split_fields(b" ATT ,\t1.5,, 2 ", &mut spans);
+        assert_eq!(spans, vec![(1, 4), (7, 10), (11, 11), (13, 14)]);
+        split_fields(b"", &mut spans);
+        assert_eq!(spans, vec![(0, 0)]);
+        let mut t = b"FMT, 128, 89, FMT, BBnNZ, Type,Length,Name,Format\r\n\
+FMT, 132, 67, MSG, Z, Message\r\n\
+FMT, 1, 7, ATT, cc, Roll,Pitch\r\n"
+            .to_vec();
+        t.extend_from_slice(b"MSG, caf\xe9 ok\r\nATT,1.5,-2.25\r\n  \t\r\nATT, 2.00 ,\t3.00\r\n");
+        let log = read_text(&t, &Selection::all()).unwrap();
+        assert!(log.complete, "{:?}", log.skipped);
+        assert_eq!(log.messages.len(), 1);
+        assert_eq!(log.messages[0].text, "caf\u{fffd} ok");
+        let att = log.topic("ATT", 0).unwrap();
+        assert_eq!(att.column("Roll"), Some(&Column::F64(vec![1.5, 2.0])));
+        assert_eq!(att.column("Pitch"), Some(&Column::F64(vec![-2.25, 3.0])));
+    }
+
     proptest::proptest! {
         #![proptest_config(proptest::prelude::ProptestConfig::with_cases(256))]
         #[test]
@@ -1458,6 +1567,31 @@ ATT, 2.00, 0.15, -14.17, -8.98, 0.00, 111.40, 110.71\r\n";
             } else {
                 proptest::prop_assert!(r.is_err());
             }
+        }
+
+        #[test]
+        fn short_decimals_parse_to_the_same_f64_as_the_general_parser(m in 0u64..10_000_000_000_000_000_000, point in 0usize..21, neg in proptest::prelude::any::<bool>()) {
+            let digits = m.to_string();
+            let s = if point == 0 {
+                digits
+            } else {
+                let p = digits.len().saturating_sub(point.min(digits.len()));
+                format!("{}.{}", &digits[..p], &digits[p..])
+            };
+            let s = if neg { format!("-{s}") } else { s };
+            let want: f64 = s.parse().unwrap();
+            if let Some(v) = float_digits(s.as_bytes()) {
+                proptest::prop_assert_eq!(v.to_bits(), want.to_bits(), "{}", s);
+            }
+            match parse_value(Kind::Plain(ScalarType::F64), &s, 0).unwrap() {
+                Parsed::Float(v) => proptest::prop_assert_eq!(v.to_bits(), want.to_bits(), "{}", s),
+                other => proptest::prop_assert!(false, "{:?}", other),
+            }
+        }
+
+        #[test]
+        fn byte_search_finds_the_first_occurrence(h in proptest::collection::vec(0u8..4, 0..70), x in 0u8..5) {
+            proptest::prop_assert_eq!(find_byte(&h, x), h.iter().position(|&c| c == x));
         }
 
         #[test]
