@@ -41,7 +41,9 @@
 //!
 //! Text: lines `NAME, v1, v2, ...`; `FMT, type, length, name, format, labels...` lines define
 //! the records; the lines before the first FMT are the banner (firmware, free RAM, board). A
-//! record whose field count or values do not fit its FMT is skipped and reported. Numbers are
+//! record whose field count or values do not fit its FMT is skipped and reported. Fields are
+//! split at commas and trimmed of ASCII whitespace; a line that is not valid UTF-8 is read with
+//! U+FFFD in place of its invalid bytes. Numbers are
 //! decoded as float64 (integer letters keep their integer type); flight modes (`M`), which
 //! text logs print by name, are text. The GPS record
 //! of old firmware that has a fix but no GPS week (pymavlink's text reader fails on it) is read
