@@ -41,7 +41,9 @@
 //!
 //! Text: lines `NAME, v1, v2, ...`; `FMT, type, length, name, format, labels...` lines define
 //! the records; the lines before the first FMT are the banner (firmware, free RAM, board). A
-//! record whose field count or values do not fit its FMT is skipped and reported. Numbers are
+//! record whose field count or values do not fit its FMT is skipped and reported. Fields are
+//! split at commas and trimmed of ASCII whitespace; a line that is not valid UTF-8 is read with
+//! U+FFFD in place of its invalid bytes. Numbers are
 //! decoded as float64 (integer letters keep their integer type); flight modes (`M`), which
 //! text logs print by name, are text. The GPS record
 //! of old firmware that has a fix but no GPS week (pymavlink's text reader fails on it) is read
@@ -836,14 +838,103 @@ impl Builder {
     }
 }
 
-/// A parsed text value, checked against its letter before any column grows.
+/// A value of a text record, checked against its letter before any column grows. A text value
+/// stays the byte range `start..end` of its line until a column or the metadata takes a copy,
+/// so a record allocates nothing unless it carries selected text.
+#[derive(Debug, Clone, Copy, PartialEq)]
 enum Parsed {
     Int(i128),
     Float(f64),
-    Text(String),
+    Text(usize, usize),
+}
+
+/// An integer written as an optional sign and 1 to 19 decimal digits, read from its bytes; None
+/// for anything else (the caller then tries [`parse_int`]). Nineteen digits never overflow a u64.
+fn int_digits(s: &[u8]) -> Option<i128> {
+    let (neg, d) = match s.split_first() {
+        Some((b'-', r)) => (true, r),
+        Some((b'+', r)) => (false, r),
+        _ => (false, s),
+    };
+    if d.is_empty() || d.len() > 19 {
+        return None;
+    }
+    let mut v = 0u64;
+    for &c in d {
+        let x = c.wrapping_sub(b'0');
+        if x > 9 {
+            return None;
+        }
+        v = v * 10 + x as u64;
+    }
+    Some(if neg { -(v as i128) } else { v as i128 })
+}
+
+/// Powers of ten that f64 holds exactly (10^22 is the largest).
+const POW10: [f64; 23] =
+    [1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18, 1e19, 1e20, 1e21, 1e22];
+
+/// A decimal written as an optional sign, digits and at most one point (no exponent), with at
+/// most 19 digits whose integer m is at most 2^53; None for anything else (the caller then uses
+/// the general parser). Then m and 10^k (k <= 19 fraction digits) are exact in f64, so the
+/// one IEEE division m / 10^k is the correctly rounded value of the decimal: the same f64 the
+/// general parser returns.
+fn float_digits(s: &[u8]) -> Option<f64> {
+    let (neg, d) = match s.split_first() {
+        Some((b'-', r)) => (true, r),
+        Some((b'+', r)) => (false, r),
+        _ => (false, s),
+    };
+    let (mut m, mut digits, mut frac, mut point) = (0u64, 0usize, 0usize, false);
+    for &c in d {
+        if c == b'.' {
+            if point {
+                return None;
+            }
+            point = true;
+            continue;
+        }
+        let x = c.wrapping_sub(b'0');
+        if x > 9 || digits == 19 {
+            return None;
+        }
+        m = m * 10 + x as u64;
+        digits += 1;
+        frac += point as usize;
+    }
+    if digits == 0 || m > 1 << 53 {
+        return None;
+    }
+    let v = m as f64 / POW10[frac];
+    Some(if neg { -v } else { v })
+}
+
+/// Position of the first byte `x` in `h`, eight bytes at a time: in `w = word ^ x...x` a byte
+/// equal to `x` is zero, and `(w - 0x01..01) & !w & 0x80..80` sets the top bit of the lowest
+/// zero byte (a borrow can mark only bytes above a zero byte), so the trailing zeros of a
+/// little-endian word give its index.
+fn find_byte(h: &[u8], x: u8) -> Option<usize> {
+    const LO: u64 = 0x0101_0101_0101_0101;
+    const HI: u64 = 0x8080_8080_8080_8080;
+    let rep = LO * x as u64;
+    let mut i = 0;
+    while i + 8 <= h.len() {
+        let mut word = [0u8; 8];
+        word.copy_from_slice(&h[i..i + 8]);
+        let w = u64::from_le_bytes(word) ^ rep;
+        let t = w.wrapping_sub(LO) & !w & HI;
+        if t != 0 {
+            return Some(i + (t.trailing_zeros() / 8) as usize);
+        }
+        i += 8;
+    }
+    h[i..].iter().position(|&c| c == x).map(|k| i + k)
 }
 
 fn parse_int(s: &str) -> Option<i128> {
+    if let Some(v) = int_digits(s.as_bytes()) {
+        return Some(v);
+    }
     if let Ok(v) = s.parse::<i128>() {
         return Some(v);
     }
@@ -865,13 +956,14 @@ fn int_range(t: ScalarType) -> (i128, i128) {
     }
 }
 
-fn parse_value(k: Kind, s: &str) -> std::result::Result<Parsed, String> {
+/// Value `s`, which starts at byte `start` of its line, read as a field of kind `k`.
+fn parse_value(k: Kind, s: &str, start: usize) -> std::result::Result<Parsed, String> {
     match k {
         Kind::Text(n) => {
             if s.len() > n {
                 return Err(format!("text {:?} longer than {n} characters", s.chars().take(40).collect::<String>()));
             }
-            Ok(Parsed::Text(s.to_string()))
+            Ok(Parsed::Text(start, start + s.len()))
         }
         Kind::Plain(t) if !matches!(t, ScalarType::F32 | ScalarType::F64) => {
             let v = parse_int(s).ok_or_else(|| format!("{s:?} is not an integer"))?;
@@ -883,13 +975,18 @@ fn parse_value(k: Kind, s: &str) -> std::result::Result<Parsed, String> {
         }
         Kind::Array16 => Err("int16[32] arrays are not written in text logs".into()),
         _ => {
-            let v: f64 = s.parse().map_err(|_| format!("{s:?} is not a number"))?;
+            let v = match float_digits(s.as_bytes()) {
+                Some(v) => v,
+                None => s.parse().map_err(|_| format!("{s:?} is not a number"))?,
+            };
             Ok(Parsed::Float(v))
         }
     }
 }
 
-fn push(b: &mut Builder, v: Parsed) {
+/// Appends a checked value of `line` to its column (the integer range was checked by
+/// [`parse_value`], so the casts are exact).
+fn push(b: &mut Builder, v: Parsed, line: &str) {
     match (b, v) {
         (Builder::I8(c), Parsed::Int(x)) => c.push(x as i8),
         (Builder::U8(c), Parsed::Int(x)) => c.push(x as u8),
@@ -900,9 +997,19 @@ fn push(b: &mut Builder, v: Parsed) {
         (Builder::I64(c), Parsed::Int(x)) => c.push(x as i64),
         (Builder::U64(c), Parsed::Int(x)) => c.push(x as u64),
         (Builder::F64(c), Parsed::Float(x)) => c.push(x),
-        (Builder::Text(c), Parsed::Text(x)) => c.push(x),
+        (Builder::Text(c), Parsed::Text(a, e)) => c.push(line[a..e].to_string()),
         _ => {}
     }
+}
+
+/// What a record means besides its columns.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Role {
+    Plain,
+    /// PARM: the indices of its `Name` and `Value` fields.
+    Param(usize, usize),
+    /// MSG: the index of its `Message` field.
+    Message(usize),
 }
 
 struct TextTopic {
@@ -913,14 +1020,35 @@ struct TextTopic {
     builders: Vec<Builder>,
     times: Vec<u64>,
     count: usize,
+    role: Role,
+    /// The `Status` field of a GPS message without a GPS week field (old firmware), whose
+    /// first record with a 3D fix is flagged.
+    undatable_gps: Option<usize>,
 }
 
 /// Longest flight-mode name accepted in a text log.
 const MODE_TEXT: usize = 64;
 
-/// Splits a text record into trimmed fields.
-fn fields(line: &str) -> Vec<&str> {
-    line.split(',').map(|s| s.trim()).collect()
+/// Splits `line` at its commas into the byte ranges of its fields, each trimmed of ASCII
+/// whitespace; `spans` is cleared and reused from line to line.
+fn split_fields(line: &[u8], spans: &mut Vec<(usize, usize)>) {
+    spans.clear();
+    let mut a = 0;
+    loop {
+        let e = find_byte(&line[a..], b',').map_or(line.len(), |k| a + k);
+        let (mut s, mut t) = (a, e);
+        while s < t && line[s].is_ascii_whitespace() {
+            s += 1;
+        }
+        while t > s && line[t - 1].is_ascii_whitespace() {
+            t -= 1;
+        }
+        spans.push((s, t));
+        if e == line.len() {
+            return;
+        }
+        a = e + 1;
+    }
 }
 
 /// Decodes a text DataFlash log held in `bytes`.
@@ -945,25 +1073,41 @@ pub fn read_text(bytes: &[u8], selection: &Selection) -> Result<Log> {
     let mut n_formats = 0usize;
     let mut pos = 0usize;
     let n = bytes.len();
+    // Reused from line to line: the field ranges of the line and its parsed values.
+    let mut spans: Vec<(usize, usize)> = Vec::with_capacity(MAX_FIELDS + 1);
+    let mut vals: Vec<Parsed> = Vec::with_capacity(MAX_FIELDS);
+    // The message of the previous record: logs write runs of one message, so most lines are
+    // resolved by one comparison instead of a map lookup.
+    let mut last: Option<usize> = None;
     while pos < n {
-        let end = bytes[pos..].iter().position(|&x| x == b'\n').map(|k| pos + k).unwrap_or(n);
+        let end = find_byte(&bytes[pos..], b'\n').map_or(n, |k| pos + k);
         let raw = &bytes[pos..end];
         let (start, next) = (pos, (end + 1).min(n));
         pos = end + 1;
         n_lines += 1;
-        let line = String::from_utf8_lossy(raw);
+        // Valid UTF-8 is read in place; only a line with invalid bytes is copied, with U+FFFD
+        // in their place.
+        let lossy: String;
+        let line = match std::str::from_utf8(raw) {
+            Ok(s) => s,
+            Err(_) => {
+                lossy = String::from_utf8_lossy(raw).into_owned();
+                &lossy
+            }
+        };
         let line = line.trim_end_matches(['\r', '\0']);
         if end == n {
             // A text log ends with a line break: a last line without one was cut.
-            if !line.trim().is_empty() {
+            if !line.trim_ascii().is_empty() {
                 c.skip(start, n, format!("line {n_lines} cut by the end of the file (no line break)"), true);
             }
             break;
         }
-        let f = fields(line);
-        let name = f[0];
+        split_fields(line.as_bytes(), &mut spans);
+        let name = &line[spans[0].0..spans[0].1];
         if name == "FMT" {
             seen_fmt = true;
+            let f: Vec<&str> = spans.iter().map(|&(a, b)| &line[a..b]).collect();
             if f.len() < 6 {
                 c.skip(start, next, format!("FMT line {n_lines} with {} fields, at least 6 needed", f.len()), true);
                 continue;
@@ -1005,39 +1149,63 @@ pub fn read_text(bytes: &[u8], selection: &Selection) -> Result<Log> {
                         .map(|(l, k)| selected && *k != Kind::Array16 && c.wants_field(&def.name, l))
                         .collect();
                     let builders = def.kinds.iter().map(|&k| Builder::new(k)).collect();
+                    let role = match (def.name.as_str(), def.index("Name"), def.index("Value"), def.index("Message")) {
+                        ("PARM", Some(i), Some(j), _) => Role::Param(i, j),
+                        ("MSG", _, _, Some(i)) => Role::Message(i),
+                        _ => Role::Plain,
+                    };
+                    let undatable_gps = if def.name.starts_with("GPS") && def.index("Week").is_none() && def.index("GWk").is_none() {
+                        def.index("Status")
+                    } else {
+                        None
+                    };
                     by_name.insert(def.name.clone(), topics.len());
-                    topics.push(TextTopic { def, selected, wanted, builders, times: Vec::new(), count: 0 });
+                    topics.push(TextTopic { def, selected, wanted, builders, times: Vec::new(), count: 0, role, undatable_gps });
                 }
             }
             continue;
         }
         if !seen_fmt {
-            if !line.trim().is_empty() {
-                banner.push(line.trim().to_string());
+            let b = line.trim_ascii();
+            if !b.is_empty() {
+                banner.push(b.to_string());
             }
             continue;
         }
-        if line.trim().is_empty() {
+        // A line of whitespace only: one empty field.
+        if spans.len() == 1 && name.is_empty() {
             continue;
         }
-        let Some(&ti) = by_name.get(name) else {
-            c.skip(start, next, format!("line {n_lines}: no FMT defines {:?}", name.chars().take(20).collect::<String>()), true);
-            continue;
+        let ti = match last {
+            Some(ti) if topics[ti].def.name == name => ti,
+            _ => match by_name.get(name) {
+                Some(&ti) => {
+                    last = Some(ti);
+                    ti
+                }
+                None => {
+                    c.skip(start, next, format!("line {n_lines}: no FMT defines {:?}", name.chars().take(20).collect::<String>()), true);
+                    continue;
+                }
+            },
         };
-        let def = &topics[ti].def;
-        let vals = &f[1..];
+        let t = &topics[ti];
+        let def = &t.def;
         let nf = def.kinds.len();
+        let mut nv = spans.len() - 1;
         // A record with no fields prints as "NAME, " (one empty value).
-        let vals: &[&str] = if nf == 0 && vals.len() == 1 && vals[0].is_empty() { &[] } else { vals };
-        if vals.len() != nf {
-            c.skip(start, next, format!("malformed {name} record (line {n_lines}): {} values, its FMT has {nf}", vals.len()), true);
+        if nf == 0 && nv == 1 && spans[1].0 == spans[1].1 {
+            nv = 0;
+        }
+        if nv != nf {
+            c.skip(start, next, format!("malformed {name} record (line {n_lines}): {nv} values, its FMT has {nf}"), true);
             continue;
         }
-        let mut parsed = Vec::with_capacity(nf);
+        vals.clear();
         let mut bad = None;
-        for (k, (&kd, s)) in def.kinds.iter().zip(vals).enumerate() {
-            match parse_value(kd, s) {
-                Ok(v) => parsed.push(v),
+        for (k, (&kd, &(a, b))) in def.kinds.iter().zip(&spans[1..]).enumerate() {
+            match parse_value(kd, &line[a..b], a) {
+                Ok(v) => vals.push(v),
                 Err(e) => {
                     bad = Some(format!("malformed {name} record (line {n_lines}): {} {e}", def.labels[k]));
                     break;
@@ -1048,13 +1216,13 @@ pub fn read_text(bytes: &[u8], selection: &Selection) -> Result<Log> {
             c.skip(start, next, reason, true);
             continue;
         }
-        let own = def.time.and_then(|t| match &parsed[t.field] {
-            Parsed::Int(v) if *v >= 0 => u64::try_from(*v).ok().and_then(|x| x.checked_mul(t.scale)),
+        let own = def.time.and_then(|tm| match vals[tm.field] {
+            Parsed::Int(v) if v >= 0 => u64::try_from(v).ok().and_then(|x| x.checked_mul(tm.scale)),
             _ => None,
         });
-        if name.starts_with("GPS") && !gps_flagged && def.index("Week").is_none() && def.index("GWk").is_none() {
-            if let Some(Parsed::Int(st)) = def.index("Status").map(|i| &parsed[i]) {
-                if *st >= 3 {
+        if let (false, Some(i)) = (gps_flagged, t.undatable_gps) {
+            if let Parsed::Int(st) = vals[i] {
+                if st >= 3 {
                     gps_flagged = true;
                     c.skip(
                         start,
@@ -1067,32 +1235,30 @@ pub fn read_text(bytes: &[u8], selection: &Selection) -> Result<Log> {
                 }
             }
         }
-        if let Some(t) = own {
-            c.tick(t);
+        if let Some(tm) = own {
+            c.tick(tm);
         }
         let ts = own.unwrap_or(c.now());
-        match name {
-            "PARM" => {
-                if let (Some(i), Some(j)) = (def.index("Name"), def.index("Value")) {
-                    if let (Parsed::Text(k), Parsed::Float(v)) = (&parsed[i], &parsed[j]) {
-                        c.param(k.clone(), *v);
-                    }
+        match t.role {
+            Role::Param(i, j) => {
+                if let (Parsed::Text(a, b), Parsed::Float(v)) = (vals[i], vals[j]) {
+                    c.param(line[a..b].to_string(), v);
                 }
             }
-            "MSG" => {
-                if let Some(Parsed::Text(s)) = def.index("Message").map(|i| &parsed[i]) {
-                    c.message(if ts == NO_CLOCK { 0 } else { ts }, s.clone());
+            Role::Message(i) => {
+                if let Parsed::Text(a, b) = vals[i] {
+                    c.message(if ts == NO_CLOCK { 0 } else { ts }, line[a..b].to_string());
                 }
             }
-            _ => {}
+            Role::Plain => {}
         }
         let t = &mut topics[ti];
         t.count += 1;
         if t.selected {
             t.times.push(ts);
-            for (k, v) in parsed.into_iter().enumerate() {
+            for (k, &v) in vals.iter().enumerate() {
                 if t.wanted[k] {
-                    push(&mut t.builders[k], v);
+                    push(&mut t.builders[k], v, line);
                 }
             }
         }
@@ -1319,6 +1485,51 @@ ATT, 2.00, 0.15, -14.17, -8.98, 0.00, 111.40, 110.71\r\n";
         assert!(cut.skipped.last().unwrap().reason.contains("cut"));
     }
 
+    #[test]
+    fn text_numbers_parse_as_the_general_parser_does() {
+        for s in ["0.00", "-0.00", ".5", "5.", "+2.25", "0.1", "359.08", "-39.4950310", "9007199254740993.0", "1e3", "inf", "-nan"] {
+            let want: f64 = s.parse().unwrap();
+            let Ok(Parsed::Float(v)) = parse_value(Kind::Plain(ScalarType::F32), s, 0) else { panic!("{s}") };
+            assert_eq!(v.to_bits(), want.to_bits(), "{s}");
+        }
+        // 2^53 + 1 is not exact in f64: left to the general parser, which rounds it to even.
+        assert_eq!(float_digits(b"9007199254740993"), None);
+        assert_eq!(float_digits(b"9007199254740992"), Some(9_007_199_254_740_992.0));
+        for s in ["", ".", "-", "1.2.3", "1,5", "0x10", "12345678901234567890"] {
+            assert_eq!(float_digits(s.as_bytes()), None, "{s}");
+        }
+        assert!(parse_value(Kind::Plain(ScalarType::F64), "1.2.3", 0).is_err());
+        for (s, v) in [("+7", 7i128), ("-128", -128), ("57.000000", 57), ("18446744073709551615", u64::MAX as i128)] {
+            assert_eq!(parse_int(s), Some(v), "{s}");
+        }
+        assert_eq!(parse_int("99999999999999999999999"), Some(99_999_999_999_999_999_999_999));
+        assert!(parse_value(Kind::Plain(ScalarType::U64), "18446744073709551616", 0).is_err());
+        assert!(parse_value(Kind::Plain(ScalarType::I8), "-129", 0).is_err());
+        assert_eq!(parse_value(Kind::Plain(ScalarType::I8), "-128", 0), Ok(Parsed::Int(-128)));
+        assert_eq!(parse_value(Kind::Text(4), "AB", 7), Ok(Parsed::Text(7, 9)));
+    }
+
+    #[test]
+    fn text_fields_are_trimmed_and_a_line_with_invalid_utf8_is_read_lossily() {
+        let mut spans = Vec::new();
+        split_fields(b" ATT ,\t1.5,, 2 ", &mut spans);
+        assert_eq!(spans, vec![(1, 4), (7, 10), (11, 11), (13, 14)]);
+        split_fields(b"", &mut spans);
+        assert_eq!(spans, vec![(0, 0)]);
+        let mut t = b"FMT, 128, 89, FMT, BBnNZ, Type,Length,Name,Format\r\n\
+FMT, 132, 67, MSG, Z, Message\r\n\
+FMT, 1, 7, ATT, cc, Roll,Pitch\r\n"
+            .to_vec();
+        t.extend_from_slice(b"MSG, caf\xe9 ok\r\nATT,1.5,-2.25\r\n  \t\r\nATT, 2.00 ,\t3.00\r\n");
+        let log = read_text(&t, &Selection::all()).unwrap();
+        assert!(log.complete, "{:?}", log.skipped);
+        assert_eq!(log.messages.len(), 1);
+        assert_eq!(log.messages[0].text, "caf\u{fffd} ok");
+        let att = log.topic("ATT", 0).unwrap();
+        assert_eq!(att.column("Roll"), Some(&Column::F64(vec![1.5, 2.0])));
+        assert_eq!(att.column("Pitch"), Some(&Column::F64(vec![-2.25, 3.0])));
+    }
+
     proptest::proptest! {
         #![proptest_config(proptest::prelude::ProptestConfig::with_cases(256))]
         #[test]
@@ -1358,6 +1569,31 @@ ATT, 2.00, 0.15, -14.17, -8.98, 0.00, 111.40, 110.71\r\n";
             } else {
                 proptest::prop_assert!(r.is_err());
             }
+        }
+
+        #[test]
+        fn short_decimals_parse_to_the_same_f64_as_the_general_parser(m in 0u64..10_000_000_000_000_000_000, point in 0usize..21, neg in proptest::prelude::any::<bool>()) {
+            let digits = m.to_string();
+            let s = if point == 0 {
+                digits
+            } else {
+                let p = digits.len().saturating_sub(point.min(digits.len()));
+                format!("{}.{}", &digits[..p], &digits[p..])
+            };
+            let s = if neg { format!("-{s}") } else { s };
+            let want: f64 = s.parse().unwrap();
+            if let Some(v) = float_digits(s.as_bytes()) {
+                proptest::prop_assert_eq!(v.to_bits(), want.to_bits(), "{}", s);
+            }
+            match parse_value(Kind::Plain(ScalarType::F64), &s, 0).unwrap() {
+                Parsed::Float(v) => proptest::prop_assert_eq!(v.to_bits(), want.to_bits(), "{}", s),
+                other => proptest::prop_assert!(false, "{:?}", other),
+            }
+        }
+
+        #[test]
+        fn byte_search_finds_the_first_occurrence(h in proptest::collection::vec(0u8..4, 0..70), x in 0u8..5) {
+            proptest::prop_assert_eq!(find_byte(&h, x), h.iter().position(|&c| c == x));
         }
 
         #[test]
