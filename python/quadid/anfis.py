@@ -396,6 +396,18 @@ class AnfisModel:
         lines += ["  " + r for r in self.rules]
         return "\n".join(lines)
 
+    def plot(self, ax: Any = None) -> Any:
+        """Membership functions of each input after (and before) training (see :func:`quadid.plot.anfis_mfs`; the RMSE history: :func:`quadid.plot.anfis_history`); returns the axes."""
+        from . import plot
+
+        return plot.draw(self, ax=ax)
+
+    def _repr_html_(self) -> str:
+        """The summary table (notebooks)."""
+        from .report import summary_html
+
+        return summary_html(self)
+
     def __repr__(self) -> str:
         return f"AnfisModel({self.n_inputs} inputs, {self.n_rules} rules, {self.mf}, rmse_train={self.rmse_train})"
 
@@ -582,6 +594,9 @@ def fit(
         d, input_names=_names(input_names, n, "input_names", [f"x{i + 1}" for i in range(n)]), output_name=output_name, info=info
     )
     model.info["first_consequents"] = np.asarray(d["first_consequents"]).tolist()
+    # The premises before the first epoch, kept so that the training's effect on the membership
+    # functions can be shown (quadid.plot.anfis_mfs draws them dashed beside the trained ones).
+    model.info["initial_mfs"] = [np.asarray(m, dtype=float).tolist() for m in base["mfs"]]
     return model
 
 
@@ -793,6 +808,18 @@ class NarxModel:
     def summary(self) -> str:
         return f"NARX ANFIS, t0 = {self.t0}, ts = {self.ts:g} s\n" + self.network.summary()
 
+    def plot(self, ax: Any = None) -> Any:
+        """Membership functions of the network's inputs after (and before) training (see :func:`quadid.plot.anfis_mfs`; the RMSE history: :func:`quadid.plot.anfis_history`); returns the axes."""
+        from . import plot
+
+        return plot.draw(self, ax=ax)
+
+    def _repr_html_(self) -> str:
+        """The summary table (notebooks)."""
+        from .report import summary_html
+
+        return summary_html(self)
+
     def __repr__(self) -> str:
         return f"NarxModel(y_lags={self.y_lags}, u_lags={self.u_lags}, rules={self.network.n_rules})"
 
@@ -885,6 +912,32 @@ class Selection:
                 f"  stage {row['stage']}: {', '.join(row['inputs']):<40s} train {row['rmse_train']:.6g}  check {row['rmse_check']:.6g}"
             )
         return "\n".join(lines)
+
+    def plot(self, ax: Any = None) -> Any:
+        """Checking RMSE of every tried input set by stage, the selected set marked (see :func:`quadid.plot.selection`); returns the axes."""
+        from . import plot
+
+        return plot.draw(self, ax=ax)
+
+    def _repr_html_(self) -> str:
+        """The summary table (notebooks)."""
+        from .report import summary_html
+
+        return summary_html(self)
+
+    def to_dict(self) -> Dict[str, Any]:
+        """Plain JSON: the search, its choice and every tried set."""
+        return {
+            "schema": _SCHEMA,
+            "kind": "anfis_selection",
+            "method": self.method,
+            "selected": list(self.selected),
+            "y_lags": list(self.y_lags),
+            "u_lags": [list(v) for v in self.u_lags],
+            "candidates": list(self.candidates),
+            "sets_tried": len(self.table),
+            "table": [dict(r) for r in self.table],
+        }
 
     def __repr__(self) -> str:
         return f"Selection({self.method}: {self.selected})"

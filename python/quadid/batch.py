@@ -939,6 +939,12 @@ class Catalog:
     def __exit__(self, *exc: Any) -> None:
         self.close()
 
+    def plot(self, ax: Any = None) -> Any:
+        """Fleet distributions of the identified figures per vehicle, flagged logs marked (see :func:`quadid.plot.fleet`); returns the axes."""
+        from . import plot
+
+        return plot.draw(self, ax=ax)
+
     def __repr__(self) -> str:
         n = self._db.execute("SELECT count(*) FROM results").fetchone()[0]
         f = self._db.execute("SELECT count(*) FROM failures").fetchone()[0]
@@ -1356,6 +1362,18 @@ class BatchResult:
             "logs_per_s": self.logs_per_s,
             "failures": self.failures,
         }
+
+    def plot(self, ax: Any = None) -> Any:
+        """Fleet distributions of the identified figures per vehicle, flagged logs marked (see :func:`quadid.plot.fleet`); returns the axes."""
+        from . import plot
+
+        return plot.draw(self, ax=ax)
+
+    def _repr_html_(self) -> str:
+        """The summary table (notebooks)."""
+        from .report import summary_html
+
+        return summary_html(self)
 
     def __repr__(self) -> str:
         return (

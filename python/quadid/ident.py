@@ -1122,6 +1122,18 @@ class PemSweepResult:
             out[r["status"]] = out.get(r["status"], 0) + 1
         return out
 
+    def plot(self, ax: Any = None) -> Any:
+        """Criterion of every ranked structure, the chosen one marked (see :func:`quadid.plot.pem_sweep`); returns the axes."""
+        from . import plot
+
+        return plot.draw(self, ax=ax)
+
+    def _repr_html_(self) -> str:
+        """The summary table (notebooks)."""
+        from .report import summary_html
+
+        return summary_html(self)
+
     def __repr__(self) -> str:
         st = ", ".join(f"{n} {k}" for k, n in self.status_counts().items())
         return f"PemSweepResult({self.family}, {len(self.table)} structures ({st}), criterion={self.criterion!r}, best {self.best._orders()})"
@@ -1967,6 +1979,18 @@ class ModelComparison:
             raise InvalidParameterError(f"no model has a fit on {col!r}")
         return min(scored, key=lambda r: (-r["fit"][col], r["n_params"]))["name"]
 
+    def plot(self, ax: Any = None) -> Any:
+        """Fit % per model and data set as grouped bars (see :func:`quadid.plot.model_comparison`); returns the axes."""
+        from . import plot
+
+        return plot.draw(self, ax=ax)
+
+    def _repr_html_(self) -> str:
+        """The summary table (notebooks)."""
+        from .report import summary_html
+
+        return summary_html(self)
+
     def __repr__(self) -> str:
         return f"ModelComparison({len(self.rows)} models x {len(self.datasets)} data sets, {self.mode}; best on {self.datasets[0]!r}: {self.best_or_none()})"
 
@@ -2539,6 +2563,18 @@ class FrequencyResponse:
             "phase_deg_hi": self._out(ph + kk * sph),
             "k": kk,
         }
+
+    def plot(self, ax: Any = None) -> Any:
+        """Bode magnitude and phase with the +-3 sd band, and the coherence of an estimate from data (see :func:`quadid.plot.bode`); returns the axes."""
+        from . import plot
+
+        return plot.draw(self, ax=ax)
+
+    def _repr_html_(self) -> str:
+        """The summary table (notebooks)."""
+        from .report import summary_html
+
+        return summary_html(self)
 
     def __repr__(self) -> str:
         return (

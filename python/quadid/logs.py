@@ -1225,6 +1225,18 @@ class StepResponse:
             ]
         )
 
+    def plot(self, ax: Any = None) -> Any:
+        """Mean step response with its spread band, rise time and overshoot marked (see :func:`quadid.plot.step_response`); returns the axes."""
+        from . import plot
+
+        return plot.draw(self, ax=ax)
+
+    def _repr_html_(self) -> str:
+        """The summary table (notebooks)."""
+        from .report import summary_html
+
+        return summary_html(self)
+
     def __repr__(self) -> str:
         return f"<StepResponse {self.axis} windows={self.n_windows}/{self.n_windows_total} final={self.final_value:.3f}>"
 

@@ -19,7 +19,7 @@ Importing quadid never imports matplotlib: this module is loaded on first use.
 from __future__ import annotations
 
 import math
-from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Union
+from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
@@ -56,6 +56,16 @@ __all__ = [
     "attitude",
     "cutoff",
     "timeline",
+    "bode",
+    "bode_overlay",
+    "model_comparison",
+    "pem_sweep",
+    "mf_values",
+    "anfis_mfs",
+    "anfis_history",
+    "selection",
+    "step_response",
+    "fleet",
 ]
 
 #: points drawn per line at most (longer series are decimated for drawing, never for numbers)
@@ -812,6 +822,490 @@ def peaks(res: Any, data: Any, ax: Any = None) -> Any:
     return spectrum(data[0], data[1], peaks=res, ax=ax)
 
 
+# -- frequency response, model comparison, prediction-error sweep ----------------------------
+
+#: largest k of a +-k sd band drawn on a Bode plot
+MAX_BAND_K = 10.0
+
+
+def _band_k(k: Any) -> float:
+    ok = isinstance(k, (int, float, np.integer, np.floating)) and not isinstance(k, (bool, np.bool_))
+    kk = float(k) if ok else math.nan
+    if not (math.isfinite(kk) and 0.0 <= kk <= MAX_BAND_K):
+        raise InvalidParameterError(f"k = {k!r}: expected a number of standard deviations in [0, {MAX_BAND_K:g}]")
+    return kk
+
+
+def _freq_response(fr: Any, name: str) -> Any:
+    from .ident import FrequencyResponse
+
+    if not isinstance(fr, FrequencyResponse):
+        raise InvalidParameterError(f"{name}: expected a FrequencyResponse, got {type(fr).__name__}")
+    return fr
+
+
+def _rows(v: Any) -> np.ndarray:
+    return np.atleast_2d(np.asarray(v, dtype=float))
+
+
+def _draw_bode(fr: Any, a_m: Any, a_p: Any, k: float, style: Mapping[str, Any], tag: str) -> None:
+    # One line per input on the magnitude (dB) and phase (deg) panels, and where the response
+    # has finite standard deviations the linearised band mag_db -+ k sd_mag_db, phase -+ k sd_phase.
+    b = fr.bode(k)
+    w = b["w"]
+    for i, name in enumerate(fr.input_names):
+        color = style.get("color") or f"C{i}"
+        label = f"{tag} {name} -> {fr.output_name}" if fr.n_inputs > 1 else f"{tag}"
+        for a, key in ((a_m, "mag_db"), (a_p, "phase_deg")):
+            y = _rows(b[key])[i]
+            a.plot(w, y, style.get("fmt", "-"), color=color, lw=style.get("lw", 1.0), ms=3, label=label)
+            lo, hi = _rows(b[key + "_lo"])[i], _rows(b[key + "_hi"])[i]
+            ok = np.isfinite(lo) & np.isfinite(hi)
+            if ok.any() and k > 0:
+                a.fill_between(w, lo, hi, where=ok, color=color, alpha=0.2, lw=0, label=f"+-{k:g} sd")
+
+
+def _bode_axes(a_m: Any, a_p: Any) -> None:
+    a_m.set_ylabel("magnitude [dB]")
+    a_p.set_ylabel("phase [deg]")
+    for a in (a_m, a_p):
+        a.set_xscale("log")
+        a.set_xlabel("frequency [rad/s]")
+        a.grid(alpha=0.3, which="both")
+        a.legend(loc="best", fontsize=8)
+
+
+def bode(fr: Any, ax: Any = None, k: float = 3.0) -> Any:
+    """Bode plot of a :class:`~quadid.ident.FrequencyResponse`: magnitude in dB (top) and
+    unwrapped phase in degrees (middle) against frequency in rad/s on a log axis, with the
+    ``+-k`` standard-deviation band where the response has one (a model with a covariance,
+    the non-parametric estimates), and the coherence (bottom) where the estimate carries one.
+    Two or three panels."""
+    fr = _freq_response(fr, "fr")
+    kk = _band_k(k)
+    coh = fr.coherence
+    axs = _axes(ax, 3 if coh is not None else 2, height=2.6)
+    _draw_bode(fr, axs[0], axs[1], kk, {"fmt": "-" if fr.method == "model" else ".-"}, fr.method)
+    _bode_axes(axs[0], axs[1])
+    if coh is not None:
+        a_c = axs[2]
+        a_c.plot(fr.w, coh, color="C2", lw=1.0, label="coherence")
+        a_c.set_xscale("log")
+        a_c.set_ylim(-0.02, 1.02)
+        a_c.set_xlabel("frequency [rad/s]")
+        a_c.set_ylabel("coherence [-]")
+        a_c.grid(alpha=0.3, which="both")
+        a_c.legend(loc="best", fontsize=8)
+    nyq = math.pi / fr.ts
+    axs[0].set_title(f"{fr.method}: {fr.output_name} <- {', '.join(fr.input_names)}, Nyquist {nyq:.4g} rad/s", fontsize=9)
+    text = (
+        f"|G| in dB = 20 log10 |G(e^(i w ts))|; bands +-{kk:g} sd, linearised: "
+        "sd of |G| in dB = (20 / ln 10) sd_mag / |G|, sd of the phase = sd_phase."
+    )
+    if coh is not None:
+        text += " Coherence = |S_yu|^2 / (S_uu S_yy): near 1 where y is explained linearly by u."
+    return _ret(axs, text)
+
+
+def bode_overlay(model: Any, nonparam: Any, ax: Any = None, k: float = 3.0) -> Any:
+    """The standard check of a parametric model: its frequency response (a
+    :class:`~quadid.PolyModel`, evaluated on the estimate's frequencies, or a
+    :class:`~quadid.ident.FrequencyResponse` of method ``"model"``) over a non-parametric
+    estimate (:func:`quadid.spa`, ``etfe``, ``h1``, ``closed_loop_frf``), both with their
+    ``+-k`` sd bands. Two panels: magnitude in dB and phase in degrees against rad/s."""
+    from .ident import PolyModel
+
+    nonparam = _freq_response(nonparam, "nonparam")
+    if nonparam.method == "model":
+        raise InvalidParameterError("nonparam: expected a non-parametric estimate (spa, etfe, h1, indirect), got a model's response")
+    kk = _band_k(k)
+    if isinstance(model, PolyModel):
+        if model.n_inputs != nonparam.n_inputs:
+            raise InvalidParameterError(f"model has {model.n_inputs} input(s), the estimate {nonparam.n_inputs}")
+        if abs(model.ts - nonparam.ts) > 1e-9 * nonparam.ts:
+            raise InvalidParameterError(f"model.ts = {model.ts:g} s but the estimate's ts = {nonparam.ts:g} s")
+        par = model.freqresp(nonparam.w)
+    else:
+        par = _freq_response(model, "model")
+        if par.n_inputs != nonparam.n_inputs:
+            raise InvalidParameterError(f"model has {par.n_inputs} input(s), the estimate {nonparam.n_inputs}")
+    a_m, a_p = _axes(ax, 2)
+    _draw_bode(nonparam, a_m, a_p, kk, {"fmt": ".", "color": "0.45", "lw": 0.8}, nonparam.method)
+    _draw_bode(par, a_m, a_p, kk, {"fmt": "-", "color": "C3", "lw": 1.4}, "model")
+    _bode_axes(a_m, a_p)
+    a_m.set_title(f"model over the {nonparam.method} estimate of {nonparam.output_name}", fontsize=9)
+    return _ret(
+        [a_m, a_p],
+        f"A model that explains the data lies inside the non-parametric estimate's +-{kk:g} sd band where the "
+        "estimate is reliable (high coherence, enough input power).",
+    )
+
+
+def model_comparison(cmp: Any, ax: Any = None) -> Any:
+    """Fit % of each model (a bar) on each data set (a group) of a
+    :class:`~quadid.ident.ModelComparison` (the thesis' Table 5.15); a missing bar is a model
+    whose simulation diverged on that set."""
+    from .ident import ModelComparison
+
+    if not isinstance(cmp, ModelComparison):
+        raise InvalidParameterError(f"cmp: expected a ModelComparison, got {type(cmp).__name__}")
+    (a,) = _axes(ax)
+    x = np.arange(len(cmp.datasets))
+    n = max(1, len(cmp.rows))
+    w = 0.8 / n
+    best = cmp.best_or_none()
+    for j, r in enumerate(cmp.rows):
+        fits = [r["fit"].get(c) for c in cmp.datasets]
+        vals = np.array([np.nan if f is None else float(f) for f in fits])
+        label = f"{r['name']} (d = {r['n_params']})" + (" best" if r["name"] == best else "")
+        bars = a.bar(x + (j - (n - 1) / 2) * w, vals, w, label=label, color=f"C{j % 10}")
+        a.bar_label(bars, labels=["-" if f is None else f"{float(f):.1f}" for f in fits], fontsize=7)
+    a.set_xticks(x, list(cmp.datasets))
+    a.set_xlabel("data set [-]")
+    a.set_ylabel("fit [%]")
+    how = "simulation" if cmp.horizon is None else f"{cmp.horizon}-step prediction"
+    a.set_title(f"{len(cmp.rows)} models on {len(cmp.datasets)} data set(s), {how}", fontsize=9)
+    a.axhline(0.0, color="k", lw=0.6)
+    a.legend(loc="best", fontsize=8)
+    a.grid(alpha=0.3, axis="y")
+    return _ret([a], "fit = 100 (1 - |y - yhat| / |y - mean(y)|) %; a missing bar is a simulation that diverged.")
+
+
+def pem_sweep(sw: Any, ax: Any = None) -> Any:
+    """Criterion of every rankable structure of a :class:`~quadid.ident.PemSweepResult`
+    against its number of parameters, the chosen structure marked."""
+    from .ident import _CRITERION_COLUMN_PEM, _FAMILY_ORDERS, PemSweepResult
+
+    if not isinstance(sw, PemSweepResult):
+        raise InvalidParameterError(f"sw: expected a PemSweepResult, got {type(sw).__name__}")
+    col = _CRITERION_COLUMN_PEM[sw.criterion]
+    (a,) = _axes(ax)
+    rows = [r for r in sw.table if sw._rankable(r) and math.isfinite(float(r[col]))]
+    x = np.array([r["n_params"] for r in rows], dtype=float)
+    y = np.array([float(r[col]) for r in rows])
+    a.plot(x, y, ".", color="C0", ms=5, label=f"{len(rows)} ranked structures")
+    best = sw.best_row
+    orders = " ".join(f"{o}={best[o]}" for o in _FAMILY_ORDERS[sw.family])
+    a.plot([best["n_params"]], [best[col]], "*", color="C3", ms=14, label=f"chosen {orders}")
+    unit = "%" if sw.criterion == "val_fit" else "-"
+    a.set_xlabel("number of parameters d [-]")
+    a.set_ylabel(f"{col} [{unit}]")
+    a.set_title(f"{sw.family.upper()} sweep: {len(sw.table)} structures, chosen by {sw.criterion}", fontsize=9)
+    a.legend(loc="best", fontsize=8)
+    a.grid(alpha=0.3)
+    text = {
+        "aic": "AIC = N ln V + 2 d + N (ln 2 pi + 1), V = the mean squared prediction error on the structure's rows; lower is better.",
+        "fpe": "FPE = V (1 + d/N) / (1 - d/N); lower is better.",
+        "val_fit": "Simulation fit % on the validation data; higher is better.",
+    }[sw.criterion]
+    return _ret([a], text)
+
+
+# -- ANFIS ----------------------------------------------------------------------------------
+
+
+def _anfis_net(model: Any) -> Any:
+    from .anfis import AnfisModel, NarxModel
+
+    if isinstance(model, NarxModel):
+        return model.network
+    if isinstance(model, AnfisModel):
+        return model
+    raise InvalidParameterError(f"model: expected an AnfisModel or a NarxModel, got {type(model).__name__}")
+
+
+def mf_values(kind: str, params: Any, x: Any) -> np.ndarray:
+    """Membership degrees of the MF ``kind`` with parameters ``params`` (the order of
+    :data:`quadid.anfis.MF_KINDS`) at the points ``x``: gaussian ``exp(-(x - c)^2 / sigma^2)``,
+    bell ``1 / (1 + |(x - c) / a|^(2 b))``, triangular and trapezoidal piecewise linear."""
+    from .anfis import MF_KINDS
+
+    if not isinstance(kind, str) or kind not in MF_KINDS:
+        raise InvalidParameterError(f"kind = {kind!r}: must be one of {tuple(MF_KINDS)}")
+    p = as_float_array(params, "params", ndim=1)
+    if p.size != len(MF_KINDS[kind]):
+        raise ShapeError(f"params: a {kind} MF has {len(MF_KINDS[kind])} parameters, got {p.size}")
+    xs = as_float_array(x, "x", ndim=1)
+    with np.errstate(over="ignore", under="ignore", divide="ignore", invalid="ignore"):
+        if kind == "gaussian":
+            c, s = p
+            if s == 0:
+                return (xs == c).astype(float)
+            return np.exp(-(((xs - c) / s) ** 2))
+        if kind == "bell":
+            a_, b_, c = p
+            if a_ == 0:
+                return (xs == c).astype(float)
+            return 1.0 / (1.0 + np.abs((xs - c) / a_) ** (2.0 * b_))
+        if kind == "triangular":
+            a_, b_, c = p
+            up = np.where(b_ > a_, (xs - a_) / (b_ - a_ if b_ > a_ else 1.0), (xs >= b_).astype(float))
+            dn = np.where(c > b_, (c - xs) / (c - b_ if c > b_ else 1.0), (xs <= b_).astype(float))
+            return np.clip(np.minimum(up, dn), 0.0, 1.0)
+        a_, b_, c, d = p
+        up = np.where(b_ > a_, (xs - a_) / (b_ - a_ if b_ > a_ else 1.0), (xs >= b_).astype(float))
+        dn = np.where(d > c, (d - xs) / (d - c if d > c else 1.0), (xs <= c).astype(float))
+        return np.clip(np.minimum(np.minimum(up, 1.0), dn), 0.0, 1.0)
+
+
+def _mf_span(kind: str, sets: Sequence[np.ndarray]) -> Tuple[float, float]:
+    # The plotted range covers every MF's support (+-3 widths around a gaussian or bell centre).
+    lo, hi = math.inf, -math.inf
+    for m in sets:
+        for p in m:
+            if kind == "gaussian":
+                c, s = p[0], abs(p[1])
+                lo, hi = min(lo, c - 3 * s), max(hi, c + 3 * s)
+            elif kind == "bell":
+                c, s = p[2], abs(p[0])
+                lo, hi = min(lo, c - 3 * s), max(hi, c + 3 * s)
+            else:
+                lo, hi = min(lo, float(np.min(p))), max(hi, float(np.max(p)))
+    if not (math.isfinite(lo) and math.isfinite(hi)) or hi - lo > 1e300:
+        raise InvalidParameterError("model: the membership functions span beyond the drawable range")
+    if hi <= lo:
+        lo, hi = lo - 1.0, hi + 1.0
+    return lo, hi
+
+
+#: points on which each membership function is drawn
+MF_POINTS = 201
+
+
+def anfis_mfs(model: Any, ax: Any = None) -> Any:
+    """Membership functions of each input of an :class:`~quadid.anfis.AnfisModel` (or the
+    network of a :class:`~quadid.anfis.NarxModel`) after training (solid) and, where the model
+    keeps them (``info["initial_mfs"]``, set by :func:`quadid.anfis.fit`), before training
+    (dashed). One panel per input, drawn on ``MF_POINTS`` points over the MFs' support."""
+    net = _anfis_net(model)
+    init = net.info.get("initial_mfs")
+    before: Optional[List[np.ndarray]] = None
+    if isinstance(init, list) and len(init) == net.n_inputs:
+        try:
+            cand = [np.asarray(m, dtype=float) for m in init]
+        except (TypeError, ValueError):
+            cand = []
+        if len(cand) == net.n_inputs and all(c.shape == m.shape and np.isfinite(c).all() for c, m in zip(cand, net.mfs)):
+            before = cand
+    axs = _axes(ax, net.n_inputs, height=2.2)
+    for i, a in enumerate(axs):
+        sets = [net.mfs[i]] + ([before[i]] if before is not None else [])
+        lo, hi = _mf_span(net.mf, sets)
+        x = np.linspace(lo, hi, MF_POINTS)
+        labels = net._labels(i)
+        for j, p in enumerate(net.mfs[i]):
+            a.plot(x, mf_values(net.mf, p, x), "-", color=f"C{j % 10}", lw=1.2, label=f"{labels[j]} (trained)")
+        if before is not None:
+            for j, p in enumerate(before[i]):
+                a.plot(x, mf_values(net.mf, p, x), "--", color=f"C{j % 10}", lw=0.8, label=f"{labels[j]} (initial)")
+        a.set_xlabel(f"{net.input_names[i]} [input unit]")
+        a.set_ylabel("membership [-]")
+        a.set_ylim(-0.03, 1.05)
+        a.legend(loc="upper right", fontsize=7)
+        a.grid(alpha=0.3)
+    axs[0].set_title(f"{net.mf} MFs of {net.n_inputs} input(s), {net.n_rules} rules", fontsize=9)
+    how = net.membership(0)["convention"]
+    extra = "; dashed: before training" if before is not None else ""
+    return _ret(axs, f"Membership degree mu(x) = {how}; solid: after training{extra}.")
+
+
+def anfis_history(model: Any, ax: Any = None) -> Any:
+    """Training (and checking, where there was a checking set) RMSE per epoch of an
+    :class:`~quadid.anfis.AnfisModel` or :class:`~quadid.anfis.NarxModel`, the kept (best)
+    epoch marked."""
+    net = _anfis_net(model)
+    h = net.history
+    tr = np.asarray(h["rmse_train"], dtype=float)
+    if tr.size == 0:
+        raise InvalidParameterError("model: the network has no training history (built by hand or loaded without one)")
+    (a,) = _axes(ax)
+    ep = np.asarray(h["epoch"], dtype=float)
+    a.plot(ep, tr, "o-", color="C0", ms=3, lw=1.0, label="training RMSE")
+    chk = np.asarray(h["rmse_check"], dtype=float)
+    if chk.size == tr.size:
+        a.plot(ep, chk, "s-", color="C1", ms=3, lw=1.0, label="checking RMSE")
+    b = net.best_epoch
+    if b < tr.size:
+        yb = chk[b] if chk.size == tr.size else tr[b]
+        a.plot([b], [yb], "*", color="C3", ms=14, label=f"kept epoch {b}")
+        a.axvline(b, color="C3", ls=":", lw=0.8)
+    a.set_xlabel("epoch [-]")
+    a.set_ylabel(f"RMSE [{net.output_name} unit]")
+    a.set_title(f"{tr.size} epochs, stopped by {net.termination}", fontsize=9)
+    if np.all(tr > 0) and (chk.size == 0 or np.all(chk > 0)):
+        a.set_yscale("log")
+    a.legend(loc="upper right", fontsize=8)
+    a.grid(alpha=0.3, which="both")
+    return _ret(
+        [a],
+        "RMSE = sqrt(mean((y - yhat)^2)) per epoch of the hybrid rule (least squares consequents, gradient premises); "
+        "the kept epoch is the one of least checking RMSE (training RMSE without a checking set).",
+    )
+
+
+def selection(sel: Any, ax: Any = None) -> Any:
+    """Checking RMSE of every input set tried by :func:`quadid.anfis.select_inputs`, grouped by
+    stage (one stage for an exhaustive search), the best set of each stage labelled and the
+    selected set starred."""
+    from .anfis import Selection
+
+    if not isinstance(sel, Selection):
+        raise InvalidParameterError(f"sel: expected a Selection, got {type(sel).__name__}")
+    if not sel.table:
+        raise InvalidParameterError("sel: the selection tried no input set")
+    (a,) = _axes(ax)
+    stages = np.array([r["stage"] for r in sel.table], dtype=float)
+    chk = np.array([r["rmse_check"] for r in sel.table], dtype=float)
+    a.plot(stages, chk, "o", color="C0", ms=4, mfc="none", label=f"{len(sel.table)} sets tried")
+    for s in sorted(set(int(v) for v in stages)):
+        rows = [r for r in sel.table if r["stage"] == s]
+        b = min(rows, key=lambda r: r["rmse_check"])
+        a.annotate(", ".join(b["inputs"]), (s, b["rmse_check"]), textcoords="offset points", xytext=(5, -10), fontsize=7)
+    chosen = [r for r in sel.table if sorted(r["inputs"]) == sorted(sel.selected)]
+    if chosen:
+        c = min(chosen, key=lambda r: r["rmse_check"])
+        a.plot([c["stage"]], [c["rmse_check"]], "*", color="C3", ms=14, label=f"selected {', '.join(sel.selected)}")
+    a.set_xticks(sorted(set(int(v) for v in stages)))
+    a.set_xlabel("stage (inputs in the set) [-]")
+    a.set_ylabel("checking RMSE [output unit]")
+    a.set_title(f"input selection ({sel.method}) among {len(sel.candidates)} candidates", fontsize=9)
+    a.legend(loc="upper right", fontsize=8)
+    a.grid(alpha=0.3)
+    return _ret([a], "Each set is trained briefly and ranked by its checking RMSE (Jang 1996); lower is better.")
+
+
+# -- logs: step response ----------------------------------------------------------------------
+
+
+def step_response(sr: Any, ax: Any = None) -> Any:
+    """Mean unit-step response of a :class:`~quadid.logs.StepResponse` with its +-1 spread
+    band (the weighted standard deviation over windows), the final value, the 10-90 % rise and
+    the peak (overshoot) marked."""
+    from .logs import StepResponse
+
+    if not isinstance(sr, StepResponse):
+        raise InvalidParameterError(f"sr: expected a StepResponse, got {type(sr).__name__}")
+    (a,) = _axes(ax)
+    t, r, s = sr.t, sr.response, sr.spread
+    a.plot(t, r, color="C0", lw=1.2, label=f"mean of {sr.n_windows} windows")
+    a.fill_between(t, r - s, r + s, color="C0", alpha=0.2, lw=0, label="+-1 spread")
+    a.axhline(sr.final_value, color="0.4", ls="--", lw=0.8, label=f"final value {sr.final_value:.3f}")
+    if sr.rise_time is not None:
+        t10 = _first_crossing(t, r, 0.1 * sr.final_value)
+        if t10 is not None:
+            a.axvspan(t10, t10 + sr.rise_time, color="C2", alpha=0.15, label=f"rise 10-90 % {1e3 * sr.rise_time:.1f} ms")
+    if sr.overshoot is not None:
+        a.plot([sr.peak_time], [sr.peak], "v", color="C3", ms=8, label=f"peak {sr.peak:.3f}, overshoot {sr.overshoot:.1f} %")
+    if sr.settling_time is not None:
+        a.axvline(sr.settling_time, color="C4", ls=":", lw=0.9, label=f"settled {1e3 * sr.settling_time:.1f} ms")
+    a.set_xlabel("time [s]")
+    a.set_ylabel("unit-step response [-]")
+    a.set_title(f"step response{'' if sr.axis is None else ' (' + sr.axis + ')'}, {sr.n_windows} of {sr.n_windows_total} windows", fontsize=9)
+    a.legend(loc="lower right", fontsize=8)
+    a.grid(alpha=0.3)
+    return _ret(
+        [a],
+        "Setpoint to rate, deconvolved per window (H = Z X* / (|X|^2 + reg mean |X|^2)) and integrated; "
+        "rise = time from 10 % to 90 % of the final value, overshoot = 100 (peak - final) / final %.",
+    )
+
+
+def _first_crossing(t: np.ndarray, y: np.ndarray, level: float) -> Optional[float]:
+    # The first time y reaches level, interpolated linearly between samples.
+    idx = np.nonzero(y >= level)[0] if level >= 0 else np.nonzero(y <= level)[0]
+    if idx.size == 0:
+        return None
+    k = int(idx[0])
+    if k == 0 or y[k] == y[k - 1]:
+        return float(t[k])
+    return float(t[k - 1] + (level - y[k - 1]) * (t[k] - t[k - 1]) / (y[k] - y[k - 1]))
+
+
+# -- batch: fleet distributions ---------------------------------------------------------------
+
+_FLEET_UNITS = {
+    "dc_gain": "rad/s per unit setpoint",
+    "bandwidth_hz": "Hz",
+    "crossover_hz": "Hz",
+    "dominant_hz": "Hz",
+    "dominant_zeta": "-",
+    "dominant_radius": "-",
+    "vib_strength": "g",
+    "fit_percent": "%",
+    "aic": "-",
+    "p_white": "-",
+    "p_indep": "-",
+}
+
+
+def fleet(result: Any, figures: Optional[Sequence[str]] = None, ax: Any = None) -> Any:
+    """Fleet distributions of the identified figures of a batch (a
+    :class:`~quadid.batch.BatchResult` or a :class:`~quadid.batch.Catalog`): one panel per
+    figure (default :data:`quadid.batch.DEVIATION_FIGURES`), one column per vehicle and axis with
+    every log's value, the interquartile box and median of :func:`quadid.batch.fleet_summary`,
+    and the flagged (deviating) logs marked in red."""
+    from .batch import DEVIATION_FIGURES, BatchResult, Catalog, fleet_summary
+
+    if not isinstance(result, (BatchResult, Catalog)):
+        raise InvalidParameterError(f"result: expected a BatchResult or a Catalog, got {type(result).__name__}")
+    figs = list(DEVIATION_FIGURES) if figures is None else figures
+    if isinstance(figs, str) or not isinstance(figs, (list, tuple)) or not figs or not all(f in _FLEET_UNITS for f in figs):
+        raise InvalidParameterError(f"figures = {figures!r}: expected a non-empty list of {sorted(_FLEET_UNITS)}")
+    rows = result.rows()
+    if not rows:
+        raise InvalidParameterError("result: the batch holds no result to draw (every log failed or none was run)")
+
+    def known(fig: str) -> bool:
+        return any(r.get(fig) is not None and math.isfinite(float(r[fig])) for r in rows)
+
+    if figures is None:
+        # The default panels leave out figures no log has (vib_strength without accelerometer data).
+        figs = [f for f in figs if known(f)] or figs[:1]
+    summ = fleet_summary(rows)
+    groups = sorted({(str(r.get("vehicle") or "(unknown)"), str(r.get("axis"))) for r in rows})
+    flagged = {(str(f["path"]), f["axis"], f["figure"]) for f in summ["flagged"]}
+    axs = _axes(ax, len(figs), height=2.6)
+    for a, fig in zip(axs, figs):
+        for gx, (veh, axis) in enumerate(groups):
+            vals, bad = [], []
+            for r in rows:
+                if (str(r.get("vehicle") or "(unknown)"), str(r.get("axis"))) != (veh, axis):
+                    continue
+                v = r.get(fig)
+                if v is None or not math.isfinite(float(v)):
+                    continue
+                (bad if (str(r.get("path")), axis, fig) in flagged else vals).append(float(v))
+            if vals:
+                a.plot(np.full(len(vals), gx, dtype=float), vals, "o", color="C0", ms=4, mfc="none", label="log" if gx == 0 else None)
+            if bad:
+                a.plot(np.full(len(bad), gx, dtype=float), bad, "x", color="C3", ms=8, mew=1.5, label="flagged log")
+            st = summ["vehicles"].get(veh, {}).get(axis, {}).get(fig)
+            if st is not None:
+                a.add_patch(_box(gx, st["q25"], st["q75"]))
+                a.plot([gx - 0.25, gx + 0.25], [st["median"]] * 2, color="k", lw=1.4)
+        a.set_xticks(range(len(groups)), [f"{v}\n{x}" for v, x in groups], fontsize=7)
+        a.set_xlim(-0.6, max(len(groups), 1) - 0.4)
+        a.set_xlabel("vehicle / axis [-]")
+        a.set_ylabel(f"{fig} [{_FLEET_UNITS[fig]}]")
+        a.grid(alpha=0.3, axis="y")
+        handles, labels = a.get_legend_handles_labels()
+        uniq = dict(zip(labels, handles))
+        if uniq:
+            a.legend(uniq.values(), uniq.keys(), loc="upper right", fontsize=7)
+    axs[0].set_title(f"{len(rows)} results of {len(groups)} vehicle/axis group(s), {len(summ['flagged'])} flagged", fontsize=9)
+    return _ret(
+        axs,
+        "Boxes span the quartiles, bars the median per vehicle and axis; a log is flagged when "
+        "|x - median| / max(1.4826 MAD, 0.05 |median|) > 6 against its vehicle's earlier logs.",
+    )
+
+
+def _box(x: float, lo: float, hi: float) -> Any:
+    from matplotlib.patches import Rectangle
+
+    return Rectangle((x - 0.25, lo), 0.5, hi - lo, facecolor="C0", alpha=0.15, edgecolor="C0", lw=0.8)
+
+
 # -- dispatch: the figures of each kind of result ---------------------------------------------
 #
 # A kind of result is a class, named "module.Class" (base classes count), or the "kind" of a
@@ -925,5 +1419,17 @@ for _name, _fn, _data in (
     ("quadid.sim.RigRun", rig_run, False),
     ("quadid.filters.CutoffProposal", cutoff, False),
     ("quadid.logs.FlightLog", timeline, False),
+    ("quadid.ident.FrequencyResponse", bode, False),
+    ("quadid.ident.ModelComparison", model_comparison, False),
+    ("quadid.ident.PemSweepResult", pem_sweep, False),
+    ("quadid.ident.PemSweepResult", _sweep_best_poles, False),
+    ("quadid.anfis.AnfisModel", anfis_mfs, False),
+    ("quadid.anfis.AnfisModel", anfis_history, False),
+    ("quadid.anfis.NarxModel", anfis_mfs, False),
+    ("quadid.anfis.NarxModel", anfis_history, False),
+    ("quadid.anfis.Selection", selection, False),
+    ("quadid.logs.StepResponse", step_response, False),
+    ("quadid.batch.BatchResult", fleet, False),
+    ("quadid.batch.Catalog", fleet, False),
 ):
     register(_name, _fn, data=_data)
