@@ -958,8 +958,12 @@ def model_comparison(cmp: Any, ax: Any = None) -> Any:
         fits = [r["fit"].get(c) for c in cmp.datasets]
         vals = np.array([np.nan if f is None else float(f) for f in fits])
         label = f"{r['name']} (d = {r['n_params']})" + (" best" if r["name"] == best else "")
-        bars = a.bar(x + (j - (n - 1) / 2) * w, vals, w, label=label, color=f"C{j % 10}")
-        a.bar_label(bars, labels=["-" if f is None else f"{float(f):.1f}" for f in fits], fontsize=7)
+        xs = x + (j - (n - 1) / 2) * w
+        bars = a.bar(xs, vals, w, label=label, color=f"C{j % 10}")
+        a.bar_label(bars, labels=["" if f is None else f"{float(f):.1f}" for f in fits], fontsize=7)
+        for xi, f in zip(xs, fits):
+            if f is None:  # bar_label leaves a NaN bar unlabelled: say why it is missing
+                a.text(xi, 0.0, "diverged", rotation=90, ha="center", va="bottom", fontsize=7)
     a.set_xticks(x, list(cmp.datasets))
     a.set_xlabel("data set [-]")
     a.set_ylabel("fit [%]")
@@ -1014,6 +1018,10 @@ def _anfis_net(model: Any) -> Any:
     raise InvalidParameterError(f"model: expected an AnfisModel or a NarxModel, got {type(model).__name__}")
 
 
+#: largest magnitude of a membership function's parameters and points
+MAX_MF_ABS = 1e150
+
+
 def mf_values(kind: str, params: Any, x: Any) -> np.ndarray:
     """Membership degrees of the MF ``kind`` with parameters ``params`` (the order of
     :data:`quadid.anfis.MF_KINDS`) at the points ``x``: gaussian ``exp(-(x - c)^2 / sigma^2)``,
@@ -1022,10 +1030,11 @@ def mf_values(kind: str, params: Any, x: Any) -> np.ndarray:
 
     if not isinstance(kind, str) or kind not in MF_KINDS:
         raise InvalidParameterError(f"kind = {kind!r}: must be one of {tuple(MF_KINDS)}")
-    p = as_float_array(params, "params", ndim=1)
+    # Bounded so that every difference and ratio below stays a number (inf at worst, never NaN).
+    p = as_float_array(params, "params", ndim=1, max_abs=MAX_MF_ABS)
     if p.size != len(MF_KINDS[kind]):
         raise ShapeError(f"params: a {kind} MF has {len(MF_KINDS[kind])} parameters, got {p.size}")
-    xs = as_float_array(x, "x", ndim=1)
+    xs = as_float_array(x, "x", ndim=1, max_abs=MAX_MF_ABS)
     with np.errstate(over="ignore", under="ignore", divide="ignore", invalid="ignore"):
         if kind == "gaussian":
             c, s = p
@@ -1166,7 +1175,7 @@ def selection(sel: Any, ax: Any = None) -> Any:
         c = min(chosen, key=lambda r: r["rmse_check"])
         a.plot([c["stage"]], [c["rmse_check"]], "*", color="C3", ms=14, label=f"selected {', '.join(sel.selected)}")
     a.set_xticks(sorted(set(int(v) for v in stages)))
-    a.set_xlabel("stage (inputs in the set) [-]")
+    a.set_xlabel("stage (from 0: one input more per stage) [-]")
     a.set_ylabel("checking RMSE [output unit]")
     a.set_title(f"input selection ({sel.method}) among {len(sel.candidates)} candidates", fontsize=9)
     a.legend(loc="upper right", fontsize=8)
