@@ -5,6 +5,7 @@ bad arrays, bad axes and bad paths get a typed refusal, never a crash."""
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 import pytest
@@ -12,9 +13,11 @@ from matplotlib.figure import Figure
 
 import quadid as qi
 from hostile import Entry, Path_, assert_clean
-from quadid import calib, filters, greybox, logs, plot, report, reproduce, tune, vibration
+from quadid import anfis, calib, filters, greybox, logs, plot, report, reproduce, tune, vibration
 from quadid import sim as qsim
+from quadid.ident import PemSweepResult
 from quadid.report import Section
+from test_batch_fleet import make_fleet
 
 # Figures of the matrix are made without pyplot and dropped; keep them small.
 TS = 0.004
@@ -54,7 +57,30 @@ def objs(tmp_path_factory):
     path = tmp_path_factory.mktemp("log") / "t.ulg"
     logs.write_ulog(path, {"sensor_x": {"v": np.sin(np.arange(t.size) / 9.0)}}, t, dropouts=[(500_000, 20)])
     lg = logs.open(str(path))
+    # The newer result kinds: frequency responses, a model comparison, a prediction-error sweep
+    # (built from its table), ANFIS networks and their input selection, a step response, a batch.
+    am = qi.armax(est, 1, 1, 1, 1)
+    fr = sw.best.freqresp(np.linspace(0.5, 300.0, 40))
+    sp = qi.spa(est)
+    mc = qi.compare_models([sw.best, am], {"val": val, "est": est})
+    pem_rows = [
+        dict(na=na, nb=1, nc=1, nd=0, nf=0, nk=1, n_params=na + 2, loss=0.1, aic=-10.0 - na, fpe=0.1, n_obs=170,
+             val_fit=None, status="ok", reason="", termination="converged", gap=0.0)
+        for na in (1, 2)
+    ]  # fmt: skip
+    psw = PemSweepResult(pem_rows, am, 1, "armax", "aic", True)
+    xa = rng.uniform(-1.0, 1.0, (60, 2))
+    net = anfis.fit(xa[:40], xa[:40, 0] ** 2 + xa[:40, 1], mfs=2, epochs=3, check=(xa[40:], xa[40:, 0] ** 2 + xa[40:, 1]))
+    nx = anfis.narx(est, (1,), ((1,),), epochs=2)
+    sel = anfis.select_inputs(d, y_lags=(1,), u_lags=(1, 2), max_inputs=2, epochs=1)
+    r = np.repeat(np.sign(np.sin(np.arange(150) / 2.0)), 10)
+    srs = logs.step_response(qi.IdData(np.convolve(r, [0.0, 0.5, 0.3, 0.2])[: r.size], r, 0.004), window=1.0)
+    root = str(tmp_path_factory.mktemp("fleet"))
+    make_fleet(root, vehicles=1, flights=6, n=600)
+    spec = qi.batch.Spec(axes=["roll"], na=range(2, 4), nb=(1, 2), nk=(1,))
+    br = qi.batch.run([root], spec, catalog=os.path.join(root, "c.sqlite"), workers=1, progress=False)
     return dict(
+        fr=fr, sp=sp, mc=mc, psw=psw, net=net, nx=nx, sel=sel, srs=srs, br=br,
         d=d, val=val, sw=sw, rr=qi.resid(sw.best, val, max_lag=10), cal=cal, means=np.asarray(acc.means), mcal=mcal,
         mag=np.asarray(mag.mag), bal=bal_rep, f=f, pxx=pxx, pk=pk, ff=ff, tt=tt, sxx=sxx, st=st, tr=tr, lq=lq, bed=bed,
         bif=bif, rig=rig, prop=prop, log=lg, cmp=qi.compare(sw.best, val),
@@ -102,7 +128,39 @@ def _entries(o):
         Entry("plot.attitude", plot.attitude, (np.column_stack([o["f"], o["f"]]), TS), {"labels": ["roll", "pitch"]}),
         Entry("plot.cutoff", plot.cutoff, (o["prop"],), {"unit": "g"}, extra=_bad_objects()),
         Entry("plot.timeline", plot.timeline, (o["log"],), {"topics": ["sensor_x"], "max_topics": 5}, extra=_bad_objects()),
+        Entry("plot.bode", plot.bode, (o["fr"],), {"k": 2.0}, extra=_bad_objects() + bad_ax),
+        Entry("plot.bode(spa)", plot.bode, (o["sp"],), extra=[("ax", two), ("k", True)]),
+        Entry("plot.bode_overlay", plot.bode_overlay, (o["sw"].best, o["sp"]), {"k": 1.0}, extra=_bad_objects() + [("arg1", o["fr"]), ("arg1", object())] + bad_ax),
+        Entry("plot.bode_overlay(fr)", plot.bode_overlay, (o["fr"], o["sp"]), extra=[("arg0", o["net"])]),
+        Entry("plot.model_comparison", plot.model_comparison, (o["mc"],), extra=_bad_objects() + bad_ax),
+        Entry("plot.pem_sweep", plot.pem_sweep, (o["psw"],), extra=_bad_objects() + bad_ax),
+        Entry("plot.mf_values", plot.mf_values, ("bell", np.array([1.0, 2.0, 0.0]), np.linspace(-2.0, 2.0, 9))),
+        Entry("plot.mf_values(trapezoidal)", plot.mf_values, ("trapezoidal", np.array([-1.0, 0.0, 0.5, 1.0]), np.linspace(-2.0, 2.0, 9))),
+        Entry("plot.mf_values(triangular)", plot.mf_values, ("triangular", np.array([-1.0, 0.0, 1.0]), np.linspace(-2.0, 2.0, 9))),
+        Entry("plot.mf_values(gaussian)", plot.mf_values, ("gaussian", np.array([0.0, 0.5]), np.linspace(-2.0, 2.0, 9))),
+        Entry("plot.anfis_mfs", plot.anfis_mfs, (o["net"],), extra=_bad_objects() + bad_ax),
+        Entry("plot.anfis_mfs(narx)", plot.anfis_mfs, (o["nx"],)),
+        Entry("plot.anfis_history", plot.anfis_history, (o["net"],), extra=_bad_objects() + bad_ax),
+        Entry("plot.selection", plot.selection, (o["sel"],), extra=_bad_objects() + bad_ax),
+        Entry("plot.step_response", plot.step_response, (o["srs"],), extra=_bad_objects() + bad_ax),
+        Entry("plot.fleet", plot.fleet, (o["br"],), {"figures": ["dc_gain", "fit_percent"]}, extra=_bad_objects() + [("figures", ["nope"]), ("figures", []), ("figures", "dc_gain")]),
         # result methods
+        Entry("FrequencyResponse.plot", o["fr"].plot, (), extra=[("ax", ax), ("ax", 3)]),
+        Entry("ModelComparison.plot", o["mc"].plot, ()),
+        Entry("PemSweepResult.plot", o["psw"].plot, ()),
+        Entry("AnfisModel.plot", o["net"].plot, (), extra=[("ax", ax)]),
+        Entry("NarxModel.plot", o["nx"].plot, ()),
+        Entry("Selection.plot", o["sel"].plot, ()),
+        Entry("StepResponse.plot", o["srs"].plot, ()),
+        Entry("BatchResult.plot", o["br"].plot, ()),
+        Entry("FrequencyResponse._repr_html_", o["fr"]._repr_html_, ()),
+        Entry("ModelComparison._repr_html_", o["mc"]._repr_html_, ()),
+        Entry("PemSweepResult._repr_html_", o["psw"]._repr_html_, ()),
+        Entry("AnfisModel._repr_html_", o["net"]._repr_html_, ()),
+        Entry("NarxModel._repr_html_", o["nx"]._repr_html_, ()),
+        Entry("Selection._repr_html_", o["sel"]._repr_html_, ()),
+        Entry("StepResponse._repr_html_", o["srs"]._repr_html_, ()),
+        Entry("BatchResult._repr_html_", o["br"]._repr_html_, ()),
         Entry("IdData.plot", o["d"].plot, ()),
         Entry("AccelCalibration.plot", o["cal"].plot, (o["means"],)),
         Entry("MagCalibration.plot_ellipsoid", o["mcal"].plot_ellipsoid, (o["mag"],)),
