@@ -224,6 +224,21 @@ def test_a_report_of_identification_results_renders_in_chromium(browser, tmp_pat
     assert out["height"] > 900  # several sections below the fold
 
 
+def test_a_report_of_a_frequency_response_an_anfis_model_and_a_comparison_renders(browser, tmp_path):
+    d, sw, rr, val = _ident_results()
+    est = d.split(0.6)[0]
+    rng = np.random.default_rng(8)
+    x = rng.uniform(-1.0, 1.0, (120, 2))
+    y = np.sin(2.0 * x[:, 0]) + x[:, 1] ** 2
+    net = qi.anfis.fit(x[:90], y[:90], mfs=2, epochs=5, check=(x[90:], y[90:]), seed=2)
+    cmp = qi.compare_models([sw.best, qi.armax(est, 2, 1, 1, 1)], {"validation": val, "estimation": est})
+    path = tmp_path / "freq.html"
+    qi.report(qi.spa(est), net, cmp, path=path, title="frequency response, ANFIS, comparison")
+    # Bode (3 panels, one figure), ANFIS membership functions and RMSE history, the comparison bars
+    out = assert_renders(browser, path, min_figures=4)
+    assert out["height"] > 900
+
+
 def test_the_demo_report_renders_in_chromium(browser, demo_dir):  # noqa: F811
     path = demo_dir[0] / "report.html"
     assert path.is_file()
