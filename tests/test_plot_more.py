@@ -20,9 +20,9 @@ import quadid as qi
 from quadid import anfis, logs, plot
 from quadid.ident import ModelComparison, PemSweepResult
 from test_batch_fleet import FAULT_AT, FAULT_VEHICLE, make_fleet
+from test_steps import TS as STEP_TS
 from test_steps import A as STEP_A
 from test_steps import B as STEP_B
-from test_steps import TS as STEP_TS
 from test_steps import stick
 
 TS = 0.01

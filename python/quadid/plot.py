@@ -917,7 +917,9 @@ def bode_overlay(model: Any, nonparam: Any, ax: Any = None, k: float = 3.0) -> A
 
     nonparam = _freq_response(nonparam, "nonparam")
     if nonparam.method == "model":
-        raise InvalidParameterError("nonparam: expected a non-parametric estimate (spa, etfe, h1, indirect), got a model's response")
+        raise InvalidParameterError(
+            "nonparam: expected a non-parametric estimate (spa, etfe, h1, indirect), got a model's response"
+        )
     kk = _band_k(k)
     if isinstance(model, PolyModel):
         if model.n_inputs != nonparam.n_inputs:
@@ -1209,7 +1211,10 @@ def step_response(sr: Any, ax: Any = None) -> Any:
         a.axvline(sr.settling_time, color="C4", ls=":", lw=0.9, label=f"settled {1e3 * sr.settling_time:.1f} ms")
     a.set_xlabel("time [s]")
     a.set_ylabel("unit-step response [-]")
-    a.set_title(f"step response{'' if sr.axis is None else ' (' + sr.axis + ')'}, {sr.n_windows} of {sr.n_windows_total} windows", fontsize=9)
+    a.set_title(
+        f"step response{'' if sr.axis is None else ' (' + sr.axis + ')'}, {sr.n_windows} of {sr.n_windows_total} windows",
+        fontsize=9,
+    )
     a.legend(loc="lower right", fontsize=8)
     a.grid(alpha=0.3)
     return _ret(
@@ -1276,7 +1281,8 @@ def fleet(result: Any, figures: Optional[Sequence[str]] = None, ax: Any = None) 
     axs = _axes(ax, len(figs), height=2.6)
     for a, fig in zip(axs, figs):
         for gx, (veh, axis) in enumerate(groups):
-            vals, bad = [], []
+            vals: List[float] = []
+            bad: List[float] = []
             for r in rows:
                 if (str(r.get("vehicle") or "(unknown)"), str(r.get("axis"))) != (veh, axis):
                     continue
@@ -1285,9 +1291,9 @@ def fleet(result: Any, figures: Optional[Sequence[str]] = None, ax: Any = None) 
                     continue
                 (bad if (str(r.get("path")), axis, fig) in flagged else vals).append(float(v))
             if vals:
-                a.plot(np.full(len(vals), gx, dtype=float), vals, "o", color="C0", ms=4, mfc="none", label="log" if gx == 0 else None)
+                a.plot(np.full(len(vals), float(gx)), vals, "o", color="C0", ms=4, mfc="none", label="log" if gx == 0 else None)
             if bad:
-                a.plot(np.full(len(bad), gx, dtype=float), bad, "x", color="C3", ms=8, mew=1.5, label="flagged log")
+                a.plot(np.full(len(bad), float(gx)), bad, "x", color="C3", ms=8, mew=1.5, label="flagged log")
             st = summ["vehicles"].get(veh, {}).get(axis, {}).get(fig)
             if st is not None:
                 a.add_patch(_box(gx, st["q25"], st["q75"]))
