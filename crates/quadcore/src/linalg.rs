@@ -53,10 +53,11 @@ pub fn singular_values(m: &DMatrix<f64>) -> Option<Vec<f64>> {
         let mut rotated = false;
         for p in 0..cols.saturating_sub(1) {
             for q in (p + 1)..cols {
+                // Columns are contiguous (column-major storage): p < q splits them apart.
+                let (left, right) = a.as_mut_slice().split_at_mut(q * rows);
+                let (colp, colq) = (&mut left[p * rows..(p + 1) * rows], &mut right[..rows]);
                 let (mut alpha, mut beta, mut gamma) = (0.0, 0.0, 0.0);
-                for i in 0..rows {
-                    let x = a[(i, p)];
-                    let y = a[(i, q)];
+                for (x, y) in colp.iter().zip(colq.iter()) {
                     alpha += x * x;
                     beta += y * y;
                     gamma += x * y;
@@ -71,11 +72,10 @@ pub fn singular_values(m: &DMatrix<f64>) -> Option<Vec<f64>> {
                 let t = sign / (zeta.abs() + (1.0 + zeta * zeta).sqrt());
                 let c = 1.0 / (1.0 + t * t).sqrt();
                 let s = c * t;
-                for i in 0..rows {
-                    let x = a[(i, p)];
-                    let y = a[(i, q)];
-                    a[(i, p)] = c * x - s * y;
-                    a[(i, q)] = s * x + c * y;
+                for (xp, yq) in colp.iter_mut().zip(colq.iter_mut()) {
+                    let (x, y) = (*xp, *yq);
+                    *xp = c * x - s * y;
+                    *yq = s * x + c * y;
                 }
             }
         }

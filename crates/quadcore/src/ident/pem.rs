@@ -180,25 +180,83 @@ impl Polys {
 
 /// `y = N(q)/(1 + den(q)) x`, direct form from rest: `y(t) = sum_j num[j] x(t-j) - sum_j den[j] y(t-1-j)`.
 pub(crate) fn filter(num: &[f64], den: &[f64], x: &[f64]) -> Vec<f64> {
-    let n = x.len();
-    let mut y = vec![0.0; n];
-    for t in 0..n {
-        let mut v = 0.0;
-        for (j, c) in num.iter().enumerate() {
-            if j > t {
-                break;
-            }
-            v += c * x[t - j];
-        }
-        for (j, c) in den.iter().enumerate() {
-            if j + 1 > t {
-                break;
-            }
-            v -= c * y[t - 1 - j];
-        }
-        y[t] = v;
+    filter_many(num, den, &[x]).pop().unwrap_or_default()
+}
+
+/// One sample of [`filter`]: `x_past` ends at `x(t)`, `y_past` at `y(t-1)`. Zipping the
+/// coefficients with the reversed past stops at the record's start, which is the filter at rest
+/// before sample 0. The summation order is `num[0], num[1], ..., den[0], den[1], ...` in every
+/// code path, so all of them round identically.
+#[inline(always)]
+fn filter_step(num: &[f64], den: &[f64], x_past: &[f64], y_past: &[f64]) -> f64 {
+    let mut v = 0.0;
+    for (c, x) in num.iter().zip(x_past.iter().rev()) {
+        v += c * x;
     }
-    y
+    for (c, y) in den.iter().zip(y_past.iter().rev()) {
+        v -= c * y;
+    }
+    v
+}
+
+/// [`filter`] of several equally long signals through the same `num/(1 + den)`, advanced
+/// together sample by sample. Each recursion is a latency chain (`y(t)` waits for `y(t-1)`),
+/// so independent ones interleaved overlap instead of running one after another; the
+/// denominators of the usual orders are fixed-size arrays (unrolled loops, no bounds checks).
+/// Every output is bit for bit the direct form of [`filter`].
+fn filter_many(num: &[f64], den: &[f64], xs: &[&[f64]]) -> Vec<Vec<f64>> {
+    let n = xs.first().map_or(0, |x| x.len());
+    if xs.iter().any(|x| x.len() != n) {
+        return xs.iter().map(|x| filter_many(num, den, &[x]).pop().unwrap_or_default()).collect();
+    }
+    let mut ys: Vec<Vec<f64>> = xs.iter().map(|_| vec![0.0; n]).collect();
+    match den.len() {
+        0 => filter_fixed::<0>(num, den, xs, &mut ys),
+        1 => filter_fixed::<1>(num, den, xs, &mut ys),
+        2 => filter_fixed::<2>(num, den, xs, &mut ys),
+        3 => filter_fixed::<3>(num, den, xs, &mut ys),
+        4 => filter_fixed::<4>(num, den, xs, &mut ys),
+        5 => filter_fixed::<5>(num, den, xs, &mut ys),
+        6 => filter_fixed::<6>(num, den, xs, &mut ys),
+        7 => filter_fixed::<7>(num, den, xs, &mut ys),
+        8 => filter_fixed::<8>(num, den, xs, &mut ys),
+        _ => {
+            for t in 0..n {
+                for (y, x) in ys.iter_mut().zip(xs) {
+                    y[t] = filter_step(num, den, &x[..=t], &y[..t]);
+                }
+            }
+        }
+    }
+    ys
+}
+
+/// [`filter_many`] with `den.len() == ND`: the first `max(len(num) - 1, ND)` samples (whose
+/// past reaches before sample 0) by [`filter_step`], the rest with full windows.
+fn filter_fixed<const ND: usize>(num: &[f64], den: &[f64], xs: &[&[f64]], ys: &mut [Vec<f64>]) {
+    let mut dc = [0.0; ND];
+    dc.copy_from_slice(den);
+    let n = xs.first().map_or(0, |x| x.len());
+    let nn = num.len();
+    let warm = nn.saturating_sub(1).max(ND).min(n);
+    for t in 0..warm {
+        for (y, x) in ys.iter_mut().zip(xs) {
+            y[t] = filter_step(num, den, &x[..=t], &y[..t]);
+        }
+    }
+    for t in warm..n {
+        for (y, x) in ys.iter_mut().zip(xs) {
+            let mut v = 0.0;
+            for (c, xv) in num.iter().zip(x[t + 1 - nn..=t].iter().rev()) {
+                v += c * xv;
+            }
+            let yp: &[f64; ND] = y[t - ND..t].try_into().expect("window of ND samples");
+            for j in 0..ND {
+                v -= dc[j] * yp[ND - 1 - j];
+            }
+            y[t] = v;
+        }
+    }
 }
 
 /// Product of two polynomials given without their leading 1: `(1 + p)(1 + q) - 1`.
@@ -275,61 +333,100 @@ pub(crate) fn forward(p: &Polys, rec: &Record<'_>) -> Result<Forward> {
 fn gradient_signals(s: &PolyStructure, p: &Polys, rec: &Record<'_>, fw: &Forward) -> (Vec<Vec<f64>>, Vec<LagRange>, Vec<f64>) {
     let nu = rec.u.len();
     let dm = monic(&p.d);
-    let mut sig: Vec<Vec<f64>> = vec![fw.e.clone()];
-    let mut ranges = vec![LagRange { signal: 0, lo: 0, n: 1 }];
-    let mut signs = Vec::with_capacity(s.n_params());
-    if s.na > 0 {
-        sig.push(filter(&dm, &p.c, rec.y));
-        ranges.push(LagRange { signal: sig.len() - 1, lo: 1, n: s.na });
-        signs.extend(std::iter::repeat_n(1.0, s.na));
-    }
+    let one = [1.0];
     let cf: Vec<Vec<f64>> = (0..nu).map(|i| conv_monic(&p.c, &p.f[i])).collect();
+    // (numerator, denominator, input) of every filtered signal, in parameter order, with the
+    // lags its shifted copies cover and the sign of the derivative.
+    let mut jobs: Vec<(&[f64], &[f64], &[f64])> = Vec::new();
+    let mut lags: Vec<(usize, usize, f64)> = Vec::new();
+    if s.na > 0 {
+        jobs.push((&dm, &p.c, rec.y));
+        lags.push((1, s.na, 1.0));
+    }
     for i in 0..nu {
         if s.nb[i] > 0 {
-            sig.push(filter(&dm, &cf[i], rec.u[i]));
-            ranges.push(LagRange { signal: sig.len() - 1, lo: s.nk[i], n: s.nb[i] });
-            signs.extend(std::iter::repeat_n(-1.0, s.nb[i]));
+            jobs.push((&dm, &cf[i], rec.u[i]));
+            lags.push((s.nk[i], s.nb[i], -1.0));
         }
     }
     if s.nc > 0 {
-        sig.push(filter(&[1.0], &p.c, &fw.e));
-        ranges.push(LagRange { signal: sig.len() - 1, lo: 1, n: s.nc });
-        signs.extend(std::iter::repeat_n(-1.0, s.nc));
+        jobs.push((&one, &p.c, &fw.e));
+        lags.push((1, s.nc, -1.0));
     }
     if s.nd > 0 {
-        sig.push(filter(&[1.0], &p.c, &fw.v));
-        ranges.push(LagRange { signal: sig.len() - 1, lo: 1, n: s.nd });
-        signs.extend(std::iter::repeat_n(1.0, s.nd));
+        jobs.push((&one, &p.c, &fw.v));
+        lags.push((1, s.nd, 1.0));
     }
     for i in 0..nu {
         if s.nf[i] > 0 {
-            sig.push(filter(&dm, &cf[i], &fw.w[i]));
-            ranges.push(LagRange { signal: sig.len() - 1, lo: 1, n: s.nf[i] });
-            signs.extend(std::iter::repeat_n(1.0, s.nf[i]));
+            jobs.push((&dm, &cf[i], &fw.w[i]));
+            lags.push((1, s.nf[i], 1.0));
         }
+    }
+    // Signals sharing a filter (all of them for ARMAX: 1/C) are filtered in one pass.
+    let mut out: Vec<Option<Vec<f64>>> = vec![None; jobs.len()];
+    for k in 0..jobs.len() {
+        if out[k].is_some() {
+            continue;
+        }
+        let (num, den, _) = jobs[k];
+        let group: Vec<usize> = (k..jobs.len()).filter(|&j| out[j].is_none() && jobs[j].0 == num && jobs[j].1 == den).collect();
+        let xs: Vec<&[f64]> = group.iter().map(|&j| jobs[j].2).collect();
+        for (j, y) in group.into_iter().zip(filter_many(num, den, &xs)) {
+            out[j] = Some(y);
+        }
+    }
+    let mut sig: Vec<Vec<f64>> = Vec::with_capacity(1 + jobs.len());
+    sig.push(fw.e.clone());
+    let mut ranges = vec![LagRange { signal: 0, lo: 0, n: 1 }];
+    let mut signs = Vec::with_capacity(s.n_params());
+    for (y, (lo, n, sign)) in out.into_iter().zip(lags) {
+        sig.push(y.unwrap_or_default());
+        ranges.push(LagRange { signal: sig.len() - 1, lo, n });
+        signs.extend(std::iter::repeat_n(sign, n));
     }
     (sig, ranges, signs)
 }
 
 /// `RSS = sum e^2` over the criterion rows of every record.
+#[cfg(test)]
 fn rss_at(records: &[Record<'_>], p: &Polys, t0: usize) -> Result<f64> {
+    forward_all(records, p, t0).map(|(_, rss)| rss)
+}
+
+/// The forward pass of every record and the RSS over their criterion rows.
+fn forward_all(records: &[Record<'_>], p: &Polys, t0: usize) -> Result<(Vec<Forward>, f64)> {
     let mut rss = 0.0;
+    let mut fws = Vec::with_capacity(records.len());
     for rec in records {
         let fw = forward(p, rec)?;
         rss += crate::linalg::dot(&fw.e[t0..], &fw.e[t0..]);
+        fws.push(fw);
     }
-    Ok(rss)
+    Ok((fws, rss))
 }
 
 /// `J'J`, `J'e` and `e'e` over every record.
 fn normal_equations(records: &[Record<'_>], s: &PolyStructure, p: &Polys, t0: usize) -> Result<(DMatrix<f64>, DVector<f64>, f64)> {
+    let (fws, _) = forward_all(records, p, t0)?;
+    normal_equations_from(records, s, p, t0, &fws)
+}
+
+/// [`normal_equations`] from the forward passes at `p` (those of the accepted trial step, so
+/// that an iteration filters the data for the criterion once).
+fn normal_equations_from(
+    records: &[Record<'_>],
+    s: &PolyStructure,
+    p: &Polys,
+    t0: usize,
+    fws: &[Forward],
+) -> Result<(DMatrix<f64>, DVector<f64>, f64)> {
     let d = s.n_params();
     let mut h = DMatrix::zeros(d, d);
     let mut g = DVector::zeros(d);
     let mut ee = 0.0;
-    for rec in records {
-        let fw = forward(p, rec)?;
-        let (sig, ranges, signs) = gradient_signals(s, p, rec, &fw);
+    for (rec, fw) in records.iter().zip(fws) {
+        let (sig, ranges, signs) = gradient_signals(s, p, rec, fw);
         for (k, x) in sig.iter().enumerate() {
             bounded(x, &format!("gradient signal {k}"), &p.c)?;
         }
@@ -866,21 +963,21 @@ fn pem_run(
             let cand = &theta + &step;
             let mut q = Polys::from_params(s, cand.as_slice());
             let reflected = stabilize_polys(&mut q)?;
-            let rss = match rss_at(records, &q, t0) {
-                Ok(v) if v.is_finite() => v,
+            let (fws, rss) = match forward_all(records, &q, t0) {
+                Ok((f, v)) if v.is_finite() => (f, v),
                 _ => {
                     lambda *= 10.0;
                     continue;
                 }
             };
             if rss < ee {
-                accepted = Some((q, rss, step.norm(), reflected));
+                accepted = Some((q, rss, step.norm(), reflected, fws));
                 break;
             }
             lambda *= 10.0;
         }
         iterations += 1;
-        let Some((q, rss, step_norm, reflected)) = accepted else {
+        let Some((q, rss, step_norm, reflected, fws)) = accepted else {
             termination = Termination::NoProgress;
             break;
         };
@@ -889,7 +986,7 @@ fn pem_run(
         theta = DVector::from_vec(p.to_params(s));
         history.push(IterRecord { loss: rss / rows as f64, lambda, step: step_norm, expected, reflected });
         lambda = (lambda / 10.0).max(1e-12);
-        let (h2, g2, ee2) = normal_equations(records, s, &p, t0)?;
+        let (h2, g2, ee2) = normal_equations_from(records, s, &p, t0, &fws)?;
         h = h2;
         g = g2;
         let improvement = (ee - ee2) / ee.max(f64::MIN_POSITIVE);
