@@ -1,7 +1,7 @@
 //! Initial rule bases: grid partition, subtractive clustering, fuzzy c-means.
 //!
 //! Owns: the premises and rule lists a training starts from. Leaves to others: the training
-//! itself ([`super::train`]).
+//! itself ([`super::train()`]).
 //!
 //! - Grid: `n_i` MFs evenly spread over the training range of input `i`, every combination a
 //!   rule (the first input varies slowest). Neighbouring MFs cross at `mu = 0.5`: Gaussian
@@ -96,9 +96,12 @@ fn grid_mfs(kind: MfKind, m: usize, lo: f64, hi: f64) -> Vec<[f64; 4]> {
         .collect()
 }
 
+/// Scaled samples (row-major) and the `(lo, range)` of every column.
+type Scaled = (Vec<f64>, Vec<(f64, f64)>);
+
 /// Input-output data scaled to the unit hypercube: `z[k] = [(x - lo)/range..., (y - lo)/range]`,
 /// with the ranges.
-fn scaled(x: &Inputs<'_>, y: &[f64]) -> Result<(Vec<f64>, Vec<(f64, f64)>)> {
+fn scaled(x: &Inputs<'_>, y: &[f64]) -> Result<Scaled> {
     check_data("X", x.data)?;
     check_data("y", y)?;
     if y.len() != x.rows() {
@@ -219,6 +222,8 @@ pub struct FcmInit {
 }
 
 /// Fuzzy c-means with `clusters` clusters and exponent `m > 1`.
+// The arguments are MATLAB's genfis3 options one by one; a struct would only rename them.
+#[allow(clippy::too_many_arguments)]
 pub fn fcm(x: &Inputs<'_>, y: &[f64], clusters: usize, m: f64, max_iter: usize, tol: f64, seed: u64, order: Order) -> Result<FcmInit> {
     if clusters < 2 {
         return Err(Error::invalid("clusters", clusters, "at least 2 clusters"));

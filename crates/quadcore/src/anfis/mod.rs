@@ -4,7 +4,7 @@
 //! Owns: membership functions and their gradients, the five-layer network (premises, product
 //! T-norm, normalisation, zero- or first-order consequents, sum), batch and streaming evaluation,
 //! grid / subtractive-clustering / fuzzy c-means rule bases ([`init`]), hybrid learning
-//! ([`train`]), input selection ([`select`]) and free-run NARX simulation ([`narx_simulate`]).
+//! ([`train()`]), input selection ([`select`]) and free-run NARX simulation ([`narx_simulate`]).
 //! Leaves to others: building lagged regressors from experiments and comparing models
 //! (`quadid.anfis`, `quadid.ident`), the identification spine ([`crate::ident`]).
 //!
@@ -270,7 +270,7 @@ impl<'a> Inputs<'a> {
         if n > MAX_INPUTS {
             return Err(Error::ResourceLimit { what: format!("{what}: input columns"), requested: n, limit: MAX_INPUTS });
         }
-        if data.len() % n != 0 {
+        if !data.len().is_multiple_of(n) {
             return Err(Error::shape(what, format!("a multiple of {n} values"), data.len()));
         }
         Ok(Inputs { data, n })

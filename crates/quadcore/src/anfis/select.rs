@@ -6,7 +6,7 @@
 //! lagged signals the candidate columns are (`quadid.anfis.select_inputs`).
 //!
 //! Every trial is a grid partition with `mfs` MFs per input trained for `epochs` epochs by
-//! [`super::train`]; it is scored by the checking RMSE of its best epoch. Forward search adds,
+//! [`super::train()`]; it is scored by the checking RMSE of its best epoch. Forward search adds,
 //! at each stage, the candidate whose set scores best, up to `max_inputs` inputs. Exhaustive
 //! search tries every set of exactly `max_inputs` candidates. Results are in a fixed order
 //! (stage, then candidate order), so the table is the same for any thread count.

@@ -13,7 +13,7 @@
 //!
 //! Initial conditions: every signal before sample 0 is zero and every filter starts from rest at
 //! sample 0 (MATLAB's `InitialCondition = 'zero'`). The criterion therefore has exact derivatives
-//! that are shifted copies of a few filtered signals (see [`gradient_signals`]), which is what the
+//! that are shifted copies of a few filtered signals (see `gradient_signals`), which is what the
 //! Gauss-Newton step uses: no numerical differentiation.
 //!
 //! The minimisation is a damped Gauss-Newton / Levenberg-Marquardt iteration on
@@ -444,7 +444,7 @@ fn normal_equations_from(
     Ok((h, g, ee))
 }
 
-/// Polynomial `1 + c1 z^-1 + ...` with every root of modulus above [`ROOT_LIMIT`] moved inside
+/// Polynomial `1 + c1 z^-1 + ...` with every root of modulus above `ROOT_LIMIT` moved inside
 /// (reflected to `1/conj(r)` when outside, then pulled to the limit). Returns whether anything
 /// moved.
 pub fn stabilize(c: &[f64]) -> Result<(Vec<f64>, bool)> {

@@ -50,13 +50,13 @@ pub const MAX_CELLS: usize = 50_000_000;
 /// Settings of [`step_response`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct StepOptions {
-    /// Window length `L` [samples], 16 ..= [`MAX_WINDOW`].
+    /// Window length `L` \[samples\], 16 ..= [`MAX_WINDOW`].
     pub window: usize,
     /// Fraction of a window shared with the next, in `[0, 1)`.
     pub overlap: f64,
     /// Tukey taper fraction in `[0, 1]` (0 rectangular, 1 Hann).
     pub taper: f64,
-    /// Length `R` of the step response [samples], 2 ..= `window`.
+    /// Length `R` of the step response \[samples\], 2 ..= `window`.
     pub response: usize,
     /// Regulariser relative to the mean input power of a window, > 0.
     pub reg: f64,
@@ -67,7 +67,7 @@ pub struct StepOptions {
 }
 
 impl StepOptions {
-    /// Defaults for a loop sampled every `ts` seconds: 2 s windows overlapping by half, Hann
+    /// Defaults for a loop sampled every `ts` seconds: 1 s windows overlapping by half, Hann
     /// taper, 0.5 s responses, `reg = 1e-3`, no activity floor, 2 % settling band.
     pub fn for_ts(ts: f64) -> StepOptions {
         let n = |s: f64| ((s / ts).round() as usize).max(16);
@@ -152,7 +152,7 @@ impl StepResponse {
     }
 }
 
-/// Tukey window of length `n` with taper fraction `alpha` (symmetric: w[0] = w[n-1]).
+/// Tukey window of length `n` with taper fraction `alpha` (symmetric: w\[0\] = w[n-1]).
 pub fn tukey(n: usize, alpha: f64) -> Vec<f64> {
     use std::f64::consts::PI;
     if n < 2 || alpha <= 0.0 {
@@ -461,6 +461,7 @@ mod tests {
         let (y, _) = second_order(&r, d);
         let mut opts = StepOptions::for_ts(0.004);
         opts.reg = 1e-6;
+        opts.window = 500; // 2 s, the default of qi.logs.step_response
         let res = step_response(&[&r], &[&y], 0.004, &opts).unwrap();
         // True step response of the same recursion.
         let unit = vec![1.0; opts.response];
@@ -480,7 +481,7 @@ mod tests {
         let m: Vec<f64> = (0..2000).map(|j| 1.0 - (-(j as f64) * ts / tau).exp()).collect();
         let k = metrics(&m, ts, 0.02);
         assert!((k.rise_time.unwrap() - tau * 9f64.ln()).abs() < 1e-4);
-        assert_eq!(k.overshoot, Some(0.0));
+        assert!(k.overshoot.unwrap().abs() < 1e-9, "{:?}", k.overshoot);
         let settle = k.settling_time.unwrap();
         assert!((settle - tau * 50f64.ln()).abs() < 2.0 * ts, "{settle}");
     }

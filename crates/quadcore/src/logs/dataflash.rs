@@ -16,8 +16,8 @@
 //! | `g` | float16 | float32 |
 //! | `c` `C` `e` `E` | int16, uint16, int32, uint32 in hundredths | float64 = stored / 100 (centidegrees -> degrees, cm -> m, ...) |
 //! | `L` | int32 in 1e-7 degrees (latitude, longitude) | float64 = stored / 1e7, degrees |
-//! | `n` `N` `Z` | char[4], char[16], char[64] | text (up to the first NUL; UTF-8, else Latin-1) |
-//! | `a` | int16[32] | 32 int16 columns `name[0]` .. `name[31]` |
+//! | `n` `N` `Z` | char\[4\], char\[16\], char\[64\] | text (up to the first NUL; UTF-8, else Latin-1) |
+//! | `a` | int16\[32\] | 32 int16 columns `name[0]` .. `name[31]` |
 //!
 //! The conversions are those of pymavlink's DFReader, so values agree with it exactly.
 //!
@@ -64,9 +64,9 @@ pub const HEAD: [u8; 2] = [0xA3, 0x95];
 pub const FMT_ID: u8 = 0x80;
 /// Length of a FMT message, header included.
 pub const FMT_LEN: usize = 89;
-/// Most fields of a message (the format string is char[16]).
+/// Most fields of a message (the format string is char\[16\]).
 pub const MAX_FIELDS: usize = 16;
-/// Longest label list (char[64]).
+/// Longest label list (char\[64\]).
 pub const MAX_LABELS: usize = 64;
 
 /// Reader of binary DataFlash files.
