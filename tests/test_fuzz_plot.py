@@ -269,6 +269,10 @@ def _entries(o):
 
 def test_fuzz_plot_report_reproduce(objs, tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
+    # The hostile cases register results and figures under odd names: on copies of the
+    # registries, so that nothing stays registered after this test.
+    monkeypatch.setattr(reproduce, "_ENTRIES", dict(reproduce._ENTRIES))
+    monkeypatch.setattr(plot, "_FIGURES", {k: list(v) for k, v in plot._FIGURES.items()})
     # A cheap registered result, so the reproduce entries' hostile cases run in milliseconds.
     monkeypatch.setitem(reproduce._ENTRIES, "fuzz", reproduce.Entry("fuzz", "fuzz entry", _fuzz_entry))
     entries = _entries(objs)
