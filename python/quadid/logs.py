@@ -337,9 +337,7 @@ class FlightLog:
             t = self._topics[k]
             if not t["decoded"]:
                 raise InvalidParameterError(f"topic {name!r} was not selected when the log was opened (topics=...)")
-            td = TopicData(
-                name, int(inst), list(zip(t["field_names"], t["field_types"])), t["names"], t["runs"], t["n_records"]
-            )
+            td = TopicData(name, int(inst), list(zip(t["field_names"], t["field_types"])), t["names"], t["runs"], t["n_records"])
             if k in self._text:
                 # Text fields (DataFlash n/N/Z) as read-only numpy str arrays, every column in
                 # record order.
