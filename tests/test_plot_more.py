@@ -421,3 +421,19 @@ def test_every_new_figure_renders_to_png(ident, net, batch):
             assert px.shape[0] > 50 and float(px[..., :3].std()) > 0.05
             n += 1
     assert n == 1 + 1 + 2 + 2 + 1 + 1  # Bode, comparison, sweep and its poles, MFs and history, step, fleet
+
+
+def test_a_fleet_report_lists_the_flagged_and_failed_logs(batch, tmp_path):
+    # The batch's fleet report: one page with the fleet figure, every flagged log with the figure
+    # that deviates, and every failed log with its stage; the catalogue gives the same page.
+    flagged = batch.summary()["flagged"]
+    assert flagged
+    html = open(qi.report(batch, path=tmp_path / "fleet.html", title="fleet"), encoding="utf-8").read()
+    assert html.count("<figure class='qi-figure'") == 1
+    for f in flagged:
+        assert f"{f['path']} ({f['vehicle']}, {f['axis']}): {f['figure']} = {f['value']:.4g}" in html
+    for f in batch.failures:
+        assert f"failed: {f['path']} at stage {f['stage']}" in html
+    with qi.batch.open(batch.catalog) as cat:
+        html2 = open(qi.report(cat, path=tmp_path / "fleet2.html"), encoding="utf-8").read()
+    assert all(f["path"] in html2 for f in flagged)

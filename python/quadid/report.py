@@ -320,6 +320,26 @@ def _h_log(s: Section) -> Dict[str, Any]:
     return {"warnings": warn}
 
 
+def _h_fleet(s: Section) -> Dict[str, Any]:
+    # A batch's fleet report: every log whose identified figure deviates from its vehicle's
+    # own history, with the figure, its value, the vehicle's median and the robust z score; and
+    # every failed log with its stage and reason.
+    obj = s.obj
+    summ = obj.summary()
+    fails = obj.failures if isinstance(getattr(obj, "failures", None), list) else obj.failures()
+    warn = [
+        f"{f['path']} ({f['vehicle']}, {f['axis']}): {f['figure']} = {f['value']:.4g} against the vehicle's median "
+        f"{f['median']:.4g} (z = {f['z']:.3g})"
+        for f in summ.get("flagged", [])
+    ]
+    for f in fails:
+        warn.append(
+            f"failed: {f.get('path')} at stage {f.get('stage')}: {f.get('error_type', '')} {f.get('message', '')}".rstrip()
+        )
+    n_rows = len(obj.rows())
+    return {"warnings": warn, "table": [("results", n_rows), ("flagged", len(summ.get("flagged", []))), ("failed", len(fails))]}
+
+
 for _name, _h in (
     ("quadid.ident.SweepResult", _h_sweep),
     ("quadid.ident.ResidResult", _h_resid),
@@ -335,6 +355,8 @@ for _name, _h in (
     ("quadid.sim.RigRun", _h_rig),
     ("quadid.filters.CutoffProposal", _h_cutoff),
     ("quadid.logs.FlightLog", _h_log),
+    ("quadid.batch.BatchResult", _h_fleet),
+    ("quadid.batch.Catalog", _h_fleet),
 ):
     register_section(_name, _h)
 
