@@ -56,6 +56,18 @@ def median_time(fn, repeats):
     return float(np.median(ts))
 
 
+def interleaved(fns, repeats):
+    """Median time of each of ``fns``, run in turn within every repeat: a slow spell of the
+    shared machine then hits every contender alike instead of whichever ran during it."""
+    ts = [[] for _ in fns]
+    for _ in range(repeats):
+        for i, fn in enumerate(fns):
+            t0 = time.perf_counter()
+            fn()
+            ts[i].append(time.perf_counter() - t0)
+    return [float(np.median(t)) for t in ts]
+
+
 # -- 1. in-memory records ------------------------------------------------------------------------
 
 
@@ -90,14 +102,19 @@ def bench_records(rep):
     got = qb.fit_records(recs, 4, 4, 1, workers=1)
     for m, r in zip(got, ref):
         np.testing.assert_allclose(m.params, r, rtol=1e-8, atol=1e-10)
-    t_np = median_time(lambda: [numpy_arx(y, u) for y, u in recs], rep)
-    t1 = median_time(lambda: qb.fit_records(recs, 4, 4, 1, workers=1), rep)
-    t2 = median_time(lambda: qb.fit_records(recs, 4, 4, 1, workers=2), rep)
     # The Rust kernel alone (no PolyModel objects built in Python).
     ys = [[y] for y, _ in recs]
     us = [[u[None, :]] for _, u in recs]
-    k1 = median_time(lambda: _core.batch_arx(ys, us, 4, [4], [1], True, False, 1), rep)
-    k2 = median_time(lambda: _core.batch_arx(ys, us, 4, [4], [1], True, False, 2), rep)
+    t_np, t1, t2, k1, k2 = interleaved(
+        [
+            lambda: [numpy_arx(y, u) for y, u in recs],
+            lambda: qb.fit_records(recs, 4, 4, 1, workers=1),
+            lambda: qb.fit_records(recs, 4, 4, 1, workers=2),
+            lambda: _core.batch_arx(ys, us, 4, [4], [1], True, False, 1),
+            lambda: _core.batch_arx(ys, us, 4, [4], [1], True, False, 2),
+        ],
+        rep,
+    )
     return {
         "kernel_1_worker_s": k1,
         "kernel_2_workers_s": k2,
@@ -218,6 +235,7 @@ def bench_end_to_end(n_logs, n, rep):
         out = {p: qb.identify_log(p, {k: v for k, v in spec.to_dict().items() if k not in ("job", "schema")}) for p in paths[:5]}
         c = qb.Catalog(os.path.join(root, "overhead.sqlite"))
         run_id = c._begin_run(spec, "threads", 1, 0)
+        spec_hash = spec.hash  # computed once per batch, as run() does
         per = []
         for i in range(300):
             p = paths[i % len(paths)]
@@ -225,7 +243,7 @@ def bench_end_to_end(n_logs, n, rep):
             t0 = time.perf_counter()
             st = os.stat(p)
             h = qb._hash_file(p) + f"-{i}"
-            c._record(run_id, spec.hash, f"{p}#{i}", (st.st_size, st.st_mtime_ns), h, o)
+            c._record(run_id, spec_hash, f"{p}#{i}", (st.st_size, st.st_mtime_ns), h, o)
             per.append(time.perf_counter() - t0)
         c.close()
         size = float(np.mean([os.path.getsize(p) for p in paths]))

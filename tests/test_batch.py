@@ -268,6 +268,93 @@ def test_in_memory_records_equal_one_by_one_arx():
         assert (s["na"], s["nb"], s["nk"]) == (ref.best.na, ref.best.nb, ref.best.nk)
 
 
+def test_batch_models_equal_full_models_attribute_by_attribute():
+    """fit_records builds its models without re-validation; they must be exactly the models
+    quadid.arx builds (same attributes, same values), for (y, u) pairs and for IdData."""
+    from test_batch_fleet import flight
+
+    y, u = flight(0, 0, 2000)[::-1]
+    y2 = np.column_stack([u, 0.3 * np.roll(u, 3)])
+    d = qi.IdData(y, y2, 0.004, input_names=["tau", "aux"], output_names=["p"])
+    for rec, data, nb, nk in (((y, u), qi.IdData(y, u, 1.0), [3], [2]), (d, d, [2, 1], [1, 3])):
+        got = qi.batch.fit_records([rec], 3, nb, nk, workers=1)[0]
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", qi.QuadidWarning)
+            ref = qi.arx(data, 3, nb, nk)
+        assert type(got) is type(ref) and set(vars(got)) == set(vars(ref))
+        for k, v in vars(ref).items():
+            g = vars(got)[k]
+            if isinstance(v, np.ndarray):
+                assert g.dtype == v.dtype and g.shape == v.shape, k
+                np.testing.assert_allclose(g, v, rtol=1e-12, atol=1e-15, err_msg=k)
+            elif isinstance(v, float) and np.isnan(v):
+                assert np.isnan(g), k
+            elif k == "info":
+                assert g.keys() == v.keys()
+                assert g["excitation_checked"] == v["excitation_checked"] and g["n_experiments"] == v["n_experiments"]
+                np.testing.assert_allclose([g["rss"], g["sigma2"]], [v["rss"], v["sigma2"]], rtol=1e-12)
+            elif isinstance(v, float):
+                assert g == pytest.approx(v, rel=1e-12, abs=1e-300), k
+            else:
+                assert g == v, k
+        assert got.is_stable == ref.is_stable
+        np.testing.assert_allclose(got.simulate(data), ref.simulate(data), rtol=1e-12, atol=1e-12)
+
+
+def test_bad_records_cost_only_their_entry_and_inputs_are_not_modified():
+    from test_batch_fleet import flight
+
+    y, u = flight(1, 0, 1500)[::-1]
+    y_nan = y.copy()
+    y_nan[123] = np.nan
+    u_big = u.copy()
+    u_big[7] = 2e150
+    keep = [a.copy() for a in (y, u, y_nan, u_big)]
+    out = qi.batch.fit_records([(y, u), (y_nan, u), (y, u_big), (y.astype(np.float32), u.tolist())], 2, 2, 1, workers=2)
+    assert isinstance(out[0], qi.ident.PolyModel) and isinstance(out[3], qi.ident.PolyModel)
+    assert isinstance(out[1], qi.NonFiniteError) and out[1].index == 123 and out[1].count == 1
+    assert type(out[2]) is qi.DataError and out[2].requested == 2e150 and out[2].limit == 1e150
+    assert "rescale" in str(out[2])
+    # float32 and list input give the same fit as float64 arrays (up to the float32 rounding of y).
+    ref = qi.arx(qi.IdData(y.astype(np.float32).astype(float), u, 1.0), 2, 2, 1)
+    np.testing.assert_allclose(out[3].params, ref.params, rtol=1e-10)
+    for a, b in zip(keep, (y, u, y_nan, u_big)):
+        np.testing.assert_array_equal(a, b)
+    sw = qi.batch.sweep_records([(y, u), (y, u_big)], na=[1, 2], nb=[1, 2], nk=[1], workers=1)
+    assert isinstance(sw[0], dict) and type(sw[1]) is qi.DataError
+
+
+def test_content_hash_is_blake3_and_json_text_round_trips(tmp_path):
+    from quadid import batch as qb
+
+    e = tmp_path / "empty"
+    e.write_bytes(b"")
+    # BLAKE3 of the empty input (the BLAKE3 specification's test vector).
+    assert qb._hash_file(str(e)) == "af1349b9f5f9a1a6a0404dea36dcc9499bcb25c9adc112b7cc9a93cae41f3262"
+    a, b = tmp_path / "a", tmp_path / "b"
+    a.write_bytes(bytes(range(256)) * 5000)
+    b.write_bytes(bytes(range(256)) * 4999 + bytes(range(255)) + b"\x00")
+    assert qb._hash_file(str(a)) != qb._hash_file(str(b)) and len(qb._hash_file(str(a))) == 64
+    with pytest.raises(FileNotFoundError):
+        qb._hash_file(str(tmp_path / "missing"))
+    with pytest.raises(IsADirectoryError):
+        qb._hash_file(str(tmp_path))
+    rng = np.random.default_rng(3)
+    cov = rng.standard_normal((7, 7)) * 10.0 ** rng.integers(-300, 300, (7, 7))
+    cases = [
+        cov, cov.tolist(), [0.1, 1 / 3, -0.0, 5e-324, 1.7976931348623157e308], [float("nan"), 1.0, float("inf")],
+        np.zeros((2, 0)), [], [[1.0, 2.0], [3.0]], [1, 2, 3], {"f": [1.5, float("nan")], "n": 2}, [True, False],
+        [[1.0, None]], 2.5, "text",
+    ]  # fmt: skip
+    for v in cases:
+        ref = json.dumps(qb._jsonable(v))
+        got = qb._json_text(v)
+        assert json.loads(got) == json.loads(ref), (v, got, ref)
+        if isinstance(v, np.ndarray) and v.size:
+            assert np.array_equal(np.array(json.loads(got)), v)  # every double exactly
+    assert qb._json_text(None) is None
+
+
 def test_spec_round_trip_and_hash():
     s = qi.batch.Spec(axes=["roll", "yaw"], na=[2, 1], split=None, vibration=True)
     d = s.to_dict()

@@ -1,6 +1,7 @@
 """Type stubs of the compiled module quadid._core (checked by mypy.stubtest in CI)."""
 
 from collections.abc import Sequence
+from os import PathLike
 from typing import Any, final
 
 import numpy as np
@@ -26,6 +27,8 @@ __all__ = [
     "batch_arx",
     "batch_sweep",
     "batch_worker_count",
+    "batch_hash_file",
+    "batch_json_array",
     "arx_sweep",
     "calib_accelerometer",
     "calib_apply_affine",
@@ -803,6 +806,8 @@ def batch_sweep(
     workers: int = 0,
 ) -> list[Any]: ...
 def batch_worker_count(requested: int, n_sets: int) -> int: ...
+def batch_hash_file(path: str | PathLike[str]) -> str: ...
+def batch_json_array(a: NDArray[np.float64]) -> str: ...
 def anfis_init(
     x: NDArray[np.float64],
     y: NDArray[np.float64],

@@ -17,7 +17,7 @@ Leaves to others: reading logs and their rate-loop presets (:mod:`quadid.logs`),
 
 Conventions (CONVENTIONS.md, batch):
 
-- A log is identified by its content hash (BLAKE2b-256 of the file's bytes), a spec by the
+- A log is identified by its content hash (BLAKE3-256 of the file's bytes), a spec by the
   SHA-256 of its canonical JSON (:meth:`Spec.to_dict`); a result belongs to the pair. With
   ``resume=True`` a log whose (content hash, spec hash) already has an outcome is not
   recomputed, except outcomes of the transient stages ``timeout`` and ``worker``.
@@ -349,6 +349,21 @@ def _workers(workers: Any, name: str = "workers") -> int:
     return w
 
 
+def _channel(x: Any, name: str, ndim: Optional[int]) -> np.ndarray:
+    """A record's channel as the core reads it: float64, C-contiguous.
+
+    A float64 array is passed as it is when already contiguous (the core only reads it, so the
+    caller's data is still never modified): copying and scanning 200 records of 20 000 samples
+    in this thread costs as much as fitting them on two. Finiteness and the magnitude limit
+    (1e150, ``quadid.ident.MAX_ABS``) are checked by the core inside each set's job, in
+    parallel, and a failing set gets its typed error as its entry. Anything else (other
+    dtypes, lists) goes through :func:`as_float_array`.
+    """
+    if isinstance(x, np.ndarray) and x.dtype == np.float64 and (ndim is None or x.ndim == ndim) and x.ndim in (1, 2):
+        return np.ascontiguousarray(x)
+    return as_float_array(x, name, ndim=ndim, finite=False, max_abs=None)
+
+
 def _record_sets(records: Any, name: str = "records") -> Tuple[List[List[np.ndarray]], List[List[np.ndarray]], List[Any]]:
     from .data import IdData
 
@@ -364,14 +379,11 @@ def _record_sets(records: Any, name: str = "records") -> Tuple[List[List[np.ndar
     nu = None
     for i, r in enumerate(records):
         if isinstance(r, IdData):
-            from .ident import _check_magnitude
-
-            _check_magnitude(r, f"{name}[{i}]")
             y, u = r._channels()
             datas.append(r)
         elif isinstance(r, (tuple, list)) and len(r) == 2:
-            yy = as_float_array(r[0], f"{name}[{i}] y", ndim=1, max_abs=1e150)
-            uu = as_float_array(r[1], f"{name}[{i}] u", max_abs=1e150)
+            yy = _channel(r[0], f"{name}[{i}] y", 1)
+            uu = _channel(r[1], f"{name}[{i}] u", None)
             if uu.ndim == 1:
                 uu = uu[None, :]
             elif uu.ndim == 2:
@@ -406,11 +418,13 @@ def fit_records(
     ``records``: a list of :class:`~quadid.IdData` or of ``(y, u)`` pairs (``u`` (N,) or
     (N, nu)); ``workers``: threads (None or 0: every core). Returns one entry per set, in
     order: a :class:`~quadid.ident.PolyModel` (for a ``(y, u)`` pair: ts = 1 s), or the typed
-    exception that set's fit raised (returned, not raised, so one bad set costs only its entry).
-    Each set is fitted on a one-thread pool: the result does not depend on ``workers``.
+    exception that set's fit raised (returned, not raised, so one bad set costs only its entry;
+    NaN/inf and values beyond 1e150 in magnitude are such errors, ``NonFiniteError`` and
+    ``DataError``). Each set is fitted on a one-thread pool: the result does not depend on
+    ``workers``. Models are built without the stability and conditioning warnings of
+    :func:`quadid.arx`; read ``m.is_stable`` and ``m.cond``.
     """
-    from .data import IdData
-    from .ident import _build_model, _order, _per_input
+    from .ident import _arx_model_trusted, _order, _per_input
 
     w = _workers(workers)
     ys, us, datas = _record_sets(records)
@@ -421,14 +435,14 @@ def fit_records(
     check_excitation = _bool(check_excitation, "check_excitation")
     fits = _core.batch_arx(ys, us, na, nbl, nkl, check_excitation, False, w)
     out: List[Any] = []
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", QuadidWarning)
-        for f, d, y, u in zip(fits, datas, ys, us):
-            if isinstance(f, BaseException):
-                out.append(f)
-                continue
-            data = d if d is not None else IdData(y[0], u[0].T, 1.0)
-            out.append(_build_model(f, data, na, nbl, nkl, "arx"))
+    default_inputs = [f"u{i}" for i in range(nu)]
+    for f, d in zip(fits, datas):
+        if isinstance(f, BaseException):
+            out.append(f)
+        elif d is None:
+            out.append(_arx_model_trusted(f, 1.0, na, nbl, nkl, default_inputs, "y", 1))
+        else:
+            out.append(_arx_model_trusted(f, d.ts, na, nbl, nkl, d.input_names, d.output_names[0], d.n_experiments))
     return out
 
 
@@ -802,19 +816,52 @@ def _failure(stage: str, exc: BaseException) -> Dict[str, Any]:
 
 
 def _jsonable(x: Any) -> Any:
+    """``x`` as JSON-ready Python (non-finite floats to None, arrays to lists, other objects to
+    their repr). Exact-type tests first: a log's outcome holds thousands of floats, and the
+    abstract-class ``isinstance`` checks cost more than the JSON encoding itself."""
+    t = type(x)
+    if t is float:
+        return x if math.isfinite(x) else None
+    if t is str or t is int or t is bool or x is None:
+        return x
+    if t is list or t is tuple:
+        return [_jsonable(v) for v in x]
+    if t is dict:
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, np.ndarray):
+        if x.dtype.kind in "iu" or (x.dtype.kind == "f" and bool(np.isfinite(x).all())):
+            return x.tolist()  # nested lists of int / finite float: already JSON-ready
+        return _jsonable(x.tolist())
     if isinstance(x, Mapping):
         return {str(k): _jsonable(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
         return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    if isinstance(x, (np.integer,)):
+    if isinstance(x, np.bool_):
+        return bool(x)
+    if isinstance(x, np.integer):
         return int(x)
     if isinstance(x, (float, np.floating)):
         return _finite(x)
-    if isinstance(x, (bool, int, str)) or x is None:
+    if isinstance(x, (bool, int, str)):
         return x
     return repr(x)
+
+
+def _json_text(v: Any) -> Optional[str]:
+    """A result field's JSON text (None stays SQL NULL). Float arrays and lists of floats
+    (parameters, covariance, poles) are written by the core (``quadcore::batch::json_array``),
+    the same floats as ``json.dumps`` would write at a tenth of the cost; anything else goes
+    through :func:`_jsonable` and ``json.dumps``."""
+    if v is None:
+        return None
+    if type(v) is list or isinstance(v, np.ndarray):
+        try:
+            a = np.asarray(v)
+        except (ValueError, TypeError):  # ragged
+            a = None
+        if a is not None and a.dtype == np.float64 and a.ndim <= 3:
+            return str(_core.batch_json_array(np.ascontiguousarray(a)))
+    return json.dumps(_jsonable(v))
 
 
 def _run_job(job: Optional[Callable[..., Any]], path: str, spec_d: Dict[str, Any]) -> Dict[str, Any]:
@@ -885,6 +932,10 @@ _RESULT_FIELDS = (
     "bandwidth_hz", "crossover_hz", "vib_strength", "vibration", "step",
 )  # fmt: skip
 _JSON_FIELDS = ("params", "cov", "poles", "vibration", "step")
+_INSERT_RESULT = (
+    f"INSERT INTO results (content_hash, spec_hash, axis, run_id, path, {', '.join(_RESULT_FIELDS)}) "
+    f"VALUES ({', '.join('?' * (5 + len(_RESULT_FIELDS)))})"
+)
 
 
 def _catalog_path(catalog: Any, must_exist: bool) -> str:
@@ -983,6 +1034,20 @@ class Catalog:
         """One log's outcome in one transaction."""
         meta = out.get("meta") or {}
         db = self._db
+        # The rows are formed before the transaction opens: the write lock is held only for
+        # the statements themselves.
+        rows = []
+        if out.get("ok"):
+            for r in out.get("results") or []:
+                vals = []
+                for k in _RESULT_FIELDS:
+                    v = r.get(k)
+                    if k in _JSON_FIELDS:
+                        v = _json_text(v)
+                    elif isinstance(v, bool):
+                        v = int(v)
+                    vals.append(v)
+                rows.append((content_hash, spec_hash, str(r.get("axis")), run_id, path, *vals))
         db.execute("BEGIN IMMEDIATE")
         try:
             db.execute(
@@ -997,20 +1062,7 @@ class Catalog:
             db.execute("DELETE FROM results WHERE content_hash=? AND spec_hash=?", (content_hash, spec_hash))
             db.execute("DELETE FROM failures WHERE content_hash=? AND spec_hash=?", (content_hash, spec_hash))
             if out.get("ok"):
-                for r in out.get("results") or []:
-                    vals = []
-                    for k in _RESULT_FIELDS:
-                        v = r.get(k)
-                        if k in _JSON_FIELDS:
-                            v = None if v is None else json.dumps(_jsonable(v))
-                        elif isinstance(v, bool):
-                            v = int(v)
-                        vals.append(v)
-                    db.execute(
-                        f"INSERT INTO results (content_hash, spec_hash, axis, run_id, path, {', '.join(_RESULT_FIELDS)}) "
-                        f"VALUES ({', '.join('?' * (5 + len(_RESULT_FIELDS)))})",
-                        (content_hash, spec_hash, str(r.get("axis")), run_id, path, *vals),
-                    )
+                db.executemany(_INSERT_RESULT, rows)
                 stage = None
             else:
                 fl = out.get("failure") or {}
@@ -1284,11 +1336,8 @@ def _expand(sources: Any, skip: Sequence[str]) -> List[str]:
 
 
 def _hash_file(path: str) -> str:
-    h = hashlib.blake2b(digest_size=32)
-    with builtins.open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
+    """Hex BLAKE3-256 of the file's bytes, hashed in the core with the GIL released."""
+    return _core.batch_hash_file(os.fspath(path))
 
 
 # -- results ----------------------------------------------------------------------------------------

@@ -808,6 +808,66 @@ def _build_model(fit: Dict[str, Any], data: IdData, na: int, nb: List[int], nk: 
     return m
 
 
+def _arx_model_trusted(
+    fit: Dict[str, Any],
+    ts: float,
+    na: int,
+    nb: List[int],
+    nk: List[int],
+    input_names: List[str],
+    output_name: str,
+    n_experiments: int,
+) -> PolyModel:
+    """The ARX model of a core fit, built without re-validating what the core produced.
+
+    Batch fits build hundreds of models; ``PolyModel.__init__`` re-checks every array (shape,
+    finiteness, monic polynomials, symmetric covariance) and the stability warning finds the
+    roots of A, which together cost more than the fit itself. Here the core's output is trusted
+    (its parameters and covariance are finite by construction, ``ts`` and the orders were
+    validated by the caller) and the attributes are set exactly as ``__init__`` would set them
+    (tests compare the two models attribute by attribute). No warning is issued: the caller
+    reads ``is_stable`` / ``cond`` when it needs them.
+    """
+    params = np.array(fit["params"], dtype=float)
+    width = max(k + n for k, n in zip(nk, nb))
+    b = np.zeros((len(nb), width))
+    off = na
+    for i, (n, k) in enumerate(zip(nb, nk)):
+        b[i, k : k + n] = params[off : off + n]
+        off += n
+    m = PolyModel.__new__(PolyModel)
+    m.ts = float(ts)
+    m.na = na
+    a = np.empty(na + 1)
+    a[0] = 1.0
+    a[1:] = params[:na]
+    m.a = a
+    m._nb = list(nb)
+    m._nk = list(nk)
+    m._b = b
+    m.c = np.ones(1)
+    m.d = np.ones(1)
+    m._f, m._nf = np.ones((len(nb), 1)), [0] * len(nb)
+    m.params = params
+    m.cov = np.array(fit["cov"], dtype=float)
+    m.noise_variance = float(fit["noise_variance"])
+    m.n_obs = int(fit["n_obs"])
+    m.aic = float(fit["aic"])
+    m.fpe = float(fit["fpe"])
+    m.method = "arx"
+    m.solver = str(fit["solver"])
+    m.cond = float(fit["cond"])
+    m.input_names = list(input_names)
+    m.output_name = output_name
+    m.info = {
+        "excitation_checked": list(fit["excitation"]),
+        "rss": fit["rss"],
+        "sigma2": fit["sigma2"],
+        "n_experiments": n_experiments,
+    }
+    return m
+
+
 def arx(data: IdData, na: int, nb: IntOrSeq, nk: IntOrSeq, *, check_excitation: bool = True, solver: str = "auto") -> PolyModel:
     """Least-squares ARX estimate of ``A(q) y = B(q) u + e``.
 

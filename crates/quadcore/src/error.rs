@@ -61,6 +61,11 @@ pub enum Error {
     /// A log file that cannot be decoded.
     #[error("log format error at byte {offset}: {reason}")]
     LogFormat { reason: String, offset: u64 },
+
+    /// Finite data whose magnitude would overflow the sums a kernel forms (a change of unit
+    /// fixes it).
+    #[error("{what}: values up to {value:.3e} exceed {limit:e} in magnitude; rescale the data (a change of unit)")]
+    OutOfRange { what: String, value: f64, limit: f64 },
 }
 
 impl Error {
@@ -89,6 +94,7 @@ impl Error {
             Error::InvalidParameter { .. } => "InvalidParameter",
             Error::ResourceLimit { .. } => "ResourceLimit",
             Error::LogFormat { .. } => "LogFormat",
+            Error::OutOfRange { .. } => "OutOfRange",
         }
     }
 }

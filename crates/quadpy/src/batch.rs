@@ -14,7 +14,7 @@ use quadcore::ident::{self, Criterion, Record, Structure, SweepGrid};
 use quadcore::linalg::row_major;
 
 use crate::convert::{arr1, arr2, flat2, slice1};
-use crate::errors::{guarded, to_pyerr};
+use crate::errors::{guarded, guarded_attached, to_pyerr};
 
 type Channels<'a> = (Cow<'a, [f64]>, Vec<Cow<'a, [f64]>>);
 
@@ -175,7 +175,34 @@ fn batch_worker_count(py: Python<'_>, requested: usize, n_sets: usize) -> PyResu
     guarded(py, || quadcore::batch::worker_count(requested, n_sets))
 }
 
+/// Hex BLAKE3 digest of a file's bytes (`quadcore::batch::hash_file`), read with the
+/// interpreter detached; an unreadable file raises the `OSError` subclass of its cause.
+#[pyfunction]
+fn batch_hash_file(py: Python<'_>, path: std::path::PathBuf) -> PyResult<String> {
+    let digest = py.detach(|| quadcore::batch::hash_file(&path)).map_err(|e| {
+        let msg = format!("{}: {e}", path.display());
+        match e.kind() {
+            std::io::ErrorKind::NotFound => pyo3::exceptions::PyFileNotFoundError::new_err(msg),
+            std::io::ErrorKind::PermissionDenied => pyo3::exceptions::PyPermissionError::new_err(msg),
+            std::io::ErrorKind::IsADirectory => pyo3::exceptions::PyIsADirectoryError::new_err(msg),
+            _ => pyo3::exceptions::PyOSError::new_err(msg),
+        }
+    })?;
+    Ok(digest.iter().map(|b| format!("{b:02x}")).collect())
+}
+
+/// JSON text of a float64 array (`quadcore::batch::json_array`): nested lists, NaN/inf as null.
+#[pyfunction]
+fn batch_json_array(py: Python<'_>, a: numpy::PyReadonlyArrayDyn<'_, f64>) -> PyResult<String> {
+    let view = a.as_array();
+    let shape = view.shape().to_vec();
+    let data: Vec<f64> = view.iter().copied().collect();
+    guarded_attached(py, || quadcore::batch::json_array(&data, &shape))
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(batch_json_array, m)?)?;
+    m.add_function(wrap_pyfunction!(batch_hash_file, m)?)?;
     m.add_function(wrap_pyfunction!(batch_arx, m)?)?;
     m.add_function(wrap_pyfunction!(batch_sweep, m)?)?;
     m.add_function(wrap_pyfunction!(batch_worker_count, m)?)?;

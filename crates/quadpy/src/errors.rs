@@ -25,6 +25,7 @@ fn class_name(e: &Error) -> &'static str {
         Error::InvalidParameter { .. } => "InvalidParameterError",
         Error::ResourceLimit { .. } => "ResourceLimitError",
         Error::LogFormat { .. } => "LogFormatError",
+        Error::OutOfRange { .. } => "DataError",
         _ => "QuadidError",
     }
 }
@@ -83,6 +84,12 @@ fn attrs<'py>(py: Python<'py>, e: &Error) -> PyResult<Bound<'py, PyDict>> {
         Error::LogFormat { reason, offset } => {
             d.set_item("reason", reason)?;
             d.set_item("offset", offset)?;
+        }
+        // The fields of the Python-side magnitude check (`quadid.ident._check_magnitude`).
+        Error::OutOfRange { what, value, limit } => {
+            d.set_item("what", what)?;
+            d.set_item("requested", value)?;
+            d.set_item("limit", limit)?;
         }
         _ => {}
     }

@@ -94,11 +94,81 @@ where
     Ok(out)
 }
 
+/// BLAKE3 digest (32 bytes) of a file's bytes: the content hash by which a batch catalogue
+/// identifies a log. BLAKE3 rather than a slower SHA-2/BLAKE2: it is a cryptographic hash
+/// (renaming or copying a log never makes it a new log, and no edit makes two logs collide),
+/// and its tree mode hashes 16 independent 1 KiB chunks at once with SIMD (about 3 GB/s on one
+/// core here), so hashing a log costs a small fraction of decoding it. Read in 64 KiB blocks
+/// through one reused buffer: memory stays bounded for any size, the block is still in the L2
+/// cache when it is hashed, and no fresh pages are faulted in (a buffer the size of the file,
+/// or a memory map, measured slower for logs of a few MB for that reason).
+pub fn hash_file(path: &std::path::Path) -> std::io::Result<[u8; 32]> {
+    use std::io::Read;
+    let mut f = std::fs::File::open(path)?;
+    let mut h = blake3::Hasher::new();
+    let mut buf = vec![0u8; 1 << 16];
+    loop {
+        let n = match f.read(&mut buf) {
+            Ok(0) => break,
+            Ok(n) => n,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+            Err(e) => return Err(e),
+        };
+        h.update(&buf[..n]);
+    }
+    Ok(*h.finalize().as_bytes())
+}
+
+/// JSON text of a row-major float64 array of `shape` (nested lists, one level per axis; a 0-d
+/// array is one number), non-finite values written as `null`. The catalogue stores parameter
+/// vectors, covariance matrices and poles as JSON; Python's shortest-repr float formatting costs
+/// about 1.5 us a value, which made a covariance's text most of the cost of recording a log.
+/// Each value is written as the shortest decimal that reads back to the same double
+/// (`{:e}`: `1.25e-3`), which is what Python's `repr` guarantees too, so `json.loads` of
+/// either text gives identical floats.
+pub fn json_array(data: &[f64], shape: &[usize]) -> Result<String> {
+    let n: usize = shape.iter().try_fold(1usize, |a, &d| a.checked_mul(d)).unwrap_or(usize::MAX);
+    if n != data.len() {
+        return Err(Error::shape("array data for its shape", n, data.len()));
+    }
+    fn write(out: &mut String, data: &[f64], shape: &[usize]) {
+        use std::fmt::Write;
+        match shape.split_first() {
+            None => {
+                let v = data[0];
+                if v.is_finite() {
+                    let _ = write!(out, "{v:e}");
+                } else {
+                    out.push_str("null");
+                }
+            }
+            Some((&d, rest)) => {
+                let stride: usize = rest.iter().product();
+                out.push('[');
+                for i in 0..d {
+                    if i > 0 {
+                        out.push_str(", ");
+                    }
+                    write(out, &data[i * stride..(i + 1) * stride], rest);
+                }
+                out.push(']');
+            }
+        }
+    }
+    let mut out = String::with_capacity(24 * data.len() + 2);
+    write(&mut out, data, shape);
+    Ok(out)
+}
+
 /// Fits the ARX structure `s` to every record set of `sets` (each set is one or more records of
 /// one log, see [`ident::Record`]); `workers` as [`worker_count`]. Set `i`'s entry is exactly
-/// what [`ident::arx()`] returns for it, so one bad set costs only its own entry.
+/// what [`ident::arx()`] returns for it (after [`ident::check_range`], which the single-fit
+/// path leaves to the caller), so one bad set costs only its own entry.
 pub fn arx_many(sets: &[Vec<Record<'_>>], s: &Structure, opts: &ArxOptions, workers: usize) -> Result<Vec<Result<ArxFit>>> {
-    map_sets(sets.len(), workers, |i| ident::arx(&sets[i], s, opts))
+    map_sets(sets.len(), workers, |i| {
+        ident::check_range(&sets[i])?;
+        ident::arx(&sets[i], s, opts)
+    })
 }
 
 /// Runs the structure sweep of `grid` on every record set (`vals[i]`, when given, is set `i`'s
@@ -118,6 +188,10 @@ pub fn sweep_many(
     }
     map_sets(sets.len(), workers, |i| {
         let v = vals.map(|v| v[i].as_slice());
+        ident::check_range(&sets[i])?;
+        if let Some(v) = v {
+            ident::check_range(v)?;
+        }
         ident::sweep(&sets[i], grid, v, criterion, require_stable)
     })
 }
@@ -212,6 +286,66 @@ mod tests {
         // The true structure (4, 4, 1) or a neighbour is chosen.
         let m = many[0].as_ref().unwrap();
         assert!(m.rows[m.best].na >= 4);
+    }
+
+    #[test]
+    fn out_of_range_and_non_finite_sets_cost_only_their_entry() {
+        let (y, u) = record(500, 2, 1.0);
+        let mut big = y.clone();
+        big[17] = 3e150;
+        let mut nan = u.clone();
+        nan[40] = f64::NAN;
+        let sets = vec![
+            vec![Record::new(&big, vec![u.as_slice()])],
+            vec![Record::new(&y, vec![nan.as_slice()])],
+            vec![Record::new(&y, vec![u.as_slice()])],
+        ];
+        let out = arx_many(&sets, &Structure::siso(2, 2, 1), &ArxOptions::default(), 2).unwrap();
+        match &out[0] {
+            Err(Error::OutOfRange { what, value, limit }) => {
+                assert_eq!(what, "y");
+                assert_eq!((*value, *limit), (3e150, 1e150));
+            }
+            other => panic!("expected OutOfRange, got {other:?}"),
+        }
+        assert!(matches!(&out[1], Err(Error::NonFinite { index: 40, count: 1, .. })));
+        assert!(out[2].is_ok());
+        let grid = SweepGrid { na: vec![1, 2], nb: vec![1], nk: vec![1] };
+        let sw = sweep_many(&sets, None, &grid, Criterion::Aic, true, 1).unwrap();
+        assert!(matches!(&sw[0], Err(Error::OutOfRange { .. })) && sw[2].is_ok());
+    }
+
+    #[test]
+    fn hash_file_is_blake3_of_the_bytes() {
+        // BLAKE3 of the empty input, from the BLAKE3 specification's test vectors.
+        let dir = std::env::temp_dir().join(format!("quadcore-hash-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let empty = dir.join("empty");
+        std::fs::write(&empty, b"").unwrap();
+        let hex = |d: [u8; 32]| d.iter().map(|b| format!("{b:02x}")).collect::<String>();
+        assert_eq!(hex(hash_file(&empty).unwrap()), "af1349b9f5f9a1a6a0404dea36dcc9499bcb25c9adc112b7cc9a93cae41f3262");
+        // A file longer than the read block hashes as its bytes in one piece.
+        let big: Vec<u8> = (0..(3 << 20) + 12345).map(|i| (i * 7 % 251) as u8).collect();
+        let p = dir.join("big");
+        std::fs::write(&p, &big).unwrap();
+        assert_eq!(hash_file(&p).unwrap(), *blake3::hash(&big).as_bytes());
+        assert!(hash_file(&dir.join("missing")).is_err());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn json_array_round_trips_every_double() {
+        assert_eq!(json_array(&[1.0, -0.5, f64::NAN, 1e-300, f64::INFINITY], &[5]).unwrap(), "[1e0, -5e-1, null, 1e-300, null]");
+        assert_eq!(json_array(&[1.0, 2.0, 3.0, 4.0, 5.0, 6.0], &[2, 3]).unwrap(), "[[1e0, 2e0, 3e0], [4e0, 5e0, 6e0]]");
+        assert_eq!(json_array(&[2.5], &[]).unwrap(), "2.5e0");
+        assert_eq!(json_array(&[], &[0]).unwrap(), "[]");
+        assert_eq!(json_array(&[], &[2, 0]).unwrap(), "[[], []]");
+        assert!(json_array(&[1.0], &[2]).is_err());
+        // Shortest text that reads back to the same bits, for awkward doubles.
+        for v in [0.1, 1.0 / 3.0, f64::MAX, f64::MIN_POSITIVE, 5e-324, -123456.789e-20, 2f64.powi(60)] {
+            let t = json_array(&[v], &[]).unwrap();
+            assert_eq!(t.parse::<f64>().unwrap().to_bits(), v.to_bits(), "{t}");
+        }
     }
 
     #[test]

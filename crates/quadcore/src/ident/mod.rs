@@ -160,6 +160,31 @@ pub fn validate_records(records: &[Record<'_>]) -> Result<usize> {
     Ok(nu)
 }
 
+/// Largest magnitude the identification kernels accept in a record (the Python layer's
+/// `quadid.ident.MAX_ABS`): squares and products of 1e150 stay finite (1e300), so sums of
+/// squares over any record length that fits in memory cannot overflow.
+pub const MAX_ABS: f64 = 1e150;
+
+/// Fails with [`Error::OutOfRange`] when a finite value of a record exceeds [`MAX_ABS`] in
+/// magnitude (NaN and inf are left to [`validate_records`], which names their index).
+pub fn check_range(records: &[Record<'_>]) -> Result<()> {
+    for (r, rec) in records.iter().enumerate() {
+        let tag = |s: &str| if records.len() > 1 { format!("{s} (record {r})") } else { s.to_string() };
+        let peak = |x: &[f64]| x.iter().filter(|v| v.is_finite()).fold(0.0_f64, |m, v| m.max(v.abs()));
+        let py = peak(rec.y);
+        if py > MAX_ABS {
+            return Err(Error::OutOfRange { what: tag("y"), value: py, limit: MAX_ABS });
+        }
+        for (i, u) in rec.u.iter().enumerate() {
+            let pu = peak(u);
+            if pu > MAX_ABS {
+                return Err(Error::OutOfRange { what: tag(&format!("u[{i}]")), value: pu, limit: MAX_ABS });
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Number of regressor rows over all records for a given `t0`; errors if some record is
 /// too short to contribute a row, or the total is too small for `p` parameters.
 pub fn count_rows(records: &[Record<'_>], t0: usize, p: usize) -> Result<usize> {
