@@ -154,12 +154,20 @@ class TopicData(Mapping[str, np.ndarray]):
     """
 
     def __init__(
-        self, name: str, instance: int, fields: List[Tuple[str, str]], names: List[str], runs: List[np.ndarray], n_records: int
+        self,
+        name: str,
+        instance: int,
+        fields: Tuple[List[str], List[str]],
+        names: List[str],
+        runs: List[np.ndarray],
+        n_records: int,
     ):
         self.name = name
         self.instance = instance
-        #: every field of the record: (name, ULog type), decoded or not
-        self.fields = list(fields)
+        # (field names, field types) of the record, paired on first use of ``fields``: a
+        # script that reads every topic of a log never asks for most of them.
+        self._field_lists = fields
+        self._fields: Optional[List[Tuple[str, str]]] = None
         self.n_records = int(n_records)
         # The decoder hands over the columns as runs: consecutive columns of one type are the
         # rows of one (k, n) array. Each run is made read-only once, and its rows (views, no
@@ -169,6 +177,13 @@ class TopicData(Mapping[str, np.ndarray]):
             r.setflags(write=False)
         self._cols: Dict[str, np.ndarray] = dict(zip(names, itertools.chain.from_iterable(runs)))
         self._t: Optional[np.ndarray] = None
+
+    @property
+    def fields(self) -> List[Tuple[str, str]]:
+        """Every field of the record: (name, log type), decoded or not."""
+        if self._fields is None:
+            self._fields = list(zip(*self._field_lists))
+        return self._fields
 
     def _col(self, key: str) -> np.ndarray:
         return self._cols[key]
@@ -200,11 +215,14 @@ class TopicData(Mapping[str, np.ndarray]):
         return float((ts.size - 1) / ((int(ts[-1]) - int(ts[0])) * 1e-6))
 
     def __getitem__(self, key: str) -> np.ndarray:
-        if isinstance(key, str):
-            if key in self._cols:
-                return self._col(key)
-            if key == "t":
-                return self.t
+        # One dict lookup on the common path: a script reading every column of a log does
+        # thousands of these.
+        try:
+            return self._cols[key]
+        except (KeyError, TypeError):
+            pass
+        if key == "t":
+            return self.t
         raise MissingTopicError(
             f"{self.name}[{self.instance}] has no decoded field {key!r}; fields: {', '.join(list(self)[:60])}", missing=key
         )
@@ -301,7 +319,14 @@ class FlightLog:
         """One dict per topic instance: name, instance, records, rate (Hz, 0 when not decoded), fields."""
         rows = []
         for (n, i), t in sorted(self._topics.items()):
-            rate = self[n, i].rate if t["decoded"] else 0.0
+            rate = 0.0
+            span = t.get("ts_span")
+            if t["decoded"] and span is not None:
+                # TopicData.rate from the decoder's (first, last, count), no column built.
+                t0, t1, cnt = span
+                rate = float((cnt - 1) / ((int(t1) - int(t0)) * 1e-6)) if cnt >= 2 and t1 > t0 else 0.0
+            elif t["decoded"]:
+                rate = self[n, i].rate
             rows.append({"name": n, "instance": i, "records": t["n_records"], "rate": rate, "fields": list(t["field_names"])})
         return rows
 
@@ -337,7 +362,7 @@ class FlightLog:
             t = self._topics[k]
             if not t["decoded"]:
                 raise InvalidParameterError(f"topic {name!r} was not selected when the log was opened (topics=...)")
-            td = TopicData(name, int(inst), list(zip(t["field_names"], t["field_types"])), t["names"], t["runs"], t["n_records"])
+            td = TopicData(name, int(inst), (t["field_names"], t["field_types"]), t["names"], t["runs"], t["n_records"])
             if k in self._text:
                 # Text fields (DataFlash n/N/Z) as read-only numpy str arrays, every column in
                 # record order.

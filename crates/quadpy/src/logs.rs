@@ -33,7 +33,13 @@ fn value<'py>(py: Python<'py>, v: &Value) -> PyResult<Bound<'py, PyAny>> {
 /// that the k columns become rows of a single numpy array. Python takes each column as a row
 /// view of its run: one numpy allocation per run instead of one per field (a PX4 topic such as
 /// `actuator_outputs` has 40 fields of one type in a row).
-fn push_runs<'py>(py: Python<'py>, cols: Vec<(String, Column)>, names: &Bound<'py, PyList>, runs: &Bound<'py, PyList>) -> PyResult<()> {
+fn push_runs<'py>(
+    py: Python<'py>,
+    cols: Vec<(String, Column)>,
+    names: &Bound<'py, PyList>,
+    runs: &Bound<'py, PyList>,
+    with_names: bool,
+) -> PyResult<()> {
     macro_rules! run {
         ($var:ident, $v:ident, $it:ident, $n:ident) => {{
             let mut k = 1usize;
@@ -42,7 +48,9 @@ fn push_runs<'py>(py: Python<'py>, cols: Vec<(String, Column)>, names: &Bound<'p
                     break;
                 }
                 if let Some((nm, Column::$var(w))) = $it.next() {
-                    names.append(nm)?;
+                    if with_names {
+                        names.append(nm)?;
+                    }
                     $v.extend_from_slice(&w);
                     k += 1;
                 }
@@ -56,7 +64,9 @@ fn push_runs<'py>(py: Python<'py>, cols: Vec<(String, Column)>, names: &Bound<'p
     }
     let mut it = cols.into_iter().peekable();
     while let Some((name, first)) = it.next() {
-        names.append(name)?;
+        if with_names {
+            names.append(name)?;
+        }
         let n = first.len();
         let arr = match first {
             Column::I8(mut v) => run!(I8, v, it, n),
@@ -141,24 +151,39 @@ fn to_dict<'py>(py: Python<'py>, log: Log) -> PyResult<Bound<'py, PyDict>> {
     }
     d.set_item("info_multiple", iml)?;
     let tl = PyList::empty(py);
+    // One Python string per scalar type, shared by every field of that type: a log has
+    // thousands of fields and a dozen types.
+    let mut type_strs: HashMap<&'static str, Bound<'py, pyo3::types::PyString>> = HashMap::new();
     for t in log.topics {
         let td = PyDict::new(py);
         td.set_item("name", t.name.as_str())?;
         td.set_item("instance", t.instance)?;
         td.set_item("n_records", t.n_records)?;
         td.set_item("decoded", t.decoded)?;
+        // (first, last, count) of the decoded timestamps [us], so a summary of every topic
+        // (its rate) needs no column in Python.
+        let span = t.columns.iter().find(|(n, _)| n == "timestamp").and_then(|(_, c)| match c {
+            Column::U64(v) if !v.is_empty() => Some((v[0], v[v.len() - 1], v.len())),
+            _ => None,
+        });
+        td.set_item("ts_span", span)?;
         // Names and types as two lists of strings rather than one tuple per field: a log has
         // thousands of fields, and strings are not tracked by Python's cycle collector.
         let (fnames, ftypes) = (PyList::empty(py), PyList::empty(py));
         for f in &t.fields {
             fnames.append(f.name.as_str())?;
-            ftypes.append(type_str(f.ty))?;
+            let ty = type_str(f.ty);
+            let s = type_strs.entry(ty).or_insert_with(|| pyo3::types::PyString::new(py, ty));
+            ftypes.append(s.clone())?;
         }
+        // Every field decoded in record order (the common case, no field selection): the
+        // column names are the field names, and the same list is handed over once.
+        let all_decoded = t.columns.len() == t.fields.len() && t.columns.iter().zip(&t.fields).all(|((n, _), f)| *n == f.name);
+        let (names, runs) = (PyList::empty(py), PyList::empty(py));
+        push_runs(py, t.columns, &names, &runs, !all_decoded)?;
+        td.set_item("names", if all_decoded { &fnames } else { &names })?;
         td.set_item("field_names", fnames)?;
         td.set_item("field_types", ftypes)?;
-        let (names, runs) = (PyList::empty(py), PyList::empty(py));
-        push_runs(py, t.columns, &names, &runs)?;
-        td.set_item("names", names)?;
         td.set_item("runs", runs)?;
         tl.append(td)?;
     }
