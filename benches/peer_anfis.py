@@ -202,10 +202,17 @@ def main() -> None:
 
     x, y = bench_data()
     epochs = 100
-    t = time.perf_counter()
-    m = qi.anfis.fit(x, y, mfs=2, epochs=epochs, step=0.01)
-    t_q = time.perf_counter() - t
     mfs, rules = grid_premises(x, [2, 2, 2])
+    # Both warmed by a 2-epoch run first (thread pools, BLAS, first-touch pages), then timed:
+    # quadid as the median of 3 runs, numpy once (it takes seconds).
+    qi.anfis.fit(x, y, mfs=2, epochs=2, step=0.01)
+    hybrid(x, y, mfs, rules, 2, step=0.01)
+    ts = []
+    for _ in range(3):
+        t = time.perf_counter()
+        m = qi.anfis.fit(x, y, mfs=2, epochs=epochs, step=0.01)
+        ts.append(time.perf_counter() - t)
+    t_q = float(np.median(ts))
     t = time.perf_counter()
     ref = hybrid(x, y, mfs, rules, epochs, step=0.01)
     t_np = time.perf_counter() - t

@@ -122,6 +122,65 @@ impl MfKind {
     }
 }
 
+/// Normalised strengths below this are set to zero. A rule that fires at 1e-100 of the total
+/// moves no output by a representable amount (its share of `yhat` is 1e-100 of its output), but
+/// its products in the normal equations and the gradient fall into the subnormal range, where
+/// every multiplication costs a hundred times more: training that sharpens its MFs slowed by
+/// half from epoch to epoch before this floor.
+pub const TINY_STRENGTH: f64 = 1e-100;
+
+#[inline]
+fn flush(w: f64) -> f64 {
+    if w < TINY_STRENGTH {
+        0.0
+    } else {
+        w
+    }
+}
+
+/// `e^x` for `x <= 0` (the shifted log-MF values of [`Anfis::strengths`]), to within 2 ulp of
+/// the correctly rounded value on `[-708, 0]`, and 0 below -708 (where `e^x` is subnormal;
+/// such a factor cannot change a normalised strength by more than 1e-300 relative).
+///
+/// Inlined instead of a libm call, which dominated the firing strengths: `x = k ln2 + r` with
+/// `k = round(x / ln2)` and `|r| <= ln2/2` (Cody and Waite's two-part ln2, exact products),
+/// `e^r` by its Taylor polynomial of degree 12 (remainder below `0.3466^13/13! = 1.7e-16`
+/// relative), times `2^k` formed from its exponent bits.
+#[inline]
+pub(crate) fn exp_nonpos(x: f64) -> f64 {
+    const LN2_HI: f64 = 6.931_471_803_691_238_164_90e-1;
+    const LN2_LO: f64 = 1.908_214_929_270_587_700_02e-10;
+    const INV_LN2: f64 = std::f64::consts::LOG2_E;
+    if !(x >= -708.0) {
+        return if x.is_nan() { x } else { 0.0 };
+    }
+    let k = (x * INV_LN2).round();
+    let r = (x - k * LN2_HI) - k * LN2_LO;
+    // 1/n! for n = 12 down to 1, Horner from the highest power.
+    const C: [f64; 12] = [
+        1.0 / 479_001_600.0,
+        1.0 / 39_916_800.0,
+        1.0 / 3_628_800.0,
+        1.0 / 362_880.0,
+        1.0 / 40_320.0,
+        1.0 / 5_040.0,
+        1.0 / 720.0,
+        1.0 / 120.0,
+        1.0 / 24.0,
+        1.0 / 6.0,
+        0.5,
+        1.0,
+    ];
+    let mut p = C[0];
+    for &c in &C[1..] {
+        p = p.mul_add(r, c);
+    }
+    p = p.mul_add(r, 1.0);
+    // k in [-1022, 1]: 2^k is a normal double.
+    let scale = f64::from_bits(((k as i64 + 1023) as u64) << 52);
+    p * scale
+}
+
 /// `ln mu(x)` of one MF (may be `-inf` for triangles and trapezoids outside their support).
 #[inline]
 pub fn log_mu(kind: MfKind, p: &[f64; 4], x: f64) -> f64 {
@@ -383,10 +442,63 @@ impl Anfis {
         n_consequent_cols(self.n_inputs(), self.order)
     }
 
-    /// Normalised firing strengths `wbar` of one sample into `wbar` (length R), from the log
-    /// MF values `lm` (scratch, length sum of MF counts) and the MF offsets `off`.
+    /// Normalised firing strengths `wbar` of one sample into `wbar` (length R); `lm` (scratch,
+    /// length sum of MF counts) and the MF offsets `off`.
+    ///
+    /// `wbar_r = w_r / sum_s w_s` with `w_r = prod_i mu_{i, m_ri}(x_i)`. Fast path: each input's
+    /// MF values are taken relative to that input's largest, `mu~ = exp(ln mu - max_j ln mu)`
+    /// (one `exp` per MF rather than one per rule: 6 instead of 8 for 3 inputs x 2 MFs, 9
+    /// instead of 27 for 3 x 3), and the rule products of these factors in (0, 1] cannot
+    /// overflow; the common shift cancels in the normalisation. When some input has no MF
+    /// above zero (a sample outside every triangle) or the products underflow (a rule base
+    /// without the rule of every input's largest MF, far from all rules), the strengths are
+    /// formed in the log domain instead, shifted by the largest rule log-strength, which is
+    /// exact for any sample; with every rule at zero the strengths are uniform. On return `lm`
+    /// holds the factors `mu~` (fast path) or the `ln mu` (log domain).
     #[inline]
     pub(crate) fn strengths(&self, x: &[f64], off: &[usize], lm: &mut [f64], wbar: &mut [f64]) {
+        /// Smallest sum of the fast path's products accepted (far above the subnormals, so the
+        /// normalised strengths keep full precision).
+        const MIN_SUM: f64 = 1e-250;
+        let mut fast = true;
+        for (i, m) in self.mfs.iter().enumerate() {
+            let seg = &mut lm[off[i]..off[i] + m.len()];
+            let mut top = f64::NEG_INFINITY;
+            for (v, p) in seg.iter_mut().zip(m) {
+                *v = log_mu(self.kind, p, x[i]);
+                top = top.max(*v);
+            }
+            if !top.is_finite() {
+                fast = false;
+                continue;
+            }
+            for v in seg.iter_mut() {
+                *v = exp_nonpos(*v - top);
+            }
+        }
+        if fast {
+            let mut s = 0.0;
+            for (w, rule) in wbar.iter_mut().zip(&self.rules) {
+                let mut p = 1.0;
+                for (i, &m) in rule.iter().enumerate() {
+                    p *= lm[off[i] + m];
+                }
+                *w = p;
+                s += p;
+            }
+            if s >= MIN_SUM && s.is_finite() {
+                let inv = 1.0 / s;
+                for w in wbar.iter_mut() {
+                    *w = flush(*w * inv);
+                }
+                return;
+            }
+        }
+        self.strengths_log(x, off, lm, wbar);
+    }
+
+    /// The log-domain form of [`Anfis::strengths`] (see there).
+    fn strengths_log(&self, x: &[f64], off: &[usize], lm: &mut [f64], wbar: &mut [f64]) {
         for (i, m) in self.mfs.iter().enumerate() {
             for (j, p) in m.iter().enumerate() {
                 lm[off[i] + j] = log_mu(self.kind, p, x[i]);
@@ -412,7 +524,7 @@ impl Anfis {
             s += *w;
         }
         for w in wbar.iter_mut() {
-            *w /= s;
+            *w = flush(*w / s);
         }
     }
 
@@ -629,6 +741,68 @@ mod tests {
         fd(MfKind::Triangular, [-1.0, 0.2, 1.5, 0.0], 0.9);
         fd(MfKind::Trapezoidal, [-1.0, -0.5, 0.5, 1.5], -0.8);
         fd(MfKind::Trapezoidal, [-1.0, -0.5, 0.5, 1.5], 1.0);
+    }
+
+    #[test]
+    fn inlined_exp_is_within_two_ulp_of_libm() {
+        let mut worst = 0.0f64;
+        let n = 200_000;
+        for i in 0..=n {
+            let x = -708.0 * (i as f64 / n as f64).powi(3);
+            let (a, b) = (exp_nonpos(x), x.exp());
+            worst = worst.max(((a - b) / b).abs());
+        }
+        // Tiny arguments and exact points.
+        for x in [0.0, -0.0, -1e-300, -1e-17, -f64::MIN_POSITIVE, -std::f64::consts::LN_2, -1.0, -707.9] {
+            let (a, b) = (exp_nonpos(x), x.exp());
+            worst = worst.max(((a - b) / b).abs());
+        }
+        assert!(worst <= 2.0 * f64::EPSILON, "worst relative error {worst:e}");
+        assert_eq!(exp_nonpos(0.0), 1.0);
+        assert_eq!(exp_nonpos(-709.0), 0.0);
+        assert_eq!(exp_nonpos(f64::NEG_INFINITY), 0.0);
+        assert!(exp_nonpos(f64::NAN).is_nan());
+    }
+
+    #[test]
+    fn fast_and_log_domain_strengths_agree() {
+        // A grid rule base (fast path) and a far sample of a two-rule base whose products
+        // underflow (log-domain path) both give the exact normalised strengths.
+        let m = Anfis::new(
+            MfKind::Gaussian,
+            vec![vec![[0.0, 1.0, 0.0, 0.0], [2.0, 0.7, 0.0, 0.0]], vec![[-1.0, 0.5, 0.0, 0.0], [1.0, 2.0, 0.0, 0.0]]],
+            vec![vec![0, 0], vec![0, 1], vec![1, 0], vec![1, 1]],
+            Order::Zero,
+            vec![0.0; 4],
+        )
+        .unwrap();
+        let (off, n_mf) = m.offsets();
+        let (mut lm, mut w, mut w2) = (vec![0.0; n_mf], vec![0.0; 4], vec![0.0; 4]);
+        for x in [[0.3, -0.2], [5.0, 4.0], [-30.0, 25.0]] {
+            m.strengths(&x, &off, &mut lm, &mut w);
+            m.strengths_log(&x, &off, &mut lm, &mut w2);
+            // exp of a sum against a product of exps: the rounding of an argument near -100
+            // is 1.4e-14 absolute, so small strengths agree to about that relative error.
+            for (a, b) in w.iter().zip(&w2) {
+                assert!((a - b).abs() <= 1e-13 * b.max(1e-300), "{x:?}: {w:?} vs {w2:?}");
+            }
+        }
+        // Rules (0, 1) and (1, 0) only: at x = (-40, 40) every product underflows.
+        let far = Anfis::new(
+            MfKind::Gaussian,
+            vec![vec![[0.0, 0.5, 0.0, 0.0], [2.0, 0.5, 0.0, 0.0]], vec![[0.0, 0.5, 0.0, 0.0], [2.0, 0.5, 0.0, 0.0]]],
+            vec![vec![0, 1], vec![1, 0]],
+            Order::Zero,
+            vec![0.0; 2],
+        )
+        .unwrap();
+        let (off, n_mf) = far.offsets();
+        let mut lm = vec![0.0; n_mf];
+        let (mut w, mut w2) = (vec![0.0; 2], vec![0.0; 2]);
+        far.strengths(&[-40.0, 40.0], &off, &mut lm, &mut w);
+        far.strengths_log(&[-40.0, 40.0], &off, &mut lm, &mut w2);
+        assert_eq!(w, w2);
+        assert!((w[0] + w[1] - 1.0).abs() < 1e-15 && w.iter().all(|v| v.is_finite()));
     }
 
     #[test]

@@ -32,7 +32,7 @@
 //! Training stops after `epochs` epochs, when the training RMSE reaches `goal`, or when the
 //! gradient vanishes (the premises are stationary, further epochs would repeat the last).
 
-use nalgebra::{DMatrix, DMatrixView, DVector};
+use nalgebra::{DMatrix, DMatrixView, DVector, DVectorView};
 use rayon::prelude::*;
 
 use super::{check_data, input_ranges, Anfis, Inputs, MfKind, Order, RuleBase, Stream, MIN_BELL_B, MIN_WIDTH_FRACTION};
@@ -45,6 +45,10 @@ pub const BLOCK: usize = 256;
 pub const EIG_RCOND: f64 = 1e-13;
 /// Largest number of epochs.
 pub const MAX_EPOCHS: usize = 1_000_000;
+/// Largest N x R firing-strength table kept for an epoch (doubles; 32 MB): the strengths
+/// depend only on the premises, which both passes of an epoch share, so they are formed once.
+/// Above it each pass forms them again.
+const STRENGTH_CACHE: usize = 1 << 22;
 /// Upper bound of the partial sums kept at once (groups x P^2 doubles).
 const GROUP_BUDGET: usize = 1 << 24;
 const MAX_GROUPS: usize = 64;
@@ -134,8 +138,27 @@ fn groups(n: usize, p: usize) -> Vec<(usize, usize)> {
     (0..g).map(|i| (i * per * BLOCK, ((i + 1) * per * BLOCK).min(n))).filter(|(a, b)| a < b).collect()
 }
 
-/// Normal equations of the consequents for the current premises.
-fn normal_equations(m: &Anfis, lay: &Layout, x: &Inputs<'_>, y: &[f64]) -> (DMatrix<f64>, DVector<f64>) {
+/// The normalised firing strengths of every sample (row-major N x R), or None when the table
+/// would exceed [`STRENGTH_CACHE`]. Rows are independent, so the parallel fill is exact.
+fn firing(m: &Anfis, lay: &Layout, x: &Inputs<'_>) -> Option<Vec<f64>> {
+    let nr = m.n_rules();
+    let n = x.rows();
+    if n.saturating_mul(nr) > STRENGTH_CACHE {
+        return None;
+    }
+    let mut w = vec![0.0; n * nr];
+    w.par_chunks_mut(BLOCK * nr).enumerate().for_each(|(b, chunk)| {
+        let mut lm = vec![0.0; lay.n_mf];
+        for (j, row) in chunk.chunks_exact_mut(nr).enumerate() {
+            m.strengths(x.row(b * BLOCK + j), &lay.off, &mut lm, row);
+        }
+    });
+    Some(w)
+}
+
+/// Normal equations of the consequents for the current premises (`wt`: the strengths of
+/// [`firing`], when kept).
+fn normal_equations(m: &Anfis, lay: &Layout, x: &Inputs<'_>, y: &[f64], wt: Option<&[f64]>) -> (DMatrix<f64>, DVector<f64>) {
     let nr = m.n_rules();
     let w = m.width();
     let p = nr * w;
@@ -153,26 +176,30 @@ fn normal_equations(m: &Anfis, lay: &Layout, x: &Inputs<'_>, y: &[f64]) -> (DMat
                 let nb = e - s;
                 for k in s..e {
                     let xk = x.row(k);
-                    m.strengths(xk, &lay.off, &mut lm, &mut wbar);
-                    let row = &mut buf[(k - s) * p..(k - s + 1) * p];
-                    for r in 0..nr {
-                        let c = &mut row[r * w..(r + 1) * w];
-                        if m.order == Order::First {
-                            for (ci, xi) in c[..w - 1].iter_mut().zip(xk) {
-                                *ci = wbar[r] * xi;
-                            }
+                    let wbar: &[f64] = match wt {
+                        Some(t) => &t[k * nr..(k + 1) * nr],
+                        None => {
+                            m.strengths(xk, &lay.off, &mut lm, &mut wbar);
+                            &wbar
                         }
-                        c[w - 1] = wbar[r];
-                    }
-                    for (j, v) in row.iter().enumerate() {
-                        rhs[j] += v * y[k];
+                    };
+                    let row = &mut buf[(k - s) * p..(k - s + 1) * p];
+                    // phi_k = [wbar_r x_k^T, wbar_r]_r (first order) or [wbar_r]_r (zero order).
+                    for (c, &wr) in row.chunks_exact_mut(w).zip(wbar) {
+                        let (head, last) = c.split_at_mut(w - 1);
+                        for (ci, xi) in head.iter_mut().zip(xk) {
+                            *ci = wr * xi;
+                        }
+                        last[0] = wr;
                     }
                 }
                 // buf as a column-major p x nb matrix has the phi rows as columns; its
-                // transpose is the same buffer with swapped strides. G += Phi^T Phi.
+                // transpose is the same buffer with swapped strides. G += Phi^T Phi and
+                // b += Phi^T y, both as matrix products of the block.
                 let pt = DMatrixView::from_slice(&buf[..nb * p], p, nb);
                 let ph = DMatrixView::from_slice_with_strides(&buf[..nb * p], nb, p, p, 1);
                 g.gemm(1.0, &pt, &ph, 1.0);
+                rhs.gemv(1.0, &pt, &DVectorView::from_slice(&y[s..e], nb), 1.0);
                 s = e;
             }
             (g, rhs)
@@ -222,9 +249,12 @@ fn solve(g: &DMatrix<f64>, rhs: &DVector<f64>) -> Result<(DVector<f64>, usize, f
 }
 
 /// Sum of squared errors and the premise gradient `dE/dtheta` (flat, per input, MF, parameter).
-fn error_and_gradient(m: &Anfis, lay: &Layout, x: &Inputs<'_>, y: &[f64], want_grad: bool) -> (f64, Vec<f64>) {
+fn error_and_gradient(m: &Anfis, lay: &Layout, x: &Inputs<'_>, y: &[f64], want_grad: bool, wt: Option<&[f64]>) -> (f64, Vec<f64>) {
     let nr = m.n_rules();
     let ng = lay.n_mf * lay.np;
+    // (c, 1/sigma) of every Gaussian MF, flat in MF order: the gradient's fast path.
+    let gauss: Option<Vec<(f64, f64)>> =
+        (want_grad && m.kind == MfKind::Gaussian).then(|| m.mfs.iter().flat_map(|mfs| mfs.iter().map(|p| (p[0], 1.0 / p[1]))).collect());
     let parts: Vec<(f64, Vec<f64>)> = groups(x.rows(), 1)
         .into_par_iter()
         .map(|(a, b)| {
@@ -237,7 +267,13 @@ fn error_and_gradient(m: &Anfis, lay: &Layout, x: &Inputs<'_>, y: &[f64], want_g
             let mut sse = 0.0;
             for k in a..b {
                 let xk = x.row(k);
-                m.strengths(xk, &lay.off, &mut lm, &mut wbar);
+                let wbar: &[f64] = match wt {
+                    Some(t) => &t[k * nr..(k + 1) * nr],
+                    None => {
+                        m.strengths(xk, &lay.off, &mut lm, &mut wbar);
+                        &wbar
+                    }
+                };
                 let mut yh = 0.0;
                 for r in 0..nr {
                     f[r] = m.rule_output(r, xk);
@@ -262,7 +298,47 @@ fn error_and_gradient(m: &Anfis, lay: &Layout, x: &Inputs<'_>, y: &[f64], want_g
                         any = true;
                     }
                 }
-                if !any || lm.iter().all(|v| *v == f64::NEG_INFINITY) {
+                if !any {
+                    continue;
+                }
+                if let Some(gp) = &gauss {
+                    // Gaussian premises, ln mu = -d^2 with d = (x - c)/sigma (1/sigma kept per
+                    // MF, no division per sample): d ln mu/dc = 2 d/sigma, d ln mu/dsigma =
+                    // 2 d^2/sigma. `lm` holds d; a sample where every d^2 overflows (no MF
+                    // above zero) moves no premise.
+                    let mut live = false;
+                    for (i, mfs) in m.mfs.iter().enumerate() {
+                        for j in 0..mfs.len() {
+                            let fl = lay.off[i] + j;
+                            let d = (xk[i] - gp[fl].0) * gp[fl].1;
+                            lm[fl] = d;
+                            live |= (d * d).is_finite();
+                        }
+                    }
+                    if !live {
+                        continue;
+                    }
+                    for (fl, (&d, &(_, inv))) in lm.iter().zip(gp.iter()).enumerate() {
+                        if gm[fl] == 0.0 {
+                            continue;
+                        }
+                        let c = -2.0 * e * gm[fl];
+                        let t = 2.0 * d * inv;
+                        grad[2 * fl] += c * t;
+                        grad[2 * fl + 1] += c * t * d;
+                    }
+                    continue;
+                }
+                if wt.is_some() {
+                    // With the strengths from the table, `lm` is not this sample's: only the
+                    // test below needs it (a sample with no MF above zero moves no premise).
+                    for (i, mfs) in m.mfs.iter().enumerate() {
+                        for (j, p) in mfs.iter().enumerate() {
+                            lm[lay.off[i] + j] = super::log_mu(m.kind, p, xk[i]);
+                        }
+                    }
+                }
+                if lm.iter().all(|v| *v == f64::NEG_INFINITY) {
                     continue;
                 }
                 for (i, mfs) in m.mfs.iter().enumerate() {
@@ -296,7 +372,7 @@ fn error_and_gradient(m: &Anfis, lay: &Layout, x: &Inputs<'_>, y: &[f64], want_g
 /// RMSE of a network on data (checked shapes assumed).
 pub(crate) fn rmse(m: &Anfis, x: &Inputs<'_>, y: &[f64]) -> f64 {
     let lay = layout(m);
-    let (sse, _) = error_and_gradient(m, &lay, x, y, false);
+    let (sse, _) = error_and_gradient(m, &lay, x, y, false, None);
     (sse / x.rows() as f64).sqrt()
 }
 
@@ -402,13 +478,14 @@ pub fn train(x: &Inputs<'_>, y: &[f64], check: Option<(&Inputs<'_>, &[f64])>, in
     let mut first_consequents = Vec::new();
     let mut termination = Termination::Epochs;
     for epoch in 0..opts.epochs {
-        let (g, rhs) = normal_equations(&model, &lay, x, y);
+        let wt = firing(&model, &lay, x);
+        let (g, rhs) = normal_equations(&model, &lay, x, y, wt.as_deref());
         let (c, rank, cond) = solve(&g, &rhs)?;
         model.consequents = c.as_slice().to_vec();
         if epoch == 0 {
             first_consequents = model.consequents.clone();
         }
-        let (sse, grad) = error_and_gradient(&model, &lay, x, y, true);
+        let (sse, grad) = error_and_gradient(&model, &lay, x, y, true, wt.as_deref());
         let rmse_train = (sse / nf).sqrt();
         let rmse_check = check.map(|(xc, yc)| rmse(&model, xc, yc)).unwrap_or(f64::NAN);
         if !rmse_train.is_finite() || (check.is_some() && !rmse_check.is_finite()) {
