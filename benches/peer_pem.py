@@ -7,8 +7,11 @@ same process, medians of repeated runs, reported as ratios.
 
 scipy reference: the one-step errors ``e = (A y - B u) / C`` from rest by ``scipy.signal.lfilter``
 over the same rows ``t >= t0``, minimised by ``scipy.optimize.least_squares`` (method "lm",
-finite-difference Jacobian) from quadid's own starting point, so both reach the same minimum
-(the parameter difference is printed).
+finite-difference Jacobian). Two rows: the complete numpy + scipy PEM, which computes its own
+Hannan-Rissanen start with numpy (``numpy_init``, the recipe quadid uses) and then minimises,
+against the complete quadid fit; and ``least_squares`` alone started from quadid's own initial
+estimate (the peer then skips the start quadid's time includes). Both reach the same minimum
+(the parameter differences are printed).
 """
 
 from __future__ import annotations
@@ -40,6 +43,34 @@ def armax_errors(th, y, u, na, nb, nc, nk, t0):
     b = np.r_[np.zeros(nk), th[na : na + nb]]
     c = np.r_[1.0, th[na + nb :]]
     return lfilter([1.0], c, lfilter(a, [1.0], y) - lfilter(b, [1.0], u))[t0:]
+
+
+def numpy_init(y, u, na, nb, nc, nk):
+    """The Hannan-Rissanen start a complete numpy PEM computes for itself (the recipe quadid
+    uses): innovations ``ehat`` of a high-order ARX model (``nh = min(2 (na + nc) + 4, 30)``
+    lags of y and u, lstsq), then the regression ``y - ehat = -A' y + B u + (C - 1) ehat`` by
+    lstsq, and the roots of C outside the unit circle reflected inside."""
+    n = y.size
+    nh = min(2 * (na + nc) + 4, 30)
+    X = np.column_stack([-y[nh - k : n - k] for k in range(1, nh + 1)] + [u[nh - j : n - j] for j in range(nh)])
+    e = np.zeros(n)
+    e[nh:] = y[nh:] - X @ np.linalg.lstsq(X, y[nh:], rcond=None)[0]
+    t1 = max(na, nk + nb - 1, nc, nh)
+    cols = (
+        [-y[t1 - k : n - k] for k in range(1, na + 1)]
+        + [u[t1 - nk - j : n - nk - j] for j in range(nb)]
+        + [e[t1 - k : n - k] for k in range(1, nc + 1)]
+    )
+    th = np.linalg.lstsq(np.column_stack(cols), y[t1:] - e[t1:], rcond=None)[0]
+    r = np.roots(np.r_[1.0, th[na + nb :]])
+    r = np.where(np.abs(r) > 1.0, 1.0 / np.conj(r), r)
+    th[na + nb :] = np.real(np.poly(r))[1:]
+    return th
+
+
+def numpy_pem(y, u, na, nb, nc, nk, t0):
+    """A complete numpy + scipy ARMAX PEM: its own start, then ``least_squares``."""
+    return scipy_armax(y, u, na, nb, nc, nk, numpy_init(y, u, na, nb, nc, nk), t0)
 
 
 def scipy_armax(y, u, na, nb, nc, nk, x0, t0):
@@ -86,9 +117,21 @@ def bench_armax(repeats):
     x0 = np.asarray(m.info["init_params"])
     th = scipy_armax(y, u, 3, 3, 3, 1, x0, m.t0)
     rel = float(np.max(np.abs(m.params - th) / np.maximum(np.abs(th), 1e-12)))
+    th_full = numpy_pem(y, u, 3, 3, 3, 1, m.t0)
+    rel_full = float(np.max(np.abs(m.params - th_full) / np.maximum(np.abs(th_full), 1e-12)))
     tq = median_time(lambda: qi.armax(d, 3, 3, 3, 1), repeats)
     ts = median_time(lambda: scipy_armax(y, u, 3, 3, 3, 1, x0, m.t0), max(1, repeats // 3))
-    out = {"case": "ARMAX(3,3,3,1), N=10000", "quadid_s": tq, "scipy_s": ts, "ratio": ts / tq, "max_rel_param_diff": rel}
+    tf = median_time(lambda: numpy_pem(y, u, 3, 3, 3, 1, m.t0), max(1, repeats // 3))
+    out = {
+        "case": "ARMAX(3,3,3,1), N=10000",
+        "quadid_s": tq,
+        "scipy_s": ts,
+        "ratio": ts / tq,
+        "max_rel_param_diff": rel,
+        "numpy_pem_s": tf,
+        "ratio_numpy_pem": tf / tq,
+        "max_rel_param_diff_numpy_pem": rel_full,
+    }
     sid = _sippy()
     if sid is None:
         out["sippy_s"] = None
@@ -132,7 +175,11 @@ def main():
         return
     r = results[0]
     print(
-        f"{r['case']:<38} quadid {r['quadid_s'] * 1e3:9.2f} ms   scipy {r['scipy_s'] * 1e3:10.2f} ms   "
+        f"{r['case']:<38} quadid {r['quadid_s'] * 1e3:9.2f} ms   numpy+scipy PEM (own start) {r['numpy_pem_s'] * 1e3:10.2f} ms   "
+        f"ratio {r['ratio_numpy_pem']:7.1f}x   max rel param diff {r['max_rel_param_diff_numpy_pem']:.1e}"
+    )
+    print(
+        f"{'  scipy least_squares from quadid start':<38} {'':6} {'':9}      scipy {r['scipy_s'] * 1e3:10.2f} ms   "
         f"ratio {r['ratio']:7.1f}x   max rel param diff {r['max_rel_param_diff']:.1e}"
     )
     if r.get("sippy_s") is None:

@@ -148,8 +148,8 @@ fn flush(w: f64) -> f64 {
 /// relative), times `2^k` formed from its exponent bits.
 #[inline]
 pub(crate) fn exp_nonpos(x: f64) -> f64 {
-    const LN2_HI: f64 = 6.931_471_803_691_238_164_90e-1;
-    const LN2_LO: f64 = 1.908_214_929_270_587_700_02e-10;
+    const LN2_HI: f64 = 6.931_471_803_691_238e-1;
+    const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
     const INV_LN2: f64 = std::f64::consts::LOG2_E;
     if !(x >= -708.0) {
         return if x.is_nan() { x } else { 0.0 };
