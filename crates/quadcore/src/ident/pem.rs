@@ -27,7 +27,7 @@ use nalgebra::{DMatrix, DVector};
 use super::arx::{aic, arx, fpe, ArxOptions};
 use super::{count_rows, lag_gram, validate_records, LagRange, Record, Structure};
 use crate::error::{check_finite, Error, Result};
-use crate::linalg::{poly_roots, qr_lstsq, GramFactor};
+use crate::linalg::{poly_roots, qr_lstsq, GramFactor, GRAM_COND_LIMIT};
 
 /// Largest number of estimated parameters of a polynomial structure.
 pub const MAX_POLY_PARAMS: usize = 2_000;
@@ -610,8 +610,27 @@ impl PemFit {
 }
 
 /// Least squares on an explicitly built regressor (initial estimates only; small p).
+///
+/// Normal equations `X^T X theta = X^T y` (one matrix product over the N x p regressor) solved
+/// by Cholesky of the column-scaled Gram matrix, with one refinement step on the residual of
+/// the normal equations; when the scaled regressor's condition number exceeds
+/// [`GRAM_COND_LIMIT`] (the Gram matrix squares it) or the Gram is singular, Householder QR of
+/// the regressor instead. A start only needs to lie in the minimum's basin, but both paths
+/// give the least-squares solution to about 1e-11 relative.
 fn lstsq(x: DMatrix<f64>, y: Vec<f64>) -> Result<Vec<f64>> {
     let y = DVector::from_vec(y);
+    if x.iter().chain(y.iter()).all(|v| v.is_finite()) && x.nrows() >= x.ncols() {
+        let g = x.tr_mul(&x);
+        let b = x.tr_mul(&y);
+        if let Ok(f) = GramFactor::new(&g, x.nrows()) {
+            if f.cond <= GRAM_COND_LIMIT {
+                let mut th = f.solve(&b);
+                let r = &b - &g * &th;
+                th += f.solve(&r);
+                return Ok(th.as_slice().to_vec());
+            }
+        }
+    }
     let (th, _, _) = qr_lstsq(&x, &y)?;
     Ok(th.as_slice().to_vec())
 }
