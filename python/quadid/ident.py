@@ -828,7 +828,8 @@ def _arx_model_trusted(
     (tests compare the two models attribute by attribute). No warning is issued: the caller
     reads ``is_stable`` / ``cond`` when it needs them.
     """
-    params = np.array(fit["params"], dtype=float)
+    # The core hands over fresh float64 arrays (params, cov): they are used as they are.
+    params = fit["params"]
     width = max(k + n for k, n in zip(nk, nb))
     b = np.zeros((len(nb), width))
     off = na
@@ -849,7 +850,7 @@ def _arx_model_trusted(
     m.d = np.ones(1)
     m._f, m._nf = np.ones((len(nb), 1)), [0] * len(nb)
     m.params = params
-    m.cov = np.array(fit["cov"], dtype=float)
+    m.cov = fit["cov"]
     m.noise_variance = float(fit["noise_variance"])
     m.n_obs = int(fit["n_obs"])
     m.aic = float(fit["aic"])
