@@ -145,6 +145,14 @@ def _path(path: Any, what: str = "path") -> str:
     return p
 
 
+def _rate(t0_us: int, t1_us: int, count: int) -> float:
+    """Mean record rate [Hz] of ``count`` records from ``t0_us`` to ``t1_us`` [µs] (0 for fewer
+    than 2 records or no time span)."""
+    if count < 2 or t1_us <= t0_us:
+        return 0.0
+    return float((count - 1) / ((t1_us - t0_us) * 1e-6))
+
+
 class TopicData(Mapping[str, np.ndarray]):
     """The decoded columns of one topic instance: ``topic["gyro_rad[0]"]``.
 
@@ -210,9 +218,9 @@ class TopicData(Mapping[str, np.ndarray]):
         """Mean record rate in Hz over the topic's span (0 for fewer than 2 records)."""
         # From the integer timestamps [µs]: a summary of every topic builds no seconds column.
         ts = self._cols.get("timestamp")
-        if ts is None or ts.size < 2 or ts[-1] <= ts[0]:
+        if ts is None or ts.size == 0:
             return 0.0
-        return float((ts.size - 1) / ((int(ts[-1]) - int(ts[0])) * 1e-6))
+        return _rate(int(ts[0]), int(ts[-1]), ts.size)
 
     def __getitem__(self, key: str) -> np.ndarray:
         # One dict lookup on the common path: a script reading every column of a log does
@@ -323,8 +331,7 @@ class FlightLog:
             span = t.get("ts_span")
             if t["decoded"] and span is not None:
                 # TopicData.rate from the decoder's (first, last, count), no column built.
-                t0, t1, cnt = span
-                rate = float((cnt - 1) / ((int(t1) - int(t0)) * 1e-6)) if cnt >= 2 and t1 > t0 else 0.0
+                rate = _rate(int(span[0]), int(span[1]), int(span[2]))
             elif t["decoded"]:
                 rate = self[n, i].rate
             rows.append({"name": n, "instance": i, "records": t["n_records"], "rate": rate, "fields": list(t["field_names"])})

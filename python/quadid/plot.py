@@ -252,24 +252,49 @@ def sweep(sw: Any, ax: Any = None) -> Any:
         raise InvalidParameterError(f"sw.criterion = {sw.criterion!r}: unknown")
     (a,) = _axes(ax)
     rows = [r for r in sw.table if r.get("status") == "ok" and r.get(col) is not None and math.isfinite(float(r[col]))]
+    best = sw.table[sw.best_index]
+    return _criterion_scatter(
+        a,
+        rows,
+        col,
+        sw.criterion,
+        best,
+        f"chosen na={best['na']} nb={best['nb']} nk={best['nk']}",
+        f"{len(sw.table)} structures scored on {sw.n_obs} common rows, chosen by {sw.criterion}",
+        "V = RSS / N, on the sweep's common rows",
+        ms=4,
+    )
+
+
+def _criterion_scatter(
+    a: Any,
+    rows: List[Any],
+    col: str,
+    criterion: str,
+    best: Any,
+    best_label: str,
+    title: str,
+    v_means: str,
+    ms: int,
+    fontsize: Any = None,
+) -> Any:
+    """The shared body of the structure-sweep figures: each ranked structure's criterion
+    against its parameter count d, the chosen one starred, and the criterion's definition."""
     x = np.array([r["n_params"] for r in rows], dtype=float)
     y = np.array([float(r[col]) for r in rows])
-    a.plot(x, y, ".", color="C0", ms=4, label=f"{len(rows)} ranked structures")
-    best = sw.table[sw.best_index]
-    a.plot(
-        [best["n_params"]], [best[col]], "*", color="C3", ms=14, label=f"chosen na={best['na']} nb={best['nb']} nk={best['nk']}"
-    )
-    unit = "%" if sw.criterion == "val_fit" else "-"
+    a.plot(x, y, ".", color="C0", ms=ms, label=f"{len(rows)} ranked structures")
+    a.plot([best["n_params"]], [best[col]], "*", color="C3", ms=14, label=best_label)
+    unit = "%" if criterion == "val_fit" else "-"
     a.set_xlabel("number of parameters d [-]")
     a.set_ylabel(f"{col} [{unit}]")
-    a.set_title(f"{len(sw.table)} structures scored on {sw.n_obs} common rows, chosen by {sw.criterion}")
+    a.set_title(title, fontsize=fontsize)
     a.legend(loc="best", fontsize=8)
     a.grid(alpha=0.3)
     text = {
-        "aic": "AIC = N ln V + 2 d + N (ln 2 pi + 1), V = RSS / N, on the sweep's common rows; lower is better.",
+        "aic": f"AIC = N ln V + 2 d + N (ln 2 pi + 1), {v_means}; lower is better.",
         "fpe": "FPE = V (1 + d/N) / (1 - d/N); lower is better.",
         "val_fit": "Simulation fit % on the validation data; higher is better.",
-    }[sw.criterion]
+    }[criterion]
     return _ret([a], text)
 
 
@@ -987,24 +1012,20 @@ def pem_sweep(sw: Any, ax: Any = None) -> Any:
     col = _CRITERION_COLUMN_PEM[sw.criterion]
     (a,) = _axes(ax)
     rows = [r for r in sw.table if sw._rankable(r) and math.isfinite(float(r[col]))]
-    x = np.array([r["n_params"] for r in rows], dtype=float)
-    y = np.array([float(r[col]) for r in rows])
-    a.plot(x, y, ".", color="C0", ms=5, label=f"{len(rows)} ranked structures")
     best = sw.best_row
     orders = " ".join(f"{o}={best[o]}" for o in _FAMILY_ORDERS[sw.family])
-    a.plot([best["n_params"]], [best[col]], "*", color="C3", ms=14, label=f"chosen {orders}")
-    unit = "%" if sw.criterion == "val_fit" else "-"
-    a.set_xlabel("number of parameters d [-]")
-    a.set_ylabel(f"{col} [{unit}]")
-    a.set_title(f"{sw.family.upper()} sweep: {len(sw.table)} structures, chosen by {sw.criterion}", fontsize=9)
-    a.legend(loc="best", fontsize=8)
-    a.grid(alpha=0.3)
-    text = {
-        "aic": "AIC = N ln V + 2 d + N (ln 2 pi + 1), V = the mean squared prediction error on the structure's rows; lower is better.",
-        "fpe": "FPE = V (1 + d/N) / (1 - d/N); lower is better.",
-        "val_fit": "Simulation fit % on the validation data; higher is better.",
-    }[sw.criterion]
-    return _ret([a], text)
+    return _criterion_scatter(
+        a,
+        rows,
+        col,
+        sw.criterion,
+        best,
+        f"chosen {orders}",
+        f"{sw.family.upper()} sweep: {len(sw.table)} structures, chosen by {sw.criterion}",
+        "V = the mean squared prediction error on the structure's rows",
+        ms=5,
+        fontsize=9,
+    )
 
 
 # -- ANFIS ----------------------------------------------------------------------------------
