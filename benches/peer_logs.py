@@ -8,9 +8,14 @@ medians of repeated runs, reported as ratios (pyulog time / quadid time).
 - Every topic of every shared ULog: ``qi.logs.open(path)`` followed by fetching every topic
   instance and every one of its columns (Rust decode plus the numpy columns handed to Python,
   which are built when first asked for) against ``pyulog.ULog(path)`` (which builds every
-  column); both include reading the file from the page cache.
+  column); both include reading the file from the page cache. The two sides are timed
+  alternately in CPU time of the process (``time.process_time``, one thread each), so that
+  other load on this shared machine does not enter the ratio.
 - 3 topics of the largest log against all of its topics (``topics=[...]``), for quadid and pyulog
-  (``message_name_filter_list``), and quadid's 3-topic time as a fraction of its all-topic time.
+  (``message_name_filter_list``), and quadid's 3-topic time as a fraction of its all-topic time,
+  beside the share of the data bytes those topics hold; two selections (one with the 250 Hz IMU
+  topic, one without), and the floor: no topic selected (the file read, every message header
+  walked, definitions and parameters decoded), the cost any selection pays.
 - The disk-read limit of this machine: plain Python ``f.read()`` of the same files, warm (page
   cache) and cold (after ``posix_fadvise(DONTNEED)`` asked the kernel to drop the file's cached
   pages; best effort, the kernel may keep some), in MB/s, beside the reader's MB/s.
@@ -42,6 +47,9 @@ from pyulog import ULog
 from quadid import logs as ql
 
 THREE = ["sensor_combined", "vehicle_attitude", "actuator_controls_0"]
+#: A second selection of 3 topics of the largest log: attitude, rate setpoint and controls (the
+#: attitude and rate loops without the 250 Hz IMU topic), a smaller share of its bytes.
+THREE_SMALL = ["vehicle_attitude", "vehicle_rates_setpoint", "actuator_controls_0"]
 
 
 def data_dir() -> Path:
@@ -63,6 +71,18 @@ def median_time(fn, repeats, clock=time.perf_counter):
         fn()
         ts.append(clock() - t0)
     return float(np.median(ts))
+
+
+def paired_times(fa, fb, repeats, clock=time.process_time):
+    """Medians of ``fa`` and ``fb`` timed alternately (a, b, a, b, ...), so that a slow phase
+    of the machine falls on both sides alike."""
+    ta, tb = [], []
+    for _ in range(repeats):
+        for fn, ts in ((fa, ta), (fb, tb)):
+            t0 = clock()
+            fn()
+            ts.append(clock() - t0)
+    return float(np.median(ta)), float(np.median(tb))
 
 
 def read_all(path, topics=None):
@@ -149,8 +169,7 @@ def main() -> None:
     tot_b = 0
     for f in files:
         same(f)
-        tq = median_time(lambda: read_all(f), rep)
-        tp = median_time(lambda: ULog(f), rep)
+        tq, tp = paired_times(lambda: read_all(f), lambda: ULog(f), rep)
         n = os.path.getsize(f)
         tot_q += tq
         tot_p += tp
@@ -166,10 +185,25 @@ def main() -> None:
             }
         )
     big = max(files, key=os.path.getsize)
-    t3q = median_time(lambda: read_all(big, topics=THREE), rep)
-    t3p = median_time(lambda: ULog(big, message_name_filter_list=THREE), rep)
     allq = next(r["quadid_s"] for r in rows if r["file"] == os.path.basename(big))
     allp = next(r["pyulog_s"] for r in rows if r["file"] == os.path.basename(big))
+    selections = []
+    for sel in (THREE, THREE_SMALL):
+        t3q, t3p = paired_times(lambda: read_all(big, topics=sel), lambda: ULog(big, message_name_filter_list=sel), rep)
+        selections.append(
+            {
+                "file": os.path.basename(big),
+                "topics": sel,
+                "quadid_s": t3q,
+                "quadid_all_s": allq,
+                "quadid_fraction_of_all": t3q / allq,
+                "byte_share": byte_share(big, sel),
+                "pyulog_s": t3p,
+                "pyulog_all_s": allp,
+                "ratio": t3p / t3q,
+            }
+        )
+    floor = median_time(lambda: read_all(big, topics=[]), rep, time.process_time)
     warm, cold = disk_read(files, rep)
     out = {
         "disk_read_MB_s": {"warm": warm, "cold": cold},
@@ -181,17 +215,8 @@ def main() -> None:
             "ratio": tot_p / tot_q,
             "quadid_MB_s": tot_b / tot_q / 1e6,
         },
-        "three_topics": {
-            "file": os.path.basename(big),
-            "topics": THREE,
-            "quadid_s": t3q,
-            "quadid_all_s": allq,
-            "quadid_fraction_of_all": t3q / allq,
-            "byte_share": byte_share(big, THREE),
-            "pyulog_s": t3p,
-            "pyulog_all_s": allp,
-            "ratio": t3p / t3q,
-        },
+        "selections": selections,
+        "no_topic": {"file": os.path.basename(big), "quadid_s": floor, "quadid_fraction_of_all": floor / allq},
     }
     if a.only is None:
         out["blackbox"] = blackbox_section(rep)
@@ -212,11 +237,16 @@ def main() -> None:
         f"disk read (plain Python f.read of the same files): warm {warm:.0f} MB/s, cold {cold:.0f} MB/s; "
         f"quadid reads every topic at {s['quadid_MB_s']:.0f} MB/s"
     )
-    t = out["three_topics"]
+    for t in out["selections"]:
+        print(
+            f"3 topics of {t['file']} ({', '.join(t['topics'])}; {100 * t['byte_share']:.0f} % of its data bytes): "
+            f"quadid {t['quadid_s'] * 1e3:.2f} ms ({100 * t['quadid_fraction_of_all']:.0f} % of all topics), "
+            f"pyulog {t['pyulog_s'] * 1e3:.1f} ms (all: {t['pyulog_all_s'] * 1e3:.1f} ms), ratio {t['ratio']:.1f}"
+        )
+    z = out["no_topic"]
     print(
-        f"3 topics of {t['file']} ({100 * t['byte_share']:.0f} % of its data bytes): quadid {t['quadid_s'] * 1e3:.2f} ms "
-        f"({100 * t['quadid_fraction_of_all']:.0f} % of all topics), "
-        f"pyulog {t['pyulog_s'] * 1e3:.1f} ms (all: {t['pyulog_all_s'] * 1e3:.1f} ms), ratio {t['ratio']:.1f}"
+        f"no topic of {z['file']} (file read, headers walked, definitions and parameters decoded): "
+        f"quadid {z['quadid_s'] * 1e3:.2f} ms ({100 * z['quadid_fraction_of_all']:.0f} % of all topics)"
     )
     if "blackbox" in out:
         print_blackbox(out["blackbox"])

@@ -74,6 +74,37 @@ def test_write_read_round_trip_is_exact(tmp_path):
         av["timestamp"][0] = 1
 
 
+def test_topic_columns_are_a_dict_with_seconds_after_the_timestamp(tmp_path):
+    t = (np.arange(40, dtype=np.uint64) * 4000 + 1_000_003).astype(np.uint64)
+    path = tmp_path / "t.ulg"
+    qi.logs.write_ulog(
+        path,
+        {"a": {"t": np.arange(40, dtype=np.float32), "x": np.ones(40)}, "b": {"y": np.arange(40, dtype=np.int16)}},
+        {"a": t, "b": t},
+    )
+    log = qi.logs.open(path)
+    a, b = log["a"], log["b"]
+    assert isinstance(b, dict) and list(b) == ["timestamp", "t", "y"] and len(b) == 3
+    # Seconds as numpy computes them from the integer microseconds (bit for bit).
+    assert np.array_equal(b["t"], t.astype(np.float64) * 1e-6) and b["t"].dtype == np.float64
+    assert b.t is b["t"]
+    # A field of the log named "t" keeps its key; the seconds stay at .t.
+    assert list(a) == ["timestamp", "t", "x"]
+    assert a["t"].dtype == np.float32 and np.array_equal(a["t"], np.arange(40, dtype=np.float32))
+    assert np.array_equal(a.t, t.astype(np.float64) * 1e-6)
+    # A one-column run (the timestamp here) is handed over as its own array, read-only for good.
+    for col in (b["timestamp"], b["t"], b["y"]):
+        assert not col.flags.writeable
+        with pytest.raises(ValueError):
+            col.setflags(write=True)
+    with pytest.raises(qi.logs.MissingTopicError, match=r"b\[0\] has no decoded field 'nope'; fields: timestamp, t, y") as e:
+        b["nope"]
+    assert e.value.missing == "nope"
+    with pytest.raises(qi.logs.MissingTopicError):
+        b[3]
+    assert b.get("nope") is None and "y" in b and "nope" not in b
+
+
 def test_pyulog_reads_our_ulog_identically(tmp_path):
     pyulog = pytest.importorskip("pyulog")
     path, t, u, y = _flight(tmp_path, n=300)

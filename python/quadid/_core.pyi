@@ -69,6 +69,7 @@ __all__ = [
     "pem_sweep",
     "poly_predict",
     "logs_detect",
+    "logs_fill_columns",
     "logs_log_count",
     "logs_log_count_bytes",
     "logs_read",
@@ -428,6 +429,7 @@ def logs_read_bytes(
     data: bytes, topics: Sequence[str] | None = None, fields: dict[str, Sequence[str]] | None = None
 ) -> dict[str, Any]: ...
 def logs_detect(data: bytes) -> str | None: ...
+def logs_fill_columns(td: dict[str, Any], names: list[str], runs: list[Any]) -> None: ...
 def logs_read_log(
     path: str, index: int, topics: Sequence[str] | None = None, fields: dict[str, Sequence[str]] | None = None
 ) -> dict[str, Any]: ...

@@ -38,12 +38,11 @@ from __future__ import annotations
 
 import argparse
 import builtins
-import itertools
 import math
 import os
 import sys
 from pathlib import Path
-from typing import Any, Callable, Dict, Iterator, List, Mapping, NamedTuple, Optional, Sequence, Tuple, Union
+from typing import Any, Callable, Dict, List, Mapping, NamedTuple, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
@@ -153,12 +152,13 @@ def _rate(t0_us: int, t1_us: int, count: int) -> float:
     return float((count - 1) / ((t1_us - t0_us) * 1e-6))
 
 
-class TopicData(Mapping[str, np.ndarray]):
+class TopicData(Dict[str, np.ndarray]):
     """The decoded columns of one topic instance: ``topic["gyro_rad[0]"]``.
 
-    ``timestamp`` (µs since boot, uint64) and ``t`` (seconds since boot, float64) are always
-    present; the other keys are the field names of the log, in record order. A field of the
-    log named ``t`` keeps its name and hides the seconds column, which stays at :attr:`t`.
+    A dict of read-only numpy arrays. ``timestamp`` (µs since boot, uint64) and ``t`` (seconds
+    since boot, float64) are always present; the other keys are the field names of the log, in
+    record order. A field of the log named ``t`` keeps its name and hides the seconds column,
+    which stays at :attr:`t`. A missing key raises :class:`MissingTopicError` naming the fields.
     """
 
     def __init__(
@@ -170,6 +170,7 @@ class TopicData(Mapping[str, np.ndarray]):
         runs: List[np.ndarray],
         n_records: int,
     ):
+        super().__init__()
         self.name = name
         self.instance = instance
         # (field names, field types) of the record, paired on first use of ``fields``: a
@@ -177,14 +178,13 @@ class TopicData(Mapping[str, np.ndarray]):
         self._field_lists = fields
         self._fields: Optional[List[Tuple[str, str]]] = None
         self.n_records = int(n_records)
-        # The decoder hands over the columns as runs: consecutive columns of one type are the
-        # rows of one (k, n) array. Each run is made read-only once, and its rows (views, no
-        # copy, read-only like their base) become the columns; iterating the runs yields the
-        # rows in the order of ``names``.
-        for r in runs:
-            r.setflags(write=False)
-        self._cols: Dict[str, np.ndarray] = dict(zip(names, itertools.chain.from_iterable(runs)))
-        self._t: Optional[np.ndarray] = None
+        # A decoded field named "t" keeps the key; the seconds are then only at .t.
+        self._t_field = "t" in names
+        # The decoder hands over the columns as runs (consecutive columns of one type are the
+        # rows of one (k, n) array); the core makes each run read-only and enters its rows
+        # (views, no copy) under ``names``, with ``t`` after ``timestamp``. Column lookup is
+        # then the dict's own: a script reading every column of a log does thousands.
+        _core.logs_fill_columns(self, names, runs)
 
     @property
     def fields(self) -> List[Tuple[str, str]]:
@@ -193,56 +193,35 @@ class TopicData(Mapping[str, np.ndarray]):
             self._fields = list(zip(*self._field_lists))
         return self._fields
 
-    def _col(self, key: str) -> np.ndarray:
-        return self._cols[key]
-
     @property
     def t(self) -> np.ndarray:
         """Record times in seconds since boot."""
-        if self._t is None:
-            ts = self._cols.get("timestamp")
-            t = ts.astype(np.float64) * 1e-6 if ts is not None else np.zeros(0)
-            t.setflags(write=False)
-            self._t = t
-        return self._t
+        if not self._t_field:
+            return self["t"]
+        ts = self.timestamp
+        t = ts.astype(np.float64) * 1e-6
+        t.setflags(write=False)
+        return t
 
     @property
     def timestamp(self) -> np.ndarray:
         """Record times in microseconds since boot."""
-        if "timestamp" in self._cols:
-            return self._col("timestamp")
-        return np.zeros(0, dtype=np.uint64)
+        ts = self.get("timestamp")
+        return ts if ts is not None else np.zeros(0, dtype=np.uint64)
 
     @property
     def rate(self) -> float:
         """Mean record rate in Hz over the topic's span (0 for fewer than 2 records)."""
         # From the integer timestamps [µs]: a summary of every topic builds no seconds column.
-        ts = self._cols.get("timestamp")
+        ts = self.get("timestamp")
         if ts is None or ts.size == 0:
             return 0.0
         return _rate(int(ts[0]), int(ts[-1]), ts.size)
 
-    def __getitem__(self, key: str) -> np.ndarray:
-        # One dict lookup on the common path: a script reading every column of a log does
-        # thousands of these.
-        try:
-            return self._cols[key]
-        except (KeyError, TypeError):
-            pass
-        if key == "t":
-            return self.t
+    def __missing__(self, key: Any) -> np.ndarray:
         raise MissingTopicError(
             f"{self.name}[{self.instance}] has no decoded field {key!r}; fields: {', '.join(list(self)[:60])}", missing=key
         )
-
-    def __iter__(self) -> Iterator[str]:
-        keys = list(self._cols)
-        if "t" not in self._cols:
-            keys.insert(1 if keys and keys[0] == "timestamp" else 0, "t")
-        return iter(keys)
-
-    def __len__(self) -> int:
-        return len(self._cols) + (0 if "t" in self._cols else 1)
 
     def __repr__(self) -> str:
         return f"TopicData({self.name!r}, instance={self.instance}, {self.n_records} records, {len(self)} columns)"
@@ -374,16 +353,16 @@ class FlightLog:
                 # Text fields (DataFlash n/N/Z) as read-only numpy str arrays, every column in
                 # record order.
                 text = self._text[k]
-                cols = td._cols
-                merged = {"timestamp": cols["timestamp"]} if "timestamp" in cols else {}
+                merged = {c: td[c] for c in ("timestamp", "t") if c in td}
                 for f, _ in td.fields:
-                    if f in cols:
-                        merged[f] = cols[f]
+                    if f in td:
+                        merged[f] = td[f]
                     elif f in text:
                         arr = np.array(text[f], dtype=str)
                         arr.setflags(write=False)
                         merged[f] = arr
-                td._cols = merged
+                td.clear()
+                td.update(merged)
             self._cache[k] = td
         return self._cache[k]
 

@@ -7,6 +7,12 @@
 
 use pyo3::prelude::*;
 
+// The kernels and the log readers make many small, short-lived allocations (field names,
+// record offsets, per-thread scratch); mimalloc serves them several times faster than the
+// system allocator, and every buffer handed to numpy is freed through the same allocator.
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 mod anfis;
 mod batch;
 mod calib;

@@ -5,7 +5,7 @@
 use std::collections::HashMap;
 use std::io::Write;
 
-use numpy::{IntoPyArray, PyArrayMethods};
+use numpy::{IntoPyArray, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict, PyList, PyTuple};
 use quadcore::logs::ulog_writer::{UlogSpec, WField, WTopic};
@@ -30,9 +30,10 @@ fn value<'py>(py: Python<'py>, v: &Value) -> PyResult<Bound<'py, PyAny>> {
 
 /// Appends the columns of one topic as runs: consecutive columns of the same type (all of a
 /// topic's columns have one length, its record count) are moved into one `(k, n)` array, so
-/// that the k columns become rows of a single numpy array. Python takes each column as a row
-/// view of its run: one numpy allocation per run instead of one per field (a PX4 topic such as
-/// `actuator_outputs` has 40 fields of one type in a row).
+/// that the k columns become rows of a single numpy array; a run of one column is handed over
+/// as that column's 1-D array. Python takes each column as a row view of its run: one numpy
+/// allocation per run instead of one per field (a PX4 topic such as `actuator_outputs` has 40
+/// fields of one type in a row).
 fn push_runs<'py>(
     py: Python<'py>,
     cols: Vec<(String, Column)>,
@@ -40,47 +41,118 @@ fn push_runs<'py>(
     runs: &Bound<'py, PyList>,
     with_names: bool,
 ) -> PyResult<()> {
+    // Run boundaries first, so that each run's buffer is allocated once at its final size.
+    let same = |a: &Column, b: &Column| std::mem::discriminant(a) == std::mem::discriminant(b) && a.len() == b.len();
+    let mut bounds = Vec::new();
+    let mut i = 0;
+    while i < cols.len() {
+        let mut j = i + 1;
+        while j < cols.len() && same(&cols[i].1, &cols[j].1) {
+            j += 1;
+        }
+        bounds.push(j - i);
+        i = j;
+    }
     macro_rules! run {
-        ($var:ident, $v:ident, $it:ident, $n:ident) => {{
-            let mut k = 1usize;
-            while let Some((_, Column::$var(w))) = $it.peek() {
-                if w.len() != $n {
-                    break;
-                }
-                if let Some((nm, Column::$var(w))) = $it.next() {
-                    if with_names {
-                        names.append(nm)?;
+        ($var:ident, $v:ident, $it:ident, $k:ident) => {{
+            if $k == 1 {
+                $v.into_pyarray(py).into_any()
+            } else {
+                let n = $v.len();
+                let mut buf = Vec::with_capacity($k * n);
+                buf.extend_from_slice(&$v);
+                drop($v);
+                for _ in 1..$k {
+                    if let Some((nm, Column::$var(w))) = $it.next() {
+                        if with_names {
+                            names.append(nm)?;
+                        }
+                        buf.extend_from_slice(&w);
                     }
-                    $v.extend_from_slice(&w);
-                    k += 1;
                 }
+                // One owning (k, n) array (no reshaped view): its rows then cannot be made
+                // writeable again once it is read-only.
+                let a = numpy::ndarray::Array2::from_shape_vec(($k, n), buf)
+                    .map_err(|e| to_pyerr(py, &Error::invalid("columns", e.to_string(), "columns of one length")))?;
+                a.into_pyarray(py).into_any()
             }
-            // One owning (k, n) array (no reshaped view): its rows then cannot be made
-            // writeable again once Python has set it read-only.
-            let a = numpy::ndarray::Array2::from_shape_vec((k, $n), $v)
-                .map_err(|e| to_pyerr(py, &Error::invalid("columns", e.to_string(), "columns of one length")))?;
-            a.into_pyarray(py).into_any()
         }};
     }
-    let mut it = cols.into_iter().peekable();
-    while let Some((name, first)) = it.next() {
+    let mut it = cols.into_iter();
+    for k in bounds {
+        let Some((name, first)) = it.next() else { break };
         if with_names {
             names.append(name)?;
         }
-        let n = first.len();
         let arr = match first {
-            Column::I8(mut v) => run!(I8, v, it, n),
-            Column::U8(mut v) => run!(U8, v, it, n),
-            Column::I16(mut v) => run!(I16, v, it, n),
-            Column::U16(mut v) => run!(U16, v, it, n),
-            Column::I32(mut v) => run!(I32, v, it, n),
-            Column::U32(mut v) => run!(U32, v, it, n),
-            Column::I64(mut v) => run!(I64, v, it, n),
-            Column::U64(mut v) => run!(U64, v, it, n),
-            Column::F32(mut v) => run!(F32, v, it, n),
-            Column::F64(mut v) => run!(F64, v, it, n),
+            Column::I8(v) => run!(I8, v, it, k),
+            Column::U8(v) => run!(U8, v, it, k),
+            Column::I16(v) => run!(I16, v, it, k),
+            Column::U16(v) => run!(U16, v, it, k),
+            Column::I32(v) => run!(I32, v, it, k),
+            Column::U32(v) => run!(U32, v, it, k),
+            Column::I64(v) => run!(I64, v, it, k),
+            Column::U64(v) => run!(U64, v, it, k),
+            Column::F32(v) => run!(F32, v, it, k),
+            Column::F64(v) => run!(F64, v, it, k),
         };
         runs.append(arr)?;
+    }
+    Ok(())
+}
+
+/// Fills `td` (the dict of a `TopicData` being built) with the columns of one topic, from the
+/// `names` and `runs` of [`push_runs`], in record order: each run is made read-only, each of
+/// its rows becomes a column (a view, no copy, read-only like its run), a one-column run is the
+/// column itself. `t`, the record times in seconds (timestamp [us] * 1e-6, float64), comes
+/// right after `timestamp` (first when the topic has none, empty when it has no timestamp),
+/// unless the record has a field named `t`. Done here rather than in Python: a log has
+/// thousands of columns, and each view costs a fraction of what a Python loop spends on it.
+#[pyfunction]
+fn logs_fill_columns<'py>(py: Python<'py>, td: &Bound<'py, PyDict>, names: &Bound<'py, PyList>, runs: &Bound<'py, PyList>) -> PyResult<()> {
+    let kw = PyDict::new(py);
+    kw.set_item("write", false)?;
+    let mut cols: Vec<(Bound<'py, PyAny>, Bound<'py, PyAny>)> = Vec::with_capacity(names.len());
+    let mut j = 0usize;
+    for r in runs.iter() {
+        r.call_method("setflags", (), Some(&kw))?;
+        let k = if r.cast::<numpy::PyUntypedArray>()?.ndim() == 1 { 0 } else { r.len()? };
+        if k == 0 {
+            cols.push((names.get_item(j)?, r));
+            j += 1;
+        } else {
+            for i in 0..k {
+                cols.push((names.get_item(j)?, r.get_item(i)?));
+                j += 1;
+            }
+        }
+    }
+    let is = |c: &(Bound<'py, PyAny>, Bound<'py, PyAny>), s: &str| c.0.eq(s).unwrap_or(false);
+    if cols.iter().any(|c| is(c, "t")) {
+        for (n, a) in cols {
+            td.set_item(n, a)?;
+        }
+        return Ok(());
+    }
+    let t = match cols.iter().find(|c| is(c, "timestamp")) {
+        None => Vec::<f64>::new().into_pyarray(py).into_any(),
+        Some((_, ts)) => match ts.cast::<numpy::PyArray1<u64>>() {
+            // (us as f64) * 1e-6, as numpy's astype(float64) * 1e-6 rounds it.
+            Ok(a) => a.readonly().as_array().iter().map(|&v| v as f64 * 1e-6).collect::<Vec<f64>>().into_pyarray(py).into_any(),
+            Err(_) => ts.call_method1("astype", ("float64",))?.call_method1("__mul__", (1e-6,))?,
+        },
+    };
+    t.call_method("setflags", (), Some(&kw))?;
+    let after_first = cols.first().is_some_and(|c| is(c, "timestamp"));
+    let mut rest = cols.into_iter();
+    if after_first {
+        if let Some((n, a)) = rest.next() {
+            td.set_item(n, a)?;
+        }
+    }
+    td.set_item("t", t)?;
+    for (n, a) in rest {
+        td.set_item(n, a)?;
     }
     Ok(())
 }
@@ -474,6 +546,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(logs_read, m)?)?;
     m.add_function(wrap_pyfunction!(logs_read_bytes, m)?)?;
     m.add_function(wrap_pyfunction!(logs_detect, m)?)?;
+    m.add_function(wrap_pyfunction!(logs_fill_columns, m)?)?;
     m.add_function(wrap_pyfunction!(logs_write_ulog, m)?)?;
     m.add_function(wrap_pyfunction!(logs_write_dataflash, m)?)?;
     Ok(())

@@ -97,6 +97,11 @@ pub fn type_name(t: ScalarType) -> &'static str {
 
 /// Text as pyulog decodes it: UTF-8 with invalid bytes dropped.
 pub(crate) fn text(b: &[u8]) -> String {
+    // Valid UTF-8 (every name and nearly every string of a real log) is one validation and one
+    // copy; only damaged text walks its chunks.
+    if let Ok(s) = std::str::from_utf8(b) {
+        return s.to_owned();
+    }
     let mut s = String::with_capacity(b.len());
     for chunk in b.utf8_chunks() {
         s.push_str(chunk.valid());
@@ -104,41 +109,71 @@ pub(crate) fn text(b: &[u8]) -> String {
     s
 }
 
+/// Basic type of a ULog type name given as bytes (the names are ASCII).
+fn basic_type_bytes(name: &[u8]) -> Option<ScalarType> {
+    std::str::from_utf8(name).ok().and_then(basic_type)
+}
+
+/// The type of a format field: a basic type or another format, by name.
+#[derive(Debug, Clone)]
+enum FieldType {
+    Basic(ScalarType),
+    Nested(String),
+}
+
 #[derive(Debug, Clone)]
 struct FieldDef {
-    ty: String,
+    ty: FieldType,
     array: Option<usize>,
     name: String,
 }
 
 /// Parses the payload of a format message: `name:type name;type[n] name;...`.
+///
+/// Works on the bytes: a log defines a few hundred formats with thousands of fields, and only
+/// the names become strings.
 fn parse_format(p: &[u8]) -> std::result::Result<(String, Vec<FieldDef>), String> {
-    let s = text(p);
-    let mut parts = s.split(':');
-    let name = parts.next().unwrap_or("").to_string();
-    let body = parts.next().ok_or_else(|| format!("format message without ':' ({:?})", truncate(&s)))?;
+    let colon = p.iter().position(|&c| c == b':');
+    let (name_b, body) = match colon {
+        Some(i) => (&p[..i], &p[i + 1..]),
+        None => return Err(format!("format message without ':' ({:?})", truncate(&text(p)))),
+    };
+    // Text after a second ':' is not part of the format (as the string form split it).
+    let body = body.iter().position(|&c| c == b':').map_or(body, |i| &body[..i]);
+    let name = text(name_b);
     if name.is_empty() {
         return Err("format message without a name".into());
     }
-    let mut fields = Vec::new();
-    for f in body.split(';') {
+    let mut fields = Vec::with_capacity(body.iter().filter(|&&c| c == b';').count());
+    for f in body.split(|&c| c == b';') {
         if f.is_empty() {
             continue;
         }
-        let mut toks = f.split(' ');
-        let ty = toks.next().unwrap_or("");
-        let fname = toks.next().ok_or_else(|| format!("field {:?} of format {name} has no name", truncate(f)))?;
-        let (ty, array) = match ty.find('[') {
-            None => (ty.to_string(), None),
+        let mut toks = f.split(|&c| c == b' ');
+        let ty = toks.next().unwrap_or(&[]);
+        let fname = toks.next().ok_or_else(|| format!("field {:?} of format {name} has no name", truncate(&text(f))))?;
+        let fname = text(fname);
+        let (ty, array) = match ty.iter().position(|&c| c == b'[') {
+            None => (ty, None),
             Some(a) => {
-                let b = ty.find(']').filter(|&b| b > a).ok_or_else(|| format!("field {fname} of format {name}: unclosed array size"))?;
-                let n: usize = ty[a + 1..b].parse().ok().filter(|&n| n <= MAX_RECORD).ok_or_else(|| {
-                    format!("field {fname} of format {name}: array size {:?} is not an integer in 0..={MAX_RECORD}", &ty[a + 1..b])
-                })?;
-                (ty[..a].to_string(), Some(n))
+                let b = ty
+                    .iter()
+                    .position(|&c| c == b']')
+                    .filter(|&b| b > a)
+                    .ok_or_else(|| format!("field {fname} of format {name}: unclosed array size"))?;
+                let digits = &ty[a + 1..b];
+                let n: usize =
+                    std::str::from_utf8(digits).ok().and_then(|d| d.parse().ok()).filter(|&n| n <= MAX_RECORD).ok_or_else(|| {
+                        format!("field {fname} of format {name}: array size {:?} is not an integer in 0..={MAX_RECORD}", text(digits))
+                    })?;
+                (&ty[..a], Some(n))
             }
         };
-        fields.push(FieldDef { ty, array, name: fname.to_string() });
+        let ty = match basic_type_bytes(ty) {
+            Some(t) => FieldType::Basic(t),
+            None => FieldType::Nested(text(ty)),
+        };
+        fields.push(FieldDef { ty, array, name: fname });
     }
     Ok((name, fields))
 }
@@ -188,9 +223,9 @@ impl Formats {
         let defs = self.defs.get(name).cloned().ok_or_else(|| format!("format {name} is not defined"))?;
         let mut total = 0usize;
         for f in defs.iter() {
-            let one = match basic_type(&f.ty) {
-                Some(t) => t.size(),
-                None => self.size_of(&f.ty, depth + 1)?,
+            let one = match &f.ty {
+                FieldType::Basic(t) => t.size(),
+                FieldType::Nested(n) => self.size_of(n, depth + 1)?,
             };
             total = total.saturating_add(one.saturating_mul(f.array.unwrap_or(1)));
             if total > MAX_RECORD {
@@ -224,8 +259,8 @@ impl Formats {
     fn expand(&mut self, name: &str, prefix: &str, out: &mut Vec<FieldInfo>, offset: &mut usize) -> std::result::Result<(), String> {
         let defs = self.defs.get(name).cloned().ok_or_else(|| format!("format {name} is not defined"))?;
         for f in defs.iter() {
-            match basic_type(&f.ty) {
-                Some(t) => match f.array {
+            match &f.ty {
+                &FieldType::Basic(t) => match f.array {
                     None => {
                         out.push(FieldInfo { name: flat_name(prefix, &f.name, None, ""), ty: t, offset: *offset });
                         *offset += t.size();
@@ -237,16 +272,16 @@ impl Formats {
                         }
                     }
                 },
-                None => {
+                FieldType::Nested(ty) => {
                     // Sizes were checked by size_of; a zero-size nested type adds no field.
-                    if self.size_of(&f.ty, 0)? == 0 {
+                    if self.size_of(ty, 0)? == 0 {
                         continue;
                     }
                     match f.array {
-                        None => self.expand(&f.ty, &flat_name(prefix, &f.name, None, "."), out, offset)?,
+                        None => self.expand(ty, &flat_name(prefix, &f.name, None, "."), out, offset)?,
                         Some(n) => {
                             for i in 0..n {
-                                self.expand(&f.ty, &flat_name(prefix, &f.name, Some(i), "."), out, offset)?;
+                                self.expand(ty, &flat_name(prefix, &f.name, Some(i), "."), out, offset)?;
                             }
                         }
                     }
@@ -285,15 +320,15 @@ fn flat_name(prefix: &str, name: &str, index: Option<usize>, suffix: &str) -> St
 }
 
 /// Decodes the value of an info or parameter message of ULog type `ty`.
-fn decode_value(ty: &str, v: &[u8]) -> std::result::Result<Value, String> {
-    if ty.starts_with("char[") {
+fn decode_value(ty: &[u8], v: &[u8]) -> std::result::Result<Value, String> {
+    if ty.starts_with(b"char[") {
         return Ok(Value::Str(text(v)));
     }
-    let Some(t) = basic_type(ty) else {
+    let Some(t) = basic_type_bytes(ty) else {
         return Ok(Value::Bytes(v.to_vec()));
     };
     if v.len() != t.size() {
-        return Err(format!("value of type {ty} has {} bytes, expected {}", v.len(), t.size()));
+        return Err(format!("value of type {} has {} bytes, expected {}", text(ty), v.len(), t.size()));
     }
     Ok(match t {
         ScalarType::I8 => Value::Int(v[0] as i8 as i64),
@@ -333,13 +368,13 @@ fn parse_info(p: &[u8]) -> std::result::Result<(String, Value), String> {
     if 1 + kl > p.len() {
         return Err(format!("info key of {kl} bytes but only {} present", p.len().saturating_sub(1)));
     }
-    // The "type key" text is split in place: only the key becomes a String.
-    let tk = text(&p[1..1 + kl]);
-    let mut it = tk.split(' ');
-    let ty = it.next().unwrap_or("");
-    let key = it.next().ok_or_else(|| format!("info key {:?} has no 'type name' form", truncate(&tk)))?;
+    // The "type key" bytes are split in place: only the key becomes a String.
+    let tk = &p[1..1 + kl];
+    let mut it = tk.split(|&c| c == b' ');
+    let ty = it.next().unwrap_or(&[]);
+    let key = it.next().ok_or_else(|| format!("info key {:?} has no 'type name' form", truncate(&text(tk))))?;
     let v = decode_value(ty, &p[1 + kl..])?;
-    Ok((key.to_string(), v))
+    Ok((text(key), v))
 }
 
 /// Smallest payload of each known message type; `None` for a type ULog does not define.
@@ -366,6 +401,11 @@ struct TopicState {
     name: String,
     instance: u32,
     layout: Rc<Layout>,
+    // The layout's sizes and timestamp offset (NONE_OFFSET: none) held inline: the walk over
+    // the data messages reads them for every record.
+    min_size: usize,
+    full_size: usize,
+    ts_offset: usize,
     selected: bool,
     /// Payload offsets (after the 2-byte id) of the records, for a selected topic.
     records: Vec<usize>,
@@ -376,7 +416,7 @@ struct Reader<'a> {
     b: &'a [u8],
     sel: &'a Selection,
     formats: Formats,
-    /// msg_id -> index into topics (u32::MAX: none).
+    /// msg_id -> index into topics (u32::MAX: none), as long as the largest id subscribed.
     subs: Vec<u32>,
     topics: Vec<TopicState>,
     by_key: HashMap<(String, u32), usize>,
@@ -388,6 +428,7 @@ struct Reader<'a> {
 }
 
 const NONE: u32 = u32::MAX;
+const NONE_OFFSET: usize = usize::MAX;
 
 impl<'a> Reader<'a> {
     fn skip(&mut self, start: usize, end: usize, reason: String, damage: bool) {
@@ -418,7 +459,7 @@ impl<'a> Reader<'a> {
         let p = &self.b[q + 3..q + 3 + size];
         match t {
             b'D' => {
-                let ti = *self.subs.get(u16_at(p, 0) as usize)?;
+                let ti = self.subs.get(u16_at(p, 0) as usize).copied()?;
                 if ti == NONE {
                     return None;
                 }
@@ -493,7 +534,7 @@ impl<'a> Reader<'a> {
         match t {
             b'D' => {
                 let id = u16_at(p, 0) as usize;
-                let ti = self.subs[id];
+                let ti = self.subs.get(id).copied().unwrap_or(NONE);
                 if ti == NONE {
                     return Err(format!("data for subscription id {id}, which no 'A' message defined"));
                 }
@@ -529,16 +570,32 @@ impl<'a> Reader<'a> {
                     Some(&i) => i,
                     None => {
                         let selected = self.sel.wants_topic(&name);
-                        self.topics.push(TopicState { name, instance: multi, layout, selected, records: Vec::new(), count: 0 });
+                        let (min_size, full_size, ts_offset) = (layout.min_size, layout.full_size, layout.ts_offset.unwrap_or(NONE_OFFSET));
+                        self.topics.push(TopicState {
+                            name,
+                            instance: multi,
+                            layout,
+                            min_size,
+                            full_size,
+                            ts_offset,
+                            selected,
+                            records: Vec::new(),
+                            count: 0,
+                        });
                         self.by_key.insert(key, self.topics.len() - 1);
                         self.topics.len() - 1
                     }
                 };
+                if id >= self.subs.len() {
+                    self.subs.resize(id + 1, NONE);
+                }
                 self.subs[id] = ti as u32;
             }
             b'R' => {
                 let id = u16_at(p, 0) as usize;
-                self.subs[id] = NONE;
+                if let Some(s) = self.subs.get_mut(id) {
+                    *s = NONE;
+                }
             }
             b'L' => {
                 self.in_data = true;
@@ -596,9 +653,20 @@ impl<'a> Reader<'a> {
     /// Reads the messages of `[pos, end)`; returns where reading stopped (a message that
     /// does not fit before `end` starts there).
     fn section(&mut self, mut pos: usize, end: usize) -> usize {
+        let b = self.b;
         while pos + 3 <= end {
-            let size = u16_at(self.b, pos) as usize;
-            let t = self.b[pos + 2];
+            let size = u16_at(b, pos) as usize;
+            let t = b[pos + 2];
+            // Data messages of a known subscription with a record of the right size (nearly
+            // every message of a log) go through the tight loop of `walk_data`; anything
+            // else, a damaged record included, takes the general path below, which reports it.
+            if t == b'D' {
+                let next = walk_data(b, pos, end, &self.subs, &mut self.topics, &mut self.log.last_timestamp);
+                if next != pos {
+                    pos = next;
+                    continue;
+                }
+            }
             let Some(min) = min_payload(t) else {
                 // Not a ULog type: a message of a newer logger when it is framed like one.
                 let next = pos + 3 + size;
@@ -651,6 +719,7 @@ impl<'a> Reader<'a> {
         let mut topics: Vec<TopicState> = std::mem::take(&mut self.topics).into_iter().filter(|t| t.count > 0).collect();
         topics.sort_by(|x, y| (&x.name, x.instance).cmp(&(&y.name, y.instance)));
         let mut out = Vec::with_capacity(topics.len());
+        let mut rows: Vec<u8> = Vec::new();
         for ts in topics {
             let want: Option<&Vec<String>> = sel.fields.get(&ts.name);
             if let Some(w) = want {
@@ -667,21 +736,27 @@ impl<'a> Reader<'a> {
             }
             let mut columns = Vec::new();
             if ts.selected && ts.layout.min_size > 0 {
-                // The records packed one after the other (one pass over the file in record
-                // order), so that each column is then gathered from a compact buffer.
                 let stride = ts.layout.min_size;
-                let mut rows = Vec::with_capacity(ts.records.len() * stride);
-                for &r in &ts.records {
-                    rows.extend_from_slice(&b[r..r + stride]);
-                }
-                for f in &ts.layout.fields {
-                    if let Some(w) = want {
-                        if f.name != "timestamp" && !w.iter().any(|x| x == &f.name) {
-                            continue;
-                        }
+                let wanted: Vec<&FieldInfo> = ts
+                    .layout
+                    .fields
+                    .iter()
+                    .filter(|f| want.is_none_or(|w| f.name == "timestamp" || w.iter().any(|x| x == &f.name)))
+                    .collect();
+                let mut cols: Vec<Column> = wanted.iter().map(|f| empty_column(f.ty, ts.records.len())).collect();
+                // The records of a block packed one after the other (one pass over the file in
+                // record order) into a buffer that stays in cache, and each column gathered
+                // from it: every column is allocated once at its final length.
+                for chunk in ts.records.chunks(BLOCK_RECORDS) {
+                    rows.clear();
+                    for &r in chunk {
+                        rows.extend_from_slice(&b[r..r + stride]);
                     }
-                    columns.push((f.name.clone(), decode_column(&rows, stride, f.offset, f.ty)));
+                    for (c, f) in cols.iter_mut().zip(&wanted) {
+                        gather_into(c, &rows, stride, f.offset);
+                    }
                 }
+                columns = wanted.iter().map(|f| f.name.clone()).zip(cols).collect();
             }
             let fields = Rc::try_unwrap(ts.layout).map(|l| l.fields).unwrap_or_else(|l| l.fields.clone());
             out.push(Topic { name: ts.name, instance: ts.instance, fields, columns, n_records: ts.count, decoded: ts.selected });
@@ -691,29 +766,81 @@ impl<'a> Reader<'a> {
     }
 }
 
-fn gather<const N: usize, T>(rows: &[u8], stride: usize, off: usize, f: impl Fn([u8; N]) -> T) -> Vec<T> {
-    rows.chunks_exact(stride)
-        .map(|r| {
-            let mut a = [0u8; N];
-            a.copy_from_slice(&r[off..off + N]);
-            f(a)
-        })
-        .collect()
+/// Walks the well-formed data messages from `pos` on: each is counted for its topic, its
+/// record offset noted when the topic is selected, and the newest timestamp kept in
+/// `last_timestamp`. Returns the position of the first message that is not a data message of a
+/// known subscription with a record of its layout's size (`pos` itself when the first is not).
+/// A separate function so that the loop state lives in registers: a log is tens of thousands
+/// of these messages, and this loop is most of the time of reading one.
+#[inline(never)]
+fn walk_data(b: &[u8], mut pos: usize, end: usize, subs: &[u32], topics: &mut [TopicState], last_timestamp: &mut u64) -> usize {
+    let mut last = *last_timestamp;
+    while pos + 5 <= end && b[pos + 2] == b'D' {
+        let size = u16_at(b, pos) as usize;
+        if size < 2 || pos + 3 + size > end {
+            break;
+        }
+        let ti = subs.get(u16_at(b, pos + 3) as usize).copied().unwrap_or(NONE);
+        let Some(ts) = topics.get_mut(ti as usize) else { break };
+        let n = size - 2;
+        if n < ts.min_size || n > ts.full_size {
+            break;
+        }
+        ts.count += 1;
+        if ts.selected {
+            ts.records.push(pos + 5);
+        }
+        if ts.ts_offset != NONE_OFFSET {
+            last = last.max(u64_at(b, pos + 5 + ts.ts_offset));
+        }
+        pos += 3 + size;
+    }
+    *last_timestamp = last;
+    pos
 }
 
-/// The values of one field over the records packed in `rows` (`stride` bytes each).
-fn decode_column(rows: &[u8], stride: usize, off: usize, ty: ScalarType) -> Column {
+/// Records packed per block when gathering columns (a block of PX4 records, at most a few
+/// hundred bytes each, stays in the first cache levels).
+const BLOCK_RECORDS: usize = 256;
+
+/// An empty column of type `ty` with room for `n` values.
+fn empty_column(ty: ScalarType, n: usize) -> Column {
     match ty {
-        ScalarType::I8 | ScalarType::Bool | ScalarType::Char => Column::I8(gather::<1, _>(rows, stride, off, |a| a[0] as i8)),
-        ScalarType::U8 => Column::U8(gather::<1, _>(rows, stride, off, |a| a[0])),
-        ScalarType::I16 => Column::I16(gather(rows, stride, off, i16::from_le_bytes)),
-        ScalarType::U16 => Column::U16(gather(rows, stride, off, u16::from_le_bytes)),
-        ScalarType::I32 => Column::I32(gather(rows, stride, off, i32::from_le_bytes)),
-        ScalarType::U32 => Column::U32(gather(rows, stride, off, u32::from_le_bytes)),
-        ScalarType::I64 => Column::I64(gather(rows, stride, off, i64::from_le_bytes)),
-        ScalarType::U64 => Column::U64(gather(rows, stride, off, u64::from_le_bytes)),
-        ScalarType::F32 => Column::F32(gather(rows, stride, off, f32::from_le_bytes)),
-        ScalarType::F64 => Column::F64(gather(rows, stride, off, f64::from_le_bytes)),
+        ScalarType::I8 | ScalarType::Bool | ScalarType::Char => Column::I8(Vec::with_capacity(n)),
+        ScalarType::U8 => Column::U8(Vec::with_capacity(n)),
+        ScalarType::I16 => Column::I16(Vec::with_capacity(n)),
+        ScalarType::U16 => Column::U16(Vec::with_capacity(n)),
+        ScalarType::I32 => Column::I32(Vec::with_capacity(n)),
+        ScalarType::U32 => Column::U32(Vec::with_capacity(n)),
+        ScalarType::I64 => Column::I64(Vec::with_capacity(n)),
+        ScalarType::U64 => Column::U64(Vec::with_capacity(n)),
+        ScalarType::F32 => Column::F32(Vec::with_capacity(n)),
+        ScalarType::F64 => Column::F64(Vec::with_capacity(n)),
+    }
+}
+
+fn gather<const N: usize, T>(out: &mut Vec<T>, rows: &[u8], stride: usize, off: usize, f: impl Fn([u8; N]) -> T) {
+    out.extend(rows.chunks_exact(stride).map(|r| {
+        let mut a = [0u8; N];
+        a.copy_from_slice(&r[off..off + N]);
+        f(a)
+    }));
+}
+
+/// Appends to `col` the values of its field (at byte `off`) over the records packed in `rows`
+/// (`stride` bytes each); the column's type is the field's.
+fn gather_into(col: &mut Column, rows: &[u8], stride: usize, off: usize) {
+    match col {
+        Column::I8(v) => gather::<1, _>(v, rows, stride, off, |a| a[0] as i8),
+        Column::U8(v) => gather::<1, _>(v, rows, stride, off, |a| a[0]),
+        Column::I16(v) => gather(v, rows, stride, off, i16::from_le_bytes),
+        Column::U16(v) => gather(v, rows, stride, off, u16::from_le_bytes),
+        Column::I32(v) => gather(v, rows, stride, off, i32::from_le_bytes),
+        Column::U32(v) => gather(v, rows, stride, off, u32::from_le_bytes),
+        Column::I64(v) => gather(v, rows, stride, off, i64::from_le_bytes),
+        Column::U64(v) => gather(v, rows, stride, off, u64::from_le_bytes),
+        Column::F32(v) => gather(v, rows, stride, off, f32::from_le_bytes),
+        Column::F64(v) => gather(v, rows, stride, off, f64::from_le_bytes),
     }
 }
 
@@ -742,7 +869,7 @@ pub fn read(bytes: &[u8], selection: &Selection) -> Result<Log> {
         b: bytes,
         sel: selection,
         formats: Formats::new(),
-        subs: vec![NONE; 1 << 16],
+        subs: Vec::new(),
         topics: Vec::new(),
         by_key: HashMap::new(),
         log,
