@@ -22,6 +22,7 @@
 //! no rule fires at all (every `ln w_r = -inf`, possible only with triangular/trapezoidal MFs)
 //! the sample gets equal strengths `1/R` and contributes no premise gradient.
 
+pub mod block;
 pub mod init;
 pub mod select;
 pub mod train;
@@ -129,6 +130,10 @@ impl MfKind {
 /// half from epoch to epoch before this floor.
 pub const TINY_STRENGTH: f64 = 1e-100;
 
+/// Smallest sum of the fast path's rule products accepted by [`Anfis::strengths`] (far above
+/// the subnormals, so the normalised strengths keep full precision).
+const MIN_SUM: f64 = 1e-250;
+
 #[inline]
 fn flush(w: f64) -> f64 {
     if w < TINY_STRENGTH {
@@ -143,19 +148,24 @@ fn flush(w: f64) -> f64 {
 /// such a factor cannot change a normalised strength by more than 1e-300 relative).
 ///
 /// Inlined instead of a libm call, which dominated the firing strengths: `x = k ln2 + r` with
-/// `k = round(x / ln2)` and `|r| <= ln2/2` (Cody and Waite's two-part ln2, exact products),
-/// `e^r` by its Taylor polynomial of degree 12 (remainder below `0.3466^13/13! = 1.7e-16`
-/// relative), times `2^k` formed from its exponent bits.
-#[inline]
+/// `k` the integer nearest to `x / ln2` and `|r| <= ln2/2` (Cody and Waite's two-part ln2,
+/// exact products), `e^r` by its Taylor polynomial of degree 12 (remainder below
+/// `0.3466^13/13! = 1.7e-16` relative), times `2^k` formed from its exponent bits. Branch-free
+/// (selects, integer arithmetic on the bits, `k` by the 1.5 * 2^52 shifter rather than a
+/// float-to-integer conversion), so that a loop of it over a block of samples compiles to
+/// vector instructions.
+#[inline(always)]
 pub(crate) fn exp_nonpos(x: f64) -> f64 {
     const LN2_HI: f64 = 6.931_471_803_691_238e-1;
     const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
     const INV_LN2: f64 = std::f64::consts::LOG2_E;
-    if !(x >= -708.0) {
-        return if x.is_nan() { x } else { 0.0 };
-    }
-    let k = (x * INV_LN2).round();
-    let r = (x - k * LN2_HI) - k * LN2_LO;
+    // 1.5 * 2^52: x / ln2 + SHIFT rounds to an integer, held in the low mantissa bits.
+    const SHIFT: f64 = 6_755_399_441_055_744.0;
+    let under = !(x >= -708.0);
+    let xc = if under { -708.0 } else { x };
+    let kd = xc.mul_add(INV_LN2, SHIFT);
+    let k = kd - SHIFT;
+    let r = (xc - k * LN2_HI) - k * LN2_LO;
     // 1/n! for n = 12 down to 1, Horner from the highest power.
     const C: [f64; 12] = [
         1.0 / 479_001_600.0,
@@ -176,9 +186,19 @@ pub(crate) fn exp_nonpos(x: f64) -> f64 {
         p = p.mul_add(r, c);
     }
     p = p.mul_add(r, 1.0);
-    // k in [-1022, 1]: 2^k is a normal double.
-    let scale = f64::from_bits(((k as i64 + 1023) as u64) << 52);
-    p * scale
+    // k in [-1022, 0]: the low 12 bits of kd's representation are k mod 4096, and k + 1023 in
+    // the exponent field is 2^k, a normal double.
+    let scale = f64::from_bits(kd.to_bits().wrapping_add(1023) << 52);
+    let v = p * scale;
+    if under {
+        if x.is_nan() {
+            x
+        } else {
+            0.0
+        }
+    } else {
+        v
+    }
 }
 
 /// `ln mu(x)` of one MF (may be `-inf` for triangles and trapezoids outside their support).
@@ -457,9 +477,6 @@ impl Anfis {
     /// holds the factors `mu~` (fast path) or the `ln mu` (log domain).
     #[inline]
     pub(crate) fn strengths(&self, x: &[f64], off: &[usize], lm: &mut [f64], wbar: &mut [f64]) {
-        /// Smallest sum of the fast path's products accepted (far above the subnormals, so the
-        /// normalised strengths keep full precision).
-        const MIN_SUM: f64 = 1e-250;
         let mut fast = true;
         for (i, m) in self.mfs.iter().enumerate() {
             let seg = &mut lm[off[i]..off[i] + m.len()];
@@ -498,7 +515,7 @@ impl Anfis {
     }
 
     /// The log-domain form of [`Anfis::strengths`] (see there).
-    fn strengths_log(&self, x: &[f64], off: &[usize], lm: &mut [f64], wbar: &mut [f64]) {
+    pub(crate) fn strengths_log(&self, x: &[f64], off: &[usize], lm: &mut [f64], wbar: &mut [f64]) {
         for (i, m) in self.mfs.iter().enumerate() {
             for (j, p) in m.iter().enumerate() {
                 lm[off[i] + j] = log_mu(self.kind, p, x[i]);

@@ -9,8 +9,9 @@
 //! 1. forward pass: the consequents minimise `E = sum_k (y_k - phi_k^T c)^2`, with
 //!    `phi_k = [wbar_r x_k^T, wbar_r]_r` (first order) or `[wbar_r]_r` (zero order). The normal
 //!    equations `G = sum phi phi^T`, `b = sum phi y` are accumulated over fixed blocks of
-//!    [`BLOCK`] samples (each block's `phi` rows formed in a small buffer and multiplied as one
-//!    matrix product; the N x P regressor is never formed). Blocks are grouped in a fixed
+//!    [`BLOCK`] samples, each distinct entry of `G` one dot product over the block (see
+//!    [`normal_equations`]; the N x P regressor is never formed), every per-sample step a loop
+//!    over the block in the structure-of-arrays layout of [`block`]. Blocks are grouped in a fixed
 //!    partition that depends only on N and P, groups run in parallel and their sums are added in
 //!    group order, so the result is bitwise the same for any thread count. `G` is scaled to unit
 //!    diagonal, `D G D`, and solved by its eigen-decomposition: eigenvalues below
@@ -32,9 +33,10 @@
 //! Training stops after `epochs` epochs, when the training RMSE reaches `goal`, or when the
 //! gradient vanishes (the premises are stationary, further epochs would repeat the last).
 
-use nalgebra::{DMatrix, DMatrixView, DVector, DVectorView};
+use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
 
+use super::block::{self, Scratch};
 use super::{check_data, input_ranges, Anfis, Inputs, MfKind, Order, RuleBase, Stream, MIN_BELL_B, MIN_WIDTH_FRACTION};
 use crate::error::{Error, Result};
 
@@ -52,6 +54,7 @@ const STRENGTH_CACHE: usize = 1 << 22;
 /// Upper bound of the partial sums kept at once (groups x P^2 doubles).
 const GROUP_BUDGET: usize = 1 << 24;
 const MAX_GROUPS: usize = 64;
+const MIN_GROUP_BLOCKS: usize = 4;
 
 /// Options of [`train`].
 #[derive(Debug, Clone)]
@@ -130,16 +133,18 @@ fn layout(m: &Anfis) -> Layout {
     Layout { off, n_mf, np: m.kind.n_params() }
 }
 
-/// Fixed partition of `n` samples into groups of whole blocks.
+/// Fixed partition of `n` samples into groups of whole blocks (at least [`MIN_GROUP_BLOCKS`]
+/// blocks per group when there are enough, so that a group's setup is spread over several).
 fn groups(n: usize, p: usize) -> Vec<(usize, usize)> {
     let blocks = n.div_ceil(BLOCK).max(1);
-    let g = (GROUP_BUDGET / (p * p).max(1)).clamp(1, MAX_GROUPS).min(blocks);
+    let g = (GROUP_BUDGET / (p * p).max(1)).clamp(1, MAX_GROUPS).min(blocks.div_ceil(MIN_GROUP_BLOCKS));
     let per = blocks.div_ceil(g);
     (0..g).map(|i| (i * per * BLOCK, ((i + 1) * per * BLOCK).min(n))).filter(|(a, b)| a < b).collect()
 }
 
-/// The normalised firing strengths of every sample (row-major N x R), or None when the table
-/// would exceed [`STRENGTH_CACHE`]. Rows are independent, so the parallel fill is exact.
+/// The normalised firing strengths of every sample, block after block (block `b` holds samples
+/// `b BLOCK ..` rule-major at `b BLOCK R`, see [`block`]), or None when the table would exceed
+/// [`STRENGTH_CACHE`]. Blocks are independent, so the parallel fill is exact.
 fn firing(m: &Anfis, lay: &Layout, x: &Inputs<'_>) -> Option<Vec<f64>> {
     let nr = m.n_rules();
     let n = x.rows();
@@ -147,71 +152,129 @@ fn firing(m: &Anfis, lay: &Layout, x: &Inputs<'_>) -> Option<Vec<f64>> {
         return None;
     }
     let mut w = vec![0.0; n * nr];
-    w.par_chunks_mut(BLOCK * nr).enumerate().for_each(|(b, chunk)| {
-        let mut lm = vec![0.0; lay.n_mf];
-        for (j, row) in chunk.chunks_exact_mut(nr).enumerate() {
-            m.strengths(x.row(b * BLOCK + j), &lay.off, &mut lm, row);
-        }
-    });
+    w.par_chunks_mut(BLOCK * nr).enumerate().for_each_init(
+        || Scratch::new(m, lay.n_mf),
+        |sc, (b, chunk)| {
+            let nb = chunk.len() / nr;
+            block::transpose(x, b * BLOCK, nb, &mut sc.xs);
+            block::strengths(m, &lay.off, x, b * BLOCK, nb, sc, chunk);
+        },
+    );
     Some(w)
+}
+
+/// The strengths of the block of samples `s..s + nb` (`s` a multiple of [`BLOCK`], inputs in
+/// `sc.xs`): from the table of [`firing`] when kept, else formed into `local`.
+#[allow(clippy::too_many_arguments)]
+fn block_strengths<'t>(
+    m: &Anfis,
+    lay: &Layout,
+    x: &Inputs<'_>,
+    wt: Option<&'t [f64]>,
+    s: usize,
+    nb: usize,
+    sc: &mut Scratch,
+    local: &'t mut [f64],
+) -> &'t [f64] {
+    let nr = m.n_rules();
+    match wt {
+        Some(t) => &t[s * nr..(s + nb) * nr],
+        None => {
+            block::strengths(m, &lay.off, x, s, nb, sc, &mut local[..nb * nr]);
+            &local[..nb * nr]
+        }
+    }
 }
 
 /// Normal equations of the consequents for the current premises (`wt`: the strengths of
 /// [`firing`], when kept).
+///
+/// `phi = wbar (x) xt` (Kronecker product of the strengths and `xt = [x, 1]`; zero order:
+/// `xt = [1]`), so `G[(r,i),(q,j)] = sum_k wbar_r wbar_q xt_i xt_j` depends only on the
+/// unordered pairs {r, q} and {i, j}: per block, the products `wbar_r wbar_q` and `xt_i xt_j`
+/// are formed once and each distinct entry is one dot product over the block's samples,
+/// `R(R+1)/2 (w)(w+1)/2` of them instead of the `(R w)^2` of `Phi^T Phi` (360 instead of 1024
+/// for 8 rules of 3 inputs). `b[(r,i)] = sum_k wbar_r y_k xt_i` likewise.
 fn normal_equations(m: &Anfis, lay: &Layout, x: &Inputs<'_>, y: &[f64], wt: Option<&[f64]>) -> (DMatrix<f64>, DVector<f64>) {
     let nr = m.n_rules();
     let w = m.width();
     let p = nr * w;
-    let parts: Vec<(DMatrix<f64>, DVector<f64>)> = groups(x.rows(), p)
+    // Distinct (i <= j) pairs of xt, and (r <= q) pairs of rules.
+    let pairs_x: Vec<(usize, usize)> = (0..w).flat_map(|i| (i..w).map(move |j| (i, j))).collect();
+    let pairs_r: Vec<(usize, usize)> = (0..nr).flat_map(|r| (r..nr).map(move |q| (r, q))).collect();
+    let (nx, nrq) = (pairs_x.len(), pairs_r.len());
+    let parts: Vec<(Vec<f64>, Vec<f64>)> = groups(x.rows(), p)
         .into_par_iter()
         .map(|(a, b)| {
-            let mut g = DMatrix::<f64>::zeros(p, p);
-            let mut rhs = DVector::<f64>::zeros(p);
-            let mut lm = vec![0.0; lay.n_mf];
-            let mut wbar = vec![0.0; nr];
-            let mut buf = vec![0.0; BLOCK * p];
+            let mut sacc = vec![0.0; nrq * nx];
+            let mut bacc = vec![0.0; p];
+            let mut sc = Scratch::new(m, lay.n_mf);
+            let mut local = vec![0.0; if wt.is_none() { BLOCK * nr } else { 0 }];
+            let mut xt = vec![1.0; w * BLOCK];
+            let mut xx = vec![0.0; nx * BLOCK];
+            let mut ww = vec![0.0; BLOCK];
             let mut s = a;
             while s < b {
                 let e = (s + BLOCK).min(b);
                 let nb = e - s;
-                for k in s..e {
-                    let xk = x.row(k);
-                    let wbar: &[f64] = match wt {
-                        Some(t) => &t[k * nr..(k + 1) * nr],
-                        None => {
-                            m.strengths(xk, &lay.off, &mut lm, &mut wbar);
-                            &wbar
-                        }
-                    };
-                    let row = &mut buf[(k - s) * p..(k - s + 1) * p];
-                    // phi_k = [wbar_r x_k^T, wbar_r]_r (first order) or [wbar_r]_r (zero order).
-                    for (c, &wr) in row.chunks_exact_mut(w).zip(wbar) {
-                        let (head, last) = c.split_at_mut(w - 1);
-                        for (ci, xi) in head.iter_mut().zip(xk) {
-                            *ci = wr * xi;
-                        }
-                        last[0] = wr;
+                block::transpose(x, s, nb, &mut sc.xs);
+                let wb = block_strengths(m, lay, x, wt, s, nb, &mut sc, &mut local);
+                // xt rows (the last row stays 1) and their pairwise products.
+                xt[(w - 1) * nb..w * nb].fill(1.0);
+                xt[..(w - 1) * nb].copy_from_slice(&sc.xs[..(w - 1) * nb]);
+                for (k, &(i, j)) in pairs_x.iter().enumerate() {
+                    let (xi, xj) = (&xt[i * nb..(i + 1) * nb], &xt[j * nb..(j + 1) * nb]);
+                    for ((o, &u), &v) in xx[k * nb..(k + 1) * nb].iter_mut().zip(xi).zip(xj) {
+                        *o = u * v;
                     }
                 }
-                // buf as a column-major p x nb matrix has the phi rows as columns; its
-                // transpose is the same buffer with swapped strides. G += Phi^T Phi and
-                // b += Phi^T y, both as matrix products of the block.
-                let pt = DMatrixView::from_slice(&buf[..nb * p], p, nb);
-                let ph = DMatrixView::from_slice_with_strides(&buf[..nb * p], nb, p, p, 1);
-                g.gemm(1.0, &pt, &ph, 1.0);
-                rhs.gemv(1.0, &pt, &DVectorView::from_slice(&y[s..e], nb), 1.0);
+                let ww = &mut ww[..nb];
+                for (k, &(r, q)) in pairs_r.iter().enumerate() {
+                    let (wr, wq) = (&wb[r * nb..(r + 1) * nb], &wb[q * nb..(q + 1) * nb]);
+                    for ((o, &u), &v) in ww.iter_mut().zip(wr).zip(wq) {
+                        *o = u * v;
+                    }
+                    for (l, acc) in sacc[k * nx..(k + 1) * nx].iter_mut().enumerate() {
+                        *acc += block::dot(ww, &xx[l * nb..(l + 1) * nb]);
+                    }
+                }
+                for r in 0..nr {
+                    let wr = &wb[r * nb..(r + 1) * nb];
+                    for ((o, &u), &v) in ww.iter_mut().zip(wr).zip(&y[s..e]) {
+                        *o = u * v;
+                    }
+                    for i in 0..w {
+                        bacc[r * w + i] += block::dot(ww, &xt[i * nb..(i + 1) * nb]);
+                    }
+                }
                 s = e;
             }
-            (g, rhs)
+            (sacc, bacc)
         })
         .collect();
     let mut it = parts.into_iter();
-    let (mut g, mut rhs) = it.next().unwrap_or_else(|| (DMatrix::zeros(p, p), DVector::zeros(p)));
-    for (gi, ri) in it {
-        g += gi;
-        rhs += ri;
+    let (mut sacc, mut bacc) = it.next().unwrap_or_else(|| (vec![0.0; nrq * nx], vec![0.0; p]));
+    for (si, bi) in it {
+        sacc.iter_mut().zip(si).for_each(|(a, b)| *a += b);
+        bacc.iter_mut().zip(bi).for_each(|(a, b)| *a += b);
     }
-    (g, rhs)
+    // Entry (i, j) of the xt pairs, i <= j.
+    let mut px = vec![0usize; w * w];
+    for (k, &(i, j)) in pairs_x.iter().enumerate() {
+        px[i * w + j] = k;
+        px[j * w + i] = k;
+    }
+    let mut g = DMatrix::<f64>::zeros(p, p);
+    for (k, &(r, q)) in pairs_r.iter().enumerate() {
+        for i in 0..w {
+            for j in 0..w {
+                let v = sacc[k * nx + px[i * w + j]];
+                g[(r * w + i, q * w + j)] = v;
+                g[(q * w + j, r * w + i)] = v;
+            }
+        }
+    }
+    (g, DVector::from_vec(bacc))
 }
 
 /// Minimum-norm solution of the scaled normal equations: `(c, rank, cond)`.
@@ -252,108 +315,103 @@ fn solve(g: &DMatrix<f64>, rhs: &DVector<f64>) -> Result<(DVector<f64>, usize, f
 fn error_and_gradient(m: &Anfis, lay: &Layout, x: &Inputs<'_>, y: &[f64], want_grad: bool, wt: Option<&[f64]>) -> (f64, Vec<f64>) {
     let nr = m.n_rules();
     let ng = lay.n_mf * lay.np;
-    // (c, 1/sigma) of every Gaussian MF, flat in MF order: the gradient's fast path.
+    // (c, 1/sigma) of every Gaussian MF, flat in MF order: the gradient's block path.
     let gauss: Option<Vec<(f64, f64)>> =
         (want_grad && m.kind == MfKind::Gaussian).then(|| m.mfs.iter().flat_map(|mfs| mfs.iter().map(|p| (p[0], 1.0 / p[1]))).collect());
     let parts: Vec<(f64, Vec<f64>)> = groups(x.rows(), 1)
         .into_par_iter()
         .map(|(a, b)| {
+            let mut sc = Scratch::new(m, lay.n_mf);
+            let mut local = vec![0.0; if wt.is_none() { BLOCK * nr } else { 0 }];
+            let mut f = vec![0.0; BLOCK * nr];
+            let mut yh = vec![0.0; BLOCK];
+            let mut err = vec![0.0; BLOCK];
+            let mut gmb = vec![0.0; if gauss.is_some() { BLOCK * lay.n_mf } else { 0 }];
             let mut lm = vec![0.0; lay.n_mf];
             let mut wbar = vec![0.0; nr];
-            let mut f = vec![0.0; nr];
             let mut gm = vec![0.0; lay.n_mf];
             let mut grad = vec![0.0; if want_grad { ng } else { 0 }];
             let mut dl = [0.0; 4];
             let mut sse = 0.0;
-            for k in a..b {
-                let xk = x.row(k);
-                let wbar: &[f64] = match wt {
-                    Some(t) => &t[k * nr..(k + 1) * nr],
-                    None => {
-                        m.strengths(xk, &lay.off, &mut lm, &mut wbar);
-                        &wbar
-                    }
-                };
-                let mut yh = 0.0;
+            let mut s0 = a;
+            while s0 < b {
+                let e0 = (s0 + BLOCK).min(b);
+                let nb = e0 - s0;
+                block::transpose(x, s0, nb, &mut sc.xs);
+                let wb = block_strengths(m, lay, x, wt, s0, nb, &mut sc, &mut local);
+                // yhat = sum_r wbar_r f_r over the rules that fire, e = y - yhat.
+                block::rule_outputs(m, &sc.xs, nb, &mut f);
+                let yh = &mut yh[..nb];
+                yh.fill(0.0);
                 for r in 0..nr {
-                    f[r] = m.rule_output(r, xk);
-                    if wbar[r] > 0.0 {
-                        yh += wbar[r] * f[r];
+                    let (wr, fr) = (&wb[r * nb..(r + 1) * nb], &f[r * nb..(r + 1) * nb]);
+                    for ((h, &wv), &fv) in yh.iter_mut().zip(wr).zip(fr) {
+                        *h += if wv > 0.0 { wv * fv } else { 0.0 };
                     }
                 }
-                let e = y[k] - yh;
-                sse += e * e;
+                let err = &mut err[..nb];
+                for ((ev, &yv), &h) in err.iter_mut().zip(&y[s0..e0]).zip(yh.iter()) {
+                    *ev = yv - h;
+                }
+                // In sample order, as one sum per group.
+                for &ev in err.iter() {
+                    sse += ev * ev;
+                }
                 if !want_grad {
-                    continue;
-                }
-                // d yhat / d ln w_r = wbar_r (f_r - yhat); collected per MF.
-                gm.iter_mut().for_each(|v| *v = 0.0);
-                let mut any = false;
-                for (r, rule) in m.rules.iter().enumerate() {
-                    if wbar[r] > 0.0 {
-                        let q = wbar[r] * (f[r] - yh);
-                        for (i, &mi) in rule.iter().enumerate() {
-                            gm[lay.off[i] + mi] += q;
-                        }
-                        any = true;
-                    }
-                }
-                if !any {
+                    s0 = e0;
                     continue;
                 }
                 if let Some(gp) = &gauss {
-                    // Gaussian premises, ln mu = -d^2 with d = (x - c)/sigma (1/sigma kept per
-                    // MF, no division per sample): d ln mu/dc = 2 d/sigma, d ln mu/dsigma =
-                    // 2 d^2/sigma. `lm` holds d; a sample where every d^2 overflows (no MF
-                    // above zero) moves no premise.
-                    let mut live = false;
-                    for (i, mfs) in m.mfs.iter().enumerate() {
-                        for j in 0..mfs.len() {
-                            let fl = lay.off[i] + j;
-                            let d = (xk[i] - gp[fl].0) * gp[fl].1;
-                            lm[fl] = d;
-                            live |= (d * d).is_finite();
-                        }
-                    }
-                    if !live {
-                        continue;
-                    }
-                    for (fl, (&d, &(_, inv))) in lm.iter().zip(gp.iter()).enumerate() {
-                        if gm[fl] == 0.0 {
-                            continue;
-                        }
-                        let c = -2.0 * e * gm[fl];
-                        let t = 2.0 * d * inv;
-                        grad[2 * fl] += c * t;
-                        grad[2 * fl + 1] += c * t * d;
-                    }
+                    block::gaussian_gradient(m, &lay.off, gp, &mut sc, nb, wb, &f, yh, err, &mut gmb, &mut grad);
+                    s0 = e0;
                     continue;
                 }
-                if wt.is_some() {
-                    // With the strengths from the table, `lm` is not this sample's: only the
-                    // test below needs it (a sample with no MF above zero moves no premise).
+                // Other MF kinds, sample by sample: d yhat / d ln w_r = wbar_r (f_r - yhat),
+                // collected per MF, times d ln mu / dtheta.
+                for s in 0..nb {
+                    let xk = x.row(s0 + s);
+                    for r in 0..nr {
+                        wbar[r] = wb[r * nb + s];
+                    }
+                    let (yk, e) = (yh[s], err[s]);
+                    gm.iter_mut().for_each(|v| *v = 0.0);
+                    let mut any = false;
+                    for (r, rule) in m.rules.iter().enumerate() {
+                        if wbar[r] > 0.0 {
+                            let q = wbar[r] * (f[r * nb + s] - yk);
+                            for (i, &mi) in rule.iter().enumerate() {
+                                gm[lay.off[i] + mi] += q;
+                            }
+                            any = true;
+                        }
+                    }
+                    if !any {
+                        continue;
+                    }
+                    // A sample with no MF above zero moves no premise.
                     for (i, mfs) in m.mfs.iter().enumerate() {
                         for (j, p) in mfs.iter().enumerate() {
                             lm[lay.off[i] + j] = super::log_mu(m.kind, p, xk[i]);
                         }
                     }
-                }
-                if lm.iter().all(|v| *v == f64::NEG_INFINITY) {
-                    continue;
-                }
-                for (i, mfs) in m.mfs.iter().enumerate() {
-                    for (j, p) in mfs.iter().enumerate() {
-                        let fl = lay.off[i] + j;
-                        if gm[fl] == 0.0 {
-                            continue;
-                        }
-                        super::dlog_mu(m.kind, p, xk[i], &mut dl);
-                        let c = -2.0 * e * gm[fl];
-                        for t in 0..lay.np {
-                            grad[fl * lay.np + t] += c * dl[t];
+                    if lm.iter().all(|v| *v == f64::NEG_INFINITY) {
+                        continue;
+                    }
+                    for (i, mfs) in m.mfs.iter().enumerate() {
+                        for (j, p) in mfs.iter().enumerate() {
+                            let fl = lay.off[i] + j;
+                            if gm[fl] == 0.0 {
+                                continue;
+                            }
+                            super::dlog_mu(m.kind, p, xk[i], &mut dl);
+                            let c = -2.0 * e * gm[fl];
+                            for t in 0..lay.np {
+                                grad[fl * lay.np + t] += c * dl[t];
+                            }
                         }
                     }
                 }
+                s0 = e0;
             }
             (sse, grad)
         })
@@ -576,6 +634,137 @@ mod tests {
         }
         assert!(r.rmse_train < 1e-10);
         assert_eq!(r.rank, 12);
+    }
+
+    /// A 3-input Gaussian network with 2, 3 and 2 MFs (12 rules) and random consequents, and
+    /// inputs spread far beyond the MFs (some samples take the log-domain strengths).
+    fn block_case(n: usize) -> (Vec<f64>, Anfis) {
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        let x: Vec<f64> = (0..3 * n).map(|k| rng.random_range(-1.0..1.0) * if k % 97 == 0 { 40.0 } else { 1.5 }).collect();
+        let xi = Inputs::new(&x, 3, "X").unwrap();
+        let rb = grid(&xi, &[2, 3, 2], MfKind::Gaussian, Order::First).unwrap();
+        let mut mfs = rb.mfs.clone();
+        for m in mfs.iter_mut() {
+            for p in m.iter_mut() {
+                p[1] *= 0.05;
+            }
+        }
+        // Every other rule of the grid: far samples whose largest MFs form no rule have rule
+        // products below the fast path's range.
+        let rules: Vec<Vec<usize>> = rb.rules.into_iter().step_by(2).collect();
+        let c: Vec<f64> = (0..rules.len() * 4).map(|_| rng.random_range(-2.0..2.0)).collect();
+        (x, Anfis::new(rb.kind, mfs, rules, Order::First, c).unwrap())
+    }
+
+    #[test]
+    fn block_kernels_give_the_per_sample_values() {
+        let n = 3 * BLOCK + 17;
+        let (x, m) = block_case(n);
+        let xi = Inputs::new(&x, 3, "X").unwrap();
+        let lay = layout(&m);
+        let nr = m.n_rules();
+        let table = firing(&m, &lay, &xi).unwrap();
+        let (mut lm, mut wbar) = (vec![0.0; lay.n_mf], vec![0.0; nr]);
+        let mut slow = 0;
+        for k in 0..n {
+            let (b, s) = (k / BLOCK, k % BLOCK);
+            let nb = BLOCK.min(n - b * BLOCK);
+            m.strengths(xi.row(k), &lay.off, &mut lm, &mut wbar);
+            for r in 0..nr {
+                // Bit for bit: the same operations in the same order.
+                assert_eq!(table[b * BLOCK * nr + r * nb + s].to_bits(), wbar[r].to_bits(), "sample {k} rule {r}");
+            }
+            // The fast path's sum of rule products, each input's MFs shifted by its largest.
+            let lmu: Vec<Vec<f64>> =
+                m.mfs.iter().enumerate().map(|(i, mfs)| mfs.iter().map(|p| -((xi.row(k)[i] - p[0]) / p[1]).powi(2)).collect()).collect();
+            let tops: Vec<f64> = lmu.iter().map(|v| v.iter().fold(f64::NEG_INFINITY, |a, b| a.max(*b))).collect();
+            let sum: f64 =
+                m.rules.iter().map(|rule| rule.iter().enumerate().map(|(i, &mi)| (lmu[i][mi] - tops[i]).exp()).product::<f64>()).sum();
+            slow += usize::from(sum < 1e-250);
+        }
+        assert!(slow >= 3, "{slow} samples took the log-domain path");
+        let mut sc = Scratch::new(&m, lay.n_mf);
+        let mut f = vec![0.0; BLOCK * nr];
+        block::transpose(&xi, BLOCK, BLOCK, &mut sc.xs);
+        block::rule_outputs(&m, &sc.xs, BLOCK, &mut f);
+        for s in 0..BLOCK {
+            for r in 0..nr {
+                assert_eq!(f[r * BLOCK + s].to_bits(), m.rule_output(r, xi.row(BLOCK + s)).to_bits());
+            }
+        }
+    }
+
+    #[test]
+    fn normal_equations_equal_the_regressor_products() {
+        // G = Phi^T Phi and b = Phi^T y from the materialised regressor (rows phi_k =
+        // [wbar_r x_k^T, wbar_r]_r), both with and without the strength table.
+        let n = 2 * BLOCK + 5;
+        let (x, m) = block_case(n);
+        let xi = Inputs::new(&x, 3, "X").unwrap();
+        let y: Vec<f64> = (0..n).map(|k| (x[3 * k] + 0.3 * x[3 * k + 2]).sin()).collect();
+        let lay = layout(&m);
+        let (nr, w) = (m.n_rules(), m.width());
+        let p = nr * w;
+        let mut phi = DMatrix::<f64>::zeros(n, p);
+        let (mut lm, mut wbar) = (vec![0.0; lay.n_mf], vec![0.0; nr]);
+        for k in 0..n {
+            m.strengths(xi.row(k), &lay.off, &mut lm, &mut wbar);
+            for r in 0..nr {
+                for i in 0..3 {
+                    phi[(k, r * w + i)] = wbar[r] * xi.row(k)[i];
+                }
+                phi[(k, r * w + 3)] = wbar[r];
+            }
+        }
+        let g_ref = phi.transpose() * &phi;
+        let b_ref = phi.transpose() * DVector::from_column_slice(&y);
+        let table = firing(&m, &lay, &xi).unwrap();
+        for wt in [Some(table.as_slice()), None] {
+            let (g, b) = normal_equations(&m, &lay, &xi, &y, wt);
+            let scale = g_ref.amax();
+            assert!((&g - &g_ref).amax() <= 1e-13 * scale, "G differs by {:e}", (&g - &g_ref).amax());
+            assert!((&b - &b_ref).amax() <= 1e-13 * b_ref.amax());
+            assert_eq!(g, g.transpose());
+        }
+    }
+
+    #[test]
+    fn block_gradient_matches_finite_differences() {
+        // dE/dtheta of the Gaussian block path against central differences of E.
+        let n = BLOCK + 40;
+        let (x, mut m) = block_case(n);
+        for mf in m.mfs.iter_mut() {
+            for p in mf.iter_mut() {
+                p[1] *= 10.0;
+            }
+        }
+        let xi = Inputs::new(&x, 3, "X").unwrap();
+        let y: Vec<f64> = (0..n).map(|k| (x[3 * k] * x[3 * k + 1]).cos()).collect();
+        let lay = layout(&m);
+        let (_, grad) = error_and_gradient(&m, &lay, &xi, &y, true, None);
+        let table = firing(&m, &lay, &xi).unwrap();
+        let (_, grad_t) = error_and_gradient(&m, &lay, &xi, &y, true, Some(&table));
+        assert_eq!(grad, grad_t);
+        // Central differences are good to ~1e-8 of the largest component here (truncation and
+        // rounding of E); smaller components are compared to that floor.
+        let gmax = grad.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        let mut fl = 0;
+        for i in 0..m.mfs.len() {
+            for j in 0..m.mfs[i].len() {
+                for t in 0..2 {
+                    let h = 1e-6 * m.mfs[i][j][t].abs().max(1e-3);
+                    let e_at = |d: f64| {
+                        let mut q = m.clone();
+                        q.mfs[i][j][t] += d;
+                        error_and_gradient(&q, &lay, &xi, &y, false, None).0
+                    };
+                    let fd = (e_at(h) - e_at(-h)) / (2.0 * h);
+                    let g = grad[2 * fl + t];
+                    assert!((g - fd).abs() <= 1e-5 * fd.abs().max(1e-3 * gmax), "input {i} MF {j} param {t}: {g} vs {fd} (max {gmax})");
+                }
+                fl += 1;
+            }
+        }
     }
 
     #[test]
