@@ -103,6 +103,31 @@ def test_topic_columns_are_a_dict_with_seconds_after_the_timestamp(tmp_path):
     with pytest.raises(qi.logs.MissingTopicError):
         b[3]
     assert b.get("nope") is None and "y" in b and "nope" not in b
+    # The log's columns cannot be replaced or removed; a copy can.
+    for edit in (
+        lambda: b.__setitem__("y", np.zeros(40)),
+        lambda: b.__delitem__("y"),
+        lambda: b.pop("y"),
+        lambda: b.update(y=1),
+        lambda: b.clear(),
+        lambda: b.setdefault("z", 1),
+        lambda: b.popitem(),
+    ):
+        with pytest.raises(qi.errors.InvalidParameterError, match="read-only"):
+            edit()
+    assert list(log["b"]) == ["timestamp", "t", "y"]
+    mine = dict(b)
+    mine["z"] = mine.pop("y")
+    assert list(mine) == ["timestamp", "t", "z"] and list(b) == ["timestamp", "t", "y"]
+    # copy and pickle rebuild the same topic.
+    import copy
+    import pickle
+
+    for c in (copy.copy(b), copy.deepcopy(b), pickle.loads(pickle.dumps(b))):
+        assert type(c) is qi.logs.TopicData and list(c) == list(b) and c.name == "b" and c.n_records == 40
+        assert all(np.array_equal(c[k], b[k]) for k in b) and c.fields == b.fields
+    ca = pickle.loads(pickle.dumps(a))
+    assert np.array_equal(ca.t, a.t) and ca["t"].dtype == np.float32
 
 
 def test_pyulog_reads_our_ulog_identically(tmp_path):

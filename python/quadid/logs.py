@@ -223,6 +223,19 @@ class TopicData(Dict[str, np.ndarray]):
             f"{self.name}[{self.instance}] has no decoded field {key!r}; fields: {', '.join(list(self)[:60])}", missing=key
         )
 
+    def _read_only(self, *args: Any, **kwargs: Any) -> Any:
+        raise InvalidParameterError(
+            f"TopicData {self.name}[{self.instance}] is read-only (the log's decoded columns); copy it with dict(topic) to edit"
+        )
+
+    # The columns are the log's: entering, replacing or removing one is refused (the arrays
+    # themselves are read-only); dict(topic) is an editable copy.
+    __setitem__ = __delitem__ = clear = pop = popitem = setdefault = update = __ior__ = _read_only
+
+    def __reduce__(self) -> Any:
+        # Rebuilt without __setitem__ (copy, pickle).
+        return (_topic_data, (self.name, self.instance, self._field_lists, self.n_records, dict(self), self._t_field))
+
     def __repr__(self) -> str:
         return f"TopicData({self.name!r}, instance={self.instance}, {self.n_records} records, {len(self)} columns)"
 
@@ -235,6 +248,17 @@ class TopicData(Dict[str, np.ndarray]):
         except ImportError:
             raise InvalidParameterError("to_pandas needs pandas, which is not installed (pip install pandas)") from None
         return pd.DataFrame({k: self[k] for k in self})
+
+
+def _topic_data(
+    name: str, instance: int, fields: Tuple[List[str], List[str]], n_records: int, cols: Dict[str, np.ndarray], t_field: bool
+) -> TopicData:
+    """A TopicData with the given columns (the inverse of ``TopicData.__reduce__``)."""
+    td = TopicData.__new__(TopicData)
+    dict.update(td, cols)
+    td.name, td.instance, td.n_records = name, instance, n_records
+    td._field_lists, td._fields, td._t_field = fields, None, t_field
+    return td
 
 
 class FlightLog:
@@ -361,8 +385,8 @@ class FlightLog:
                         arr = np.array(text[f], dtype=str)
                         arr.setflags(write=False)
                         merged[f] = arr
-                td.clear()
-                td.update(merged)
+                dict.clear(td)
+                dict.update(td, merged)
             self._cache[k] = td
         return self._cache[k]
 
