@@ -2,8 +2,8 @@
 //! premise gradient of up to [`BLOCK`] samples at once.
 //!
 //! Owns: the structure-of-arrays layout of a block and the loops over its samples. Leaves to
-//! others: the epoch loop, the normal equations and the sums over blocks ([`super::train`]),
-//! single-sample evaluation ([`super::Anfis::strengths`], [`super::Stream`]).
+//! others: the epoch loop, the normal equations and the sums over blocks ([`mod@super::train`]),
+//! single-sample evaluation (`Anfis::strengths`, [`super::Stream`]).
 //!
 //! A block's inputs are held input-major (`xs[i * nb + s]` is input `i` of sample `s`), its
 //! normalised strengths rule-major (`w[r * nb + s]`), its MF values MF-major. Every step is

@@ -10,7 +10,7 @@
 //!    `phi_k = [wbar_r x_k^T, wbar_r]_r` (first order) or `[wbar_r]_r` (zero order). The normal
 //!    equations `G = sum phi phi^T`, `b = sum phi y` are accumulated over fixed blocks of
 //!    [`BLOCK`] samples, each distinct entry of `G` one dot product over the block (see
-//!    [`normal_equations`]; the N x P regressor is never formed), every per-sample step a loop
+//!    `normal_equations`; the N x P regressor is never formed), every per-sample step a loop
 //!    over the block in the structure-of-arrays layout of [`block`]. Blocks are grouped in a fixed
 //!    partition that depends only on N and P, groups run in parallel and their sums are added in
 //!    group order, so the result is bitwise the same for any thread count. `G` is scaled to unit
