@@ -163,26 +163,34 @@ fn firing(m: &Anfis, lay: &Layout, x: &Inputs<'_>) -> Option<Vec<f64>> {
     Some(w)
 }
 
-/// The strengths of the block of samples `s..s + nb` (`s` a multiple of [`BLOCK`], inputs in
-/// `sc.xs`): from the table of [`firing`] when kept, else formed into `local`.
-#[allow(clippy::too_many_arguments)]
-fn block_strengths<'t>(
+/// Runs `f(s, nb, sc, wbar)` on each block `s..s + nb` of the group `a..b` (`a` a multiple of
+/// [`BLOCK`]), with the block's inputs in `sc.xs` and its strengths `wbar` (rule-major): from
+/// the table of [`firing`] when kept, else formed here.
+fn for_each_block(
     m: &Anfis,
     lay: &Layout,
     x: &Inputs<'_>,
-    wt: Option<&'t [f64]>,
-    s: usize,
-    nb: usize,
-    sc: &mut Scratch,
-    local: &'t mut [f64],
-) -> &'t [f64] {
+    wt: Option<&[f64]>,
+    a: usize,
+    b: usize,
+    mut f: impl FnMut(usize, usize, &mut Scratch, &[f64]),
+) {
     let nr = m.n_rules();
-    match wt {
-        Some(t) => &t[s * nr..(s + nb) * nr],
-        None => {
-            block::strengths(m, &lay.off, x, s, nb, sc, &mut local[..nb * nr]);
-            &local[..nb * nr]
-        }
+    let mut sc = Scratch::new(m, lay.n_mf);
+    let mut local = vec![0.0; if wt.is_none() { BLOCK * nr } else { 0 }];
+    let mut s = a;
+    while s < b {
+        let nb = (s + BLOCK).min(b) - s;
+        block::transpose(x, s, nb, &mut sc.xs);
+        let wb: &[f64] = match wt {
+            Some(t) => &t[s * nr..(s + nb) * nr],
+            None => {
+                block::strengths(m, &lay.off, x, s, nb, &mut sc, &mut local[..nb * nr]);
+                &local[..nb * nr]
+            }
+        };
+        f(s, nb, &mut sc, wb);
+        s += nb;
     }
 }
 
@@ -208,17 +216,11 @@ fn normal_equations(m: &Anfis, lay: &Layout, x: &Inputs<'_>, y: &[f64], wt: Opti
         .map(|(a, b)| {
             let mut sacc = vec![0.0; nrq * nx];
             let mut bacc = vec![0.0; p];
-            let mut sc = Scratch::new(m, lay.n_mf);
-            let mut local = vec![0.0; if wt.is_none() { BLOCK * nr } else { 0 }];
             let mut xt = vec![1.0; w * BLOCK];
             let mut xx = vec![0.0; nx * BLOCK];
             let mut ww = vec![0.0; BLOCK];
-            let mut s = a;
-            while s < b {
-                let e = (s + BLOCK).min(b);
-                let nb = e - s;
-                block::transpose(x, s, nb, &mut sc.xs);
-                let wb = block_strengths(m, lay, x, wt, s, nb, &mut sc, &mut local);
+            for_each_block(m, lay, x, wt, a, b, |s, nb, sc, wb| {
+                let e = s + nb;
                 // xt rows (the last row stays 1) and their pairwise products.
                 xt[(w - 1) * nb..w * nb].fill(1.0);
                 xt[..(w - 1) * nb].copy_from_slice(&sc.xs[..(w - 1) * nb]);
@@ -247,8 +249,7 @@ fn normal_equations(m: &Anfis, lay: &Layout, x: &Inputs<'_>, y: &[f64], wt: Opti
                         bacc[r * w + i] += block::dot(ww, &xt[i * nb..(i + 1) * nb]);
                     }
                 }
-                s = e;
-            }
+            });
             (sacc, bacc)
         })
         .collect();
@@ -321,8 +322,6 @@ fn error_and_gradient(m: &Anfis, lay: &Layout, x: &Inputs<'_>, y: &[f64], want_g
     let parts: Vec<(f64, Vec<f64>)> = groups(x.rows(), 1)
         .into_par_iter()
         .map(|(a, b)| {
-            let mut sc = Scratch::new(m, lay.n_mf);
-            let mut local = vec![0.0; if wt.is_none() { BLOCK * nr } else { 0 }];
             let mut f = vec![0.0; BLOCK * nr];
             let mut yh = vec![0.0; BLOCK];
             let mut err = vec![0.0; BLOCK];
@@ -333,12 +332,8 @@ fn error_and_gradient(m: &Anfis, lay: &Layout, x: &Inputs<'_>, y: &[f64], want_g
             let mut grad = vec![0.0; if want_grad { ng } else { 0 }];
             let mut dl = [0.0; 4];
             let mut sse = 0.0;
-            let mut s0 = a;
-            while s0 < b {
-                let e0 = (s0 + BLOCK).min(b);
-                let nb = e0 - s0;
-                block::transpose(x, s0, nb, &mut sc.xs);
-                let wb = block_strengths(m, lay, x, wt, s0, nb, &mut sc, &mut local);
+            for_each_block(m, lay, x, wt, a, b, |s0, nb, sc, wb| {
+                let e0 = s0 + nb;
                 // yhat = sum_r wbar_r f_r over the rules that fire, e = y - yhat.
                 block::rule_outputs(m, &sc.xs, nb, &mut f);
                 let yh = &mut yh[..nb];
@@ -358,13 +353,11 @@ fn error_and_gradient(m: &Anfis, lay: &Layout, x: &Inputs<'_>, y: &[f64], want_g
                     sse += ev * ev;
                 }
                 if !want_grad {
-                    s0 = e0;
-                    continue;
+                    return;
                 }
                 if let Some(gp) = &gauss {
-                    block::gaussian_gradient(m, &lay.off, gp, &mut sc, nb, wb, &f, yh, err, &mut gmb, &mut grad);
-                    s0 = e0;
-                    continue;
+                    block::gaussian_gradient(m, &lay.off, gp, sc, nb, wb, &f, yh, err, &mut gmb, &mut grad);
+                    return;
                 }
                 // Other MF kinds, sample by sample: d yhat / d ln w_r = wbar_r (f_r - yhat),
                 // collected per MF, times d ln mu / dtheta.
@@ -411,8 +404,7 @@ fn error_and_gradient(m: &Anfis, lay: &Layout, x: &Inputs<'_>, y: &[f64], want_g
                         }
                     }
                 }
-                s0 = e0;
-            }
+            });
             (sse, grad)
         })
         .collect();
