@@ -332,3 +332,92 @@ def test_cli_summary_and_csv(tmp_path, capsys):
     help_text = capsys.readouterr().out
     for opt in ("--topic", "--instance", "--csv", "--json"):
         assert opt in help_text
+
+
+def _open_fds():
+    import os
+
+    return len(os.listdir("/proc/self/fd")) if os.path.isdir("/proc/self/fd") else None
+
+
+@pytest.mark.parametrize("map_from", [0, 1 << 40])
+def test_mapped_and_read_files_decode_identically(tmp_path, monkeypatch, map_from):
+    """A file at or above MAP_FROM_BYTES is decoded in place over a memory map, a smaller one from
+    one read; both give what the bytes decode to, and the map is closed afterwards."""
+    path, t, u, y = _flight(tmp_path, n=3000)
+    raw = path.read_bytes()
+    ref = qi.logs.read_bytes(raw)
+    monkeypatch.setattr(logs, "MAP_FROM_BYTES", map_from)
+    seen = []
+    real = logs._log_bytes
+
+    def spy(p):
+        cm = real(p)
+        data = cm.__enter__()
+        seen.append(isinstance(data, np.ndarray))
+        return _Wrapped(cm, data)
+
+    monkeypatch.setattr(logs, "_log_bytes", spy)
+    fds = _open_fds()
+    log = qi.logs.open(path)
+    assert seen == [map_from == 0]
+    assert _open_fds() == fds
+    av = log["vehicle_angular_velocity"]
+    assert np.array_equal(av["timestamp"], t)
+    for i in range(3):
+        assert np.array_equal(av[f"xyz[{i}]"], y[:, i])
+        assert np.array_equal(log["vehicle_torque_setpoint"][f"xyz[{i}]"], u[:, i])
+    assert log.parameters == ref.parameters and log.topic_info() == ref.topic_info()
+    assert qi.logs.log_count(path) == 1
+    # A cut file read through a map reports the same damage as its bytes.
+    cut = tmp_path / "cut.ulg"
+    cut.write_bytes(raw[:-18])
+    assert qi.logs.open(cut).damage == qi.logs.read_bytes(raw[:-18]).damage != []
+
+
+class _Wrapped:
+    def __init__(self, cm, data):
+        self.cm, self.data = cm, data
+
+    def __enter__(self):
+        return self.data
+
+    def __exit__(self, *exc):
+        return self.cm.__exit__(*exc)
+
+
+def test_mapping_an_empty_or_non_log_file_refuses_cleanly(tmp_path, monkeypatch):
+    monkeypatch.setattr(logs, "MAP_FROM_BYTES", 0)
+    empty = tmp_path / "empty.ulg"
+    empty.write_bytes(b"")
+    with pytest.raises(qi.LogFormatError, match="found"):
+        qi.logs.open(empty)
+    junk = tmp_path / "junk.ulg"
+    junk.write_bytes(b"PK\x03\x04" + bytes(5000))
+    with pytest.raises(qi.LogFormatError, match="50 4b 03 04"):
+        qi.logs.open(junk)
+    with pytest.raises(qi.LogFormatError):
+        qi.logs.log_count(junk)
+    with pytest.raises(qi.InvalidParameterError, match="regular file"):
+        qi.logs.open(tmp_path)
+
+
+def test_core_takes_bytes_or_a_contiguous_uint8_array(tmp_path):
+    """The private decode entry: bytes, a read-only or a writable uint8 array give one decode;
+    other objects, dtypes, shapes and strides are refused with a typed error."""
+    from quadid import _core
+
+    path, t, u, y = _flight(tmp_path, n=200)
+    raw = path.read_bytes()
+    ref = _core.logs_read_log(raw, 0)
+    ro = np.frombuffer(raw, dtype=np.uint8)
+    rw = ro.copy()
+    for data in (ro, rw):
+        d = _core.logs_read_log(data, 0)
+        assert d["topics"][0]["n_records"] == ref["topics"][0]["n_records"] == 200
+        assert d["parameters"] == ref["parameters"]
+    assert _core.logs_log_count(rw) == 1
+    doubled = np.repeat(ro, 2)
+    for bad in ("text", bytearray(raw), ro.astype(np.int16), ro.reshape(1, -1), doubled[::2], None):
+        with pytest.raises(qi.InvalidParameterError, match="uint8"):
+            _core.logs_read_log(bad, 0)

@@ -71,11 +71,7 @@ __all__ = [
     "logs_detect",
     "logs_fill_columns",
     "logs_log_count",
-    "logs_log_count_bytes",
-    "logs_read",
-    "logs_read_bytes",
     "logs_read_log",
-    "logs_read_log_bytes",
     "logs_write_dataflash",
     "logs_write_ulog",
     "prbs",
@@ -422,22 +418,15 @@ def step_response(
 ) -> dict[str, Any]: ...
 
 # logs.rs
-def logs_read(
-    path: str, topics: Sequence[str] | None = None, fields: dict[str, Sequence[str]] | None = None
-) -> dict[str, Any]: ...
-def logs_read_bytes(
-    data: bytes, topics: Sequence[str] | None = None, fields: dict[str, Sequence[str]] | None = None
-) -> dict[str, Any]: ...
 def logs_detect(data: bytes) -> str | None: ...
 def logs_fill_columns(td: dict[str, Any], names: list[str], runs: list[Any]) -> None: ...
 def logs_read_log(
-    path: str, index: int, topics: Sequence[str] | None = None, fields: dict[str, Sequence[str]] | None = None
+    data: bytes | NDArray[np.uint8],
+    index: int,
+    topics: Sequence[str] | None = None,
+    fields: dict[str, Sequence[str]] | None = None,
 ) -> dict[str, Any]: ...
-def logs_read_log_bytes(
-    data: bytes, index: int, topics: Sequence[str] | None = None, fields: dict[str, Sequence[str]] | None = None
-) -> dict[str, Any]: ...
-def logs_log_count(path: str) -> int: ...
-def logs_log_count_bytes(data: bytes) -> int: ...
+def logs_log_count(data: bytes | NDArray[np.uint8]) -> int: ...
 def logs_write_ulog(
     path: str,
     start_timestamp: int,

@@ -38,11 +38,13 @@ from __future__ import annotations
 
 import argparse
 import builtins
+import contextlib
 import math
+import mmap
 import os
 import sys
 from pathlib import Path
-from typing import Any, Callable, Dict, List, Mapping, NamedTuple, Optional, Sequence, Tuple, Union
+from typing import Any, Callable, Dict, Iterator, List, Mapping, NamedTuple, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
@@ -478,28 +480,67 @@ def open(path: Any, topics: Any = None, fields: Any = None, index: int = 0) -> F
     p = _path(path)
     topics, fields = _selection(topics, fields)
     index = _log_index(index)
+    with _log_bytes(p) as data:
+        _refuse(_core.logs_detect(bytes(data[:4096])))
+        return FlightLog(_core.logs_read_log(data, index, topics, fields), path=p)
+
+
+#: Files from this size [bytes] on are memory-mapped rather than read: below it, one read
+#: costs less than setting up and tearing down a map (measured: 0.07 ms vs 0.15 ms for a
+#: 427 KB log, 0.7 ms vs 0.4 ms for a 4 MB one), and the copy is small.
+MAP_FROM_BYTES = 1 << 20
+
+
+@contextlib.contextmanager
+def _log_bytes(p: str) -> Iterator[Any]:
+    """The bytes of the log file ``p``: for a file of ``MAP_FROM_BYTES`` or more, a read-only
+    uint8 array over a memory map of the file, which the readers decode in place (the file is
+    never copied, its pages come from the page cache as they are read); a smaller file, or one
+    that cannot be mapped, is read into ``bytes``. While mapped, the file must not be truncated
+    by another process (reading a page that no longer exists stops the process, as for any
+    memory-mapped reader); a file that grows is harmless, the bytes present when it was opened
+    are read."""
     if not os.path.exists(p):
         raise InvalidParameterError(f"path: {p!r} does not exist")
     if not os.path.isfile(p):
         raise InvalidParameterError(f"path: {p!r} is not a regular file")
+    m: Optional[mmap.mmap] = None
+    data: Any = b""
     try:
         with builtins.open(p, "rb") as f:
-            head = f.read(4096)
+            if os.fstat(f.fileno()).st_size >= MAP_FROM_BYTES:
+                try:
+                    m = mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
+                except (ValueError, OSError):
+                    m = None
+            if m is None:
+                data = f.read()
     except OSError as exc:
         raise InvalidParameterError(f"path: cannot read {p!r} ({exc.strerror or exc})") from None
-    _refuse(_core.logs_detect(head))
-    return FlightLog(_core.logs_read_log(p, index, topics, fields), path=p)
+    if m is None:
+        yield data
+        return
+    arr = np.frombuffer(m, dtype=np.uint8)
+    try:
+        yield arr
+    finally:
+        del arr
+        try:
+            m.close()
+        except BufferError:  # a view still alive (in a traceback): the map closes with it
+            pass
 
 
 def read_bytes(data: Any, topics: Any = None, fields: Any = None, index: int = 0) -> FlightLog:
     """Like :func:`open`, for a log held in memory (``bytes``, ``bytearray`` or ``memoryview``)."""
     if not isinstance(data, (bytes, bytearray, memoryview)):
         raise InvalidParameterError(f"data: expected bytes, got {type(data).__name__}")
-    b = bytes(data)
+    # A bytearray or memoryview is copied: its owner could change it while it is decoded.
+    b = data if isinstance(data, bytes) else bytes(data)
     topics, fields = _selection(topics, fields)
     index = _log_index(index)
     _refuse(_core.logs_detect(b[:4096]))
-    return FlightLog(_core.logs_read_log_bytes(b, index, topics, fields))
+    return FlightLog(_core.logs_read_log(b, index, topics, fields))
 
 
 def detect(path: Any) -> Optional[str]:
@@ -883,9 +924,8 @@ def log_count(path: Any) -> int:
     """Number of logs in the file at ``path``: a Betaflight blackbox file holds one per arming
     (read log k with ``open(path, index=k)``); the other formats hold one."""
     p = _path(path)
-    if not os.path.isfile(p):
-        raise InvalidParameterError(f"path: {p!r} is not an existing regular file")
-    return int(_core.logs_log_count(p))
+    with _log_bytes(p) as data:
+        return int(_core.logs_log_count(data))
 
 
 def _truthy(v: Any) -> bool:

@@ -1,18 +1,19 @@
-//! Bindings of `quadcore::logs`: read a log file (or bytes) into plain dicts of numpy columns,
-//! write a ULog from typed columns. The file is read once, detached, and decoded in place; each
-//! decoded column moves into its numpy array without a copy.
+//! Bindings of `quadcore::logs`: decode the bytes of a log (a read-only memory map of the file
+//! made by the Python layer, or `bytes`) into plain dicts of numpy columns, write a ULog from
+//! typed columns. The bytes are decoded in place, detached; each decoded column moves into its
+//! numpy array without a copy.
 
 use std::collections::HashMap;
 use std::io::Write;
 
-use numpy::{IntoPyArray, PyArrayMethods, PyUntypedArrayMethods};
+use numpy::{IntoPyArray, PyArrayMethods, PyReadonlyArray1, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict, PyList, PyTuple};
 use quadcore::logs::ulog_writer::{UlogSpec, WField, WTopic};
 use quadcore::logs::{self, Column, Dropout, Log, LoggedMessage, ScalarType, Selection, Value};
 use quadcore::Error;
 
-use crate::errors::{guarded, to_pyerr};
+use crate::errors::{guarded, guarded_attached, to_pyerr};
 
 /// Largest log file read (bytes): 8 GiB, far above any flight log, below what would exhaust memory.
 const MAX_LOG_BYTES: u64 = 8 << 30;
@@ -277,52 +278,35 @@ fn selection(topics: Option<Vec<String>>, fields: Option<HashMap<String, Vec<Str
     Selection { topics, fields: fields.unwrap_or_default() }
 }
 
-fn read_file(path: &str) -> quadcore::Result<Vec<u8>> {
-    let io = |e: std::io::Error| Error::invalid("path", path, &format!("a readable log file ({e})"));
-    let meta = std::fs::metadata(path).map_err(io)?;
-    if !meta.is_file() {
-        return Err(Error::invalid("path", path, "a regular file"));
+/// Runs `f` on the bytes of a log handed over by Python: `bytes`, or a 1-D contiguous uint8
+/// array (the Python layer passes a read-only memory map of the file, so the file is never
+/// copied). Immutable bytes and read-only arrays are decoded with the GIL released; a writable
+/// array keeps the GIL, so that no Python thread can change it while Rust reads it.
+fn with_log_bytes<T: Send>(py: Python<'_>, data: &Bound<'_, PyAny>, f: impl FnOnce(&[u8]) -> quadcore::Result<T> + Send) -> PyResult<T> {
+    let limit = |n: usize| -> PyResult<()> {
+        if n as u64 > MAX_LOG_BYTES {
+            let e = Error::ResourceLimit { what: "log data".into(), requested: n, limit: MAX_LOG_BYTES as usize };
+            return Err(to_pyerr(py, &e));
+        }
+        Ok(())
+    };
+    if let Ok(b) = data.cast::<PyBytes>() {
+        let bytes = b.as_bytes();
+        limit(bytes.len())?;
+        return guarded(py, || f(bytes));
     }
-    if meta.len() > MAX_LOG_BYTES {
-        return Err(Error::ResourceLimit {
-            what: format!("log file {path}"),
-            requested: meta.len() as usize,
-            limit: MAX_LOG_BYTES as usize,
-        });
+    let refuse = || {
+        let found = data.get_type().name().map(|n| n.to_string()).unwrap_or_else(|_| "?".into());
+        to_pyerr(py, &Error::invalid("data", found, "bytes or a 1-D contiguous uint8 array"))
+    };
+    let arr = data.extract::<PyReadonlyArray1<'_, u8>>().map_err(|_| refuse())?;
+    let bytes = arr.as_slice().map_err(|_| refuse())?;
+    limit(bytes.len())?;
+    if data.getattr("flags")?.getattr("writeable")?.extract::<bool>()? {
+        guarded_attached(py, || f(bytes))
+    } else {
+        guarded(py, || f(bytes))
     }
-    std::fs::read(path).map_err(io)
-}
-
-/// Reads and decodes the log at `path` (format recognised from its content).
-#[pyfunction]
-#[pyo3(signature = (path, topics=None, fields=None))]
-fn logs_read<'py>(
-    py: Python<'py>,
-    path: &str,
-    topics: Option<Vec<String>>,
-    fields: Option<HashMap<String, Vec<String>>>,
-) -> PyResult<Bound<'py, PyDict>> {
-    let sel = selection(topics, fields);
-    let p = path.to_string();
-    let log = guarded(py, move || {
-        let bytes = read_file(&p)?;
-        logs::read(&bytes, &sel)
-    })?;
-    to_dict(py, log)
-}
-
-/// Decodes a log held in `data`.
-#[pyfunction]
-#[pyo3(signature = (data, topics=None, fields=None))]
-fn logs_read_bytes<'py>(
-    py: Python<'py>,
-    data: &[u8],
-    topics: Option<Vec<String>>,
-    fields: Option<HashMap<String, Vec<String>>>,
-) -> PyResult<Bound<'py, PyDict>> {
-    let sel = selection(topics, fields);
-    let log = guarded(py, || logs::read(data, &sel))?;
-    to_dict(py, log)
 }
 
 /// The format key recognised from the first bytes of a file, or None.
@@ -484,67 +468,33 @@ fn check_index(index: usize) -> quadcore::Result<()> {
     Ok(())
 }
 
-/// Reads and decodes log `index` (0-based) of the file at `path`.
-#[pyfunction]
-#[pyo3(signature = (path, index, topics=None, fields=None))]
-fn logs_read_log<'py>(
-    py: Python<'py>,
-    path: &str,
-    index: usize,
-    topics: Option<Vec<String>>,
-    fields: Option<HashMap<String, Vec<String>>>,
-) -> PyResult<Bound<'py, PyDict>> {
-    let sel = selection(topics, fields);
-    let p = path.to_string();
-    let log = guarded(py, move || {
-        check_index(index)?;
-        let bytes = read_file(&p)?;
-        logs::read_log(&bytes, &sel, index)
-    })?;
-    to_dict(py, log)
-}
-
-/// Decodes log `index` (0-based) of a file held in `data`.
+/// Decodes log `index` (0-based) of the log bytes `data` (see [`with_log_bytes`]).
 #[pyfunction]
 #[pyo3(signature = (data, index, topics=None, fields=None))]
-fn logs_read_log_bytes<'py>(
+fn logs_read_log<'py>(
     py: Python<'py>,
-    data: &[u8],
+    data: &Bound<'py, PyAny>,
     index: usize,
     topics: Option<Vec<String>>,
     fields: Option<HashMap<String, Vec<String>>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let sel = selection(topics, fields);
-    let log = guarded(py, || {
+    let log = with_log_bytes(py, data, |b| {
         check_index(index)?;
-        logs::read_log(data, &sel, index)
+        logs::read_log(b, &sel, index)
     })?;
     to_dict(py, log)
 }
 
-/// Number of logs in the file at `path` (1 for formats with one log per file).
+/// Number of logs in the log bytes `data` (1 for formats with one log per file).
 #[pyfunction]
-fn logs_log_count(py: Python<'_>, path: &str) -> PyResult<usize> {
-    let p = path.to_string();
-    guarded(py, move || {
-        let bytes = read_file(&p)?;
-        logs::log_count(&bytes)
-    })
-}
-
-/// Number of logs in a file held in `data`.
-#[pyfunction]
-fn logs_log_count_bytes(py: Python<'_>, data: &[u8]) -> PyResult<usize> {
-    guarded(py, || logs::log_count(data))
+fn logs_log_count(py: Python<'_>, data: &Bound<'_, PyAny>) -> PyResult<usize> {
+    with_log_bytes(py, data, logs::log_count)
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(logs_read_log, m)?)?;
-    m.add_function(wrap_pyfunction!(logs_read_log_bytes, m)?)?;
     m.add_function(wrap_pyfunction!(logs_log_count, m)?)?;
-    m.add_function(wrap_pyfunction!(logs_log_count_bytes, m)?)?;
-    m.add_function(wrap_pyfunction!(logs_read, m)?)?;
-    m.add_function(wrap_pyfunction!(logs_read_bytes, m)?)?;
     m.add_function(wrap_pyfunction!(logs_detect, m)?)?;
     m.add_function(wrap_pyfunction!(logs_fill_columns, m)?)?;
     m.add_function(wrap_pyfunction!(logs_write_ulog, m)?)?;
