@@ -99,16 +99,16 @@ def test_fuzz_matrix_over_qi_logs(flight, tmp_path):
     ]
     # FlightLog() is built by open(); its valid call needs the core's dict, so it is exercised there.
     entries = [e for e in entries if e.name != "FlightLog()"]
-    try:
-        import pandas  # noqa: F401
-
-        entries.append(Entry("FlightLog.to_pandas", log.to_pandas, ("vehicle_angular_velocity",), {"instance": 0}))
-        entries.append(Entry("TopicData.to_pandas", td.to_pandas))
-    except ImportError:
-        # Without pandas both refuse with a typed error that says what to install.
-        for fn in (lambda: log.to_pandas("vehicle_angular_velocity"), td.to_pandas):
-            with pytest.raises(qi.InvalidParameterError, match="pandas"):
-                fn()
+    for module, method in (("pandas", "to_pandas"), ("pyarrow", "to_arrow")):
+        try:
+            __import__(module)
+            entries.append(Entry(f"FlightLog.{method}", getattr(log, method), ("vehicle_angular_velocity",), {"instance": 0}))
+            entries.append(Entry(f"TopicData.{method}", getattr(td, method)))
+        except ImportError:
+            # Without the package both refuse with a typed error that says what to install.
+            for fn in (lambda: getattr(log, method)("vehicle_angular_velocity"), getattr(td, method)):
+                with pytest.raises(qi.InvalidParameterError, match=module):
+                    fn()
     n = assert_clean(entries, str(tmp_path), min_cases=200)
     print(f"qi.logs hostile matrix: {n} cases, 0 failures")
 

@@ -421,3 +421,47 @@ def test_core_takes_bytes_or_a_contiguous_uint8_array(tmp_path):
     for bad in ("text", bytearray(raw), ro.astype(np.int16), ro.reshape(1, -1), doubled[::2], None):
         with pytest.raises(qi.InvalidParameterError, match="uint8"):
             _core.logs_read_log(bad, 0)
+
+
+def test_topic_tables_for_arrow_and_pandas(tmp_path):
+    """to_arrow hands the numeric columns over without a copy and names the topic in the schema;
+    to_pandas gives the same columns; text fields become string columns."""
+    pa = pytest.importorskip("pyarrow")
+    pd = pytest.importorskip("pandas")
+    path, t, u, y = _flight(tmp_path, n=300)
+    log = qi.logs.open(path)
+    td = log["vehicle_angular_velocity"]
+    tab = log.to_arrow("vehicle_angular_velocity")
+    assert tab.column_names == list(td) == ["timestamp", "t", "xyz[0]", "xyz[1]", "xyz[2]"]
+    assert tab.schema.field("timestamp").type == pa.uint64() and tab.schema.field("xyz[1]").type == pa.float32()
+    assert tab.schema.field("t").type == pa.float64()
+    assert tab.schema.metadata == {b"topic": b"vehicle_angular_velocity", b"instance": b"0"}
+    assert tab.num_rows == 300
+    col = tab.column("xyz[1]").chunk(0)
+    assert np.array_equal(col.to_numpy(), y[:, 1])
+    # The Arrow data buffer is the log's array itself.
+    assert col.buffers()[1].address == td["xyz[1]"].ctypes.data
+    assert np.array_equal(tab.column("timestamp").to_numpy(), t)
+    df = log.to_pandas("vehicle_angular_velocity", instance=0)
+    assert list(df.columns) == list(td) and len(df) == 300
+    assert np.array_equal(df["xyz[2]"].to_numpy(), y[:, 2]) and df["timestamp"].dtype == np.uint64
+    # DataFlash text fields (MSG) as Arrow strings.
+    bin_path = tmp_path / "t.bin"
+    qi.logs.write_dataflash(
+        bin_path, {"ATT": {"Roll": np.arange(4.0)}}, np.arange(4) * 1000, texts=[(500, "ArduCopter V4.5.0"), (1500, "EKF3 IMU0 is using GPS")]
+    )
+    msg = qi.logs.open(bin_path).to_arrow("MSG")
+    assert msg.schema.field("Message").type == pa.string()
+    assert msg.column("Message").to_pylist() == ["ArduCopter V4.5.0", "EKF3 IMU0 is using GPS"]
+
+
+@pytest.mark.parametrize("module, method, extra", [("pyarrow", "to_arrow", "arrow"), ("pandas", "to_pandas", "pandas")])
+def test_tables_without_the_optional_package_say_what_to_install(tmp_path, monkeypatch, module, method, extra):
+    import sys
+
+    path, *_ = _flight(tmp_path, n=50)
+    log = qi.logs.open(path)
+    monkeypatch.setitem(sys.modules, module, None)  # import of it raises ImportError
+    for fn in (getattr(log, method), getattr(log["vehicle_angular_velocity"], method)):
+        with pytest.raises(qi.InvalidParameterError, match=rf"needs {module}, which is not installed \(pip install quadid\[{extra}\]\)"):
+            fn("vehicle_angular_velocity") if fn.__self__ is log else fn()

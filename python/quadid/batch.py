@@ -1162,7 +1162,7 @@ class Catalog:
         return str(p)
 
     def to_parquet(self, path: Any, spec: Any = None) -> str:
-        """Writes the results table as Parquet (needs pyarrow: ``pip install quadid[parquet]``)."""
+        """Writes the results table as Parquet (needs pyarrow: ``pip install quadid[arrow]``)."""
         from .io import check_target
 
         p = check_target(path, "path")
@@ -1170,7 +1170,7 @@ class Catalog:
             import pyarrow as pa
             import pyarrow.parquet as pq
         except ImportError:
-            raise InvalidParameterError("to_parquet needs pyarrow (pip install pyarrow)") from None
+            raise InvalidParameterError("to_parquet needs pyarrow, which is not installed (pip install quadid[arrow])") from None
         rows = self.rows(spec)
         table = pa.table({c: [json.dumps(r[c]) if c in _JSON_FIELDS else r[c] for r in rows] for c in RESULT_COLUMNS})
         tmp = f"{p}.tmp{os.getpid()}"

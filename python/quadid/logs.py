@@ -242,14 +242,30 @@ class TopicData(Dict[str, np.ndarray]):
         return f"TopicData({self.name!r}, instance={self.instance}, {self.n_records} records, {len(self)} columns)"
 
     def to_pandas(self) -> Any:
-        """The columns as a ``pandas.DataFrame`` (pandas is optional)."""
-        import importlib
-
-        try:
-            pd = importlib.import_module("pandas")
-        except ImportError:
-            raise InvalidParameterError("to_pandas needs pandas, which is not installed (pip install pandas)") from None
+        """The columns as a ``pandas.DataFrame`` (pandas is optional: ``pip install quadid[pandas]``)."""
+        pd = _optional("pandas", "to_pandas", "pandas")
         return pd.DataFrame({k: self[k] for k in self})
+
+    def to_arrow(self) -> Any:
+        """The columns as a ``pyarrow.Table`` (pyarrow is optional: ``pip install quadid[arrow]``).
+
+        Numeric columns are handed over without a copy (the table's buffers are the log's
+        read-only arrays); text fields become string columns. The schema metadata names the
+        topic (``topic``) and its instance (``instance``).
+        """
+        pa = _optional("pyarrow", "to_arrow", "arrow")
+        cols = {k: pa.array(v) for k, v in self.items()}
+        return pa.table(cols, metadata={"topic": self.name, "instance": str(self.instance)})
+
+
+def _optional(module: str, what: str, extra: str) -> Any:
+    """Imports an optional package, or refuses with a typed error saying what to install."""
+    import importlib
+
+    try:
+        return importlib.import_module(module)
+    except ImportError:
+        raise InvalidParameterError(f"{what} needs {module}, which is not installed (pip install quadid[{extra}])") from None
 
 
 def _topic_data(
@@ -395,6 +411,10 @@ class FlightLog:
     def to_pandas(self, name: str, instance: int = 0) -> Any:
         """Topic ``name`` (instance ``instance``) as a ``pandas.DataFrame``."""
         return self[name, instance].to_pandas()
+
+    def to_arrow(self, name: str, instance: int = 0) -> Any:
+        """Topic ``name`` (instance ``instance``) as a ``pyarrow.Table`` (see :meth:`TopicData.to_arrow`)."""
+        return self[name, instance].to_arrow()
 
     def summary(self) -> Dict[str, Any]:
         """Format, duration, topics with their rates, completeness and damage, as plain data."""
