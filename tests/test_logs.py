@@ -427,7 +427,7 @@ def test_topic_tables_for_arrow_and_pandas(tmp_path):
     """to_arrow hands the numeric columns over without a copy and names the topic in the schema;
     to_pandas gives the same columns; text fields become string columns."""
     pa = pytest.importorskip("pyarrow")
-    pd = pytest.importorskip("pandas")
+    pytest.importorskip("pandas")
     path, t, u, y = _flight(tmp_path, n=300)
     log = qi.logs.open(path)
     td = log["vehicle_angular_velocity"]
@@ -448,7 +448,10 @@ def test_topic_tables_for_arrow_and_pandas(tmp_path):
     # DataFlash text fields (MSG) as Arrow strings.
     bin_path = tmp_path / "t.bin"
     qi.logs.write_dataflash(
-        bin_path, {"ATT": {"Roll": np.arange(4.0)}}, np.arange(4) * 1000, texts=[(500, "ArduCopter V4.5.0"), (1500, "EKF3 IMU0 is using GPS")]
+        bin_path,
+        {"ATT": {"Roll": np.arange(4.0)}},
+        np.arange(4) * 1000,
+        texts=[(500, "ArduCopter V4.5.0"), (1500, "EKF3 IMU0 is using GPS")],
     )
     msg = qi.logs.open(bin_path).to_arrow("MSG")
     assert msg.schema.field("Message").type == pa.string()
@@ -463,5 +466,7 @@ def test_tables_without_the_optional_package_say_what_to_install(tmp_path, monke
     log = qi.logs.open(path)
     monkeypatch.setitem(sys.modules, module, None)  # import of it raises ImportError
     for fn in (getattr(log, method), getattr(log["vehicle_angular_velocity"], method)):
-        with pytest.raises(qi.InvalidParameterError, match=rf"needs {module}, which is not installed \(pip install quadid\[{extra}\]\)"):
+        with pytest.raises(
+            qi.InvalidParameterError, match=rf"needs {module}, which is not installed \(pip install quadid\[{extra}\]\)"
+        ):
             fn("vehicle_angular_velocity") if fn.__self__ is log else fn()
