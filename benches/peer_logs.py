@@ -15,7 +15,9 @@ medians of repeated runs, reported as ratios (pyulog time / quadid time).
   (``message_name_filter_list``), and quadid's 3-topic time as a fraction of its all-topic time,
   beside the share of the data bytes those topics hold; two selections (one with the 250 Hz IMU
   topic, one without), and the floor: no topic selected (the file read, every message header
-  walked, definitions and parameters decoded), the cost any selection pays.
+  walked, definitions and parameters decoded), the cost any selection pays. quadid's
+  selections, floor and all-topic read are timed in turn in one loop, so that the fractions
+  compare times taken in the same phase of the machine.
 - The disk-read limit of this machine: plain Python ``f.read()`` of the same files, warm (page
   cache) and cold (after ``posix_fadvise(DONTNEED)`` asked the kernel to drop the file's cached
   pages; best effort, the kernel may keep some), in MB/s, beside the reader's MB/s.
@@ -73,16 +75,22 @@ def median_time(fn, repeats, clock=time.perf_counter):
     return float(np.median(ts))
 
 
-def paired_times(fa, fb, repeats, clock=time.process_time):
-    """Medians of ``fa`` and ``fb`` timed alternately (a, b, a, b, ...), so that a slow phase
-    of the machine falls on both sides alike."""
-    ta, tb = [], []
+def interleaved_times(fns, repeats, clock=time.process_time):
+    """Medians of the functions ``fns`` timed in turn (a, b, c, a, b, c, ...), so that a slow
+    phase of the machine falls on every one alike."""
+    ts = [[] for _ in fns]
     for _ in range(repeats):
-        for fn, ts in ((fa, ta), (fb, tb)):
+        for fn, t in zip(fns, ts):
             t0 = clock()
             fn()
-            ts.append(clock() - t0)
-    return float(np.median(ta)), float(np.median(tb))
+            t.append(clock() - t0)
+    return [float(np.median(t)) for t in ts]
+
+
+def paired_times(fa, fb, repeats, clock=time.process_time):
+    """Medians of ``fa`` and ``fb`` timed alternately (see ``interleaved_times``)."""
+    ta, tb = interleaved_times((fa, fb), repeats, clock)
+    return ta, tb
 
 
 def read_all(path, topics=None):
@@ -185,25 +193,29 @@ def main() -> None:
             }
         )
     big = max(files, key=os.path.getsize)
-    allq = next(r["quadid_s"] for r in rows if r["file"] == os.path.basename(big))
     allp = next(r["pyulog_s"] for r in rows if r["file"] == os.path.basename(big))
+    # quadid's fractions: every selection, no topic and all topics timed in turn, in one loop
+    # (each takes milliseconds, so many repeats); pyulog's selections paired with quadid's.
+    t3s_q = interleaved_times(
+        [lambda: read_all(big)] + [lambda sel=sel: read_all(big, topics=sel) for sel in (THREE, THREE_SMALL, [])], 10 * rep
+    )
+    all_q, floor = t3s_q[0], t3s_q[3]
     selections = []
-    for sel in (THREE, THREE_SMALL):
+    for sel, t3q_own in zip((THREE, THREE_SMALL), t3s_q[1:3]):
         t3q, t3p = paired_times(lambda: read_all(big, topics=sel), lambda: ULog(big, message_name_filter_list=sel), rep)
         selections.append(
             {
                 "file": os.path.basename(big),
                 "topics": sel,
-                "quadid_s": t3q,
-                "quadid_all_s": allq,
-                "quadid_fraction_of_all": t3q / allq,
+                "quadid_s": t3q_own,
+                "quadid_all_s": all_q,
+                "quadid_fraction_of_all": t3q_own / all_q,
                 "byte_share": byte_share(big, sel),
                 "pyulog_s": t3p,
                 "pyulog_all_s": allp,
                 "ratio": t3p / t3q,
             }
         )
-    floor = median_time(lambda: read_all(big, topics=[]), rep, time.process_time)
     warm, cold = disk_read(files, rep)
     out = {
         "disk_read_MB_s": {"warm": warm, "cold": cold},
@@ -216,7 +228,7 @@ def main() -> None:
             "quadid_MB_s": tot_b / tot_q / 1e6,
         },
         "selections": selections,
-        "no_topic": {"file": os.path.basename(big), "quadid_s": floor, "quadid_fraction_of_all": floor / allq},
+        "no_topic": {"file": os.path.basename(big), "quadid_s": floor, "quadid_fraction_of_all": floor / all_q},
     }
     if a.only is None:
         out["blackbox"] = blackbox_section(rep)
