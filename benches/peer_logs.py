@@ -18,6 +18,10 @@ medians of repeated runs, reported as ratios (pyulog time / quadid time).
   walked, definitions and parameters decoded), the cost any selection pays. quadid's
   selections, floor and all-topic read are timed in turn in one loop, so that the fractions
   compare times taken in the same phase of the machine.
+- A large log: every topic of the largest shared ULog written 10 times one after the other by
+  ``qi.logs.write_ulog`` (40 MB), every topic against pyulog, and quadid's selections and floor
+  as fractions of its all-topic read (timed in turn): the per-file costs (formats,
+  parameters, Python objects per topic) that weigh on a 4 MB log shrink beside the data.
 - The disk-read limit of this machine: plain Python ``f.read()`` of the same files, warm (page
   cache) and cold (after ``posix_fadvise(DONTNEED)`` asked the kernel to drop the file's cached
   pages; best effort, the kernel may keep some), in MB/s, beside the reader's MB/s.
@@ -124,6 +128,61 @@ def byte_share(path, topics):
     return sel / tot if tot else 0.0
 
 
+def large_log(src, out, repeat):
+    """A large ULog with known content: every topic instance of ``src`` written ``repeat`` times
+    one after the other (timestamps shifted by the span of ``src`` each time) by
+    ``qi.logs.write_ulog``, with its parameters; field names flattened to ULog identifiers
+    (``xyz[0]`` -> ``xyz_0``). Returns the path."""
+    import re
+
+    log = ql.open(src)
+    t0, t1 = log.start_timestamp, log.last_timestamp
+    span = int(t1 - t0) + 1000
+    topics, stamps = {}, {}
+    for r in log.topic_info():
+        td = log[r["name"], r["instance"]]
+        if td.n_records == 0:
+            continue
+        key = (r["name"], r["instance"])
+        cols = {}
+        for k in td:
+            if k in ("timestamp", "t") or td[k].dtype.kind not in "biuf":
+                continue
+            cols[re.sub(r"[^A-Za-z0-9_]", "_", k)[:60]] = np.tile(td[k], repeat)
+        if not cols:
+            continue
+        ts = td["timestamp"].astype(np.uint64)
+        topics[key] = cols
+        stamps[key] = np.concatenate([ts + np.uint64(i * span) for i in range(repeat)])
+    params = {k: v for k, v in log.parameters.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
+    ql.write_ulog(out, topics, stamps, parameters=params, start_timestamp=int(t0), sync_every=0)
+    return out
+
+
+def large_section(src, rep):
+    """Every topic of a large log (``large_log`` of the largest shared ULog, 10 times) against
+    pyulog, and quadid's selections as fractions of its all-topic read (timed in turn)."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as d:
+        path = large_log(src, os.path.join(d, "large.ulg"), 10)
+        same(path)
+        tq, tp = paired_times(lambda: read_all(path), lambda: ULog(path), max(3, rep // 2))
+        sels = {"3 topics with sensor_combined": THREE, "3 topics without it": THREE_SMALL, "no topic": []}
+        ts = interleaved_times([lambda: read_all(path)] + [lambda s=s: read_all(path, topics=s) for s in sels.values()], 2 * rep)
+        fr = {f"{k} ({100 * byte_share(path, v):.0f} % of the bytes)": t / ts[0] for (k, v), t in zip(sels.items(), ts[1:])}
+        return {
+            "source": os.path.basename(src),
+            "repeat": 10,
+            "bytes": os.path.getsize(path),
+            "quadid_s": tq,
+            "pyulog_s": tp,
+            "ratio": tp / tq,
+            "quadid_all_s": ts[0],
+            "fractions": fr,
+        }
+
+
 def disk_read(files, repeats):
     """Plain-Python read throughput of ``files`` in MB/s: (warm, cold)."""
     total = sum(os.path.getsize(f) for f in files)
@@ -216,8 +275,10 @@ def main() -> None:
                 "ratio": t3p / t3q,
             }
         )
+    large = large_section(big, rep)
     warm, cold = disk_read(files, rep)
     out = {
+        "large": large,
         "disk_read_MB_s": {"warm": warm, "cold": cold},
         "files": rows,
         "all_files": {
@@ -259,6 +320,12 @@ def main() -> None:
     print(
         f"no topic of {z['file']} (file read, headers walked, definitions and parameters decoded): "
         f"quadid {z['quadid_s'] * 1e3:.2f} ms ({100 * z['quadid_fraction_of_all']:.0f} % of all topics)"
+    )
+    g = out["large"]
+    print(
+        f"large log ({g['bytes'] / 1e6:.0f} MB: every topic of {g['source']} written {g['repeat']} times by write_ulog): "
+        f"every topic quadid {g['quadid_s'] * 1e3:.1f} ms, pyulog {g['pyulog_s'] * 1e3:.0f} ms, ratio {g['ratio']:.1f}; "
+        + "; ".join(f"{k} {100 * v:.0f} % of all topics" for k, v in g["fractions"].items())
     )
     if "blackbox" in out:
         print_blackbox(out["blackbox"])
