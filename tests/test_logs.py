@@ -470,3 +470,21 @@ def test_tables_without_the_optional_package_say_what_to_install(tmp_path, monke
             qi.InvalidParameterError, match=rf"needs {module}, which is not installed \(pip install quadid\[{extra}\]\)"
         ):
             fn("vehicle_angular_velocity") if fn.__self__ is log else fn()
+
+
+@pytest.mark.parametrize("n, shared", [(300, True), (3000, False)])
+def test_columns_are_read_only_whether_merged_or_not(tmp_path, n, shared):
+    """Consecutive same-typed columns of at most 4 KiB are rows of one array; longer ones are
+    arrays of their own (handed over without a copy). Either way every column is read-only and
+    cannot be made writeable again, and the values are the written ones."""
+    path, t, u, y = _flight(tmp_path, n=n)
+    av = qi.logs.open(path)["vehicle_angular_velocity"]
+    cols = [av[f"xyz[{i}]"] for i in range(3)]
+    bases = {id(c.base) for c in cols}
+    assert (len(bases) == 1) is shared
+    for i, c in enumerate(cols):
+        assert np.array_equal(c, y[:, i]) and c.dtype == np.float32 and not c.flags.writeable
+        with pytest.raises(ValueError):
+            c.setflags(write=True)
+        with pytest.raises(ValueError):
+            c[0] = 1.0
