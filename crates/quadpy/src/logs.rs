@@ -29,6 +29,11 @@ fn value<'py>(py: Python<'py>, v: &Value) -> PyResult<Bound<'py, PyAny>> {
     })
 }
 
+/// Largest column (bytes) merged into a run. Merging saves a numpy array per column (about a
+/// microsecond), copying a long column costs more than that: with this bound, reading every
+/// topic of the shared ULogs took 3.5 %-7.6 % less time than merging every column.
+const RUN_COLUMN_MAX_BYTES: usize = 4096;
+
 /// Appends the columns of one topic as runs: consecutive columns of the same type and length
 /// (all of a topic's columns have one length, its record count), each of at most
 /// [`RUN_COLUMN_MAX_BYTES`], are copied into one `(k, n)` array, so that the k columns become
@@ -36,22 +41,6 @@ fn value<'py>(py: Python<'py>, v: &Value) -> PyResult<Bound<'py, PyAny>> {
 /// without a copy. Python takes each column as a row view of its run: one numpy allocation per
 /// run instead of one per field (a PX4 topic such as `actuator_outputs` has 40 fields of one
 /// type in a row).
-/// Largest column (bytes) merged into a run. Merging saves a numpy array per column (about a
-/// microsecond), copying a long column costs more than that: with this bound, reading every
-/// topic of the shared ULogs took 3.5 %-7.6 % less time than merging every column.
-const RUN_COLUMN_MAX_BYTES: usize = 4096;
-
-/// Bytes of a column's values.
-fn column_bytes(c: &Column) -> usize {
-    let width = match c {
-        Column::I8(_) | Column::U8(_) => 1,
-        Column::I16(_) | Column::U16(_) => 2,
-        Column::I32(_) | Column::U32(_) | Column::F32(_) => 4,
-        Column::I64(_) | Column::U64(_) | Column::F64(_) => 8,
-    };
-    width * c.len()
-}
-
 fn push_runs<'py>(
     py: Python<'py>,
     cols: Vec<(String, Column)>,
@@ -61,7 +50,9 @@ fn push_runs<'py>(
 ) -> PyResult<()> {
     // Run boundaries first, so that each run's buffer is allocated once at its final size.
     let same = |a: &Column, b: &Column| {
-        std::mem::discriminant(a) == std::mem::discriminant(b) && a.len() == b.len() && column_bytes(a) <= RUN_COLUMN_MAX_BYTES
+        std::mem::discriminant(a) == std::mem::discriminant(b)
+            && a.len() == b.len()
+            && a.len() * a.scalar_type().size() <= RUN_COLUMN_MAX_BYTES
     };
     let mut bounds = Vec::new();
     let mut i = 0;

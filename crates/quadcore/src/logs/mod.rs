@@ -200,6 +200,23 @@ impl Column {
         }
     }
 
+    /// The scalar type of the values (a one-byte column is `I8` or `U8`; bool and char
+    /// fields are stored as `I8`).
+    pub fn scalar_type(&self) -> ScalarType {
+        match self {
+            Column::I8(_) => ScalarType::I8,
+            Column::U8(_) => ScalarType::U8,
+            Column::I16(_) => ScalarType::I16,
+            Column::U16(_) => ScalarType::U16,
+            Column::I32(_) => ScalarType::I32,
+            Column::U32(_) => ScalarType::U32,
+            Column::I64(_) => ScalarType::I64,
+            Column::U64(_) => ScalarType::U64,
+            Column::F32(_) => ScalarType::F32,
+            Column::F64(_) => ScalarType::F64,
+        }
+    }
+
     /// Whether the column holds no value.
     pub fn is_empty(&self) -> bool {
         self.len() == 0

@@ -28,18 +28,7 @@ pub struct WField {
 impl WField {
     /// A field whose ULog type follows the column type.
     pub fn new(name: &str, len: usize, data: Column) -> Self {
-        let ty = match &data {
-            Column::I8(_) => ScalarType::I8,
-            Column::U8(_) => ScalarType::U8,
-            Column::I16(_) => ScalarType::I16,
-            Column::U16(_) => ScalarType::U16,
-            Column::I32(_) => ScalarType::I32,
-            Column::U32(_) => ScalarType::U32,
-            Column::I64(_) => ScalarType::I64,
-            Column::U64(_) => ScalarType::U64,
-            Column::F32(_) => ScalarType::F32,
-            Column::F64(_) => ScalarType::F64,
-        };
+        let ty = data.scalar_type();
         WField { name: name.to_string(), len, data, ty }
     }
 
