@@ -407,8 +407,9 @@ struct TopicState {
     full_size: usize,
     ts_offset: usize,
     selected: bool,
-    /// Payload offsets (after the 2-byte id) of the records, for a selected topic.
-    records: Vec<usize>,
+    /// The records of a selected topic (`min_size` bytes each, after the 2-byte id), copied
+    /// one after the other while the walk has them in cache.
+    rows: Vec<u8>,
     count: usize,
 }
 
@@ -530,7 +531,7 @@ impl<'a> Reader<'a> {
     }
 
     /// Handles one well-framed message; an Err is a content error (the message is skipped).
-    fn message(&mut self, t: u8, at: usize, p: &[u8]) -> std::result::Result<(), String> {
+    fn message(&mut self, t: u8, p: &[u8]) -> std::result::Result<(), String> {
         match t {
             b'D' => {
                 let id = u16_at(p, 0) as usize;
@@ -550,7 +551,7 @@ impl<'a> Reader<'a> {
                 }
                 ts.count += 1;
                 if ts.selected {
-                    ts.records.push(at + 2);
+                    ts.rows.extend_from_slice(&p[2..2 + ts.min_size]);
                 }
                 if let Some(o) = ts.layout.ts_offset {
                     let v = u64_at(p, 2 + o);
@@ -579,7 +580,7 @@ impl<'a> Reader<'a> {
                             full_size,
                             ts_offset,
                             selected,
-                            records: Vec::new(),
+                            rows: Vec::new(),
                             count: 0,
                         });
                         self.by_key.insert(key, self.topics.len() - 1);
@@ -703,7 +704,7 @@ impl<'a> Reader<'a> {
                 return pos;
             }
             let p = &self.b[pos + 3..pos + 3 + size];
-            if let Err(reason) = self.message(t, pos + 3, p) {
+            if let Err(reason) = self.message(t, p) {
                 self.skip(pos, pos + 3 + size, format!("'{}' message skipped: {reason}", t as char), true);
             }
             pos += 3 + size;
@@ -712,14 +713,13 @@ impl<'a> Reader<'a> {
     }
 
     fn decode_topics(&mut self) -> Result<()> {
-        let (b, sel) = (self.b, self.sel);
+        let sel = self.sel;
         // The topics are consumed: with the format cache dropped, a layout used by a single
         // topic instance moves its field list into the output instead of being copied.
         self.formats = Formats::new();
         let mut topics: Vec<TopicState> = std::mem::take(&mut self.topics).into_iter().filter(|t| t.count > 0).collect();
         topics.sort_by(|x, y| (&x.name, x.instance).cmp(&(&y.name, y.instance)));
         let mut out = Vec::with_capacity(topics.len());
-        let mut rows: Vec<u8> = Vec::new();
         for ts in topics {
             let want: Option<&Vec<String>> = sel.fields.get(&ts.name);
             if let Some(w) = want {
@@ -743,17 +743,12 @@ impl<'a> Reader<'a> {
                     .iter()
                     .filter(|f| want.is_none_or(|w| f.name == "timestamp" || w.iter().any(|x| x == &f.name)))
                     .collect();
-                let mut cols: Vec<Column> = wanted.iter().map(|f| empty_column(f.ty, ts.records.len())).collect();
-                // The records of a block packed one after the other (one pass over the file in
-                // record order) into a buffer that stays in cache, and each column gathered
-                // from it: every column is allocated once at its final length.
-                for chunk in ts.records.chunks(BLOCK_RECORDS) {
-                    rows.clear();
-                    for &r in chunk {
-                        rows.extend_from_slice(&b[r..r + stride]);
-                    }
+                let mut cols: Vec<Column> = wanted.iter().map(|f| empty_column(f.ty, ts.rows.len() / stride)).collect();
+                // Each column gathered block by block from the packed records: a block stays
+                // in the first cache levels while every column takes its values from it.
+                for block in ts.rows.chunks(BLOCK_RECORDS * stride) {
                     for (c, f) in cols.iter_mut().zip(&wanted) {
-                        gather_into(c, &rows, stride, f.offset);
+                        gather_into(c, block, stride, f.offset);
                     }
                 }
                 columns = wanted.iter().map(|f| f.name.clone()).zip(cols).collect();
@@ -767,40 +762,46 @@ impl<'a> Reader<'a> {
 }
 
 /// Walks the well-formed data messages from `pos` on: each is counted for its topic, its
-/// record offset noted when the topic is selected, and the newest timestamp kept in
+/// record copied to the topic's packed rows when the topic is selected (the message has just
+/// been brought into cache to read its header, so the copy is cheap here and the columns are
+/// later gathered from contiguous memory), and the newest timestamp kept in
 /// `last_timestamp`. Returns the position of the first message that is not a data message of a
 /// known subscription with a record of its layout's size (`pos` itself when the first is not).
 /// A separate function so that the loop state lives in registers: a log is tens of thousands
 /// of these messages, and this loop is most of the time of reading one.
 #[inline(never)]
 fn walk_data(b: &[u8], mut pos: usize, end: usize, subs: &[u32], topics: &mut [TopicState], last_timestamp: &mut u64) -> usize {
+    // Slices checked once per message (header, then record), so that the loop carries no
+    // other bounds checks.
+    let b = &b[..end.min(b.len())];
     let mut last = *last_timestamp;
-    while pos + 5 <= end && b[pos + 2] == b'D' {
-        let size = u16_at(b, pos) as usize;
-        if size < 2 || pos + 3 + size > end {
+    while let Some(&[s0, s1, t, i0, i1]) = b.get(pos..pos + 5) {
+        if t != b'D' {
             break;
         }
-        let ti = subs.get(u16_at(b, pos + 3) as usize).copied().unwrap_or(NONE);
+        let next = pos + 3 + u16::from_le_bytes([s0, s1]) as usize;
+        // None as well for a size below 2 (the range is then reversed).
+        let Some(rec) = b.get(pos + 5..next) else { break };
+        let ti = subs.get(u16::from_le_bytes([i0, i1]) as usize).copied().unwrap_or(NONE);
         let Some(ts) = topics.get_mut(ti as usize) else { break };
-        let n = size - 2;
-        if n < ts.min_size || n > ts.full_size {
+        if rec.len() < ts.min_size || rec.len() > ts.full_size {
             break;
         }
         ts.count += 1;
         if ts.selected {
-            ts.records.push(pos + 5);
+            ts.rows.extend_from_slice(&rec[..ts.min_size]);
         }
-        if ts.ts_offset != NONE_OFFSET {
-            last = last.max(u64_at(b, pos + 5 + ts.ts_offset));
+        if let Some(v) = rec.get(ts.ts_offset..).and_then(|r| r.first_chunk::<8>()) {
+            last = last.max(u64::from_le_bytes(*v));
         }
-        pos += 3 + size;
+        pos = next;
     }
     *last_timestamp = last;
     pos
 }
 
-/// Records packed per block when gathering columns (a block of PX4 records, at most a few
-/// hundred bytes each, stays in the first cache levels).
+/// Records per block when gathering columns from a topic's packed records (a block of PX4
+/// records, at most a few hundred bytes each, stays in the first cache levels).
 const BLOCK_RECORDS: usize = 256;
 
 /// An empty column of type `ty` with room for `n` values.
