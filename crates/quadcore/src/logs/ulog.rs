@@ -408,9 +408,29 @@ struct TopicState {
     ts_offset: usize,
     selected: bool,
     /// The records of a selected topic (`min_size` bytes each, after the 2-byte id), copied
-    /// one after the other while the walk has them in cache.
-    rows: Vec<u8>,
+    /// one after the other while the walk has them in cache, in blocks of `BLOCK_RECORDS`
+    /// records: a block is allocated once at its size, so that the records are never moved by
+    /// a growing buffer.
+    rows: Vec<Vec<u8>>,
     count: usize,
+}
+
+impl TopicState {
+    /// Appends a record (`min_size` bytes) to the packed rows.
+    #[inline(always)]
+    fn pack(&mut self, rec: &[u8]) {
+        match self.rows.last_mut() {
+            Some(block) if block.len() < block.capacity() => block.extend_from_slice(rec),
+            _ => self.new_block(rec),
+        }
+    }
+
+    #[inline(never)]
+    fn new_block(&mut self, rec: &[u8]) {
+        let mut block = Vec::with_capacity(BLOCK_RECORDS * self.min_size.max(1));
+        block.extend_from_slice(rec);
+        self.rows.push(block);
+    }
 }
 
 struct Reader<'a> {
@@ -551,7 +571,7 @@ impl<'a> Reader<'a> {
                 }
                 ts.count += 1;
                 if ts.selected {
-                    ts.rows.extend_from_slice(&p[2..2 + ts.min_size]);
+                    ts.pack(&p[2..2 + ts.min_size]);
                 }
                 if let Some(o) = ts.layout.ts_offset {
                     let v = u64_at(p, 2 + o);
@@ -743,10 +763,11 @@ impl<'a> Reader<'a> {
                     .iter()
                     .filter(|f| want.is_none_or(|w| f.name == "timestamp" || w.iter().any(|x| x == &f.name)))
                     .collect();
-                let mut cols: Vec<Column> = wanted.iter().map(|f| empty_column(f.ty, ts.rows.len() / stride)).collect();
+                let n: usize = ts.rows.iter().map(|b| b.len() / stride).sum();
+                let mut cols: Vec<Column> = wanted.iter().map(|f| empty_column(f.ty, n)).collect();
                 // Each column gathered block by block from the packed records: a block stays
                 // in the first cache levels while every column takes its values from it.
-                for block in ts.rows.chunks(BLOCK_RECORDS * stride) {
+                for block in &ts.rows {
                     for (c, f) in cols.iter_mut().zip(&wanted) {
                         gather_into(c, block, stride, f.offset);
                     }
@@ -789,7 +810,7 @@ fn walk_data(b: &[u8], mut pos: usize, end: usize, subs: &[u32], topics: &mut [T
         }
         ts.count += 1;
         if ts.selected {
-            ts.rows.extend_from_slice(&rec[..ts.min_size]);
+            ts.pack(&rec[..ts.min_size]);
         }
         if let Some(v) = rec.get(ts.ts_offset..).and_then(|r| r.first_chunk::<8>()) {
             last = last.max(u64::from_le_bytes(*v));
