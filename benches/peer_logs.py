@@ -4,6 +4,7 @@ medians of repeated runs, reported as ratios (pyulog time / quadid time).
     python benches/peer_logs.py            # all comparisons
     python benches/peer_logs.py --quick    # fewer repeats
     python benches/peer_logs.py --only dataflash   # one reader family (ulog, dataflash or blackbox)
+    python benches/peer_logs.py --only ulog --stat min   # ULog rows: fastest repeat, not median
 
 - Every topic of every shared ULog: ``qi.logs.open(path)`` followed by fetching every topic
   instance and every one of its columns (Rust decode plus the numpy columns handed to Python,
@@ -79,16 +80,22 @@ def median_time(fn, repeats, clock=time.perf_counter):
     return float(np.median(ts))
 
 
+#: The statistic of the repeats reported (``--stat``): the median, or the minimum (the time each
+#: side reaches when the machine is quiet; other load only adds time, and on a shared machine
+#: the medians swing with it).
+STAT = np.median
+
+
 def interleaved_times(fns, repeats, clock=time.process_time):
-    """Medians of the functions ``fns`` timed in turn (a, b, c, a, b, c, ...), so that a slow
-    phase of the machine falls on every one alike."""
+    """``STAT`` of the times of the functions ``fns`` timed in turn (a, b, c, a, b, c, ...), so
+    that a slow phase of the machine falls on every one alike."""
     ts = [[] for _ in fns]
     for _ in range(repeats):
         for fn, t in zip(fns, ts):
             t0 = clock()
             fn()
             t.append(clock() - t0)
-    return [float(np.median(t)) for t in ts]
+    return [float(STAT(t)) for t in ts]
 
 
 def paired_times(fa, fb, repeats, clock=time.process_time):
@@ -214,7 +221,12 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--only", choices=("ulog", "dataflash", "blackbox"), help="compare one reader family only")
+    ap.add_argument(
+        "--stat", choices=("median", "min"), default="median", help="statistic of the repeats in the ULog comparisons"
+    )
     a = ap.parse_args()
+    global STAT
+    STAT = np.min if a.stat == "min" else np.median
     rep = 3 if a.quick else 7
     if a.only == "dataflash":
         rows_df = dataflash_rows(rep)
