@@ -525,7 +525,7 @@ def _map(fd: int) -> mmap.mmap:
 def _log_bytes(p: str) -> Iterator[Any]:
     """The bytes of the log file ``p``: for a file of ``MAP_FROM_BYTES`` or more, a read-only
     uint8 array over a memory map of the file, which the readers decode in place (the file is
-    never copied, its pages come from the page cache as they are read); a smaller file, or one
+    never copied, its pages are mapped from the page cache); a smaller file, or one
     that cannot be mapped, is read into ``bytes``. While mapped, the file must not be truncated
     by another process (reading a page that no longer exists stops the process, as for any
     memory-mapped reader); a file that grows is harmless, the bytes present when it was opened

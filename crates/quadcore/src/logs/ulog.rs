@@ -420,7 +420,7 @@ impl TopicState {
     #[inline(always)]
     fn pack(&mut self, rec: &[u8]) {
         match self.rows.last_mut() {
-            Some(block) if block.len() < block.capacity() => block.extend_from_slice(rec),
+            Some(block) if block.capacity() - block.len() >= rec.len() => block.extend_from_slice(rec),
             _ => self.new_block(rec),
         }
     }
@@ -784,8 +784,9 @@ impl<'a> Reader<'a> {
 
 /// Walks the well-formed data messages from `pos` on: each is counted for its topic, its
 /// record copied to the topic's packed rows when the topic is selected (the message has just
-/// been brought into cache to read its header, so the copy is cheap here and the columns are
-/// later gathered from contiguous memory), and the newest timestamp kept in
+/// been brought into cache to read its header, so the copy is cheap here, and the columns are
+/// later gathered from contiguous blocks rather than from records scattered over the file),
+/// and the newest timestamp kept in
 /// `last_timestamp`. Returns the position of the first message that is not a data message of a
 /// known subscription with a record of its layout's size (`pos` itself when the first is not).
 /// A separate function so that the loop state lives in registers: a log is tens of thousands
@@ -1016,6 +1017,40 @@ mod tests {
         assert_eq!(log.info[0].1, Value::Str("PX4".into()));
         assert_eq!(log.messages[0].text, "Takeoff detected");
         assert_eq!(log.last_timestamp, 1_000_000 + 4000 * 49);
+    }
+
+    #[test]
+    fn records_spanning_many_packing_blocks_read_back_in_order() {
+        // More records than one packing block holds, the last block partly filled, two
+        // instances interleaved record by record.
+        let n = 3 * BLOCK_RECORDS + 17;
+        let t: Vec<u64> = (0..n).map(|i| 1_000 + 1_000 * i as u64).collect();
+        let x = |k: f32| Column::F32((0..n).map(|i| k * i as f32).collect());
+        let id = |k: u32| Column::U32((0..n as u32).map(|i| k * i).collect());
+        let mut s = UlogSpec::new(0);
+        for (inst, k) in [(0u32, 1u32), (1, 3)] {
+            s.topics.push(WTopic {
+                name: "sensor_gyro".into(),
+                instance: inst,
+                timestamps: t.clone(),
+                fields: vec![WField::new("x", 0, x(k as f32)), WField::new("id", 0, id(k))],
+            });
+        }
+        let b = s.to_bytes().unwrap();
+        let mut only_id = Selection { topics: Some(vec!["sensor_gyro".into()]), ..Selection::default() };
+        only_id.fields.insert("sensor_gyro".into(), vec!["id".into()]);
+        for (sel, with_x) in [(Selection::all(), true), (only_id, false)] {
+            let log = read(&b, &sel).unwrap();
+            assert!(log.complete, "{:?}", log.skipped);
+            for (inst, k) in [(0u32, 1u32), (1, 3)] {
+                let g = log.topic("sensor_gyro", inst).unwrap();
+                assert_eq!(g.n_records, n);
+                assert_eq!(g.column("timestamp"), Some(&Column::U64(t.clone())));
+                assert_eq!(g.column("id"), Some(&id(k)));
+                let want_x = with_x.then(|| x(k as f32));
+                assert_eq!(g.column("x"), want_x.as_ref());
+            }
+        }
     }
 
     #[test]
