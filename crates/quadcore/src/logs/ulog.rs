@@ -765,8 +765,8 @@ impl<'a> Reader<'a> {
                     .iter()
                     .filter(|f| want.is_none_or(|w| f.name == "timestamp" || w.iter().any(|x| x == &f.name)))
                     .collect();
-                let n: usize = ts.rows.iter().map(|b| b.len() / stride).sum();
-                let mut cols: Vec<Column> = wanted.iter().map(|f| empty_column(f.ty, n)).collect();
+                // Every record counted for a selected topic was packed: its count is the rows'.
+                let mut cols: Vec<Column> = wanted.iter().map(|f| empty_column(f.ty, ts.count)).collect();
                 // Each column gathered block by block from the packed records: a block stays
                 // in the first cache levels while every column takes its values from it.
                 for block in &ts.rows {
