@@ -23,6 +23,9 @@ medians of repeated runs, reported as ratios (pyulog time / quadid time).
   ``qi.logs.write_ulog`` (40 MB), every topic against pyulog, and quadid's selections and floor
   as fractions of its all-topic read (timed in turn): the per-file costs (formats,
   parameters, Python objects per topic) that weigh on a 4 MB log shrink beside the data.
+  Beside them, in the same loop, the least any selection of a log without an index costs: the
+  file mapped and one byte of each 64-byte line loaded, in order (``one_pass``), as a fraction
+  of the all-topic read.
 - The disk-read limit of this machine: plain Python ``f.read()`` of the same files, warm (page
   cache) and cold (after ``posix_fadvise(DONTNEED)`` asked the kernel to drop the file's cached
   pages; best effort, the kernel may keep some), in MB/s, beside the reader's MB/s.
@@ -135,6 +138,36 @@ def byte_share(path, topics):
     return sel / tot if tot else 0.0
 
 
+def header_line_share(path):
+    """Fraction of the 64-byte lines of ``path`` that hold a byte of a message header (the
+    lines a walk over the headers must load)."""
+    b = open(path, "rb").read()
+    pos, starts = 16, []
+    while pos + 3 <= len(b):
+        starts.append(pos)
+        pos += 3 + int.from_bytes(b[pos : pos + 2], "little")
+    s = np.array(starts, dtype=np.int64)
+    lines = np.unique(np.concatenate([s // 64, (s + 2) // 64]))
+    return len(lines) / -(-len(b) // 64)
+
+
+def one_pass(path):
+    """Maps ``path`` as ``qi.logs.open`` does (read-only, populated in one call) and loads one
+    byte of every 64-byte line, in file order. No reader of a format without an index can do
+    less for any selection: the message headers are spread over most lines (see
+    ``header_line_share``), and each header must be read to find the next. numpy's strided
+    sum issues independent loads, so this runs at the memory system's rate; a walk cannot, the
+    address of each header comes from the one before it."""
+    with open(path, "rb") as f:
+        m = ql._map(f.fileno())
+        try:
+            a = np.frombuffer(m, dtype=np.uint8)
+            a[::64].sum()
+            del a
+        finally:
+            m.close()
+
+
 def large_log(src, out, repeat):
     """A large ULog with known content: every topic instance of ``src`` written ``repeat`` times
     one after the other (timestamps shifted by the span of ``src`` each time) by
@@ -176,8 +209,9 @@ def large_section(src, rep):
         same(path)
         tq, tp = paired_times(lambda: read_all(path), lambda: ULog(path), max(3, rep // 2))
         sels = {"3 topics with sensor_combined": THREE, "3 topics without it": THREE_SMALL, "no topic": []}
-        ts = interleaved_times([lambda: read_all(path)] + [lambda s=s: read_all(path, topics=s) for s in sels.values()], 2 * rep)
-        fr = {f"{k} ({100 * byte_share(path, v):.0f} % of the bytes)": t / ts[0] for (k, v), t in zip(sels.items(), ts[1:])}
+        fns = [lambda: read_all(path)] + [lambda s=s: read_all(path, topics=s) for s in sels.values()]
+        ts = interleaved_times(fns + [lambda: one_pass(path)], 2 * rep)
+        fr = {f"{k} ({100 * byte_share(path, v):.0f} % of the bytes)": t / ts[0] for (k, v), t in zip(sels.items(), ts[1:-1])}
         return {
             "source": os.path.basename(src),
             "repeat": 10,
@@ -187,6 +221,9 @@ def large_section(src, rep):
             "ratio": tp / tq,
             "quadid_all_s": ts[0],
             "fractions": fr,
+            "one_pass_s": ts[-1],
+            "one_pass_fraction_of_all": ts[-1] / ts[0],
+            "header_line_share": header_line_share(path),
         }
 
 
@@ -338,6 +375,11 @@ def main() -> None:
         f"large log ({g['bytes'] / 1e6:.0f} MB: every topic of {g['source']} written {g['repeat']} times by write_ulog): "
         f"every topic quadid {g['quadid_s'] * 1e3:.1f} ms, pyulog {g['pyulog_s'] * 1e3:.0f} ms, ratio {g['ratio']:.1f}; "
         + "; ".join(f"{k} {100 * v:.0f} % of all topics" for k, v in g["fractions"].items())
+    )
+    print(
+        f"  the least any selection of it can cost without an index: mapping the file and loading each 64-byte line once "
+        f"({100 * g['header_line_share']:.0f} % of the lines hold a message header) takes {g['one_pass_s'] * 1e3:.1f} ms, "
+        f"{100 * g['one_pass_fraction_of_all']:.0f} % of quadid's all-topic read"
     )
     if "blackbox" in out:
         print_blackbox(out["blackbox"])
