@@ -283,6 +283,188 @@ def test_rate_loop_splits_at_dropouts_gaps_and_arming(tmp_path):
     assert whole.n_experiments == 2
 
 
+def _ulog_messages(b):
+    """(position, type, payload start, payload size) of every message of ULog bytes ``b``
+    after the 16-byte header, from the message headers (u16 size, u8 type)."""
+    pos, out = 16, []
+    while pos + 3 <= len(b):
+        size = int.from_bytes(b[pos : pos + 2], "little")
+        out.append((pos, b[pos + 2], pos + 3, size))
+        pos += 3 + size
+    return out
+
+
+def _set_record_times(path, topic, times):
+    """Overwrites the timestamps of ``topic``'s records in the ULog at ``path``: record k gets
+    ``times[k]`` where that is not None (the writer puts ``timestamp`` first in a record)."""
+    b = bytearray(path.read_bytes())
+    ids, k = {}, 0
+    for _, kind, body, size in _ulog_messages(b):
+        if kind == ord("A"):
+            ids[int.from_bytes(b[body + 1 : body + 3], "little")] = bytes(b[body + 3 : body + size]).decode()
+        elif kind == ord("D") and ids.get(int.from_bytes(b[body : body + 2], "little")) == topic:
+            if times[k] is not None:
+                b[body + 2 : body + 10] = int(times[k]).to_bytes(8, "little")
+            k += 1
+    path.write_bytes(bytes(b))
+
+
+def test_rate_loop_leaves_out_records_whose_clock_went_back(tmp_path):
+    # Records 1000-1099 of the rate topic carry the times of records 500-599 again (a clock
+    # that went back over logged time): they cannot sit on one time axis with the first ones.
+    path, t, u, y = _flight(tmp_path, n=2000)
+    times = [None] * 2000
+    for k in range(1000, 1100):
+        times[k] = t[k - 500]
+    _set_record_times(path, "vehicle_angular_velocity", times)
+    data = qi.logs.rate_loop(qi.logs.open(path), axis="roll")
+    # Two experiments: records 0-999 and 1100-1999 (the jump from 599's time to 1100's is a gap).
+    assert data.n_experiments == 2
+    e0, e1 = data.experiments()
+    assert np.array_equal(e0.y, y[:1000, 0].astype(float)) and np.array_equal(e0.u[:, 0], u[:1000, 0].astype(float))
+    assert np.array_equal(e1.y, y[1100:, 0].astype(float)) and np.array_equal(e1.u[:, 0], u[1100:, 0].astype(float))
+    assert data.start_timestamps == [int(t[0]), int(t[1100])]
+    assert data.left_out == {"vehicle_angular_velocity.xyz[0]": 100}
+    assert "left out (100 of vehicle_angular_velocity.xyz[0])" in data.method
+    # In time order nothing is left out.
+    (tmp_path / "c").mkdir()
+    clean, *_ = _flight(tmp_path / "c", n=2000)
+    assert qi.logs.rate_loop(qi.logs.open(clean), axis="roll").left_out == {}
+
+
+def test_rate_loop_splits_around_a_record_with_a_wrong_time(tmp_path):
+    # One record stamped far in the past (a damaged record) splits the run around it; it
+    # overlaps no logged time, so nothing is left out, and no record is resampled across it.
+    path, t, u, y = _flight(tmp_path, n=2000)
+    times = [None] * 2000
+    times[700] = 5
+    _set_record_times(path, "vehicle_angular_velocity", times)
+    data = qi.logs.rate_loop(qi.logs.open(path), axis="roll")
+    assert data.n_experiments == 2 and data.left_out == {}
+    e0, e1 = data.experiments()
+    assert np.array_equal(e0.y, y[:700, 0].astype(float))
+    assert np.array_equal(e1.y, y[701:, 0].astype(float)) and np.array_equal(e1.u[:, 0], u[701:, 0].astype(float))
+
+
+def test_rate_loop_record_stamped_a_little_early_costs_that_record(tmp_path):
+    # Record 800 stamped 1 ms before record 799: it lies in time already logged and is left
+    # out; the records after it keep their place (the run is cut around it, not dropped).
+    path, t, u, y = _flight(tmp_path, n=2000)
+    times = [None] * 2000
+    times[800] = int(t[799]) - 1000
+    _set_record_times(path, "vehicle_angular_velocity", times)
+    data = qi.logs.rate_loop(qi.logs.open(path), axis="roll")
+    assert data.left_out == {"vehicle_angular_velocity.xyz[0]": 1}
+    assert data.n_experiments == 2
+    e0, e1 = data.experiments()
+    assert np.array_equal(e0.y, y[:800, 0].astype(float))
+    assert np.array_equal(e1.y, y[801:, 0].astype(float)) and np.array_equal(e1.u[:, 0], u[801:, 0].astype(float))
+
+
+def test_runs_of_records_out_of_time_order_are_cut_to_disjoint_time():
+    rng = np.random.default_rng(5)
+    for _ in range(300):
+        n = int(rng.integers(1, 80))
+        steps = rng.choice([-300, -40, -1, 0, 1, 10, 10, 10, 10, 500], size=n)
+        t = (10_000 + np.cumsum(steps)).astype(np.int64)
+        runs = logs._segments(t, 50)
+        kept, out = logs._disjoint(t, runs)
+        # Every record is kept once or counted as left out.
+        assert out + sum(r[3] - r[2] + 1 for r in kept) == n
+        for a, b in zip(kept, kept[1:]):
+            assert a[1] < b[0]  # sorted by time, disjoint
+        for r in kept:
+            seg = t[r[2] : r[3] + 1]
+            assert seg[0] == r[0] and seg[-1] == r[1] and np.all(np.diff(seg) >= 0)
+            assert any(q[2] <= r[2] and r[3] <= q[3] for q in runs)  # inside one run of records
+        # Records in time order: one run per gap-free stretch, nothing left out.
+        mono = np.sort(t)
+        kept, out = logs._disjoint(mono, logs._segments(mono, 50))
+        assert out == 0 and len(kept) == len(logs._segments(mono, 50))
+
+
+def test_rate_loop_with_thousands_of_gaps(tmp_path):
+    # 1500 bursts of 10 records at 1 kHz, 5 ms apart: 1500 experiments of 10 samples each,
+    # exactly the logged samples (the spans of every channel are intersected in one sweep).
+    k = np.arange(15000)
+    t = (1_000_000 + 1000 * k + 5000 * (k // 10)).astype(np.uint64)
+    v = np.sin(0.01 * k).astype(np.float32)
+    p = qi.logs.write_ulog(
+        tmp_path / "g.ulg",
+        {
+            "vehicle_torque_setpoint": {"xyz": np.column_stack([v, v, v])},
+            "vehicle_angular_velocity": {"xyz": np.column_stack([v, v, v])},
+        },
+        {"vehicle_torque_setpoint": t, "vehicle_angular_velocity": t},
+    )
+    data = qi.logs.rate_loop(qi.logs.open(p), axis="roll", min_duration=0.005)
+    assert data.n_experiments == 1500
+    assert data.start_timestamps == [int(x) for x in t[::10]]
+    exps = data.experiments()
+    assert all(len(e) == 10 for e in exps)
+    assert np.array_equal(np.concatenate([e.y for e in exps]), v.astype(float))
+    assert np.array_equal(np.concatenate([e.u[:, 0] for e in exps]), v.astype(float))
+
+
+def _pairwise(a, b):
+    """Every non-empty overlap of a span of a with a span of b, sorted (the definition)."""
+    return sorted((max(s1, s2), min(e1, e2)) for s1, e1 in a for s2, e2 in b if min(e1, e2) > max(s1, s2))
+
+
+def _random_spans(rng, n, disjoint):
+    if disjoint:
+        # Sorted cut points: consecutive pairs are disjoint spans, some touching, some empty.
+        pts = np.sort(rng.integers(0, 200, 2 * n))
+        spans = [(int(pts[2 * i]), int(pts[2 * i + 1])) for i in range(n)]
+        if n > 1:
+            spans.append((spans[0][1], spans[1][0]))  # touches both neighbours
+        return [spans[i] for i in rng.permutation(len(spans))]
+    return [(int(a), int(a + rng.integers(-5, 40))) for a in rng.integers(0, 200, n)]
+
+
+def test_span_intersection_and_subtraction_against_their_definitions():
+    rng = np.random.default_rng(11)
+    for _ in range(400):
+        a = _random_spans(rng, int(rng.integers(0, 12)), True)
+        b = _random_spans(rng, int(rng.integers(0, 12)), True)
+        # Disjoint spans (touching allowed): exactly the pairwise overlaps.
+        assert logs._intersect(a, b) == _pairwise(a, b)
+        # Subtracting: the removed spans taken out one after the other, as intervals.
+        removed = _random_spans(rng, int(rng.integers(0, 6)), False)
+        ref = [p for p in a if p[1] > p[0]]
+        for s_off, e_off in removed:
+            ref = sorted(q for s, e in ref for q in ((s, min(e, s_off)), (max(s, e_off), e)) if q[1] > q[0])
+        got = logs._subtract(a, removed)
+        # The same time covered, in sorted disjoint spans (overlapping leftovers of reversed
+        # removed spans are merged).
+        cover = lambda spans: {x for s, e in spans for x in range(s, e)}  # noqa: E731
+        assert cover(got) == cover(ref)
+        assert all(got[i][1] <= got[i + 1][0] for i in range(len(got) - 1))
+        # Overlapping input spans are merged first: the result covers the common time once.
+        c = _random_spans(rng, int(rng.integers(0, 12)), False)
+        got = logs._intersect(c, b)
+        assert cover(got) == cover(c) & cover(b)
+        assert all(got[i][1] <= got[i + 1][0] for i in range(len(got) - 1))
+
+
+def test_rate_loop_refuses_a_float_timestamp(tmp_path):
+    # The format of the rate topic redefined with a float64 timestamp (same size, so the
+    # records still read): its times are not microseconds, and must not be cast silently.
+    path, *_ = _flight(tmp_path, n=300)
+    b = path.read_bytes()
+    old = b"vehicle_angular_velocity:uint64_t timestamp;float[3] xyz;"
+    new = b"vehicle_angular_velocity:double timestamp;float[3] xyz;"
+    i = b.index(old)
+    assert b[i - 1 : i] == b"F"
+    path.write_bytes(b[: i - 3] + len(new).to_bytes(2, "little") + b"F" + new + b[i + len(old) :])
+    log = qi.logs.open(path)
+    assert log["vehicle_angular_velocity"]["timestamp"].dtype == np.float64
+    with pytest.raises(qi.LogFormatError, match="vehicle_angular_velocity.timestamp is float64"):
+        qi.logs.rate_loop(log, axis="roll")
+    with pytest.raises(qi.LogFormatError, match="not an integer count of microseconds"):
+        qi.logs.step_response(log, "roll")
+
+
 def test_rate_loop_missing_topics_are_named(tmp_path):
     t = np.arange(10, dtype=np.uint64) * 1000
     p = qi.logs.write_ulog(tmp_path / "g.ulg", {"sensor_combined": {"gyro_rad": np.zeros((10, 3), np.float32)}}, t)

@@ -37,6 +37,7 @@ and VER ``info``. Text logs decode numbers as float64 (int fields keep their int
 from __future__ import annotations
 
 import argparse
+import bisect
 import builtins
 import contextlib
 import math
@@ -791,13 +792,25 @@ PX4_OUTPUTS = (("vehicle_angular_velocity", "xyz[{i}]"), ("sensor_combined", "gy
 PX4_SETPOINT = ("vehicle_rates_setpoint", ("roll", "pitch", "yaw"))
 
 
+def _us(td: TopicData) -> np.ndarray:
+    """The record times of ``td`` in µs as int64. A :class:`LogFormatError` when the log's
+    ``timestamp`` field of the topic is not an integer (a damaged format definition): a float
+    time, NaN included, must not be cast silently."""
+    ts = td.timestamp
+    if ts.dtype.kind not in "ui":
+        raise LogFormatError(
+            f"{td.name}.timestamp is {ts.dtype}, not an integer count of microseconds: the log's definition of {td.name} is damaged"
+        )
+    return ts.astype(np.int64)
+
+
 def _pick(log: FlightLog, options: Sequence[Tuple[str, str]], i: int) -> Optional[Tuple[str, str, np.ndarray, np.ndarray]]:
     for topic, pattern in options:
         if topic in log:
             td = log[topic]
             f = pattern.format(i=i)
             if f in td and td.n_records >= 2:
-                return topic, f, td.timestamp.astype(np.int64), np.asarray(td[f], dtype=np.float64)
+                return topic, f, _us(td), np.asarray(td[f], dtype=np.float64)
     return None
 
 
@@ -806,10 +819,10 @@ def _armed_spans(log: FlightLog) -> Optional[List[Tuple[int, int]]]:
     src = None
     if "actuator_armed" in log and "armed" in log["actuator_armed"]:
         td = log["actuator_armed"]
-        src = (td.timestamp.astype(np.int64), np.asarray(td["armed"]) != 0)
+        src = (_us(td), np.asarray(td["armed"]) != 0)
     elif "vehicle_status" in log and "arming_state" in log["vehicle_status"]:
         td = log["vehicle_status"]
-        src = (td.timestamp.astype(np.int64), np.asarray(td["arming_state"]) == 2)  # ARMING_STATE_ARMED
+        src = (_us(td), np.asarray(td["arming_state"]) == 2)  # ARMING_STATE_ARMED
     if src is None or src[0].size == 0:
         return None
     t, a = src
@@ -826,24 +839,104 @@ def _armed_spans(log: FlightLog) -> Optional[List[Tuple[int, int]]]:
     return spans
 
 
-def _segments(t: np.ndarray, max_gap: int) -> List[Tuple[int, int]]:
-    """[start, end] time spans of t (µs) with no step above max_gap."""
+def _segments(t: np.ndarray, max_gap: int) -> List[Tuple[int, int, int, int]]:
+    """Runs of the record times ``t`` [µs] with no step above ``max_gap`` and none backwards:
+    (first time, last time, first index, last index) each, in record order. A step back in
+    time (a damaged record, a clock reset) ends a run like a gap, so that no run mixes records
+    out of time order."""
     if t.size == 0:
         return []
-    cut = np.nonzero(np.diff(t) > max_gap)[0]
+    d = np.diff(t.astype(np.int64))
+    cut = np.nonzero((d > max_gap) | (d < 0))[0]
     starts = np.concatenate([[0], cut + 1])
     ends = np.concatenate([cut, [t.size - 1]])
-    return [(int(t[s]), int(t[e])) for s, e in zip(starts, ends)]
+    return [(int(t[a]), int(t[b]), int(a), int(b)) for a, b in zip(starts, ends)]
 
 
-def _intersect(a: List[Tuple[int, int]], b: List[Tuple[int, int]]) -> List[Tuple[int, int]]:
+def _disjoint(t: np.ndarray, runs: List[Tuple[int, int, int, int]]) -> Tuple[List[Tuple[int, int, int, int]], int]:
+    """The runs of records ``runs`` (see ``_segments``) of the record times ``t``, taken in
+    record order, without the records whose time lies in time already covered by the records
+    kept before them (a clock that went back over logged time: such records cannot share one
+    time axis with the first ones). A run that meets covered time is cut around it, so that a
+    record stamped a little early costs that record, not the rest of its run. Returns the runs
+    kept, sorted by time and disjoint, and how many records were left out."""
+    kept: List[Tuple[int, int, int, int]] = []
+    starts: List[int] = []
+    ends: List[int] = []
+    left_out = 0
+
+    def keep(run: Tuple[int, int, int, int]) -> None:
+        i = bisect.bisect_left(starts, run[0])
+        kept.insert(i, run)
+        starts.insert(i, run[0])
+        ends.insert(i, run[1])
+
+    for r in runs:
+        # The kept runs that meet [r first time, r last time] (closed): a slice of the sorted list.
+        lo, hi = bisect.bisect_left(ends, r[0]), bisect.bisect_right(starts, r[1])
+        if lo >= hi:
+            keep(r)
+            continue
+        tr = t[r[2] : r[3] + 1].astype(np.int64)
+        ks, ke = np.array(starts[lo:hi], dtype=np.int64), np.array(ends[lo:hi], dtype=np.int64)
+        j = np.searchsorted(ks, tr, side="right") - 1  # the kept run starting at or before each record
+        covered = (j >= 0) & (tr <= ke[np.maximum(j, 0)])
+        left_out += int(np.count_nonzero(covered))
+        free = np.flatnonzero(~covered)
+        if free.size == 0:
+            continue
+        # Free records between the same two kept runs are one piece (the times are in order).
+        cut = np.flatnonzero((np.diff(free) != 1) | (np.diff(j[free]) != 0))
+        for a, b in zip(np.concatenate([[0], cut + 1]), np.concatenate([cut, [free.size - 1]])):
+            p, q = int(free[a]), int(free[b])
+            keep((int(tr[p]), int(tr[q]), r[2] + p, r[2] + q))
+    return kept, left_out
+
+
+def _normalise(spans: Sequence[Tuple[int, int]]) -> List[Tuple[int, int]]:
+    """Spans (start, end) sorted by start, empty or reversed ones dropped and overlapping ones
+    merged; spans that only touch stay apart (a split at an instant, such as a dropout of 0 ms,
+    stays a split)."""
+    out: List[Tuple[int, int]] = []
+    for a, b in sorted(p for p in spans if p[1] > p[0]):
+        if out and a < out[-1][1]:
+            if b > out[-1][1]:
+                out[-1] = (out[-1][0], b)
+        else:
+            out.append((a, b))
+    return out
+
+
+def _intersect(a: Sequence[Tuple[int, int]], b: Sequence[Tuple[int, int]]) -> List[Tuple[int, int]]:
+    """Where both sets of time spans (start, end) hold: the non-empty overlaps of a span of
+    ``a`` with a span of ``b``, in time order. One sweep over both lists (sorted and merged
+    first), so the time is linear in their lengths: a damaged log can have thousands of gaps
+    in each channel."""
+    a, b = _normalise(a), _normalise(b)
     out = []
-    for s1, e1 in a:
-        for s2, e2 in b:
-            s, e = max(s1, s2), min(e1, e2)
-            if e > s:
-                out.append((s, e))
-    return sorted(out)
+    i = j = 0
+    while i < len(a) and j < len(b):
+        lo, hi = max(a[i][0], b[j][0]), min(a[i][1], b[j][1])
+        if hi > lo:
+            out.append((lo, hi))
+        # The span that ends first meets nothing further in the other list.
+        if a[i][1] <= b[j][1]:
+            i += 1
+        else:
+            j += 1
+    return out
+
+
+def _subtract(spans: Sequence[Tuple[int, int]], removed: Sequence[Tuple[int, int]]) -> List[Tuple[int, int]]:
+    """``spans`` without the time of the ``removed`` spans [start, end] (dropouts, disarmed
+    stretches): the spans intersected with what lies between the removed ones, in one sweep."""
+    keep = []
+    prev = -(2**62)
+    for a, b in sorted(removed):
+        keep.append((prev, a))
+        prev = max(prev, b)
+    keep.append((prev, 2**62))
+    return _intersect(spans, keep)
 
 
 class Channel(NamedTuple):
@@ -894,7 +987,7 @@ def _preset_px4(log: FlightLog, i: int, setpoint: bool, armed_only: bool) -> Pre
         if PX4_SETPOINT[0] in log and PX4_SETPOINT[1][i] in log[PX4_SETPOINT[0]]:
             td = log[PX4_SETPOINT[0]]
             f = PX4_SETPOINT[1][i]
-            sp = Channel(PX4_SETPOINT[0], f, td.timestamp.astype(np.int64), sign * np.asarray(td[f], dtype=np.float64))
+            sp = Channel(PX4_SETPOINT[0], f, _us(td), sign * np.asarray(td[f], dtype=np.float64))
         else:
             missing.append(f"setpoint: {PX4_SETPOINT[0]}")
     if missing:
@@ -993,21 +1086,17 @@ def _betaflight_armed(log: FlightLog, main_t: np.ndarray) -> List[Tuple[int, int
     if "events" in log:
         ev = log["events"]
         codes = np.asarray(ev["event"]) if "event" in ev else np.zeros(0)
-        disarm = ev.timestamp.astype(np.int64)[codes == 15]
+        disarm = _us(ev)[codes == 15]
         if disarm.size:
             end = min(end, int(disarm[0]))
     spans = [(start, end)] if end > start else []
     if "slow" in log and "flightModeFlags" in log["slow"] and log["slow"].n_records:
         sl = log["slow"]
-        t = sl.timestamp.astype(np.int64)
+        t = _us(sl)
         on = (np.asarray(sl["flightModeFlags"]).astype(np.int64) & 1) != 0
-        off_spans: List[Tuple[int, int]] = []
-        for k in range(t.size):
-            if not on[k]:
-                nxt = int(t[k + 1]) if k + 1 < t.size else end
-                off_spans.append((int(t[k]), nxt))
-        for s_off, e_off in off_spans:
-            spans = [p for s, e in spans for p in ((s, min(e, s_off)), (max(s, e_off), e)) if p[1] > p[0]]
+        off = np.flatnonzero(~on)
+        nxt = np.append(t[1:], end)
+        spans = _subtract(spans, [(int(t[k]), int(nxt[k])) for k in off])
     return spans
 
 
@@ -1030,7 +1119,7 @@ def _preset_betaflight(log: FlightLog, i: int, setpoint: bool, armed_only: bool)
     if "main" not in log:
         raise _missing_rate_loop(log, ["main frames"])
     m = log["main"]
-    t = m.timestamp.astype(np.int64)
+    t = _us(m)
     missing = []
     deg = math.pi / 180.0
     gname = f"gyroADC[{i}]"
@@ -1132,6 +1221,12 @@ def rate_loop(
     information count as armed throughout). Spans shorter than ``min_duration`` seconds are
     dropped; the rest are merged with :meth:`IdData.merge`, so no regressor crosses a gap. The
     grid of experiment k starts at ``start_timestamps[k]`` µs (exact; ``t_start`` is in seconds).
+
+    Records out of time order (a damaged log): a step back in time splits a channel like a gap,
+    and a record whose time lies in time that the channel's earlier records already cover is
+    left out (it cannot share one time axis with them); ``left_out`` counts those per channel
+    ({"topic.field": records}) and ``method`` says so. A topic whose ``timestamp`` field is not
+    an integer raises :class:`LogFormatError`.
     """
     if not isinstance(log, FlightLog):
         raise InvalidParameterError(f"log: expected a FlightLog (qi.logs.open), got {type(log).__name__}")
@@ -1163,19 +1258,28 @@ def rate_loop(
         ts_us = 1e6 / rate
         if ts_us < 1.0:
             raise InvalidParameterError(f"rate = {rate!r}: above 1 MHz, finer than the microsecond timestamps")
-    spans = None
+    # Each channel in runs of records in time order without gaps; a span of the data is where
+    # every channel has a run (and no dropout, and armed), so each span lies in one run of
+    # each channel and is resampled from that run's records alone.
+    runs: List[List[Tuple[int, int, int, int]]] = []
+    left_out: Dict[str, int] = {}
+    spans: List[Tuple[int, int]] = []
     for k, c in enumerate(chans):
         gap = 5.0 * med[k] if max_gap is None else max_gap * 1e6
-        seg = _segments(c.timestamp, int(min(gap, 2**62)))
-        spans = seg if spans is None else _intersect(spans, seg)
-    assert spans is not None
-    for drop in log.dropouts:
-        td0 = int(drop.timestamp)
-        spans = _intersect(spans, [(-(2**62), td0), (td0 + 1000 * int(drop.duration_ms), 2**62)])
+        kept, n_out = _disjoint(c.timestamp, _segments(c.timestamp, int(min(gap, 2**62))))
+        runs.append(kept)
+        if n_out:
+            left_out[f"{c.topic}.{c.field}"] = n_out
+        seg = [(r[0], r[1]) for r in kept]
+        spans = seg if k == 0 else _intersect(spans, seg)
+    if log.dropouts:
+        spans = _subtract(spans, [(int(d.timestamp), int(d.timestamp) + 1000 * int(d.duration_ms)) for d in log.dropouts])
     arm = pre.armed
     if arm is not None:
         spans = _intersect(spans, arm)
     pieces = []
+    tcs = [c.timestamp.astype(np.float64) for c in chans]
+    run_starts = [[r[0] for r in rk] for rk in runs]
     for s, e in spans:
         if (e - s) * 1e-6 < min_duration:
             continue
@@ -1187,7 +1291,8 @@ def rate_loop(
         grid = s + ts_us * np.arange(n)
         cols = []
         for k, c in enumerate(chans):
-            tc, vc = c.timestamp.astype(np.float64), c.values
+            r = runs[k][bisect.bisect_right(run_starts[k], s) - 1]
+            tc, vc = tcs[k][r[2] : r[3] + 1], c.values[r[2] : r[3] + 1]
             if k == 1:
                 cols.append(np.interp(grid, tc, vc))  # output: linear interpolation
             else:
@@ -1229,6 +1334,11 @@ def rate_loop(
         f"uniform grid at {1.0 / ts:.6g} Hz from the record timestamps; input(s) zero-order hold, "
         f"output linear interpolation; split at gaps, dropouts" + (" and arming changes" if arm is not None else "")
     )
+    if left_out:
+        back = ", ".join(f"{n} of {name}" for name, n in left_out.items())
+        data.method += f"; records whose time went back over time already logged left out ({back})"  # type: ignore[attr-defined]
+    #: {channel: records left out because their timestamps went back over time already logged}
+    data.left_out = left_out  # type: ignore[attr-defined]
     return data
 
 
@@ -1802,21 +1912,21 @@ def _ap_records(
             break
     if np.count_nonzero(keep) < 2:
         return None
-    return td.timestamp.astype(np.int64)[keep], [np.asarray(td[f], dtype=np.float64)[keep] for f in fields]
+    return _us(td)[keep], [np.asarray(td[f], dtype=np.float64)[keep] for f in fields]
 
 
 def _ap_armed_spans(log: FlightLog) -> Optional[List[Tuple[int, int]]]:
     """Armed intervals [start, end) in µs from ARM.ArmState or the EV arming events."""
     if "ARM" in log and "ArmState" in log["ARM"]:
         td = log["ARM"]
-        t, a = td.timestamp.astype(np.int64), np.asarray(td["ArmState"]) != 0
+        t, a = _us(td), np.asarray(td["ArmState"]) != 0
     elif "EV" in log and "Id" in log["EV"]:
         td = log["EV"]
         ids = np.asarray(td["Id"])
         sel = (ids == AP_EV_ARMED) | (ids == AP_EV_DISARMED)
         if not np.any(sel):
             return None
-        t, a = td.timestamp.astype(np.int64)[sel], ids[sel] == AP_EV_ARMED
+        t, a = _us(td)[sel], ids[sel] == AP_EV_ARMED
     else:
         return None
     spans: List[Tuple[int, int]] = []
