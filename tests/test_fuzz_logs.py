@@ -139,3 +139,43 @@ def test_hostile_ulog_bytes_never_escape_the_contract():
         for key in log._topics:
             if log._topics[key]["decoded"]:
                 log[key]
+
+
+def test_rate_loop_on_damaged_logs_gives_clean_data_or_a_typed_error(flight):
+    # Bytes of a rate-loop log overwritten at random (records, timestamps, headers): the rate
+    # loop and the step response either give finite data in disjoint experiments in time order,
+    # or a typed error; never a numpy warning (a silent cast or NaN) or an internal error.
+    import warnings
+
+    path, t, u, y, d = flight
+    raw = open(path, "rb").read()
+    rng = np.random.default_rng(21)
+    ok = 0
+    for _ in range(150):
+        b = bytearray(raw)
+        for i in rng.integers(16, len(b), int(rng.integers(1, 40))):
+            b[i] = int(rng.integers(0, 256))
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            try:
+                log = qi.logs.read_bytes(bytes(b))
+                data = qi.logs.rate_loop(log, axis="roll", min_duration=0.1)
+                try:
+                    qi.logs.step_response(data, "roll", window=0.2, response=0.1, min_activity=0.0)
+                except qi.TooShortError:
+                    pass
+            except qi.QuadidError as e:
+                assert not isinstance(e, qi.InternalError), e
+                continue
+        ts_us = data.ts * 1e6
+        exps = data.experiments()
+        assert len(exps) == len(data.start_timestamps) == data.n_experiments
+        for k, e in enumerate(exps):
+            assert np.all(np.isfinite(e.y)) and np.all(np.isfinite(e.u))
+            assert (len(e) - 1) * data.ts >= 0.1 - 1e-9
+            if k + 1 < len(exps):
+                assert data.start_timestamps[k] + (len(e) - 1) * ts_us < data.start_timestamps[k + 1]
+        assert sum(data.left_out.values()) <= len(t)
+        ok += 1
+    # Most damage leaves some rate-loop data.
+    assert ok >= 30, ok
