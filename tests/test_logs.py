@@ -383,6 +383,33 @@ def test_runs_of_records_out_of_time_order_are_cut_to_disjoint_time():
         assert out == 0 and len(kept) == len(logs._segments(mono, 50))
 
 
+def test_rate_loop_drops_a_signalling_nan_without_a_numpy_warning(tmp_path):
+    # Record 900's roll rate overwritten with a signalling NaN (random bytes of a damaged log can
+    # be one): casting it to float64 sets numpy's "invalid value" flag. The rate loop keeps the
+    # finite runs around it and warns of nothing.
+    import warnings
+
+    path, t, u, y = _flight(tmp_path, n=2000)
+    b = bytearray(path.read_bytes())
+    ids, k = {}, 0
+    for _, kind, body, size in _ulog_messages(b):
+        if kind == ord("A"):
+            ids[int.from_bytes(b[body + 1 : body + 3], "little")] = bytes(b[body + 3 : body + size]).decode()
+        elif kind == ord("D") and ids.get(int.from_bytes(b[body : body + 2], "little")) == "vehicle_angular_velocity":
+            if k == 900:
+                b[body + 10 : body + 14] = struct.pack("<I", 0x7F800001)  # xyz[0], after the timestamp
+            k += 1
+    path.write_bytes(bytes(b))
+    log = qi.logs.open(path)
+    assert np.isnan(log["vehicle_angular_velocity"]["xyz[0]"][900])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        data = qi.logs.rate_loop(log, axis="roll")
+    assert data.n_experiments == 2
+    e0, e1 = data.experiments()
+    assert np.array_equal(e0.y, y[:900, 0].astype(float)) and np.array_equal(e1.y, y[901:, 0].astype(float))
+
+
 def test_rate_loop_with_thousands_of_gaps(tmp_path):
     # 1500 bursts of 10 records at 1 kHz, 5 ms apart: 1500 experiments of 10 samples each,
     # exactly the logged samples (the spans of every channel are intersected in one sweep).

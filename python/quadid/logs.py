@@ -792,6 +792,14 @@ PX4_OUTPUTS = (("vehicle_angular_velocity", "xyz[{i}]"), ("sensor_combined", "gy
 PX4_SETPOINT = ("vehicle_rates_setpoint", ("roll", "pitch", "yaw"))
 
 
+def _f64(a: Any) -> np.ndarray:
+    """A log column as float64. Random bytes in a damaged log can hold a signalling NaN, whose
+    cast sets numpy's "invalid value" flag; the NaN itself is kept (as a quiet NaN) and the rate
+    loop keeps only the finite runs of its channels, so the flag would only be noise."""
+    with np.errstate(invalid="ignore"):
+        return np.asarray(a, dtype=np.float64)
+
+
 def _us(td: TopicData) -> np.ndarray:
     """The record times of ``td`` in µs as int64. A :class:`LogFormatError` when the log's
     ``timestamp`` field of the topic is not an integer (a damaged format definition): a float
@@ -810,7 +818,7 @@ def _pick(log: FlightLog, options: Sequence[Tuple[str, str]], i: int) -> Optiona
             td = log[topic]
             f = pattern.format(i=i)
             if f in td and td.n_records >= 2:
-                return topic, f, _us(td), np.asarray(td[f], dtype=np.float64)
+                return topic, f, _us(td), _f64(td[f])
     return None
 
 
@@ -987,7 +995,7 @@ def _preset_px4(log: FlightLog, i: int, setpoint: bool, armed_only: bool) -> Pre
         if PX4_SETPOINT[0] in log and PX4_SETPOINT[1][i] in log[PX4_SETPOINT[0]]:
             td = log[PX4_SETPOINT[0]]
             f = PX4_SETPOINT[1][i]
-            sp = Channel(PX4_SETPOINT[0], f, _us(td), sign * np.asarray(td[f], dtype=np.float64))
+            sp = Channel(PX4_SETPOINT[0], f, _us(td), sign * _f64(td[f]))
         else:
             missing.append(f"setpoint: {PX4_SETPOINT[0]}")
     if missing:
@@ -1132,7 +1140,7 @@ def _preset_betaflight(log: FlightLog, i: int, setpoint: bool, armed_only: bool)
         field = "+".join(terms)
         uval = np.zeros(t.size)
         for x in terms:
-            uval = uval + np.asarray(m[x], dtype=np.float64)
+            uval = uval + _f64(m[x])
         uunit = "Betaflight PID-sum units (pidSum; the mixer scales by 1/1000)"
     elif input == "motor":
         mot = [f"motor[{k}]" for k in range(4)]
@@ -1148,7 +1156,7 @@ def _preset_betaflight(log: FlightLog, i: int, setpoint: bool, armed_only: bool)
             sign = -1.0 if i == 2 and _truthy(log.parameters.get("yaw_motors_reversed", 0)) else 1.0
             uval = np.zeros(t.size)
             for k in range(4):
-                uval = uval + BETAFLIGHT_QUADX_MIX[k][i] * np.asarray(m[mot[k]], dtype=np.float64)
+                uval = uval + BETAFLIGHT_QUADX_MIX[k][i] * _f64(m[mot[k]])
             uval = uval * (sign / 4.0)
         field = f"quadX mix of motor[0..3], axis {i}"
         uunit = "ESC command units (mean of the signed motor commands)"
@@ -1158,12 +1166,12 @@ def _preset_betaflight(log: FlightLog, i: int, setpoint: bool, armed_only: bool)
     if setpoint:
         sname = f"setpoint[{i}]"
         if sname in m:
-            sp = Channel("main", sname, t, np.asarray(m[sname], dtype=np.float64) * deg)
+            sp = Channel("main", sname, t, _f64(m[sname]) * deg)
         else:
             missing.append(f"setpoint: main.{sname} (Betaflight before 3.2 does not log it)")
     if missing:
         raise _missing_rate_loop(log, missing)
-    yc = Channel("main", gname, t, np.asarray(m[gname], dtype=np.float64) * (_gyro_scale(log) * deg))
+    yc = Channel("main", gname, t, _f64(m[gname]) * (_gyro_scale(log) * deg))
     uc = Channel("main", field, t, uval)
     units = {"y": "rad/s", f"main.{field}": uunit}
     if sp is not None:
@@ -1912,7 +1920,7 @@ def _ap_records(
             break
     if np.count_nonzero(keep) < 2:
         return None
-    return _us(td)[keep], [np.asarray(td[f], dtype=np.float64)[keep] for f in fields]
+    return _us(td)[keep], [_f64(td[f])[keep] for f in fields]
 
 
 def _ap_armed_spans(log: FlightLog) -> Optional[List[Tuple[int, int]]]:
