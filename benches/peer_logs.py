@@ -23,7 +23,7 @@ medians of repeated runs, reported as ratios (pyulog time / quadid time).
   ``qi.logs.write_ulog`` (40 MB), every topic against pyulog, and quadid's selections and floor
   as fractions of its all-topic read (timed in turn): the per-file costs (formats,
   parameters, Python objects per topic) that weigh on a 4 MB log shrink beside the data.
-  Beside them, in the same loop, the least any selection of a log without an index costs: the
+  Beside them, in the same loop, about the least any selection of a log without an index costs: the
   file mapped and one byte of each 64-byte line loaded, in order (``one_pass``), as a fraction
   of the all-topic read.
 - The disk-read limit of this machine: plain Python ``f.read()`` of the same files, warm (page
@@ -153,11 +153,11 @@ def header_line_share(path):
 
 def one_pass(path):
     """Maps ``path`` as ``qi.logs.open`` does (read-only, populated in one call) and loads one
-    byte of every 64-byte line, in file order. No reader of a format without an index can do
-    less for any selection: the message headers are spread over most lines (see
-    ``header_line_share``), and each header must be read to find the next. numpy's strided
-    sum issues independent loads, so this runs at the memory system's rate; a walk cannot, the
-    address of each header comes from the one before it."""
+    byte of every 64-byte line, in file order: about the least any selection costs a reader of
+    a format without an index. Each message header must be read to find the next, the headers
+    lie on most lines (see ``header_line_share``), and a sequential pass brings the other lines
+    in with them. numpy's strided sum issues independent loads, so this runs at the memory
+    system's rate; a walk cannot, the address of each header comes from the one before it."""
     with open(path, "rb") as f:
         m = ql._map(f.fileno())
         try:
@@ -377,7 +377,7 @@ def main() -> None:
         + "; ".join(f"{k} {100 * v:.0f} % of all topics" for k, v in g["fractions"].items())
     )
     print(
-        f"  the least any selection of it can cost without an index: mapping the file and loading each 64-byte line once "
+        f"  about the least any selection of it costs without an index: mapping the file and loading each 64-byte line once "
         f"({100 * g['header_line_share']:.0f} % of the lines hold a message header) takes {g['one_pass_s'] * 1e3:.1f} ms, "
         f"{100 * g['one_pass_fraction_of_all']:.0f} % of quadid's all-topic read"
     )

@@ -74,8 +74,8 @@ fn bench_logs(c: &mut Criterion) {
     g.bench_function("ulog_3_topics/synthetic_400k_records_x4", |x| x.iter(|| logs::read(&syn, &three).unwrap()));
     let none = Selection { topics: Some(Vec::new()), ..Selection::default() };
     g.bench_function("ulog_no_topic/synthetic_400k_records_x4", |x| x.iter(|| logs::read(&syn, &none).unwrap()));
-    // The least any selection of a log without an index costs: each 64-byte line loaded once,
-    // in order. The loads are independent, so this runs at the memory system's rate; the walk
+    // About the least any selection of a log without an index costs: each 64-byte line loaded
+    // once, in order (the headers, which must be read to find the next, lie on most lines). The loads are independent, so this runs at the memory system's rate; the walk
     // over the message headers cannot, each header's address comes from the one before it.
     g.bench_function("one_byte_per_64_byte_line/synthetic_400k_records_x4", |x| x.iter(|| syn.iter().step_by(64).fold(0u8, |a, &v| a ^ v)));
     g.finish();
