@@ -294,18 +294,25 @@ def _ulog_messages(b):
     return out
 
 
-def _set_record_times(path, topic, times):
-    """Overwrites the timestamps of ``topic``'s records in the ULog at ``path``: record k gets
-    ``times[k]`` where that is not None (the writer puts ``timestamp`` first in a record)."""
-    b = bytearray(path.read_bytes())
-    ids, k = {}, 0
+def _record_starts(b, topic):
+    """Where each record of ``topic`` starts in ULog bytes ``b`` (after its 2-byte msg_id), in
+    record order; 'A' messages map a msg_id to its topic."""
+    ids, out = {}, []
     for _, kind, body, size in _ulog_messages(b):
         if kind == ord("A"):
             ids[int.from_bytes(b[body + 1 : body + 3], "little")] = bytes(b[body + 3 : body + size]).decode()
         elif kind == ord("D") and ids.get(int.from_bytes(b[body : body + 2], "little")) == topic:
-            if times[k] is not None:
-                b[body + 2 : body + 10] = int(times[k]).to_bytes(8, "little")
-            k += 1
+            out.append(body + 2)
+    return out
+
+
+def _set_record_times(path, topic, times):
+    """Overwrites the timestamps of ``topic``'s records in the ULog at ``path``: record k gets
+    ``times[k]`` where that is not None (the writer puts ``timestamp`` first in a record)."""
+    b = bytearray(path.read_bytes())
+    for k, r in enumerate(_record_starts(b, topic)):
+        if times[k] is not None:
+            b[r : r + 8] = int(times[k]).to_bytes(8, "little")
     path.write_bytes(bytes(b))
 
 
@@ -391,14 +398,8 @@ def test_rate_loop_drops_a_signalling_nan_without_a_numpy_warning(tmp_path):
 
     path, t, u, y = _flight(tmp_path, n=2000)
     b = bytearray(path.read_bytes())
-    ids, k = {}, 0
-    for _, kind, body, size in _ulog_messages(b):
-        if kind == ord("A"):
-            ids[int.from_bytes(b[body + 1 : body + 3], "little")] = bytes(b[body + 3 : body + size]).decode()
-        elif kind == ord("D") and ids.get(int.from_bytes(b[body : body + 2], "little")) == "vehicle_angular_velocity":
-            if k == 900:
-                b[body + 10 : body + 14] = struct.pack("<I", 0x7F800001)  # xyz[0], after the timestamp
-            k += 1
+    r = _record_starts(b, "vehicle_angular_velocity")[900]
+    b[r + 8 : r + 12] = struct.pack("<I", 0x7F800001)  # xyz[0], after the timestamp
     path.write_bytes(bytes(b))
     log = qi.logs.open(path)
     assert np.isnan(log["vehicle_angular_velocity"]["xyz[0]"][900])
