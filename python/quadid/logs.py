@@ -822,18 +822,9 @@ def _pick(log: FlightLog, options: Sequence[Tuple[str, str]], i: int) -> Optiona
     return None
 
 
-def _armed_spans(log: FlightLog) -> Optional[List[Tuple[int, int]]]:
-    """Armed intervals [start, end) in µs from actuator_armed.armed or vehicle_status.arming_state."""
-    src = None
-    if "actuator_armed" in log and "armed" in log["actuator_armed"]:
-        td = log["actuator_armed"]
-        src = (_us(td), np.asarray(td["armed"]) != 0)
-    elif "vehicle_status" in log and "arming_state" in log["vehicle_status"]:
-        td = log["vehicle_status"]
-        src = (_us(td), np.asarray(td["arming_state"]) == 2)  # ARMING_STATE_ARMED
-    if src is None or src[0].size == 0:
-        return None
-    t, a = src
+def _on_spans(t: np.ndarray, a: np.ndarray) -> List[Tuple[int, int]]:
+    """Intervals [start, end) in µs where the state ``a`` (one bool per record time ``t``) is on;
+    a state still on at the last record stays on to the end of time."""
     spans: List[Tuple[int, int]] = []
     start = None
     for k in range(t.size):
@@ -847,6 +838,21 @@ def _armed_spans(log: FlightLog) -> Optional[List[Tuple[int, int]]]:
     return spans
 
 
+def _armed_spans(log: FlightLog) -> Optional[List[Tuple[int, int]]]:
+    """Armed intervals [start, end) in µs from actuator_armed.armed or vehicle_status.arming_state."""
+    src = None
+    if "actuator_armed" in log and "armed" in log["actuator_armed"]:
+        td = log["actuator_armed"]
+        src = (_us(td), np.asarray(td["armed"]) != 0)
+    elif "vehicle_status" in log and "arming_state" in log["vehicle_status"]:
+        td = log["vehicle_status"]
+        src = (_us(td), np.asarray(td["arming_state"]) == 2)  # ARMING_STATE_ARMED
+    if src is None or src[0].size == 0:
+        return None
+    t, a = src
+    return _on_spans(t, a)
+
+
 def _segments(t: np.ndarray, max_gap: int) -> List[Tuple[int, int, int, int]]:
     """Runs of the record times ``t`` [µs] with no step above ``max_gap`` and none backwards:
     (first time, last time, first index, last index) each, in record order. A step back in
@@ -854,7 +860,7 @@ def _segments(t: np.ndarray, max_gap: int) -> List[Tuple[int, int, int, int]]:
     out of time order."""
     if t.size == 0:
         return []
-    d = np.diff(t.astype(np.int64))
+    d = np.diff(np.asarray(t, dtype=np.int64))
     cut = np.nonzero((d > max_gap) | (d < 0))[0]
     starts = np.concatenate([[0], cut + 1])
     ends = np.concatenate([cut, [t.size - 1]])
@@ -885,7 +891,7 @@ def _disjoint(t: np.ndarray, runs: List[Tuple[int, int, int, int]]) -> Tuple[Lis
         if lo >= hi:
             keep(r)
             continue
-        tr = t[r[2] : r[3] + 1].astype(np.int64)
+        tr = np.asarray(t[r[2] : r[3] + 1], dtype=np.int64)
         ks, ke = np.array(starts[lo:hi], dtype=np.int64), np.array(ends[lo:hi], dtype=np.int64)
         j = np.searchsorted(ks, tr, side="right") - 1  # the kept run starting at or before each record
         covered = (j >= 0) & (tr <= ke[np.maximum(j, 0)])
@@ -1937,17 +1943,7 @@ def _ap_armed_spans(log: FlightLog) -> Optional[List[Tuple[int, int]]]:
         t, a = _us(td)[sel], ids[sel] == AP_EV_ARMED
     else:
         return None
-    spans: List[Tuple[int, int]] = []
-    start = None
-    for k in range(t.size):
-        if a[k] and start is None:
-            start = int(t[k])
-        elif not a[k] and start is not None:
-            spans.append((start, int(t[k])))
-            start = None
-    if start is not None:
-        spans.append((start, np.iinfo(np.int64).max))
-    return spans
+    return _on_spans(t, a)
 
 
 def _preset_ardupilot(log: FlightLog, i: int, setpoint: bool, armed_only: bool) -> Preset:
